@@ -1,0 +1,614 @@
+"""Vehicle and mission configuration: YAML files in, validated dataclasses out.
+
+This is the boundary of the program: everything past it may assume finite numbers,
+the right shapes, a symmetric positive definite mass matrix and non-empty thrust
+boxes. Every violation is a :class:`~auvplan.errors.ConfigError` whose message names
+the file, the line, the key and the problem.
+
+Units are SI and angles radians throughout (Fossen's conventions, see README).
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from . import yamlio
+from .errors import ConfigError
+
+#: Names of the 12 state components, in the order of chi = (eta, nu).
+STATE_NAMES = ("x", "y", "z", "phi", "theta", "psi", "u", "v", "w", "p", "q", "r")
+#: Names of the 6 thrust components tau = (X, Y, Z, K, M, N).
+CONTROL_NAMES = ("X", "Y", "Z", "K", "M", "N")
+STATE_UNITS = ("m", "m", "m", "rad", "rad", "rad", "m/s", "m/s", "m/s", "rad/s", "rad/s",
+               "rad/s")
+CONTROL_UNITS = ("N", "N", "N", "N m", "N m", "N m")
+#: Largest |theta| accepted in boundary states (the Euler kinematics T(eta) are singular
+#: at theta = +-pi/2).
+MAX_BOUNDARY_PITCH = math.pi / 2 - 1e-3
+
+
+# --------------------------------------------------------------------------- vehicle
+@dataclass(frozen=True)
+class Vehicle:
+    """Physical parameters of a 6-DOF AUV (Fossen's notation, SI units).
+
+    Attributes
+    ----------
+    name : str
+    mass : float
+        m, kg.
+    gravity : float
+        g, m/s^2.
+    buoyancy : float
+        B, N (the weight is W = m g).
+    inertia : ndarray, shape (3, 3)
+        I_0 about the body origin, kg m^2.
+    center_of_gravity, center_of_buoyancy : ndarray, shape (3,)
+        r_G and r_B in the body frame, m.
+    added_mass : ndarray, shape (6,)
+        (X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot); M_A = -diag(added_mass).
+    damping_linear, damping_quadratic : ndarray, shape (6,)
+        (X_u, ..., N_r) and (X_uu, ..., N_rr), negative for dissipation.
+    thrust_min, thrust_max : ndarray, shape (6,)
+        Bounds on tau, N and N m.
+    """
+
+    name: str
+    mass: float
+    gravity: float
+    buoyancy: float
+    inertia: np.ndarray
+    center_of_gravity: np.ndarray
+    center_of_buoyancy: np.ndarray
+    added_mass: np.ndarray
+    damping_linear: np.ndarray
+    damping_quadratic: np.ndarray
+    thrust_min: np.ndarray
+    thrust_max: np.ndarray
+
+    @property
+    def weight(self) -> float:
+        """W = m g, in N."""
+        return self.mass * self.gravity
+
+    def to_dict(self) -> dict:
+        """The vehicle as plain data, in the vehicle-file schema (``buoyancy`` form)."""
+        out = {"name": self.name, "mass": self.mass, "gravity": self.gravity,
+               "buoyancy": self.buoyancy}
+        for f in dataclasses.fields(self)[4:]:
+            out[f.name] = np.asarray(getattr(self, f.name)).tolist()
+        return out
+
+    def __eq__(self, other):
+        if not isinstance(other, Vehicle):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, f.name), getattr(other, f.name))
+                   for f in dataclasses.fields(self))
+
+    __hash__ = None
+
+
+# --------------------------------------------------------------------------- settings
+SOLVERS = ("casadi", "ipopt")
+
+
+@dataclass(frozen=True)
+class NlpSettings:
+    """Settings of the discretised NLP (mission key ``nlp``).
+
+    Attributes
+    ----------
+    refine : tuple of int
+        Grid sizes N solved in turn, each warm-started from the previous one.
+    solver : {"casadi", "ipopt"}
+        Ipopt backend.
+    initial_times : tuple of float
+        Final-time guesses (s) of the cold starts on the first grid; the best
+        converged one is kept.
+    tol : float
+        Ipopt's ``tol``.
+    max_iter : int
+        Ipopt's ``max_iter``, per grid level.
+    time_limit : float or None
+        Wall-clock limit per Ipopt solve, s.
+    ipopt : dict
+        Further Ipopt options, passed through unchanged.
+    """
+
+    refine: tuple = (100,)
+    solver: str = "casadi"
+    initial_times: tuple = (10.0, 15.0, 25.0)
+    tol: float = 1e-8
+    max_iter: int = 3000
+    time_limit: float | None = None
+    ipopt: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StppSettings:
+    """Settings of the switching-time parameterisation (mission key ``stpp``).
+
+    Attributes
+    ----------
+    switches : int
+        p, the number of switching times (p + 1 arcs).
+    starts : int
+        Number of deterministic multi-starts.
+    ramp : float
+        Duration of the linear thrust ramps at the junctions, s (0: jumps).
+    rtol, atol : float
+        DOP853 tolerances of every arc.
+    tol : float
+        Ipopt's ``tol``.
+    max_iter : int
+        Ipopt's ``max_iter`` per start.
+    seed : int
+        Seed of the perturbed starts.
+    warm_nodes : int
+        Grid of the internal NLP used for the warm start when no NLP result is given.
+    """
+
+    switches: int = 3
+    starts: int = 6
+    ramp: float = 0.0
+    rtol: float = 1e-11
+    atol: float = 1e-12
+    tol: float = 1e-9
+    max_iter: int = 500
+    seed: int = 0
+    warm_nodes: int = 100
+
+
+# --------------------------------------------------------------------------- mission
+@dataclass(frozen=True)
+class Mission:
+    """A minimum-time transfer of a vehicle between two states.
+
+    Attributes
+    ----------
+    name : str
+        Used for default output names.
+    vehicle : Vehicle
+    initial_state, final_state : ndarray, shape (12,)
+        chi_0 and chi_T = (eta, nu), SI units, radians.
+    nlp : NlpSettings
+    stpp : StppSettings
+    source : str
+        Where the mission came from (a path, or ``builtin:<name>``).
+    """
+
+    name: str
+    vehicle: Vehicle
+    initial_state: np.ndarray
+    final_state: np.ndarray
+    nlp: NlpSettings = NlpSettings()
+    stpp: StppSettings = StppSettings()
+    source: str = ""
+
+    def to_dict(self) -> dict:
+        """The resolved mission (vehicle inline) as plain data."""
+        return {
+            "name": self.name,
+            "vehicle": self.vehicle.to_dict(),
+            "initial_state": dict(zip(STATE_NAMES, map(float, self.initial_state))),
+            "final_state": dict(zip(STATE_NAMES, map(float, self.final_state))),
+            "nlp": _settings_to_dict(self.nlp),
+            "stpp": _settings_to_dict(self.stpp),
+        }
+
+    def to_yaml(self) -> str:
+        """The resolved mission as YAML text that :func:`load_mission_text` reads back."""
+        return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
+
+    def __eq__(self, other):
+        if not isinstance(other, Mission):
+            return NotImplemented
+        return (self.name == other.name and self.vehicle == other.vehicle
+                and np.array_equal(self.initial_state, other.initial_state)
+                and np.array_equal(self.final_state, other.final_state)
+                and self.nlp == other.nlp and self.stpp == other.stpp)
+
+    __hash__ = None
+
+
+def _settings_to_dict(settings) -> dict:
+    out = {}
+    for f in dataclasses.fields(settings):
+        v = getattr(settings, f.name)
+        if v is not None:  # None means "not set"; leaving it out keeps the text loadable
+            out[f.name] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+# --------------------------------------------------------------------------- built-ins
+_PAPER_MASS = 120.9091
+#: The vehicle of Chyba & Haberkorn (MODEL.md section 3), as plain data.
+PAPER_VEHICLE = {
+    "name": "paper-auv",
+    "mass": _PAPER_MASS,
+    "gravity": 9.81,
+    "net_buoyancy": 38.0,
+    "inertia": [[6.8, 0.0, 0.0], [0.0, 7.2, 0.0], [0.0, 0.0, 9.1]],
+    "center_of_gravity": [0.0, 0.0, 5.64e-4],
+    "center_of_buoyancy": [0.0, 0.0, 8.1e-4],
+    "added_mass": [-_PAPER_MASS / 2] * 3 + [0.0] * 3,
+    "damping_linear": [0.0] * 3 + [-50.0] * 3,
+    "damping_quadratic": [-150.0] * 3 + [-100.0] * 3,
+    "thrust_min": [-20.0, -20.0, -20.0, -5.0, -5.0, -5.0],
+    "thrust_max": [20.0, 20.0, 50.0, 5.0, 5.0, 5.0],
+}
+#: The reference mission (MODEL.md section 4): 5 m in x, 3 m in y, rest to rest.
+PAPER_MISSION = {
+    "name": "paper",
+    "vehicle": "paper-auv",
+    "initial_state": {},
+    "final_state": {"x": 5.0, "y": 3.0},
+}
+BUILTIN_VEHICLES = {"paper-auv": PAPER_VEHICLE}
+BUILTIN_MISSIONS = {"paper": PAPER_MISSION}
+
+
+# --------------------------------------------------------------------------- checking
+class _Checker:
+    """Reads typed values out of a :class:`~auvplan.yamlio.Document` subtree."""
+
+    def __init__(self, doc: yamlio.Document, path: tuple = ()):
+        self.doc, self.path = doc, tuple(path)
+
+    def error(self, key, problem):
+        path = self.path + ((key,) if key is not None else ())
+        return ConfigError(problem, file=self.doc.file,
+                           key=".".join(str(p) for p in path) or None,
+                           line=self.doc.line(path))
+
+    def mapping(self, data, allowed, required=()):
+        if not isinstance(data, dict):
+            raise self.error(None, f"must be a mapping, not {_kind(data)}")
+        for key in data:
+            if key not in allowed:
+                close = difflib.get_close_matches(key, list(allowed), n=1, cutoff=0.6)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                raise self.error(key, f"unknown key{hint}")
+        for key in required:
+            if key not in data:
+                raise self.error(None, f"missing required key '{key}'")
+        return data
+
+    def sub(self, key):
+        return _Checker(self.doc, self.path + (key,))
+
+    def number(self, data, key, *, positive=False, nonnegative=False):
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"must be a number, not {_kind(value)}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(key, f"must be finite, not {value}")
+        if positive and value <= 0:
+            raise self.error(key, f"must be positive, not {value:g}")
+        if nonnegative and value < 0:
+            raise self.error(key, f"must not be negative, not {value:g}")
+        return value
+
+    def integer(self, data, key, *, minimum=None, maximum=None):
+        value = data[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be a whole number, not {_kind(value)}")
+        if minimum is not None and value < minimum:
+            raise self.error(key, f"must be at least {minimum}, not {value}")
+        if maximum is not None and value > maximum:
+            raise self.error(key, f"must be at most {maximum}, not {value}")
+        return value
+
+    def vector(self, data, key, n):
+        value = data[key]
+        if not isinstance(value, list):
+            raise self.error(key, f"must be a list of {n} numbers, not {_kind(value)}")
+        if len(value) != n:
+            raise self.error(key, f"must have {n} entries, not {len(value)}")
+        sub = self.sub(key)
+        return np.array([sub.number(value, i) for i in range(n)])
+
+    def matrix(self, data, key, n):
+        value = data[key]
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(key, f"must be a {n}x{n} matrix (a list of {n} rows)")
+        sub = self.sub(key)
+        return np.array([sub.vector(value, i, n) for i in range(n)])
+
+    def string(self, data, key):
+        value = data[key]
+        if not isinstance(value, str) or not value.strip():
+            raise self.error(key, f"must be a non-empty string, not {_kind(value)}")
+        return value
+
+
+def _kind(value) -> str:
+    if value is None:
+        return "empty"
+    if isinstance(value, bool):
+        return f"a boolean ({value})"
+    if isinstance(value, str):
+        return f"a string ({value!r})" if len(value) < 30 else "a string"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    return f"{type(value).__name__} ({value!r})"
+
+
+def _is_spd(a: np.ndarray) -> bool:
+    if not np.allclose(a, a.T, rtol=1e-12, atol=1e-12):
+        return False
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+_VEHICLE_KEYS = ("name", "mass", "gravity", "net_buoyancy", "buoyancy", "inertia",
+                 "center_of_gravity", "center_of_buoyancy", "added_mass", "damping_linear",
+                 "damping_quadratic", "thrust_min", "thrust_max", "description")
+_VEHICLE_REQUIRED = ("mass", "inertia", "center_of_gravity", "center_of_buoyancy",
+                     "added_mass", "damping_linear", "damping_quadratic", "thrust_min",
+                     "thrust_max")
+
+
+def _vehicle(chk: _Checker, data, default_name: str) -> Vehicle:
+    chk.mapping(data, _VEHICLE_KEYS, _VEHICLE_REQUIRED)
+    name = chk.string(data, "name") if "name" in data else default_name
+    if "description" in data:
+        chk.string(data, "description")
+    mass = chk.number(data, "mass", positive=True)
+    gravity = chk.number(data, "gravity", positive=True) if "gravity" in data else 9.81
+    if ("net_buoyancy" in data) == ("buoyancy" in data):
+        raise chk.error(None, "give exactly one of 'net_buoyancy' (B - W, N) and "
+                              "'buoyancy' (B, N)")
+    if "buoyancy" in data:
+        buoyancy = chk.number(data, "buoyancy", nonnegative=True)
+    else:
+        buoyancy = mass * gravity + chk.number(data, "net_buoyancy")
+        if buoyancy < 0:
+            raise chk.error("net_buoyancy", "gives a negative buoyancy B")
+    inertia = chk.matrix(data, "inertia", 3)
+    if not _is_spd(inertia):
+        raise chk.error("inertia", "must be symmetric positive definite")
+    vec = {k: chk.vector(data, k, 3) for k in ("center_of_gravity", "center_of_buoyancy")}
+    vec.update({k: chk.vector(data, k, 6) for k in ("added_mass", "damping_linear",
+                                                    "damping_quadratic", "thrust_min",
+                                                    "thrust_max")})
+    for key in ("damping_linear", "damping_quadratic"):
+        if np.any(vec[key] > 0):
+            i = int(np.argmax(vec[key] > 0))
+            raise chk.sub(key).error(i, "damping coefficients must not be positive "
+                                        "(negative values dissipate energy)")
+    bad = np.nonzero(vec["thrust_min"] >= vec["thrust_max"])[0]
+    if bad.size:
+        i = int(bad[0])
+        raise chk.sub("thrust_max").error(
+            i, f"thrust_max ({vec['thrust_max'][i]:g}) must be larger than thrust_min "
+               f"({vec['thrust_min'][i]:g}) for {CONTROL_NAMES[i]}")
+    vehicle = Vehicle(name=name, mass=mass, gravity=gravity, buoyancy=buoyancy,
+                      inertia=inertia, **vec)
+    from .model import VehicleModel  # the mass matrix is the model's business
+
+    if not _is_spd(VehicleModel(vehicle).M):
+        raise chk.error("added_mass", "the total mass matrix M = M_RB + M_A is not "
+                                      "symmetric positive definite")
+    return vehicle
+
+
+def _state(chk: _Checker, data, key) -> np.ndarray:
+    value = data.get(key, {})
+    sub = chk.sub(key)
+    if value is None:
+        value = {}
+    sub.mapping(value, STATE_NAMES)
+    state = np.zeros(12)
+    for i, name in enumerate(STATE_NAMES):
+        if name in value:
+            state[i] = sub.number(value, name)
+    if abs(state[4]) >= MAX_BOUNDARY_PITCH:
+        raise sub.error("theta", f"pitch {state[4]:g} rad is at or too near +-pi/2, where "
+                                 "the Euler angle kinematics are singular")
+    return state
+
+
+def _nlp_settings(chk: _Checker, data) -> NlpSettings:
+    if data is None:
+        data = {}
+    chk.mapping(data, ("nodes", "refine", "solver", "initial_times", "tol", "max_iter",
+                       "time_limit", "ipopt"))
+    kw = {}
+    if "nodes" in data and "refine" in data:
+        raise chk.error("nodes", "give either 'nodes' or 'refine', not both")
+    if "nodes" in data:
+        kw["refine"] = (chk.integer(data, "nodes", minimum=2, maximum=100_000),)
+    if "refine" in data:
+        kw["refine"] = _int_list(chk, data, "refine")
+    if "solver" in data:
+        solver = chk.string(data, "solver")
+        if solver not in SOLVERS:
+            raise chk.error("solver", f"must be one of {', '.join(SOLVERS)}, not {solver!r}")
+        kw["solver"] = solver
+    if "initial_times" in data:
+        times = data["initial_times"]
+        if not isinstance(times, list) or not times:
+            raise chk.error("initial_times", "must be a non-empty list of times in s")
+        sub = chk.sub("initial_times")
+        kw["initial_times"] = tuple(sub.number(times, i, positive=True)
+                                    for i in range(len(times)))
+    if "tol" in data:
+        kw["tol"] = chk.number(data, "tol", positive=True)
+    if "max_iter" in data:
+        kw["max_iter"] = chk.integer(data, "max_iter", minimum=0)
+    if "time_limit" in data:
+        kw["time_limit"] = chk.number(data, "time_limit", positive=True)
+    if "ipopt" in data:
+        kw["ipopt"] = _ipopt_options(chk, data, "ipopt")
+    return NlpSettings(**kw)
+
+
+def _int_list(chk: _Checker, data, key) -> tuple:
+    value = data[key]
+    if not isinstance(value, list) or not value:
+        raise chk.error(key, "must be a non-empty list of grid sizes")
+    sub = chk.sub(key)
+    grids = tuple(sub.integer(value, i, minimum=2, maximum=100_000) for i in range(len(value)))
+    if any(b <= a for a, b in zip(grids, grids[1:])):
+        raise chk.error(key, "grid sizes must increase")
+    return grids
+
+
+def _ipopt_options(chk: _Checker, data, key) -> dict:
+    opts = data[key]
+    if opts is None:
+        return {}
+    if not isinstance(opts, dict):
+        raise chk.error(key, "must be a mapping of Ipopt option names to values")
+    for name, value in opts.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            raise chk.sub(key).error(name, "Ipopt options take a number or a string")
+    return dict(opts)
+
+
+def _stpp_settings(chk: _Checker, data) -> StppSettings:
+    if data is None:
+        data = {}
+    chk.mapping(data, [f.name for f in dataclasses.fields(StppSettings)])
+    kw = {}
+    for key in ("switches", "starts", "max_iter", "seed", "warm_nodes"):
+        if key in data:
+            minimum = {"switches": 1, "starts": 1, "max_iter": 0, "seed": 0,
+                       "warm_nodes": 2}[key]
+            maximum = 50 if key == "switches" else None
+            kw[key] = chk.integer(data, key, minimum=minimum, maximum=maximum)
+    if "ramp" in data:
+        kw["ramp"] = chk.number(data, "ramp", nonnegative=True)
+    for key in ("rtol", "atol", "tol"):
+        if key in data:
+            kw[key] = chk.number(data, key, positive=True)
+    return StppSettings(**kw)
+
+
+_MISSION_KEYS = ("name", "description", "vehicle", "initial_state", "final_state", "nlp",
+                 "stpp")
+
+
+def load_vehicle(path) -> Vehicle:
+    """Load and validate a vehicle file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Vehicle
+    """
+    path = Path(path)
+    doc = yamlio.load(path)
+    if doc.data is None:
+        raise ConfigError("file is empty", file=str(path))
+    return _vehicle(_Checker(doc), doc.data, path.stem)
+
+
+def builtin_vehicle(name: str) -> Vehicle:
+    """The built-in vehicle ``name`` (see :data:`BUILTIN_VEHICLES`)."""
+    doc = yamlio.Document(BUILTIN_VEHICLES[name], {}, f"builtin:{name}")
+    return _vehicle(_Checker(doc), doc.data, name)
+
+
+def load_mission(path=None) -> Mission:
+    """Load and validate a mission file, or the built-in paper mission.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A mission YAML file, or the name of a built-in mission (``paper``).
+        ``None`` gives the built-in paper mission.
+
+    Returns
+    -------
+    Mission
+
+    Raises
+    ------
+    ConfigError
+        With the file, line, key and problem in its message.
+    """
+    if path is None:
+        path = "paper"
+    if str(path) in BUILTIN_MISSIONS and not Path(path).exists():
+        name = str(path)
+        doc = yamlio.Document(BUILTIN_MISSIONS[name], {}, f"builtin:{name}")
+        return _mission(doc, base=None, default_name=name)
+    path = Path(path)
+    return _mission(yamlio.load(path), base=path.parent, default_name=path.stem)
+
+
+def load_mission_text(text: str, file: str = "<text>") -> Mission:
+    """Validate a mission given as YAML text (e.g. the copy stored in a result file).
+
+    A relative vehicle path is resolved against the working directory.
+    """
+    return _mission(yamlio.parse(text, file), base=Path("."), default_name="mission")
+
+
+def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Mission:
+    chk = _Checker(doc)
+    if doc.data is None:
+        raise ConfigError("file is empty", file=doc.file)
+    data = chk.mapping(doc.data, _MISSION_KEYS, ("vehicle", "final_state"))
+    name = chk.string(data, "name") if "name" in data else default_name
+    if "description" in data:
+        chk.string(data, "description")
+    vehicle = _mission_vehicle(chk, data["vehicle"], base)
+    return Mission(
+        name=name,
+        vehicle=vehicle,
+        initial_state=_state(chk, data, "initial_state"),
+        final_state=_state(chk, data, "final_state"),
+        nlp=_nlp_settings(chk.sub("nlp"), data.get("nlp")),
+        stpp=_stpp_settings(chk.sub("stpp"), data.get("stpp")),
+        source=doc.file,
+    )
+
+
+def _mission_vehicle(chk: _Checker, value, base: Path | None) -> Vehicle:
+    if isinstance(value, dict):
+        return _vehicle(chk.sub("vehicle"), value, "vehicle")
+    if not isinstance(value, str) or not value.strip():
+        raise chk.error("vehicle", "must be a file path, a built-in vehicle name "
+                                   f"({', '.join(BUILTIN_VEHICLES)}) or a mapping")
+    if value in BUILTIN_VEHICLES:
+        return builtin_vehicle(value)
+    path = Path(value)
+    if not path.is_absolute() and base is not None:
+        path = base / path
+    if not path.exists():
+        raise chk.error("vehicle", f"vehicle file '{path}' does not exist (and "
+                                   f"'{value}' is not a built-in vehicle)")
+    return load_vehicle(path)
+
+
+def with_overrides(settings, **changes):
+    """Return ``settings`` with the non-``None`` entries of ``changes`` replaced.
+
+    The command line uses this so that its options override the file's settings.
+    """
+    changes = {k: v for k, v in changes.items() if v is not None}
+    return dataclasses.replace(settings, **changes) if changes else settings
+
+
+def as_mapping(obj: Any) -> dict:
+    """Plain-data form of a settings dataclass."""
+    return _settings_to_dict(obj)

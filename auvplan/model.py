@@ -1,0 +1,292 @@
+r"""The 6-DOF vehicle model, written once for numbers and for symbols.
+
+Fossen's form (MODEL.md section 2; Fossen, *Guidance and Control of Ocean Vehicles*,
+1994):
+
+.. math::
+
+    \dot\eta = J(\eta)\,\nu, \qquad
+    M\dot\nu + C(\nu)\nu + D(\nu)\nu + g(\eta) = \tau,
+
+so that with the state :math:`\chi = (\eta, \nu) \in \mathbb{R}^{12}`
+
+.. math::
+
+    \dot\chi = f(\chi) + G\tau, \quad
+    f = \begin{pmatrix} J\nu \\ -M^{-1}(C\nu + D\nu + g) \end{pmatrix}, \quad
+    G = \begin{pmatrix} 0_{6\times 6} \\ M^{-1} \end{pmatrix}.
+
+Every function here takes its vector arguments as *sequences of components*: Python
+floats, numpy arrays (one row per component, evaluated element-wise, so a ``(12, K)``
+array evaluates K states at once), Pyomo expressions (the NLP) or CasADi ``SX``
+(derivatives for the shooting method). The arithmetic is the same for all of them;
+only ``sin``, ``cos``, ``tan`` and ``abs`` are looked up for the argument type (see
+:func:`math_for`). Constant matrices (M, M^-1) are numbers, and zero coefficients are
+skipped so that the symbolic expressions stay as small as the physics.
+"""
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+from .config import Vehicle
+
+_MATH = SimpleNamespace(sin=math.sin, cos=math.cos, tan=math.tan, abs=abs, name="math")
+_NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, abs=np.abs, name="numpy")
+
+
+def _pyomo_ops():
+    import pyomo.environ as pe
+
+    return SimpleNamespace(sin=pe.sin, cos=pe.cos, tan=pe.tan, abs=abs, name="pyomo")
+
+
+def _casadi_ops():
+    import casadi
+
+    return SimpleNamespace(sin=casadi.sin, cos=casadi.cos, tan=casadi.tan,
+                           abs=casadi.fabs, name="casadi")
+
+
+def math_for(*values):
+    """Elementary functions that fit the type of ``values``.
+
+    Parameters
+    ----------
+    *values : float, ndarray, Pyomo expression or CasADi SX/MX
+        Scalars or sequences of scalars.
+
+    Returns
+    -------
+    types.SimpleNamespace
+        With ``sin``, ``cos``, ``tan`` and ``abs``: :mod:`math` for Python floats,
+        numpy ufuncs for arrays, Pyomo's intrinsic functions for Pyomo components and
+        expressions, CasADi's for CasADi symbols.
+    """
+    kind = _MATH
+    for seq in values:
+        for v in (seq if isinstance(seq, (list, tuple, np.ndarray)) else (seq,)):
+            mod = type(v).__module__
+            if mod.startswith("pyomo"):
+                return _pyomo_ops()
+            if mod.startswith("casadi"):
+                return _casadi_ops()
+            if isinstance(v, np.ndarray):
+                kind = _NUMPY
+    return kind
+
+
+def _lin(coeffs, terms):
+    """sum_j coeffs[j] * terms[j], skipping zero coefficients (constant coeffs)."""
+    out = 0.0
+    for c, t in zip(coeffs, terms):
+        if c == 0.0:
+            continue
+        out = out + (t if c == 1.0 else c * t)
+    return out
+
+
+def _scale(c, t):
+    return 0.0 if c == 0.0 else (t if c == 1.0 else c * t)
+
+
+def cross(a, b):
+    """a x b for 3-sequences."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def skew(a) -> np.ndarray:
+    """S(a), with S(a) b = a x b (numeric, shape (3, 3))."""
+    return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def rotation(phi, theta, psi, ops=None):
+    """Body-to-earth rotation R(phi, theta, psi), zyx Euler angles (MODEL.md eq. R).
+
+    Returns
+    -------
+    list of 3 lists of 3
+        Entries of the type of the angles.
+    """
+    ops = ops or math_for(phi, theta, psi)
+    cf, sf = ops.cos(phi), ops.sin(phi)
+    ct, st = ops.cos(theta), ops.sin(theta)
+    cp, sp = ops.cos(psi), ops.sin(psi)
+    return [
+        [cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st],
+        [sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf],
+        [-st, ct * sf, ct * cf],
+    ]
+
+
+def kinematics(eta, nu, ops=None):
+    """eta_dot = J(eta) nu, J = blockdiag(R, T) (MODEL.md section 1).
+
+    Parameters
+    ----------
+    eta : sequence of 6
+        (x, y, z, phi, theta, psi), m and rad.
+    nu : sequence of 6
+        (u, v, w, p, q, r), m/s and rad/s.
+
+    Returns
+    -------
+    list of 6
+        (x_dot, ..., psi_dot). T is singular at theta = +-pi/2.
+    """
+    ops = ops or math_for(eta, nu)
+    phi, theta = eta[3], eta[4]
+    R = rotation(phi, theta, eta[5], ops)
+    u, v, w, p, q, r = nu
+    sf, cf = ops.sin(phi), ops.cos(phi)
+    tt, ct = ops.tan(theta), ops.cos(theta)
+    return [
+        R[0][0] * u + R[0][1] * v + R[0][2] * w,
+        R[1][0] * u + R[1][1] * v + R[1][2] * w,
+        R[2][0] * u + R[2][1] * v + R[2][2] * w,
+        p + sf * tt * q + cf * tt * r,      # T row 1
+        cf * q - sf * r,                    # T row 2
+        (sf * q + cf * r) / ct,             # T row 3
+    ]
+
+
+class VehicleModel:
+    """Fossen's model of one vehicle: M, C(nu) nu, D(nu) nu, g(eta) and chi_dot.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+
+    Attributes
+    ----------
+    M : ndarray, shape (6, 6)
+        M = M_RB + M_A, kg and kg m^2.
+    Minv : ndarray, shape (6, 6)
+    G : ndarray, shape (12, 6)
+        The constant control fields [0; M^-1].
+    """
+
+    def __init__(self, vehicle: Vehicle):
+        self.vehicle = vehicle
+        m = vehicle.mass
+        rg = np.asarray(vehicle.center_of_gravity, float)
+        rb = np.asarray(vehicle.center_of_buoyancy, float)
+        M_RB = np.block([[m * np.eye(3), -m * skew(rg)], [m * skew(rg), vehicle.inertia]])
+        M_A = -np.diag(vehicle.added_mass)
+        self.M = M_RB + M_A
+        self.Minv = np.linalg.inv(self.M)
+        self.Minv[np.abs(self.Minv) < 1e-15 * np.abs(self.Minv).max()] = 0.0
+        self.G = np.vstack([np.zeros((6, 6)), self.Minv])
+        W, B = vehicle.weight, vehicle.buoyancy
+        self._WB = W - B
+        # moments of weight about buoyancy: (x_G W - x_B B, y_G W - y_B B, z_G W - z_B B)
+        self._mom = (rg * W - rb * B).tolist()
+        self._lin = np.asarray(vehicle.damping_linear, float).tolist()
+        self._quad = np.asarray(vehicle.damping_quadratic, float).tolist()
+        self._M = self.M.tolist()
+        self._Minv = self.Minv.tolist()
+
+    # -- the terms of M nu_dot + C nu + D nu + g = tau --------------------------------
+    def coriolis(self, nu, ops=None):
+        """C(nu) nu in Kirchhoff form: h = M nu, (nu2 x h1, nu2 x h2 + nu1 x h1).
+
+        Equal to Fossen's rigid-body plus added-mass C(nu) matrix times nu, and
+        ``nu^T C(nu) nu = 0``.
+        """
+        h = [_lin(row, nu) for row in self._M]
+        nu1, nu2 = nu[:3], nu[3:]
+        top = cross(nu2, h[:3])
+        rot = cross(nu2, h[3:])
+        lin = cross(nu1, h[:3])
+        return top + [rot[i] + lin[i] for i in range(3)]
+
+    def damping(self, nu, ops=None):
+        """D(nu) nu = -(X_u u + X_uu |u| u, ..., N_r r + N_rr |r| r)."""
+        ops = ops or math_for(nu)
+        return [-(_scale(a, x) + _scale(b, ops.abs(x) * x)) if b != 0.0 else -_scale(a, x)
+                for a, b, x in zip(self._lin, self._quad, nu)]
+
+    def restoring(self, eta, ops=None):
+        """g(eta), the weight and buoyancy forces and moments (MODEL.md section 2)."""
+        ops = ops or math_for(eta)
+        sf, cf = ops.sin(eta[3]), ops.cos(eta[3])
+        st, ct = ops.sin(eta[4]), ops.cos(eta[4])
+        wb = self._WB
+        mx, my, mz = self._mom
+        ctsf, ctcf = ct * sf, ct * cf
+        return [
+            _scale(wb, st),
+            _scale(-wb, ctsf),
+            _scale(-wb, ctcf),
+            _scale(-my, ctcf) + _scale(mz, ctsf),
+            _scale(mz, st) + _scale(mx, ctcf),
+            _scale(-mx, ctsf) + _scale(-my, st),
+        ]
+
+    # -- the state equation ------------------------------------------------------------
+    def rhs(self, chi, tau, ops=None):
+        """chi_dot = f(chi) + G tau.
+
+        Parameters
+        ----------
+        chi : sequence of 12
+            (eta, nu).
+        tau : sequence of 6
+            Thrust (X, Y, Z, K, M, N), N and N m.
+        ops : namespace, optional
+            Elementary functions; found from the argument types when omitted.
+
+        Returns
+        -------
+        list of 12
+            Components of the type of the arguments.
+        """
+        ops = ops or math_for(chi, tau)
+        eta, nu = list(chi[:6]), list(chi[6:])
+        c = self.coriolis(nu, ops)
+        d = self.damping(nu, ops)
+        g = self.restoring(eta, ops)
+        # M nu_dot = tau - C nu - D nu - g
+        force = [tau[i] - c[i] - d[i] - g[i] for i in range(6)]
+        return kinematics(eta, nu, ops) + [_lin(row, force) for row in self._Minv]
+
+    def drift(self, chi, ops=None):
+        """f(chi) = chi_dot at zero thrust."""
+        return self.rhs(chi, [0.0] * 6, ops)
+
+    def rhs_array(self, chi, tau) -> np.ndarray:
+        """Numeric chi_dot as an array.
+
+        Parameters
+        ----------
+        chi : array_like, shape (12,) or (12, K)
+        tau : array_like, shape (6,) or (6, K)
+
+        Returns
+        -------
+        ndarray, shape (12,) or (12, K)
+        """
+        chi = np.asarray(chi, dtype=float)
+        tau = np.asarray(tau, dtype=float)
+        if chi.ndim == 1 and tau.ndim == 1:
+            return np.array(self.rhs(chi.tolist(), tau.tolist(), _MATH))
+        if tau.ndim == 1:
+            tau = tau[:, None] * np.ones(chi.shape[1:])
+        return np.array(np.broadcast_arrays(*self.rhs(list(chi), list(tau), _NUMPY)))
+
+    def kinetic_energy(self, nu) -> np.ndarray:
+        """1/2 nu^T M nu, J. ``nu`` of shape (6,) or (6, K)."""
+        nu = np.asarray(nu, float)
+        return 0.5 * np.einsum("i...,ij,j...->...", nu, self.M, nu)
+
+    def casadi_rhs(self):
+        """The state equation as a CasADi function ``F(chi[12], tau[6]) -> chi_dot[12]``."""
+        import casadi
+
+        chi = casadi.SX.sym("chi", 12)
+        tau = casadi.SX.sym("tau", 6)
+        out = self.rhs([chi[i] for i in range(12)], [tau[i] for i in range(6)])
+        return casadi.Function("rhs", [chi, tau], [casadi.vertcat(*out)], ["chi", "tau"],
+                               ["chi_dot"])
