@@ -6,13 +6,14 @@ Commands parse their options, call the library and map its exceptions to exit co
 """
 from __future__ import annotations
 
+import json
 import sys
 import traceback
 
 import click
 
 from . import __version__
-from .errors import EXIT_INTERNAL, AuvplanError, ConfigError
+from .errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
 
 REPORT_URL = "the auvplan issue tracker"
 
@@ -76,18 +77,63 @@ def _positive_int(minimum):
     return convert
 
 
+def _grid_list(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        grids = tuple(int(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"must be grid sizes separated by commas, not {value!r}")
+    if any(n < 2 for n in grids) or any(b <= a for a, b in zip(grids, grids[1:])):
+        raise click.BadParameter("grid sizes must be at least 2 and increase")
+    return grids
+
+
+def _progress(quiet):
+    if quiet:
+        return None
+    return lambda msg: click.echo(f"auvplan: {msg}", err=True)
+
+
+def _emit(payload: dict, as_json: bool, line: str):
+    if as_json:
+        click.echo(json.dumps(payload, sort_keys=True))
+    else:
+        click.echo(line)
+
+
 @cli.command()
 @click.argument("mission", required=False)
 @click.option("--nodes", type=int, callback=_positive_int(2),
               help="Grid size N of a single solve.")
+@click.option("--refine", callback=_grid_list, metavar="N1,N2,...",
+              help="Refinement schedule, e.g. 100,400,1000,4000.")
 @click.option("--solver", type=click.Choice(["casadi", "ipopt"]), help="Ipopt backend.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Result file.")
-def nlp(mission, nodes, solver, output):
+@click.option("--time-limit", type=float, help="Wall-clock limit per Ipopt solve, s.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Result file (default: <mission>-nlp.h5).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
+def nlp(mission, nodes, refine, solver, time_limit, output, as_json, quiet):
     """Solve the discretised time-optimal NLP (Heun's scheme) with Ipopt."""
-    from .config import load_mission
+    from .config import load_mission, with_overrides
+    from .io import write_nlp
+    from .nlp.method import solve_nlp
 
-    load_mission(mission)
-    _fail("'nlp' is not yet available", EXIT_INTERNAL)
+    if nodes is not None and refine is not None:
+        raise click.UsageError("give either --nodes or --refine, not both")
+    mission_ = load_mission(mission)
+    settings = with_overrides(mission_.nlp, refine=(nodes,) if nodes else refine,
+                              solver=solver, time_limit=time_limit)
+    out = output or f"{mission_.name}-nlp.h5"
+    result = solve_nlp(mission_, settings, progress=_progress(quiet))
+    write_nlp(out, result)
+    payload = {"method": "nlp", "final_time": result.final_time if result.converged else None,
+               "status": result.status, "output": str(out), "nodes": result.nodes,
+               "iterations": [lv.iterations for lv in result.levels],
+               "wall_time": round(result.wall_time, 3), "mission": mission_.name}
+    _emit(payload, as_json, f"{result.message} -> {out}")
+    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
 
 @cli.command()

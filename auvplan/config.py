@@ -111,7 +111,8 @@ class NlpSettings:
         Ipopt backend.
     initial_times : tuple of float
         Final-time guesses (s) of the cold starts on the first grid; the best
-        converged one is kept.
+        converged one is kept. Empty: multiples of a physical time scale
+        (:func:`auvplan.nlp.method.time_scale`).
     tol : float
         Ipopt's ``tol``.
     max_iter : int
@@ -124,7 +125,7 @@ class NlpSettings:
 
     refine: tuple = (100,)
     solver: str = "casadi"
-    initial_times: tuple = (10.0, 15.0, 25.0)
+    initial_times: tuple = ()
     tol: float = 1e-8
     max_iter: int = 3000
     time_limit: float | None = None
@@ -441,8 +442,9 @@ def _nlp_settings(chk: _Checker, data) -> NlpSettings:
         kw["solver"] = solver
     if "initial_times" in data:
         times = data["initial_times"]
-        if not isinstance(times, list) or not times:
-            raise chk.error("initial_times", "must be a non-empty list of times in s")
+        if not isinstance(times, list):
+            raise chk.error("initial_times", "must be a list of times in s (empty: "
+                                             "automatic)")
         sub = chk.sub("initial_times")
         kw["initial_times"] = tuple(sub.number(times, i, positive=True)
                                     for i in range(len(times)))

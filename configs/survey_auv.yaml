@@ -5,7 +5,7 @@ name: survey-auv
 mass: 80.0
 buoyancy: 779.0                      # N, W - B = 5.8 N (slightly heavy)
 inertia: [[4.0, 0, 0.1], [0, 6.0, 0], [0.1, 0, 6.5]]
-center_of_gravity: [0.01, 0, 0.02]
+center_of_gravity: [0.002, 0, 0.02]
 center_of_buoyancy: [0, 0, 0]
 added_mass: [-20, -40, -45, -1, -3, -3]
 damping_linear: [-10, -20, -20, -20, -30, -30]

@@ -1,0 +1,117 @@
+"""HDF5 result files.
+
+Layout of an NLP result (units as attributes of each dataset):
+
+- root attributes: ``method`` ("nlp"), ``status``, ``converged``, ``final_time`` (s;
+  NaN unless converged), ``auvplan_version``, ``mission``, ``solver``, ``created``
+  (UTC, ISO 8601), ``command``;
+- ``/trajectory/time`` (N+1), ``/trajectory/state`` (N+1, 12),
+  ``/trajectory/control`` (N, 6) — for a converged solve only; an unconverged one
+  stores the last iterate under ``/last_iterate/`` instead, with the same datasets,
+  so that nothing in the file can be mistaken for a solution;
+- ``/config/mission``: the resolved mission and vehicle as YAML text;
+- ``/nlp/levels``: one row per grid level (nodes, status, iterations, T, wall time
+  per stage); ``/nlp/costate`` (N, 12): the defect multipliers;
+  ``/nlp/ipopt_options``: the options as YAML text;
+- ``/structure/<X|Y|Z|K|M|N>``: the arcs of each thrust component (kind, start, end,
+  mean), kind -1 lower bound, 0 interior, +1 upper bound.
+
+Files are written to a temporary file in the target directory and renamed over the
+target when complete, so an interrupted write never leaves a partial file under the
+final name.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import os
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import h5py
+import numpy as np
+import yaml
+
+from . import __version__
+from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
+from .structure import KINDS
+
+_STAGES = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
+
+
+@contextmanager
+def atomic_h5(path):
+    """Open ``path`` for writing through a temporary file renamed over it on success."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with h5py.File(tmp, "w") as fh:
+            yield fh
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _common_attrs(fh, result, method):
+    fh.attrs["method"] = method
+    fh.attrs["status"] = result.status
+    fh.attrs["converged"] = bool(result.converged)
+    fh.attrs["final_time"] = float(result.final_time) if result.converged else np.nan
+    fh.attrs["final_time_units"] = "s"
+    fh.attrs["auvplan_version"] = __version__
+    fh.attrs["mission"] = result.mission_name
+    fh.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    fh.attrs["command"] = " ".join(sys.argv)
+    fh.create_dataset("config/mission", data=result.mission_yaml)
+
+
+def _trajectory(fh, result):
+    name = "trajectory" if result.converged else "last_iterate"
+    g = fh.create_group(name)
+    if not result.converged:
+        g.attrs["warning"] = f"not a solution: the solver stopped with status {result.status}"
+        g.attrs["final_time"] = float(result.final_time)
+    t = g.create_dataset("time", data=result.time)
+    t.attrs["units"] = "s"
+    s = g.create_dataset("state", data=result.state)
+    s.attrs["units"] = list(STATE_UNITS)
+    s.attrs["names"] = list(STATE_NAMES)
+    c = g.create_dataset("control", data=result.control)
+    c.attrs["units"] = list(CONTROL_UNITS)
+    c.attrs["names"] = list(CONTROL_NAMES)
+    c.attrs["piecewise"] = "constant on [time[k], time[k+1])"
+
+
+def write_nlp(path, result) -> Path:
+    """Write an :class:`~auvplan.result.NlpResult` to ``path`` (atomically)."""
+    with atomic_h5(path) as fh:
+        _common_attrs(fh, result, "nlp")
+        fh.attrs["solver"] = result.solver
+        fh.attrs["nodes"] = result.nodes
+        fh.attrs["wall_time"] = result.wall_time
+        _trajectory(fh, result)
+        dt = np.dtype([("nodes", "i8"), ("status", "S16"), ("ipopt_status", "S40"),
+                       ("iterations", "i8"), ("iterations_total", "i8"),
+                       ("final_time", "f8"), ("constraint_violation", "f8"),
+                       ("warm_start", "?")] + [(f"time_{s}", "f8") for s in _STAGES])
+        rows = np.array([(lv.nodes, lv.status, lv.ipopt_status, lv.iterations,
+                          lv.iterations_total, lv.final_time, lv.constraint_violation,
+                          lv.warm_start) + tuple(lv.times.get(s, 0.0) for s in _STAGES)
+                         for lv in result.levels], dtype=dt)
+        levels = fh.create_dataset("nlp/levels", data=rows)
+        levels.attrs["time_units"] = "s"
+        lam = fh.create_dataset("nlp/costate", data=result.costate)
+        lam.attrs["description"] = ("multipliers of the Heun defects, Ipopt's convention "
+                                    "L = f + lambda^T g: estimates of the costate")
+        fh.create_dataset("nlp/ipopt_options",
+                          data=yaml.safe_dump({k: v for k, v in result.options.items()}))
+        sdt = np.dtype([("kind", "i1"), ("start", "f8"), ("end", "f8"), ("mean", "f8")])
+        for name, arcs in result.structure.items():
+            d = fh.create_dataset(f"structure/{name}", data=np.array(
+                [(KINDS[a["kind"]], a["start"], a["end"], a["mean"]) for a in arcs],
+                dtype=sdt))
+            d.attrs["kind"] = "-1 lower bound, 0 interior or singular, +1 upper bound"
+            d.attrs["units"] = "s"
+    return Path(path)

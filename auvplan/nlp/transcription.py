@@ -1,0 +1,205 @@
+r"""Heun's transcription of the time-optimal problem as a Pyomo model (MODEL.md section 5).
+
+Grid t_k = k h, h = T/N, k = 0..N; unknowns chi_k (k = 0..N), tau_k held constant on
+interval k (k = 0..N-1) and T. The defects of the explicit trapezoid rule
+
+.. math::
+
+    k_1 = F(\chi_k, \tau_k), \quad k_2 = F(\chi_k + h k_1, \tau_k), \quad
+    \chi_{k+1} - \chi_k - \tfrac{h}{2}(k_1 + k_2) = 0,
+
+with F = f + G tau from :mod:`auvplan.model`. ``k1`` and the predictor state are named
+``Expression`` components, so the NL writer emits each once as a defined variable
+instead of copying it into every constraint that uses it.
+
+The boundary states are variables with equal lower and upper bounds rather than fixed
+variables: Pyomo 6.10's NL writer mis-writes the coefficient of a named expression that
+fixing turns linear (measured: one defect of the first interval off by 3e-3), while
+Ipopt's ``fixed_variable_treatment`` removes lb = ub variables exactly.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pyomo.environ as pe
+
+from ..problem import Problem
+
+#: Lower bound on the final time, s (keeps h = T/N away from zero).
+T_MIN = 1e-3
+
+
+#: Ways to share k1 and the predictor between the constraints that use them.
+SHARING = ("expression", "variable")
+
+
+def build_model(problem: Problem, N: int, sharing: str = "expression") -> pe.ConcreteModel:
+    """Build the Heun NLP on N intervals.
+
+    Parameters
+    ----------
+    problem : Problem
+    N : int
+        Number of grid intervals (N + 1 grid points).
+    sharing : {"expression", "variable"}
+        ``expression``: k1 and the predictor are named Expressions (defined variables
+        in the NL file). ``variable``: k1 is an auxiliary variable with its own
+        equality constraint ``k1def[k, i]`` (12 N more unknowns and constraints), the
+        predictor is written out. Both are the same NLP in chi, tau and T.
+
+    Returns
+    -------
+    pyomo.environ.ConcreteModel
+        Components ``T``, ``chi[k, i]``, ``tau[k, j]``, ``k1[k, i]``, ``pred[k, i]``,
+        ``defect[k, i]`` and the objective ``final_time``; ``m.N`` holds N. Values
+        are unset; see :func:`initialise`.
+    """
+    if N < 2:
+        raise ValueError("N must be at least 2")
+    m = pe.ConcreteModel(name=f"heun_N{N}")
+    m.N = N
+    m.problem = problem
+    m.K = pe.RangeSet(0, N)
+    m.Kint = pe.RangeSet(0, N - 1)
+    m.I = pe.RangeSet(0, 11)
+    m.J = pe.RangeSet(0, 5)
+    lo, hi = problem.tau_min, problem.tau_max
+    m.T = pe.Var(bounds=(T_MIN, None), initialize=1.0)
+    m.chi = pe.Var(m.K, m.I, initialize=0.0)
+    m.tau = pe.Var(m.Kint, m.J, bounds=lambda m, k, j: (float(lo[j]), float(hi[j])),
+                   initialize=0.0)
+    for i in range(12):  # boundary conditions as lb = ub (see module docstring)
+        m.chi[0, i].setlb(float(problem.chi0[i]))
+        m.chi[0, i].setub(float(problem.chi0[i]))
+        m.chi[N, i].setlb(float(problem.chiT[i]))
+        m.chi[N, i].setub(float(problem.chiT[i]))
+
+    if sharing not in SHARING:
+        raise ValueError(f"sharing must be one of {SHARING}")
+    m.sharing = sharing
+    h = m.T / N
+    if sharing == "expression":
+        m.k1 = pe.Expression(m.Kint, m.I)
+        m.pred = pe.Expression(m.Kint, m.I)
+    else:
+        m.k1 = pe.Var(m.Kint, m.I, initialize=0.0)
+        m.k1def = pe.Constraint(m.Kint, m.I)
+    m.defect = pe.Constraint(m.Kint, m.I)
+    for k in range(N):
+        tau_k = [m.tau[k, j] for j in range(6)]
+        k1 = problem.rhs([m.chi[k, i] for i in range(12)], tau_k)
+        for i in range(12):
+            if sharing == "expression":
+                m.k1[k, i] = k1[i]
+                m.pred[k, i] = m.chi[k, i] + h * m.k1[k, i]          # chi_k + h k1
+            else:
+                m.k1def[k, i] = m.k1[k, i] - k1[i] == 0
+        pred = ([m.pred[k, i] for i in range(12)] if sharing == "expression" else
+                [m.chi[k, i] + h * m.k1[k, i] for i in range(12)])
+        k2 = problem.rhs(pred, tau_k)
+        for i in range(12):
+            m.defect[k, i] = (m.chi[k + 1, i] - m.chi[k, i]
+                              - (h / 2) * (m.k1[k, i] + k2[i]) == 0)
+    m.final_time = pe.Objective(expr=m.T, sense=pe.minimize)
+    m.dual = pe.Suffix(direction=pe.Suffix.IMPORT_EXPORT)
+    m.bound_dual = pe.Suffix(direction=pe.Suffix.LOCAL)  # ipopt z_U - z_L per variable
+    return m
+
+
+def initialise(m: pe.ConcreteModel, T: float, chi: np.ndarray, tau: np.ndarray,
+               costate: np.ndarray | None = None, bound_dual: np.ndarray | None = None):
+    """Set the values (and optionally the multipliers) of a model.
+
+    Parameters
+    ----------
+    T : float
+    chi : ndarray, shape (N + 1, 12)
+    tau : ndarray, shape (N, 6)
+    costate : ndarray, shape (N, 12), optional
+        Defect multipliers.
+    bound_dual : ndarray, shape (N, 6), optional
+        Multipliers of the thrust bounds (z_U - z_L).
+    """
+    N = m.N
+    m.T.set_value(float(T), skip_validation=True)
+    for k in range(N + 1):
+        for i in range(12):
+            m.chi[k, i].set_value(float(chi[k, i]), skip_validation=True)
+    for k in range(N):
+        for j in range(6):
+            m.tau[k, j].set_value(float(tau[k, j]), skip_validation=True)
+    if m.sharing == "variable":  # k1 consistent with the states and controls
+        k1 = m.problem.model.rhs_array(chi[:-1].T, tau.T).T
+        for k in range(N):
+            for i in range(12):
+                m.k1[k, i].set_value(float(k1[k, i]))
+    if costate is not None:
+        for k in range(N):
+            for i in range(12):
+                m.dual[m.defect[k, i]] = float(costate[k, i])
+    if bound_dual is not None:
+        for k in range(N):
+            for j in range(6):
+                m.bound_dual[m.tau[k, j]] = float(bound_dual[k, j])
+
+
+def extract(m: pe.ConcreteModel):
+    """Read a model's values back as arrays.
+
+    Returns
+    -------
+    T : float
+    chi : ndarray, shape (N + 1, 12)
+    tau : ndarray, shape (N, 6)
+    costate : ndarray, shape (N, 12)
+        Defect multipliers (NaN where the backend gave none).
+    bound_dual : ndarray, shape (N, 6)
+    """
+    N = m.N
+    chi = np.array([[m.chi[k, i].value for i in range(12)] for k in range(N + 1)], float)
+    tau = np.array([[m.tau[k, j].value for j in range(6)] for k in range(N)], float)
+    lam = np.array([[m.dual.get(m.defect[k, i], np.nan) for i in range(12)]
+                    for k in range(N)], float)
+    z = np.array([[m.bound_dual.get(m.tau[k, j], 0.0) for j in range(6)] for k in range(N)],
+                 float)
+    return float(m.T.value), chi, tau, lam, z
+
+
+def heun_defects(problem: Problem, T: float, chi: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The Heun defects evaluated with numpy, independently of Pyomo.
+
+    Returns
+    -------
+    ndarray, shape (N, 12)
+        chi_{k+1} - chi_k - h/2 (k1 + k2), vectorised over the grid.
+    """
+    N = tau.shape[0]
+    h = T / N
+    F = problem.model.rhs_array
+    k1 = F(chi[:-1].T, tau.T)
+    k2 = F(chi[:-1].T + h * k1, tau.T)
+    return (chi[1:].T - chi[:-1].T - h / 2 * (k1 + k2)).T
+
+
+def interpolate(T, chi, tau, costate, bound_dual, N_new):
+    """Carry a solution on N intervals over to N_new intervals (warm start).
+
+    States are interpolated linearly in normalised time; controls, defect multipliers
+    (costate estimates, independent of N) and thrust-bound multipliers are sampled at
+    the new interval midpoints; bound multipliers scale with N / N_new, since each
+    bound constraint then carries a smaller share of the objective's sensitivity.
+
+    Returns
+    -------
+    tuple
+        (chi (N_new + 1, 12), tau (N_new, 6), costate (N_new, 12),
+        bound_dual (N_new, 6)).
+    """
+    N = tau.shape[0]
+    s_old = np.linspace(0.0, 1.0, N + 1)
+    s_new = np.linspace(0.0, 1.0, N_new + 1)
+    chi_new = np.column_stack([np.interp(s_new, s_old, chi[:, i]) for i in range(12)])
+    mid = (np.arange(N_new) + 0.5) / N_new
+    idx = np.minimum((mid * N).astype(int), N - 1)
+    lam_new = None if costate is None else costate[idx]
+    z_new = None if bound_dual is None else bound_dual[idx] * (N / N_new)
+    return chi_new, tau[idx], lam_new, z_new

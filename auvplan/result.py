@@ -1,0 +1,100 @@
+"""Result objects returned by the methods (and read back from result files)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Statuses that count as a solution.
+CONVERGED = ("optimal", "acceptable")
+
+
+@dataclass
+class LevelStats:
+    """One grid level of an NLP solve (one Ipopt run, or the best of the cold starts).
+
+    Attributes
+    ----------
+    nodes : int
+        N, the number of grid intervals.
+    status, ipopt_status : str
+    iterations : int
+        Ipopt iterations of the kept solve (``iterations_total``: of all starts).
+    final_time : float
+        T, s.
+    constraint_violation : float
+    times : dict
+        Wall time per stage, s (``build``, ``nl_write``, ``import``, ``setup``,
+        ``ipopt``, ``load``, ``total``).
+    starts : list of dict
+        For a cold level: the initial T of each start, its status, T and iterations.
+    """
+
+    nodes: int
+    status: str
+    ipopt_status: str
+    iterations: int
+    final_time: float
+    constraint_violation: float
+    times: dict = field(default_factory=dict)
+    iterations_total: int = 0
+    warm_start: bool = False
+    starts: list = field(default_factory=list)
+
+
+@dataclass
+class NlpResult:
+    """The result of the discretised NLP.
+
+    Attributes
+    ----------
+    status : str
+        Status of the last grid level: ``optimal``, ``acceptable``, ``not_converged``,
+        ``infeasible`` or ``error``.
+    final_time : float
+        T, s (of the last level; meaningful only when :attr:`converged`).
+    time : ndarray, shape (N + 1,)
+        Grid times, s.
+    state : ndarray, shape (N + 1, 12)
+        chi_k = (eta, nu).
+    control : ndarray, shape (N, 6)
+        tau_k, constant on [t_k, t_k+1).
+    costate : ndarray, shape (N, 12)
+        Multipliers of the Heun defects (estimates of the costate lambda).
+    levels : list of LevelStats
+    solver : str
+        Backend name.
+    mission_yaml : str
+        The resolved mission.
+    """
+
+    status: str
+    final_time: float
+    time: np.ndarray
+    state: np.ndarray
+    control: np.ndarray
+    costate: np.ndarray
+    levels: list
+    solver: str
+    mission_yaml: str = ""
+    mission_name: str = ""
+    wall_time: float = 0.0
+    structure: dict = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
+    method: str = "nlp"
+
+    @property
+    def converged(self) -> bool:
+        return self.status in CONVERGED
+
+    @property
+    def nodes(self) -> int:
+        return int(self.control.shape[0])
+
+    @property
+    def message(self) -> str:
+        last = self.levels[-1] if self.levels else None
+        if self.converged:
+            return f"T = {self.final_time:.6f} s ({self.status}, N = {self.nodes})"
+        where = f" at N = {last.nodes} (Ipopt: {last.ipopt_status})" if last else ""
+        return f"the NLP did not converge{where}: status {self.status}"

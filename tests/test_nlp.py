@@ -1,0 +1,210 @@
+"""The NLP method: the Pyomo model, its NL/CasADi round trip, solves and refinement.
+
+Reference values: MODEL.md section 5 (paper mission, Heun's scheme): T(N=100) =
+12.4552 s, from two independent implementations.
+"""
+import json
+
+import h5py
+import numpy as np
+import pyomo.environ as pe
+import pytest
+from click.testing import CliRunner
+
+from auvplan.cli import cli
+from auvplan.config import load_mission, with_overrides
+from auvplan.nlp import transcription as tr
+from auvplan.nlp.backends import IpoptExecutableBackend, get_backend
+from auvplan.nlp.method import solve_nlp, straight_line
+from auvplan.problem import Problem
+from conftest import CONFIGS
+
+PAPER_T100 = 12.4552   # MODEL.md section 5
+SURVEY = CONFIGS / "survey_dive_turn.yaml"
+
+
+@pytest.fixture(scope="module")
+def paper100():
+    mission = load_mission()
+    return mission, solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))
+
+
+@pytest.fixture(scope="module")
+def survey():
+    mission = load_mission(SURVEY)
+    direct = solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))
+    refined = solve_nlp(mission, with_overrides(mission.nlp, refine=(50, 100)))
+    return mission, direct, refined
+
+
+def random_point(problem, N, rng):
+    T = rng.uniform(5, 15)
+    chi = straight_line(problem, N) + rng.normal(scale=0.3, size=(N + 1, 12))
+    chi[:, 3:6] = np.clip(chi[:, 3:6], -1.2, 1.2)
+    chi[0], chi[-1] = problem.chi0, problem.chiT
+    tau = rng.uniform(problem.tau_min, problem.tau_max, size=(N, 6))
+    return T, chi, tau
+
+
+def test_paper_mission_n100_default_initialisation(paper100):
+    _, result = paper100
+    assert result.status == "optimal"
+    assert result.final_time == pytest.approx(PAPER_T100, abs=5e-4)
+
+
+@pytest.mark.parametrize("mission_file", [SURVEY, CONFIGS / "paper_mission.yaml"])
+def test_pyomo_constraints_match_numpy_heun_defects(mission_file):
+    problem = Problem.from_mission(load_mission(mission_file))
+    N = 20
+    m = tr.build_model(problem, N)
+    T, chi, tau = random_point(problem, N, np.random.default_rng(11))
+    tr.initialise(m, T, chi, tau)
+    pyomo_res = np.array([[pe.value(m.defect[k, i].body) for i in range(12)]
+                          for k in range(N)])
+    numpy_res = tr.heun_defects(problem, T, chi, tau)
+    np.testing.assert_allclose(pyomo_res, numpy_res, rtol=0, atol=1e-10)
+    assert np.abs(numpy_res).max() > 1e-2  # a point that is really not a solution
+
+
+def test_nl_file_read_by_casadi_equals_pyomo_model():
+    """What Ipopt sees (NL -> CasADi) is the Pyomo model, constraint by constraint."""
+    problem = Problem.from_mission(load_mission(SURVEY))
+    N = 20
+    m = tr.build_model(problem, N)
+    T, chi, tau = random_point(problem, N, np.random.default_rng(12))
+    tr.initialise(m, T, chi, tau)
+    compiled = get_backend("casadi").compile(m, {})
+    x = np.array([v.value for v in compiled.info.variables])
+    pyomo_res = np.array([pe.value(c.body) - pe.value(c.upper)
+                          for c in compiled.info.constraints])
+    np.testing.assert_allclose(compiled.nl_residuals(x), pyomo_res, rtol=0, atol=1e-10)
+
+
+def test_second_mission_solution_satisfies_defects(survey):
+    mission, direct, _ = survey
+    assert direct.converged
+    problem = Problem.from_mission(mission)
+    defects = tr.heun_defects(problem, direct.final_time, direct.state, direct.control)
+    assert np.abs(defects).max() < 1e-8
+    np.testing.assert_array_equal(direct.state[0], problem.chi0)
+    np.testing.assert_allclose(direct.state[-1], problem.chiT, atol=1e-12)
+    lo, hi = problem.tau_min, problem.tau_max
+    assert np.all(direct.control >= lo - 1e-9) and np.all(direct.control <= hi + 1e-9)
+
+
+def test_solution_loaded_back_is_what_ipopt_returned():
+    problem = Problem.from_mission(load_mission())
+    N = 30
+    m = tr.build_model(problem, N)
+    tr.initialise(m, 12.0, straight_line(problem, N), np.zeros((N, 6)))
+    compiled = get_backend("casadi").compile(m, {})
+    report = compiled.solve()
+    assert report.converged
+    loaded = np.array([v.value for v in compiled.info.variables])
+    np.testing.assert_array_equal(loaded, compiled.last_x)
+    assert m.T.value == pytest.approx(report.objective, rel=1e-15)
+    assert len(m.dual) == 12 * N  # one multiplier per defect
+
+
+def test_refinement_matches_direct_solve_in_fewer_iterations(survey):
+    _, direct, refined = survey
+    assert [lv.nodes for lv in refined.levels] == [50, 100]
+    assert refined.converged and direct.converged
+    assert refined.final_time == pytest.approx(direct.final_time, abs=1e-5)
+    # the warm-started last level against the direct solve with its default
+    # initialisation (all of its cold starts)
+    assert refined.levels[-1].iterations < direct.levels[0].iterations_total
+    assert refined.levels[-1].warm_start
+
+
+def test_default_initialisation_on_the_second_mission(survey):
+    _, direct, _ = survey
+    starts = direct.levels[0].starts
+    assert len(starts) >= 2
+    converged = [s["final_time"] for s in starts if s["status"] in ("optimal", "acceptable")]
+    assert direct.final_time == min(converged)
+
+
+def test_costate_estimates_are_stored(paper100):
+    _, result = paper100
+    assert result.costate.shape == (100, 12)
+    assert np.all(np.isfinite(result.costate))
+    assert np.abs(result.costate).max() > 0
+
+
+def test_switching_structure_of_paper_solution(paper100):
+    _, result = paper100
+    s = result.structure
+    assert set(s) == {"X", "Y", "Z", "K", "M", "N"}
+    for arcs in s.values():
+        assert arcs[0]["start"] == 0.0 and arcs[-1]["end"] == pytest.approx(result.final_time)
+        for a, b in zip(arcs, arcs[1:]):
+            assert a["end"] == b["start"] and a["kind"] != b["kind"]
+    # surge starts at full forward thrust, MODEL.md: bang arcs at the bounds
+    assert s["X"][0]["kind"] == "upper"
+
+
+@pytest.mark.skipif(not IpoptExecutableBackend.available(),
+                    reason="no ipopt executable on PATH")
+def test_ipopt_executable_backend_agrees_with_casadi(paper100):
+    mission, result = paper100
+    other = solve_nlp(mission, with_overrides(mission.nlp, refine=(100,), solver="ipopt"))
+    assert other.final_time == pytest.approx(result.final_time, abs=1e-6)
+
+
+def test_cli_nlp_writes_result(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(cli, ["nlp", str(SURVEY), "--nodes", "40", "--json", "--quiet"])
+    assert res.exit_code == 0, res.stderr
+    payload = json.loads(res.stdout)
+    assert payload["status"] == "optimal" and payload["nodes"] == 40
+    assert payload["output"] == "survey-dive-turn-nlp.h5"
+    with h5py.File(tmp_path / payload["output"]) as fh:
+        assert fh.attrs["method"] == "nlp" and fh.attrs["status"] == "optimal"
+        assert fh.attrs["final_time"] == pytest.approx(payload["final_time"])
+        assert fh["trajectory/time"].shape == (41,)
+        assert fh["trajectory/state"].shape == (41, 12)
+        assert fh["trajectory/control"].shape == (40, 6)
+        assert fh["nlp/costate"].shape == (40, 12)
+        assert fh["nlp/levels"][0]["nodes"] == 40
+        assert "survey-auv" in fh["config/mission"][()].decode()
+        assert "X" in fh["structure"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["survey-dive-turn-nlp.h5"]
+
+
+def test_not_converged_is_reported_and_marked(tmp_path):
+    out = tmp_path / "stopped.h5"
+    res = CliRunner().invoke(cli, ["nlp", str(SURVEY), "--nodes", "30", "-o", str(out),
+                                   "--json", "--quiet"], catch_exceptions=False)
+    assert res.exit_code == 0
+    mission = tmp_path / "m.yaml"
+    mission.write_text(SURVEY.read_text().replace("vehicle: survey_auv.yaml",
+                                                  f"vehicle: {CONFIGS / 'survey_auv.yaml'}")
+                       .replace("nlp: {nodes: 100}", "nlp: {nodes: 30, max_iter: 3}"))
+    res = CliRunner().invoke(cli, ["nlp", str(mission), "-o", str(out), "--json", "--quiet"])
+    assert res.exit_code == 3, res.stderr
+    payload = json.loads(res.stdout)
+    assert payload["status"] == "not_converged" and payload["final_time"] is None
+    with h5py.File(out) as fh:
+        assert fh.attrs["status"] == "not_converged" and not fh.attrs["converged"]
+        assert np.isnan(fh.attrs["final_time"])
+        assert "trajectory" not in fh and "last_iterate" in fh
+
+
+def test_auxiliary_variable_sharing_is_the_same_nlp():
+    """k1 as auxiliary variables (with their definitions satisfied) gives the same defects
+    and, solved, the same optimum as k1 as named expressions."""
+    mission = load_mission(SURVEY)
+    problem = Problem.from_mission(mission)
+    N = 20
+    T, chi, tau = random_point(problem, N, np.random.default_rng(13))
+    m = tr.build_model(problem, N, sharing="variable")
+    tr.initialise(m, T, chi, tau)
+    assert max(abs(pe.value(c.body)) for c in m.k1def.values()) < 1e-12
+    res = np.array([[pe.value(m.defect[k, i].body) for i in range(12)] for k in range(N)])
+    np.testing.assert_allclose(res, tr.heun_defects(problem, T, chi, tau), atol=1e-10)
+    settings = with_overrides(mission.nlp, refine=(40,))
+    a = solve_nlp(mission, settings, sharing="expression")
+    b = solve_nlp(mission, settings, sharing="variable")
+    assert a.converged and b.converged
+    assert b.final_time == pytest.approx(a.final_time, abs=1e-6)
