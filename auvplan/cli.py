@@ -139,14 +139,62 @@ def nlp(mission, nodes, refine, solver, time_limit, output, as_json, quiet):
 @cli.command()
 @click.argument("mission", required=False)
 @click.option("--switches", "-p", type=int, callback=_positive_int(1),
-              help="Number p of switching times.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Result file.")
-def stpp(mission, switches, output):
-    """Solve the switching-time parameterisation STPP_p."""
-    from .config import load_mission
+              help="Number p of switching times (p + 1 arcs).")
+@click.option("--from", "from_nlp", type=click.Path(dir_okay=False),
+              help="NLP result whose switching structure seeds the starts.")
+@click.option("--starts", type=int, callback=_positive_int(1),
+              help="Number of deterministic starts.")
+@click.option("--ramp", type=float, help="Duration of linear thrust ramps at junctions, s.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Result file (default: <mission>-stpp<P>.h5).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
+def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
+    """Solve STPP_p, the switching-time parameterisation: p switching times, constant
+    thrust on each arc, arcs integrated with DOP853."""
+    from .config import load_mission, load_mission_text, with_overrides
+    from .io import read_nlp, write_stpp
+    from .stpp.method import solve_stpp
 
-    load_mission(mission)
-    _fail("'stpp' is not yet available", EXIT_INTERNAL)
+    if ramp is not None and not ramp >= 0:
+        raise click.BadParameter("must not be negative", param_hint="'--ramp'")
+    nlp_result = read_nlp(from_nlp) if from_nlp else None
+    if nlp_result is not None and mission is None:
+        mission_ = load_mission_text(nlp_result.mission_yaml, f"{from_nlp}:/config/mission")
+    else:
+        mission_ = load_mission(mission)
+    if nlp_result is not None:
+        _check_same_problem(mission_, nlp_result, from_nlp)
+    settings = with_overrides(mission_.stpp, switches=switches, starts=starts, ramp=ramp)
+    out = output or f"{mission_.name}-stpp{settings.switches}.h5"
+    result = solve_stpp(mission_, settings, nlp=nlp_result, progress=_progress(quiet))
+    write_stpp(out, result)
+    payload = {"method": "stpp", "final_time": result.final_time if result.converged else None,
+               "status": result.status, "output": str(out), "switches": result.switches,
+               "terminal_error": result.terminal_error, "ramp": result.ramp,
+               "starts": len(result.starts), "starts_converged": result.starts_converged,
+               "nlp_final_time": (result.nlp_final_time
+                                  if result.nlp_final_time == result.nlp_final_time else None),
+               "wall_time": round(result.wall_time, 3), "mission": mission_.name}
+    _emit(payload, as_json, f"{result.message} -> {out}")
+    return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
+
+
+def _check_same_problem(mission, nlp_result, path):
+    import numpy as np
+
+    from .config import load_mission_text
+
+    stored = load_mission_text(nlp_result.mission_yaml, f"{path}:/config/mission")
+    same = (stored.vehicle == mission.vehicle
+            and np.array_equal(stored.initial_state, mission.initial_state)
+            and np.array_equal(stored.final_state, mission.final_state))
+    if not same:
+        raise ConfigError(f"was computed for another mission or vehicle "
+                          f"('{stored.name}'), not for '{mission.name}'", file=str(path))
+    if not nlp_result.converged:
+        raise ConfigError(f"holds an NLP that did not converge ({nlp_result.status})",
+                          file=str(path))
 
 
 @cli.command()

@@ -115,3 +115,101 @@ def write_nlp(path, result) -> Path:
             d.attrs["kind"] = "-1 lower bound, 0 interior or singular, +1 upper bound"
             d.attrs["units"] = "s"
     return Path(path)
+
+
+def write_stpp(path, result) -> Path:
+    """Write a :class:`~auvplan.result.StppResult` to ``path`` (atomically).
+
+    Layout: root attributes as for the NLP plus ``switches``, ``terminal_error`` (max
+    abs, re-integration), ``nlp_final_time``; ``/arcs/duration`` (p+1, s),
+    ``/arcs/thrust`` (p+1, 6), ``/arcs/ramp`` (scalar, s); the re-integrated dense
+    trajectory under ``/trajectory``; ``/stpp/initial_guess/{duration,thrust}`` (the
+    start that won), ``/stpp/starts`` (every start's outcome). An unconverged result
+    keeps arcs and trajectory under ``/last_iterate`` instead.
+    """
+    with atomic_h5(path) as fh:
+        _common_attrs(fh, result, "stpp")
+        fh.attrs["switches"] = int(result.switches)
+        fh.attrs["terminal_error"] = float(result.terminal_error)
+        fh.attrs["nlp_final_time"] = float(result.nlp_final_time)
+        fh.attrs["wall_time"] = result.wall_time
+        fh.attrs["starts_converged"] = int(result.starts_converged)
+        base = "" if result.converged else "last_iterate/"
+        d = fh.create_dataset(f"{base}arcs/duration", data=result.durations)
+        d.attrs["units"] = "s"
+        t = fh.create_dataset(f"{base}arcs/thrust", data=result.thrusts)
+        t.attrs["units"] = list(CONTROL_UNITS)
+        t.attrs["names"] = list(CONTROL_NAMES)
+        r = fh.create_dataset(f"{base}arcs/ramp", data=float(result.ramp))
+        r.attrs["units"] = "s"
+        _trajectory(fh, result)
+        if not result.converged:
+            fh["last_iterate"].attrs["final_time"] = float(result.final_time)
+        g = fh.create_group("stpp/initial_guess")
+        g.attrs["start"] = result.initial_guess.get("name", "")
+        g.create_dataset("duration", data=np.asarray(result.initial_guess["durations"]))
+        g.create_dataset("thrust", data=np.asarray(result.initial_guess["thrusts"]))
+        dt = np.dtype([("name", "S24"), ("status", "S16"), ("ipopt_status", "S40"),
+                       ("final_time", "f8"), ("iterations", "i8"),
+                       ("constraint_violation", "f8"), ("wall_time", "f8")])
+        fh.create_dataset("stpp/starts", data=np.array(
+            [(s["name"], s["status"], s["ipopt_status"], s["final_time"], s["iterations"],
+              s["constraint_violation"], s["wall_time"]) for s in result.starts], dtype=dt))
+        fh.create_dataset("stpp/options", data=yaml.safe_dump(result.options))
+    return Path(path)
+
+
+def _text(ds) -> str:
+    value = ds[()]
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def read_nlp(path):
+    """Read an NLP result file back into an :class:`~auvplan.result.NlpResult`.
+
+    Raises
+    ------
+    ResultFileError
+        If the file is missing, not HDF5 or not an auvplan NLP result.
+    """
+    from .errors import ResultFileError
+    from .result import LevelStats, NlpResult
+
+    path = Path(path)
+    try:
+        fh = h5py.File(path, "r")
+    except FileNotFoundError:
+        raise ResultFileError(f"{path}: file does not exist") from None
+    except OSError:
+        raise ResultFileError(f"{path}: not an HDF5 file") from None
+    with fh:
+        if fh.attrs.get("method") != "nlp":
+            raise ResultFileError(f"{path}: not an auvplan NLP result "
+                                  f"(method {fh.attrs.get('method')!r})")
+        status = str(fh.attrs["status"])
+        traj = fh["trajectory"] if "trajectory" in fh else fh["last_iterate"]
+        T = float(fh.attrs["final_time"]) if "trajectory" in fh else float(
+            traj.attrs["final_time"])
+        levels = [LevelStats(nodes=int(r["nodes"]), status=r["status"].decode(),
+                             ipopt_status=r["ipopt_status"].decode(),
+                             iterations=int(r["iterations"]),
+                             final_time=float(r["final_time"]),
+                             constraint_violation=float(r["constraint_violation"]),
+                             times={s: float(r[f"time_{s}"]) for s in _STAGES},
+                             iterations_total=int(r["iterations_total"]),
+                             warm_start=bool(r["warm_start"]))
+                  for r in fh["nlp/levels"][()]]
+        structure = {}
+        names = {v: k for k, v in KINDS.items()}
+        for name in fh.get("structure", {}):
+            structure[name] = [{"kind": names[int(r["kind"])], "start": float(r["start"]),
+                                "end": float(r["end"]), "mean": float(r["mean"])}
+                               for r in fh["structure"][name][()]]
+        return NlpResult(
+            status=status, final_time=T, time=traj["time"][()], state=traj["state"][()],
+            control=traj["control"][()], costate=fh["nlp/costate"][()], levels=levels,
+            solver=str(fh.attrs.get("solver", "")),
+            mission_yaml=_text(fh["config/mission"]),
+            mission_name=str(fh.attrs.get("mission", "")),
+            wall_time=float(fh.attrs.get("wall_time", 0.0)), structure=structure,
+            options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {})

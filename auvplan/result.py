@@ -98,3 +98,76 @@ class NlpResult:
             return f"T = {self.final_time:.6f} s ({self.status}, N = {self.nodes})"
         where = f" at N = {last.nodes} (Ipopt: {last.ipopt_status})" if last else ""
         return f"the NLP did not converge{where}: status {self.status}"
+
+
+@dataclass
+class StppResult:
+    """The result of STPP_p.
+
+    Attributes
+    ----------
+    status : str
+        Of the best start: ``optimal``, ``acceptable``, ``not_converged``,
+        ``infeasible`` or ``error``.
+    final_time : float
+        t_f = sum(durations) + p ramp, s.
+    switches : int
+        p.
+    durations : ndarray, shape (p + 1,)
+        Durations of the constant arcs, s.
+    thrusts : ndarray, shape (p + 1, 6)
+        Thrust on each arc, N and N m.
+    ramp : float
+        Duration of each junction ramp, s (0: jumps).
+    terminal_error : float
+        max |chi(t_f) - chi_T| of an independent re-integration of the plan (DOP853,
+        state only).
+    time, state, control : ndarray
+        The re-integrated trajectory: (K,), (K, 12), (K, 6).
+    starts : list of dict
+        Every start: name, status, final time, iterations, constraint violation.
+    initial_guess : dict
+        ``durations`` and ``thrusts`` of the start that won.
+    nlp_final_time : float
+        T of the NLP whose structure seeded the starts (the bound), NaN if none.
+    """
+
+    status: str
+    final_time: float
+    switches: int
+    durations: np.ndarray
+    thrusts: np.ndarray
+    ramp: float
+    terminal_error: float
+    time: np.ndarray
+    state: np.ndarray
+    control: np.ndarray
+    starts: list
+    initial_guess: dict
+    iterations: int = 0
+    nlp_final_time: float = float("nan")
+    mission_yaml: str = ""
+    mission_name: str = ""
+    wall_time: float = 0.0
+    options: dict = field(default_factory=dict)
+    method: str = "stpp"
+
+    @property
+    def converged(self) -> bool:
+        return self.status in CONVERGED
+
+    @property
+    def starts_converged(self) -> int:
+        return sum(s["status"] in CONVERGED for s in self.starts)
+
+    @property
+    def message(self) -> str:
+        if self.converged:
+            gap = ""
+            if np.isfinite(self.nlp_final_time):
+                gap = f", {100 * (self.final_time / self.nlp_final_time - 1):+.2f} % vs NLP"
+            return (f"T = {self.final_time:.6f} s ({self.status}, p = {self.switches}"
+                    f"{gap}, {self.starts_converged}/{len(self.starts)} starts converged, "
+                    f"terminal error {self.terminal_error:.1e})")
+        return (f"STPP_{self.switches} did not converge from any of {len(self.starts)} "
+                f"starts: status {self.status}")

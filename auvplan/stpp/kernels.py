@@ -1,0 +1,138 @@
+"""Fast numeric evaluation of CasADi functions for the integrator's right-hand side.
+
+DOP853 calls the right-hand side of the variational equations thousands of times per
+shooting evaluation, and a CasADi ``Function`` call from Python costs ~50-70 us of
+argument conversion for a few microseconds of arithmetic. :func:`fast_function`
+generates C code for the function (CasADi's code generator), compiles it once with
+the system C compiler into a shared library cached under ``~/.cache/auvplan`` (keyed
+by a hash of the code), and calls it through ctypes with preallocated buffers (~2 us).
+Without a compiler (or with ``AUVPLAN_NO_CODEGEN=1``) it falls back to the CasADi call:
+the same numbers, only slower.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+_LIBS = {}
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "auvplan" / "kernels"
+
+
+def _compiler():
+    if os.environ.get("AUVPLAN_NO_CODEGEN"):
+        return None
+    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cc and shutil.which(cc):
+            return cc
+    return None
+
+
+def _build(fn) -> Path | None:
+    """Compile ``fn`` to a shared library; None if that is not possible here."""
+    cc = _compiler()
+    if cc is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="auvplan-cg-") as tmp:
+        name = f"{fn.name()}.c"
+        cwd = os.getcwd()
+        try:
+            os.chdir(tmp)
+            fn.generate(name, {"with_header": False})
+        finally:
+            os.chdir(cwd)
+        source = (Path(tmp) / name).read_text()
+        digest = hashlib.sha256(source.encode()).hexdigest()[:24]
+        lib = _cache_dir() / f"{fn.name()}_{digest}.so"
+        if lib.exists():
+            return lib
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        part = lib.with_suffix(f".{os.getpid()}.tmp")
+        try:
+            subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", str(part),
+                            str(Path(tmp) / name), "-lm"], check=True,
+                           capture_output=True, timeout=120)
+            os.replace(part, lib)
+        except (OSError, subprocess.SubprocessError):
+            if part.exists():
+                part.unlink()
+            return None
+    return lib
+
+
+class _Compiled:
+    """ctypes caller of a CasADi-generated function with dense vector inputs/outputs."""
+
+    def __init__(self, fn, lib_path):
+        lib = ctypes.CDLL(str(lib_path))
+        name = fn.name()
+        self._f = getattr(lib, name)
+        self._f.restype = ctypes.c_int
+        work = getattr(lib, f"{name}_work")
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        work(*[ctypes.byref(s) for s in sz])
+        n_arg, n_res, n_iw, n_w = (max(int(s.value), 1) for s in sz)
+        self._iw = np.zeros(n_iw, dtype=np.int64)
+        self._w = np.zeros(n_w)
+        self._args = (ctypes.c_void_p * n_arg)()
+        self._res = (ctypes.c_void_p * n_res)()
+        if any(fn.nnz_out(i) != fn.numel_out(i) for i in range(fn.n_out())):
+            raise ValueError("outputs must be dense (casadi.densify)")
+        self._out = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        for i, o in enumerate(self._out):
+            self._res[i] = o.ctypes.data
+        self._iw_p = ctypes.c_void_p(self._iw.ctypes.data)
+        self._w_p = ctypes.c_void_p(self._w.ctypes.data)
+
+    def __call__(self, *args):
+        keep = []  # the buffers must live until the call returns
+        for i, a in enumerate(args):
+            a = np.ascontiguousarray(a, dtype=float)
+            keep.append(a)
+            self._args[i] = a.ctypes.data
+        if self._f(self._args, self._res, self._iw_p, self._w_p, 0):
+            raise ArithmeticError("evaluation failed")
+        return self._out[0].copy()
+
+
+class _Fallback:
+    def __init__(self, fn):
+        self.fn = fn
+
+    def __call__(self, *args):
+        return self.fn(*args).full().ravel()
+
+
+def fast_function(fn):
+    """A numeric caller of a CasADi ``Function`` with one dense output.
+
+    Returns
+    -------
+    callable
+        ``call(*inputs) -> ndarray`` (the first output, flattened column-major).
+    """
+    key = fn.serialize() if hasattr(fn, "serialize") else id(fn)
+    if key not in _LIBS:
+        lib = None
+        try:
+            lib = _build(fn)
+        except Exception:  # code generation is an optimisation, never a failure
+            lib = None
+        _LIBS[key] = lib
+    lib = _LIBS[key]
+    if lib is not None:
+        try:
+            return _Compiled(fn, lib)
+        except (OSError, ValueError):
+            pass
+    return _Fallback(fn)

@@ -1,0 +1,232 @@
+"""STPP_p: the small NLP of the switching-time parameterisation, solved with Ipopt.
+
+    min  sum(xi) + p S   s.t.  x(t_f; z) = chi_T,  xi >= 0,  tau^i in U
+
+through ``cyipopt`` with exact first derivatives from :mod:`.shooting` and a
+limited-memory quasi-Newton Hessian. The problem is small and non-convex: it is
+solved from several deterministic starts (:mod:`.warmstart`) and the best converged
+solution is kept.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..config import Mission, StppSettings
+from ..problem import Problem
+from ..result import CONVERGED, StppResult
+from .shooting import ArcSystem, InvalidPoint, Shooting, pitch_domain
+from . import warmstart as ws
+
+#: Ipopt's integer return codes -> (return status, auvplan status).
+_RETURN = {
+    0: ("Solve_Succeeded", "optimal"), 1: ("Solved_To_Acceptable_Level", "acceptable"),
+    2: ("Infeasible_Problem_Detected", "infeasible"),
+    3: ("Search_Direction_Becomes_Too_Small", "not_converged"),
+    4: ("Diverging_Iterates", "not_converged"), 5: ("User_Requested_Stop", "not_converged"),
+    6: ("Feasible_Point_Found", "not_converged"),
+    -1: ("Maximum_Iterations_Exceeded", "not_converged"),
+    -2: ("Restoration_Failed", "not_converged"), -3: ("Error_In_Step_Computation", "error"),
+    -4: ("Maximum_CpuTime_Exceeded", "not_converged"),
+    -5: ("Maximum_WallTime_Exceeded", "not_converged"),
+    -10: ("Not_Enough_Degrees_Of_Freedom", "error"),
+    -11: ("Invalid_Problem_Definition", "error"), -12: ("Invalid_Option", "error"),
+    -13: ("Invalid_Number_Detected", "error"), -100: ("Unrecoverable_Exception", "error"),
+    -101: ("NonIpopt_Exception_Thrown", "error"), -102: ("Insufficient_Memory", "error"),
+    -199: ("Internal_Error", "error"),
+}
+
+
+def auv_system(problem: Problem) -> ArcSystem:
+    """The vehicle's dynamics as an :class:`ArcSystem` (pitch kept off +-pi/2)."""
+    return ArcSystem(problem.model.casadi_rhs(), rhs=problem.model.rhs_array,
+                     domain=pitch_domain())
+
+
+class _Nlp:
+    """The cyipopt problem object of one STPP_p."""
+
+    def __init__(self, shooting: Shooting):
+        self.sh = shooting
+        n = shooting.n_arcs
+        self.grad = np.concatenate([np.ones(n), np.zeros(shooting.nz - n)])
+        self.iterations = 0
+
+    def objective(self, z):
+        return self.sh.final_time(z)
+
+    def gradient(self, z):
+        return self.grad
+
+    def _eval(self, z):
+        import cyipopt
+
+        try:
+            return self.sh.evaluate(z)
+        except InvalidPoint as exc:
+            raise cyipopt.CyIpoptEvaluationError(str(exc)) from None
+
+    def constraints(self, z):
+        return self._eval(z)[0]
+
+    def jacobian(self, z):
+        return self._eval(z)[1].ravel()
+
+    def intermediate(self, alg_mod, iter_count, *args):
+        self.iterations = iter_count
+        return True
+
+
+def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
+                   settings: StppSettings, ramp: float = 0.0):
+    """Solve STPP_p from one start.
+
+    Parameters
+    ----------
+    system : ArcSystem
+    x0, xT : ndarray, shape (nx,)
+    lo, hi : ndarray, shape (nu,)
+        Control bounds.
+    switches : int
+    start : (durations, thrusts)
+    settings : StppSettings
+        Tolerances and iteration limit.
+    ramp : float
+
+    Returns
+    -------
+    dict
+        ``status``, ``ipopt_status``, ``final_time``, ``durations``, ``thrusts``,
+        ``iterations``, ``constraint_violation``, ``integrations``.
+    """
+    import cyipopt
+
+    sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol)
+    n = sh.n_arcs
+    nu = system.nu
+    z0 = sh.join(np.maximum(start[0], 0.0), np.clip(start[1], lo, hi))
+    lb = np.concatenate([np.zeros(n), np.tile(lo, n)])
+    ub = np.concatenate([np.full(n, np.inf), np.tile(hi, n)])
+    obj = _Nlp(sh)
+    nlp = cyipopt.Problem(n=sh.nz, m=system.nx, problem_obj=obj, lb=lb, ub=ub,
+                          cl=np.asarray(xT, float), cu=np.asarray(xT, float))
+    for key, value in {"hessian_approximation": "limited-memory", "tol": settings.tol,
+                       "constr_viol_tol": max(settings.tol, 1e-10),
+                       "mu_strategy": "adaptive", "max_iter": settings.max_iter,
+                       "print_level": 0, "sb": "yes"}.items():
+        nlp.add_option(key, value)
+    try:
+        z, info = nlp.solve(z0)
+    except InvalidPoint:  # the start itself is outside the domain
+        return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
+                "final_time": float("nan"), "durations": start[0], "thrusts": start[1],
+                "iterations": 0, "constraint_violation": float("inf"),
+                "integrations": sh.integrations}
+    ipopt_status, status = _RETURN.get(int(info["status"]), ("Internal_Error", "error"))
+    g = np.asarray(info["g"], float)
+    durations, thrusts = sh.split(z)
+    return {"status": status, "ipopt_status": ipopt_status, "final_time": sh.final_time(z),
+            "durations": durations, "thrusts": thrusts.reshape(n, nu),
+            "iterations": obj.iterations,
+            "constraint_violation": float(np.max(np.abs(g - xT))) if np.all(
+                np.isfinite(g)) else float("inf"),
+            "integrations": sh.integrations}
+
+
+def _starts(nlp, problem, p, settings, previous, ramp):
+    lo, hi = problem.tau_min, problem.tau_max
+    d, t, _ = ws.segment(nlp.time, nlp.control, lo, hi, p + 1)
+    base = [("nlp-structure", d, t)]
+    if previous is not None and previous.switches == p - 1 and previous.converged:
+        d2, t2 = ws.insert_switch(previous.durations, previous.thrusts, nlp.time,
+                                  nlp.control, lo, hi)
+        base.append(("from-p-1", d2, t2))
+    out = base + ws.variants(d, t, lo, hi, max(settings.starts - len(base), 0),
+                             settings.seed)
+    out = out[: max(settings.starts, 1)]
+    if ramp > 0.0:  # make room for the ramps: each junction takes S from its arcs
+        fixed = []
+        for name, dd, tt in out:
+            dd = dd.copy()
+            dd[:-1] -= ramp / 2
+            dd[1:] -= ramp / 2
+            fixed.append((name, np.maximum(dd, 0.0), tt))
+        out = fixed
+    return out
+
+
+def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
+               previous: StppResult | None = None, progress=None) -> StppResult:
+    """Solve STPP_p for a mission.
+
+    Parameters
+    ----------
+    mission : Mission
+    settings : StppSettings, optional
+        Defaults to ``mission.stpp``; ``settings.switches`` is p.
+    nlp : NlpResult, optional
+        An NLP solution of the same mission whose control seeds the starts. Without
+        it, the NLP is solved here on a ``settings.warm_nodes`` grid with the NLP
+        method's default initialisation.
+    previous : StppResult, optional
+        A solution with p - 1 switches, used as one more start.
+    progress : callable, optional
+
+    Returns
+    -------
+    StppResult
+    """
+    from ..config import with_overrides
+    from ..nlp.method import solve_nlp
+
+    settings = settings or mission.stpp
+    say = progress or (lambda msg: None)
+    t_start = time.perf_counter()
+    problem = Problem.from_mission(mission)
+    if nlp is None:
+        say(f"solving the NLP on N = {settings.warm_nodes} for the switching structure")
+        nlp = solve_nlp(mission, with_overrides(mission.nlp, refine=(settings.warm_nodes,)))
+        if not nlp.converged:
+            say(f"warning: the warm-start NLP did not converge ({nlp.status})")
+    p, ramp = settings.switches, settings.ramp
+    system = auv_system(problem)
+    records = []
+    for name, d, t in _starts(nlp, problem, p, settings, previous, ramp):
+        t0 = time.perf_counter()
+        rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
+                             problem.tau_max, p, (d, t), settings, ramp)
+        rec.update(name=name, wall_time=time.perf_counter() - t0,
+                   initial_durations=d, initial_thrusts=t)
+        records.append(rec)
+        say(f"p = {p}, start {name}: {rec['status']}, T = {rec['final_time']:.6f} s, "
+            f"{rec['iterations']} iterations, {rec['wall_time']:.1f} s")
+    converged = [r for r in records if r["status"] in CONVERGED]
+    if converged:
+        best = min(converged, key=lambda r: r["final_time"])
+    else:
+        best = min(records, key=lambda r: r["constraint_violation"])
+    sh = Shooting(system, problem.chi0, p, ramp, settings.rtol, settings.atol)
+    z = sh.join(best["durations"], best["thrusts"])
+    try:
+        tt, xx, uu = sh.simulate(z)
+        err = float(np.max(np.abs(xx[-1] - problem.chiT)))
+    except InvalidPoint:
+        tt, xx, uu = np.zeros(1), problem.chi0[None], np.zeros((1, 6))
+        err = float("inf")
+    starts = [{k: r[k] for k in ("name", "status", "ipopt_status", "final_time",
+                                 "iterations", "constraint_violation", "wall_time")}
+              for r in records]
+    return StppResult(
+        status=best["status"], final_time=best["final_time"], switches=p,
+        durations=np.asarray(best["durations"]), thrusts=np.asarray(best["thrusts"]),
+        ramp=ramp, terminal_error=err, time=tt, state=xx, control=uu, starts=starts,
+        initial_guess={"name": best["name"], "durations": best["initial_durations"],
+                       "thrusts": best["initial_thrusts"]},
+        iterations=best["iterations"],
+        nlp_final_time=nlp.final_time if nlp.converged else float("nan"),
+        mission_yaml=mission.to_yaml(), mission_name=mission.name,
+        wall_time=time.perf_counter() - t_start,
+        options={"tol": settings.tol, "rtol": settings.rtol, "atol": settings.atol,
+                 "max_iter": settings.max_iter, "starts": settings.starts,
+                 "seed": settings.seed, "hessian_approximation": "limited-memory"})

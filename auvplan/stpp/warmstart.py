@@ -1,0 +1,142 @@
+"""Starting points of STPP_p from an NLP control, and their deterministic variants.
+
+The NLP switches each thrust component at its own times; STPP switches all six
+together. :func:`segment` chooses the p switching times that best represent the NLP
+control: the optimal piecewise-constant approximation, in the least-squares sense, of
+the bound-scaled control by p + 1 pieces (dynamic programming over the grid); the
+thrust of each arc is the mean NLP thrust on its piece.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+#: The NLP grid is averaged down to at most this many intervals before the DP (O(p N^2)).
+MAX_DP_INTERVALS = 400
+
+
+def _scaled(tau, lo, hi):
+    return (2.0 * tau - (lo + hi)) / (hi - lo)
+
+
+def _blocks(time, tau, limit=MAX_DP_INTERVALS):
+    """Average a piecewise-constant control into at most ``limit`` blocks."""
+    N = tau.shape[0]
+    if N <= limit:
+        return time, tau
+    edges = np.unique(np.linspace(0, N, limit + 1).round().astype(int))
+    dt = np.diff(time)
+    out = np.array([np.average(tau[a:b], axis=0, weights=dt[a:b])
+                    for a, b in zip(edges[:-1], edges[1:])])
+    return time[edges], out
+
+
+def segment(time, tau, lo, hi, pieces: int):
+    """Optimal segmentation of a control into ``pieces`` constant pieces.
+
+    Parameters
+    ----------
+    time : ndarray, shape (N + 1,)
+    tau : ndarray, shape (N, nu)
+        Piecewise constant on the grid.
+    lo, hi : ndarray, shape (nu,)
+        Bounds, used to scale the components to [-1, 1] so that forces and moments
+        weigh alike.
+    pieces : int
+
+    Returns
+    -------
+    durations : ndarray, shape (pieces,)
+    thrusts : ndarray, shape (pieces, nu)
+        Mean thrust on each piece.
+    cost : float
+        The time-weighted squared error of the scaled approximation.
+    """
+    time, tau = _blocks(np.asarray(time, float), np.asarray(tau, float))
+    N = tau.shape[0]
+    pieces = int(min(pieces, N))
+    w = np.diff(time)
+    s = _scaled(tau, lo, hi)
+    W = np.concatenate([[0.0], np.cumsum(w)])
+    S1 = np.vstack([np.zeros(s.shape[1]), np.cumsum(w[:, None] * s, axis=0)])
+    S2 = np.concatenate([[0.0], np.cumsum(w * np.sum(s * s, axis=1))])
+
+    def cost(a, b):  # cost of pieces [a, b) for all a in the array, one b
+        ww = W[b] - W[a]
+        d1 = S1[b] - S1[a]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            c = S2[b] - S2[a] - np.sum(d1 * d1, axis=-1) / ww
+        return np.where(ww > 0, c, np.inf)
+
+    D = np.full((pieces + 1, N + 1), np.inf)
+    arg = np.zeros((pieces + 1, N + 1), dtype=int)
+    D[0, 0] = 0.0
+    for j in range(1, pieces + 1):
+        for b in range(j, N + 1):
+            a = np.arange(j - 1, b)
+            c = D[j - 1, a] + cost(a, b)
+            k = int(np.argmin(c))
+            D[j, b], arg[j, b] = c[k], a[k]
+    cuts = [N]
+    for j in range(pieces, 0, -1):
+        cuts.append(arg[j, cuts[-1]])
+    cuts = cuts[::-1]
+    durations = np.array([time[b] - time[a] for a, b in zip(cuts[:-1], cuts[1:])])
+    thrusts = np.array([np.average(tau[a:b], axis=0, weights=w[a:b])
+                        for a, b in zip(cuts[:-1], cuts[1:])])
+    return durations, np.clip(thrusts, lo, hi), float(D[pieces, N])
+
+
+def insert_switch(durations, thrusts, time, tau, lo, hi):
+    """A p-switch start from a (p-1)-switch solution: one arc split in two.
+
+    The arc split is the one whose NLP control (on the same fraction of the time
+    axis) is worst represented by a constant, at the point that represents it best
+    by two constants; both halves keep the arc's thrust, so the start flies the same
+    trajectory as the (p-1) solution.
+    """
+    durations = np.asarray(durations, float)
+    T = durations.sum()
+    bounds = np.concatenate([[0.0], np.cumsum(durations)]) / T
+    s_grid = (np.asarray(time) - time[0]) / (time[-1] - time[0])
+    best = None
+    for i in range(len(durations)):
+        mask = (s_grid[:-1] >= bounds[i] - 1e-12) & (s_grid[1:] <= bounds[i + 1] + 1e-12)
+        idx = np.nonzero(mask)[0]
+        if idx.size < 2 or durations[i] <= 0:
+            continue
+        sub_t = np.concatenate([time[idx], [time[idx[-1] + 1]]])
+        _, _, one = segment(sub_t, tau[idx], lo, hi, 1)
+        d2, _, two = segment(sub_t, tau[idx], lo, hi, 2)
+        gain = one - two
+        if best is None or gain > best[0]:
+            frac = d2[0] / d2.sum()
+            best = (gain, i, frac)
+    if best is None:  # no grid inside any arc: split the longest in half
+        best = (0.0, int(np.argmax(durations)), 0.5)
+    _, i, frac = best
+    new_d = np.concatenate([durations[:i], [durations[i] * frac, durations[i] * (1 - frac)],
+                            durations[i + 1:]])
+    new_t = np.concatenate([thrusts[:i + 1], thrusts[i:]], axis=0)
+    return new_d, new_t
+
+
+def variants(durations, thrusts, lo, hi, count: int, seed: int = 0):
+    """Deterministic variants of a start: a bang-bang one, then seeded perturbations.
+
+    Returns
+    -------
+    list of (name, durations, thrusts)
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    mid, half = (hi + lo) / 2, (hi - lo) / 2
+    s = (thrusts - mid) / half
+    bang = np.where(np.abs(s) > 0.5, np.where(s > 0, hi, lo), thrusts)
+    out.append(("bang-bang", durations.copy(), bang))
+    k = 0
+    while len(out) < count:
+        k += 1
+        d = durations * rng.uniform(0.85, 1.15, size=durations.shape)
+        t = np.clip(thrusts + rng.normal(scale=0.15, size=thrusts.shape) * half, lo, hi)
+        out.append((f"perturbed-{k}", d, t))
+    return out[:count]

@@ -1,0 +1,181 @@
+"""STPP_p: the shooting derivatives, a problem with a known answer, the paper mission."""
+import json
+
+import casadi as ca
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from auvplan.cli import cli
+from auvplan.config import StppSettings, load_mission, with_overrides
+from auvplan.nlp.method import solve_nlp
+from auvplan.problem import Problem
+from auvplan.stpp.method import auv_system, solve_shooting, solve_stpp
+from auvplan.stpp.shooting import ArcSystem, InvalidPoint, Shooting
+from auvplan.stpp import warmstart as ws
+
+#: MODEL.md section 5: the paper's N = 4000 optimum, the best known value of the
+#: continuous problem (STPP integrates the continuous dynamics).
+PAPER_T_OPT = 12.441
+
+
+def double_integrator():
+    x = ca.SX.sym("x", 2)
+    u = ca.SX.sym("u", 1)
+    return ArcSystem(ca.Function("di", [x, u], [ca.vertcat(x[1], u[0])]))
+
+
+def central_differences(sh, z, step):
+    cols = []
+    for k in range(z.size):
+        e = np.zeros_like(z)
+        e[k] = step
+        cols.append((sh.evaluate(z + e)[0] - sh.evaluate(z - e)[0]) / (2 * step))
+    return np.column_stack(cols)
+
+
+@pytest.mark.parametrize("ramp", [0.0, 0.4])
+def test_sensitivity_jacobian_matches_finite_differences(ramp):
+    problem = Problem.from_mission(load_mission())
+    rng = np.random.default_rng(21)
+    sh = Shooting(auv_system(problem), problem.chi0, switches=2, ramp=ramp, rtol=1e-13,
+                  atol=1e-14)
+    z = sh.join(rng.uniform(0.5, 2.0, 3),
+                rng.uniform(problem.tau_min, problem.tau_max, size=(3, 6)))
+    _, J = sh.evaluate(z)
+    J_fd = central_differences(sh, z, 1e-4)
+    scale = np.abs(J).max(axis=0)            # per column: durations and thrusts differ
+    np.testing.assert_allclose(J, J_fd, rtol=1e-6, atol=1e-6 * scale.max())
+    assert np.all(np.abs(J - J_fd) <= 1e-6 * scale + 1e-9)
+
+
+def test_minimum_time_double_integrator():
+    """x'' = u, |u| <= 1, from (x0, 0) to rest at 0: bang-bang, one switch at the
+    midpoint, t* = 2 sqrt(x0)."""
+    x0 = 2.25
+    settings = StppSettings(tol=1e-10)
+    rec = solve_shooting(double_integrator(), np.array([x0, 0.0]), np.zeros(2),
+                         np.array([-1.0]), np.array([1.0]), 1,
+                         (np.array([1.0, 1.0]), np.array([[-0.5], [0.5]])), settings)
+    assert rec["status"] == "optimal"
+    assert rec["final_time"] == pytest.approx(2 * np.sqrt(x0), abs=1e-7)
+    np.testing.assert_allclose(rec["durations"], [np.sqrt(x0)] * 2, atol=1e-6)
+    np.testing.assert_allclose(rec["thrusts"].ravel(), [-1.0, 1.0], atol=1e-6)
+
+
+def test_invalid_domain_stops_the_arc():
+    problem = Problem.from_mission(load_mission())
+    sh = Shooting(auv_system(problem), problem.chi0, switches=0)
+    # full pitch moment for a long time drives theta through pi/2
+    z = sh.join([30.0], [[0, 0, 0, 0, 5.0, 0]])
+    with pytest.raises(InvalidPoint):
+        sh.evaluate(z)
+
+
+def test_segmentation_recovers_a_piecewise_constant_control():
+    t = np.linspace(0, 10, 101)
+    tau = np.zeros((100, 6))
+    tau[:30, 0], tau[30:75, 0], tau[75:, 0] = 20, -20, 5
+    lo, hi = -20 * np.ones(6), 20 * np.ones(6)
+    d, th, cost = ws.segment(t, tau, lo, hi, 3)
+    np.testing.assert_allclose(d, [3.0, 4.5, 2.5])
+    np.testing.assert_allclose(th[:, 0], [20, -20, 5])
+    assert cost == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def paper_sweep():
+    mission = load_mission()
+    nlp = solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))
+    out, prev = {}, None
+    for p in (1, 2, 3):
+        prev = solve_stpp(mission, with_overrides(mission.stpp, switches=p, starts=3),
+                          nlp=nlp, previous=prev)
+        out[p] = prev
+    return nlp, out
+
+
+def test_paper_mission_stpp_times(paper_sweep):
+    nlp, res = paper_sweep
+    times = [res[p].final_time for p in (1, 2, 3)]
+    assert all(res[p].converged for p in res)
+    assert times[0] >= times[1] >= times[2]                       # weakly decreasing in p
+    assert all(t > PAPER_T_OPT for t in times)                    # above the optimum
+    assert all(t > nlp.final_time for t in times)                 # and the N = 100 NLP
+    assert times[2] <= 1.04 * PAPER_T_OPT                         # STPP_3 within 4 %
+    for p in res:
+        assert res[p].terminal_error < 1e-6
+        assert res[p].durations.shape == (p + 1,) and res[p].thrusts.shape == (p + 1, 6)
+
+
+def test_ramp_zero_equals_unsmoothed_and_ramp_costs_time(paper_sweep):
+    nlp, res = paper_sweep
+    mission = load_mission()
+    base = res[2]
+    zero = solve_stpp(mission, with_overrides(mission.stpp, switches=2, starts=3, ramp=0.0),
+                      nlp=nlp)
+    assert zero.ramp == 0.0
+    assert zero.final_time == pytest.approx(base.final_time, rel=1e-7)
+    smooth = solve_stpp(mission, with_overrides(mission.stpp, switches=2, starts=3,
+                                                ramp=0.5), nlp=nlp)
+    assert smooth.converged and smooth.terminal_error < 1e-6
+    assert smooth.final_time > base.final_time
+    # continuous control: at each repeated (junction) time the control is the same
+    t, u = smooth.time, smooth.control
+    junction = np.nonzero(np.diff(t) == 0)[0]
+    assert junction.size >= 2
+    np.testing.assert_allclose(u[junction], u[junction + 1], atol=1e-12)
+    t0, u0 = base.time, base.control
+    j0 = np.nonzero(np.diff(t0) == 0)[0]
+    assert np.abs(u0[j0] - u0[j0 + 1]).max() > 1.0               # unsmoothed: jumps
+
+
+def test_cli_stpp_from_nlp_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    res = runner.invoke(cli, ["nlp", "--nodes", "100", "-q", "-o", "n.h5"])
+    assert res.exit_code == 0, res.stderr
+    res = runner.invoke(cli, ["stpp", "--from", "n.h5", "--switches", "2", "--starts", "2",
+                              "--json", "-q"])
+    assert res.exit_code == 0, res.stderr
+    payload = json.loads(res.stdout)
+    assert payload["output"] == "paper-stpp2.h5" and payload["switches"] == 2
+    assert payload["status"] == "optimal" and payload["terminal_error"] < 1e-6
+    with h5py.File(tmp_path / "paper-stpp2.h5") as fh:
+        assert fh.attrs["method"] == "stpp" and fh.attrs["switches"] == 2
+        assert fh.attrs["final_time"] == pytest.approx(payload["final_time"])
+        assert fh["arcs/duration"].shape == (3,) and fh["arcs/thrust"].shape == (3, 6)
+        assert fh["arcs/ramp"][()] == 0.0
+        assert fh["trajectory/state"].shape[1] == 12
+        assert fh["stpp/initial_guess/duration"].shape == (3,)
+        assert sum(fh["arcs/duration"][()]) == pytest.approx(payload["final_time"])
+
+
+def test_cli_stpp_rejects_an_nlp_of_another_mission(tmp_path, monkeypatch):
+    from conftest import CONFIGS
+
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    assert runner.invoke(cli, ["nlp", "--nodes", "20", "-q", "-o", "n.h5"]).exit_code == 0
+    res = runner.invoke(cli, ["stpp", str(CONFIGS / "survey_dive_turn.yaml"), "--from",
+                              "n.h5", "-p", "1"])
+    assert res.exit_code == 2
+    assert "another mission" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
+    """The C kernel (when a compiler exists) and the CasADi call give the same numbers."""
+    from auvplan.stpp import kernels
+
+    problem = Problem.from_mission(load_mission())
+    system = auv_system(problem)
+    y = np.random.default_rng(5).normal(size=12 + 144 + 72)
+    u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
+    reference = system._arc(y, u).full().ravel()
+    np.testing.assert_array_equal(system._arc_call(y, u), reference)
+    monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")
+    monkeypatch.setattr(kernels, "_LIBS", {})
+    fallback = kernels.fast_function(system._arc)
+    assert isinstance(fallback, kernels._Fallback)
+    np.testing.assert_array_equal(fallback(y, u), reference)
