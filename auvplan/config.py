@@ -96,7 +96,7 @@ class Vehicle:
 
 
 # --------------------------------------------------------------------------- settings
-SOLVERS = ("casadi", "ipopt")
+SOLVERS = ("casadi", "casadi-map", "ipopt")
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ def main():
     ap.add_argument("mission", nargs="?")
     ap.add_argument("--refine", default="100,400,1000,4000")
     ap.add_argument("--json", help="write the table as JSON here")
+    ap.add_argument("--solver", choices=("casadi", "casadi-map", "ipopt"))
     ap.add_argument("--sharing", default="expression", choices=("expression", "variable"))
     args = ap.parse_args()
     mission = load_mission(args.mission)
@@ -30,7 +31,7 @@ def main():
         rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
         print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
 
-    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine), progress=progress,
+    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine, solver=args.solver), progress=progress,
                        sharing=args.sharing)
     stages = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
     print("\n| N | status | T (s) | iterations | " + " | ".join(stages) + " |")

@@ -338,11 +338,18 @@ class _ExecutableCompiled(Compiled):
             times={"ipopt": elapsed, "load": time.perf_counter() - t0})
 
 
-BACKENDS = {"casadi": CasadiBackend, "ipopt": IpoptExecutableBackend}
+def _map_backend():
+    from .fast import MapBackend  # imports this module
+
+    return MapBackend()
+
+
+BACKENDS = {"casadi": CasadiBackend, "ipopt": IpoptExecutableBackend,
+            "casadi-map": _map_backend}
 
 
 def get_backend(name: str) -> Backend:
-    """The backend called ``name`` (``casadi`` or ``ipopt``)."""
+    """The backend called ``name`` (``casadi``, ``casadi-map`` or ``ipopt``)."""
     try:
         return BACKENDS[name]()
     except KeyError:

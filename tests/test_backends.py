@@ -1,0 +1,64 @@
+"""Every backend sees the same NLP: constraints, Jacobian and Hessian of the Lagrangian
+of the fast (mapped-step) path against the NL path, at a random point (N = 50)."""
+import casadi as ca
+import numpy as np
+import pytest
+
+from auvplan.config import load_mission, with_overrides
+from auvplan.nlp import transcription as tr
+from auvplan.nlp.backends import get_backend
+from auvplan.nlp.method import solve_nlp, straight_line
+from auvplan.problem import Problem
+from conftest import CONFIGS
+
+
+def nl_functions(compiled):
+    x, g = compiled._x, compiled._g
+    lam = ca.MX.sym("lam", g.shape[0])
+    L = ca.dot(lam, g) + x[[i for i, v in enumerate(compiled.info.variables)
+                             if v.name == "T"][0]]
+    return (ca.Function("g", [x], [g]), ca.Function("J", [x], [ca.jacobian(g, x)]),
+            ca.Function("H", [x, lam], [ca.hessian(L, x)[0]]))
+
+
+@pytest.mark.parametrize("mission_file", ["paper_mission.yaml", "survey_dive_turn.yaml"])
+def test_map_backend_evaluates_the_nl_model(mission_file):
+    problem = Problem.from_mission(load_mission(CONFIGS / mission_file))
+    N = 50
+    m = tr.build_model(problem, N)
+    rng = np.random.default_rng(31)
+    chi = straight_line(problem, N) + rng.normal(scale=0.2, size=(N + 1, 12))
+    chi[0], chi[-1] = problem.chi0, problem.chiT
+    tr.initialise(m, 11.0, chi, rng.uniform(problem.tau_min, problem.tau_max, (N, 6)))
+    nl = get_backend("casadi").compile(m, {})
+    fast = get_backend("casadi-map").compile(m, {})
+    # permutations between the two variable and constraint orders, by Pyomo identity
+    pos = {id(v): i for i, v in enumerate(nl.info.variables)}
+    perm_x = np.array([pos[id(v)] for v in fast.variables])
+    cpos = {id(c): i for i, c in enumerate(nl.info.constraints)}
+    perm_g = np.array([cpos[id(c)] for c in fast.constraints])
+    x_nl = np.array([v.value for v in nl.info.variables])
+    x_fast = x_nl[perm_x]
+    lam_fast = rng.normal(size=len(perm_g))
+    lam_nl = np.empty_like(lam_fast)
+    lam_nl[perm_g] = lam_fast
+    g1, J1, H1 = nl_functions(nl)
+    g2, J2, H2 = fast.functions()
+    np.testing.assert_allclose(np.array(g2(x_fast)).ravel(),
+                               np.array(g1(x_nl)).ravel()[perm_g], rtol=0, atol=1e-10)
+    Jn = np.array(ca.densify(J1(x_nl)))[np.ix_(perm_g, perm_x)]
+    Jf = np.array(ca.densify(J2(x_fast)))
+    np.testing.assert_allclose(Jf, Jn, rtol=0, atol=1e-10 * max(1.0, np.abs(Jn).max()))
+    Hn = np.array(ca.densify(H1(x_nl, lam_nl)))[np.ix_(perm_x, perm_x)]
+    Hf = np.array(ca.densify(H2(x_fast, lam_fast)))
+    np.testing.assert_allclose(Hf, Hn, rtol=0, atol=1e-10 * max(1.0, np.abs(Hn).max()))
+    assert np.abs(Hn).max() > 1e-3 and np.abs(Jn).max() > 1e-3
+
+
+def test_map_backend_solves_like_the_nl_backend():
+    mission = load_mission(CONFIGS / "survey_dive_turn.yaml")
+    settings = with_overrides(mission.nlp, refine=(40,))
+    a = solve_nlp(mission, with_overrides(settings, solver="casadi"))
+    b = solve_nlp(mission, with_overrides(settings, solver="casadi-map"))
+    assert a.converged and b.converged
+    assert b.final_time == pytest.approx(a.final_time, abs=1e-7)
