@@ -107,8 +107,8 @@ class NlpSettings:
     ----------
     refine : tuple of int
         Grid sizes N solved in turn, each warm-started from the previous one.
-    solver : {"casadi", "ipopt"}
-        Ipopt backend.
+    solver : {"casadi-map", "casadi", "ipopt"}
+        Ipopt backend (:mod:`auvplan.nlp.backends`, :mod:`auvplan.nlp.fast`).
     initial_times : tuple of float
         Final-time guesses (s) of the cold starts on the first grid; the best
         converged one is kept. Empty: multiples of a physical time scale
@@ -124,7 +124,7 @@ class NlpSettings:
     """
 
     refine: tuple = (100,)
-    solver: str = "casadi"
+    solver: str = "casadi-map"
     initial_times: tuple = ()
     tol: float = 1e-8
     max_iter: int = 3000

@@ -34,23 +34,20 @@ def test_map_backend_evaluates_the_nl_model(mission_file):
     fast = get_backend("casadi-map").compile(m, {})
     # permutations between the two variable and constraint orders, by Pyomo identity
     pos = {id(v): i for i, v in enumerate(nl.info.variables)}
-    perm_x = np.array([pos[id(v)] for v in fast.variables])
+    perm_x = np.array([pos[id(v)] for v in fast.pyomo_vars])
     cpos = {id(c): i for i, c in enumerate(nl.info.constraints)}
-    perm_g = np.array([cpos[id(c)] for c in fast.constraints])
+    perm_g = np.array([cpos[id(c)] for c in fast.pyomo_cons])
     x_nl = np.array([v.value for v in nl.info.variables])
     x_fast = x_nl[perm_x]
     lam_fast = rng.normal(size=len(perm_g))
     lam_nl = np.empty_like(lam_fast)
     lam_nl[perm_g] = lam_fast
     g1, J1, H1 = nl_functions(nl)
-    g2, J2, H2 = fast.functions()
-    np.testing.assert_allclose(np.array(g2(x_fast)).ravel(),
-                               np.array(g1(x_nl)).ravel()[perm_g], rtol=0, atol=1e-10)
+    gf, Jf, Hf = fast.evaluate(x_fast, lam_fast)   # the triplets Ipopt receives
+    np.testing.assert_allclose(gf, np.array(g1(x_nl)).ravel()[perm_g], rtol=0, atol=1e-10)
     Jn = np.array(ca.densify(J1(x_nl)))[np.ix_(perm_g, perm_x)]
-    Jf = np.array(ca.densify(J2(x_fast)))
     np.testing.assert_allclose(Jf, Jn, rtol=0, atol=1e-10 * max(1.0, np.abs(Jn).max()))
     Hn = np.array(ca.densify(H1(x_nl, lam_nl)))[np.ix_(perm_x, perm_x)]
-    Hf = np.array(ca.densify(H2(x_fast, lam_fast)))
     np.testing.assert_allclose(Hf, Hn, rtol=0, atol=1e-10 * max(1.0, np.abs(Hn).max()))
     assert np.abs(Hn).max() > 1e-3 and np.abs(Jn).max() > 1e-3
 

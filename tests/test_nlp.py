@@ -203,7 +203,7 @@ def test_auxiliary_variable_sharing_is_the_same_nlp():
     assert max(abs(pe.value(c.body)) for c in m.k1def.values()) < 1e-12
     res = np.array([[pe.value(m.defect[k, i].body) for i in range(12)] for k in range(N)])
     np.testing.assert_allclose(res, tr.heun_defects(problem, T, chi, tau), atol=1e-10)
-    settings = with_overrides(mission.nlp, refine=(40,))
+    settings = with_overrides(mission.nlp, refine=(40,), solver="casadi")  # NL path
     a = solve_nlp(mission, settings, sharing="expression")
     b = solve_nlp(mission, settings, sharing="variable")
     assert a.converged and b.converged

@@ -119,119 +119,205 @@ def _step_function(model, k):
     return ca.Function("step", [chi_k, tau_k, chi_k1, T], [ca.vertcat(*rows)])
 
 
+def _step_derivatives(step):
+    """Sparse Jacobian and Lagrangian-Hessian kernels of one step.
+
+    Returns
+    -------
+    dict
+        ``g(z) -> (12,)``, ``jac(z) -> nnz values``, ``hess(z, lam) -> nnz values`` of
+        the full (symmetric) Hessian of ``lam . g``, and their local (row, col)
+        patterns, with z = (chi_k, tau_k, chi_k1, T) of length 31.
+    """
+    import casadi as ca
+
+    z = ca.SX.sym("z", 31)
+    lam = ca.SX.sym("lam", 12)
+    g = step(z[0:12], z[12:18], z[18:30], z[30])
+    J = ca.jacobian(g, z)
+    H = ca.hessian(ca.dot(lam, g), z)[0]
+    Jsp, Hsp = J.sparsity(), H.sparsity()
+    Jr, Jc = Jsp.get_triplet()
+    Hr, Hc = Hsp.get_triplet()
+    return {
+        "g": ca.Function("g_step", [z], [g]),
+        "jac": ca.Function("jac_step", [z], [J.nz[:]]),
+        "hess": ca.Function("hess_step", [z, lam], [H.nz[:]]),
+        "jac_pattern": (np.array(Jr), np.array(Jc)),
+        "hess_pattern": (np.array(Hr), np.array(Hc)),
+    }
+
+
 class MapBackend(Backend):
-    """One Heun step read from the Pyomo model, mapped over the grid (CasADi + Ipopt)."""
+    """One Heun step read from the Pyomo model; its derivatives mapped over the grid.
+
+    Ipopt (through ``cyipopt``) gets the constraints, the sparse Jacobian and the sparse
+    Hessian of the Lagrangian as triplets assembled from N evaluations of one compiled
+    step (``Function.map``), instead of a symbolic graph of the whole grid.
+    """
 
     name = "casadi-map"
 
     def compile(self, model, options):
-        import casadi as ca
-
         for attr in ("N", "chi", "tau", "T", "defect"):
             if not hasattr(model, attr):
                 raise SolverError("the map backend needs a model from build_model")
         if getattr(model, "sharing", "expression") != "expression":
             raise SolverError("the map backend needs k1 as named expressions")
         N = model.N
-        times = {}
+        times = {"nl_write": 0.0}
         t0 = time.perf_counter()
         k_ref = 1 if N > 2 else 0
         step = _step_function(model, k_ref)
-        # the repeated block: every interval's defects, with its own variables, must
-        # be the reference step; checked numerically at the model's current point
-        # for a few intervals (the construction is the same for all)
-        for k in sorted({0, N // 2, N - 1}):
+        # the repeated block: other intervals, read from the model with their own
+        # variables, must be the same function (checked at random arguments)
+        for k in sorted({0, N // 2, N - 1} - {k_ref}):
             probe = _step_function(model, k)
             rng = np.random.default_rng(k)
             args = [rng.normal(size=12), rng.normal(size=6), rng.normal(size=12), 7.3]
             if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
                                atol=1e-14):
                 raise SolverError(f"interval {k} is not the same block as interval {k_ref}")
-        times["nl_write"] = 0.0
         times["import"] = time.perf_counter() - t0
         t0 = time.perf_counter()
-        CHI = ca.MX.sym("chi", 12, N + 1)
-        TAU = ca.MX.sym("tau", 6, N)
-        T = ca.MX.sym("T")
-        stepN = step.map(N, "thread", 2)
-        G = stepN(CHI[:, :N], TAU, CHI[:, 1:], ca.repmat(T, 1, N))
-        x = ca.vertcat(T, ca.vec(CHI), ca.vec(TAU))
-        nlp = {"x": x, "f": T, "g": ca.vec(G)}
-        variables = [model.T] + [model.chi[k, i] for k in range(N + 1) for i in range(12)] \
-            + [model.tau[k, j] for k in range(N) for j in range(6)]
-        constraints = [model.defect[k, i] for k in range(N) for i in range(12)]
+        kernels = _step_derivatives(step)
+        compiled = _MapCompiled(model, kernels, options)
         times["setup"] = time.perf_counter() - t0
-        return _MapCompiled(model, variables, constraints, nlp, options, times)
+        compiled.setup_times = times
+        return compiled
 
 
 class _MapCompiled(Compiled):
-    def __init__(self, model, variables, constraints, nlp, options, times):
-        self.model, self.variables, self.constraints = model, variables, constraints
-        self.nlp, self.options, self.setup_times = nlp, options, times
-        lb = [v.lb if v.lb is not None else -np.inf for v in variables]
-        ub = [v.ub if v.ub is not None else np.inf for v in variables]
-        self.bounds = {"lbx": np.array(lb, float), "ubx": np.array(ub, float),
-                       "lbg": np.zeros(len(constraints)), "ubg": np.zeros(len(constraints))}
-        self.solvers = {}
+    """Triplet assembly of the grid's NLP from mapped step kernels, for cyipopt."""
+
+    def __init__(self, model, kernels, options):
+        N = model.N
+        self.model, self.options, self.N = model, options, N
+        self.pyomo_vars = [model.T] + [model.chi[k, i] for k in range(N + 1)
+                                      for i in range(12)] \
+            + [model.tau[k, j] for k in range(N) for j in range(6)]
+        self.pyomo_cons = [model.defect[k, i] for k in range(N) for i in range(12)]
+        n_chi = 12 * (N + 1)
+        k = np.arange(N)
+        # global index of each local entry z = (chi_k, tau_k, chi_k1, T): (31, N)
+        self.idx = np.vstack([1 + 12 * k + i for i in range(12)]
+                             + [1 + n_chi + 6 * k + j for j in range(6)]
+                             + [1 + 12 * (k + 1) + i for i in range(12)]
+                             + [np.zeros(N, dtype=int)])
+        self.g_map = kernels["g"].map(N, "thread", 2)
+        self.jac_map = kernels["jac"].map(N, "thread", 2)
+        self.hess_map = kernels["hess"].map(N, "thread", 2)
+        Jr, Jc = kernels["jac_pattern"]
+        self.jac_rows = (12 * k[None, :] + Jr[:, None]).ravel(order="F")
+        self.jac_cols = self.idx[Jc, :].ravel(order="F")
+        Hr, Hc = kernels["hess_pattern"]
+        R, C = self.idx[Hr, :], self.idx[Hc, :]
+        lower = R >= C  # Ipopt takes the lower triangle (duplicates are summed)
+        self.hess_keep = lower.ravel(order="F")
+        self.hess_rows = R.ravel(order="F")[self.hess_keep]
+        self.hess_cols = C.ravel(order="F")[self.hess_keep]
+        lb = [v.lb if v.lb is not None else -np.inf for v in self.pyomo_vars]
+        ub = [v.ub if v.ub is not None else np.inf for v in self.pyomo_vars]
+        self.lb, self.ub = np.array(lb, float), np.array(ub, float)
         self.first = True
         self.last_x = None
+        self.iterations = 0
 
-    def _solver(self, warm):
-        import casadi as ca
+    # -- evaluation (also used by the tests) ------------------------------------------
+    def _Z(self, x):
+        return np.asarray(x, float)[self.idx]
 
-        if warm not in self.solvers:
-            o = dict(DEFAULT_OPTIONS)
-            if warm:
-                o.update(WARM_START_OPTIONS)
-            o.update(self.options)
-            self.solvers[warm] = ca.nlpsol("auvplan_map", "ipopt", self.nlp, {
-                "expand": False, "print_time": False, "error_on_fail": False, "ipopt": o})
-        return self.solvers[warm]
+    def constraints_at(self, x):
+        return np.array(self.g_map(self._Z(x))).ravel(order="F")
 
-    def functions(self):
-        """CasADi functions g(x), jac_g(x) and hess_L(x, lam) (for tests)."""
-        import casadi as ca
+    def jacobian_values(self, x):
+        return np.array(self.jac_map(self._Z(x))).ravel(order="F")
 
-        x, g = self.nlp["x"], self.nlp["g"]
-        lam = ca.MX.sym("lam", g.shape[0])
-        L = self.nlp["f"] + ca.dot(lam, g)
-        return (ca.Function("g", [x], [g]), ca.Function("J", [x], [ca.jacobian(g, x)]),
-                ca.Function("H", [x, lam], [ca.hessian(L, x)[0]]))
+    def hessian_values(self, x, lam):
+        L = np.asarray(lam, float).reshape(self.N, 12).T
+        vals = np.array(self.hess_map(self._Z(x), L)).ravel(order="F")
+        return vals[self.hess_keep]
+
+    def evaluate(self, x, lam):
+        """g (m,), Jacobian (m, n) and the full Hessian of lam . g (n, n) as dense
+        arrays, assembled exactly as Ipopt receives them (for tests)."""
+        n, mm = len(self.pyomo_vars), len(self.pyomo_cons)
+        J = np.zeros((mm, n))
+        np.add.at(J, (self.jac_rows, self.jac_cols), self.jacobian_values(x))
+        Hl = np.zeros((n, n))
+        np.add.at(Hl, (self.hess_rows, self.hess_cols), self.hessian_values(x, lam))
+        H = Hl + Hl.T - np.diag(np.diag(Hl))
+        return self.constraints_at(x), J, H
+
+    # -- cyipopt problem interface -----------------------------------------------------
+    def objective(self, x):
+        return float(x[0])
+
+    def gradient(self, x):
+        g = np.zeros(len(x))
+        g[0] = 1.0
+        return g
+
+    def constraints(self, x):
+        return self.constraints_at(x)
+
+    def jacobian(self, x):
+        return self.jacobian_values(x)
+
+    def jacobianstructure(self):
+        return self.jac_rows, self.jac_cols
+
+    def hessian(self, x, lam, obj_factor):
+        return self.hessian_values(x, lam)
+
+    def hessianstructure(self):
+        return self.hess_rows, self.hess_cols
+
+    def intermediate(self, alg_mod, iter_count, *args):
+        self.iterations = iter_count
+        return True
 
     def solve(self, warm_start=False):
+        import cyipopt
+
+        from ..stpp.method import _RETURN
+
         m = self.model
         times = dict(self.setup_times) if self.first else {}
         self.first = False
-        t0 = time.perf_counter()
-        solver = self._solver(bool(warm_start))
-        times["setup"] = times.get("setup", 0.0) + time.perf_counter() - t0
-        args = dict(self.bounds)
-        args["x0"] = np.array([v.value if v.value is not None else 0.0
-                               for v in self.variables], float)
+        x0 = np.array([v.value if v.value is not None else 0.0 for v in self.pyomo_vars])
+        mm = len(self.pyomo_cons)
+        problem = cyipopt.Problem(n=len(x0), m=mm, problem_obj=self, lb=self.lb,
+                                  ub=self.ub, cl=np.zeros(mm), cu=np.zeros(mm))
+        opts = dict(DEFAULT_OPTIONS)
         if warm_start:
-            args["lam_g0"] = np.array([m.dual.get(c, 0.0) for c in self.constraints])
-            args["lam_x0"] = np.array([m.bound_dual.get(v, 0.0) for v in self.variables])
+            opts.update(WARM_START_OPTIONS)
+        opts.update(self.options)
+        for key, value in opts.items():
+            problem.add_option(key, value)
+        kw = {}
+        if warm_start:
+            z = np.array([m.bound_dual.get(v, 0.0) for v in self.pyomo_vars])
+            kw = {"lagrange": np.array([m.dual.get(c, 0.0) for c in self.pyomo_cons]),
+                  "zl": np.maximum(-z, 0.0), "zu": np.maximum(z, 0.0)}
+        self.iterations = 0
         t0 = time.perf_counter()
-        res = solver(**args)
+        x, info = problem.solve(x0, **kw)
         times["ipopt"] = time.perf_counter() - t0
-        stats = solver.stats()
         t0 = time.perf_counter()
-        x = np.array(res["x"]).ravel()
         self.last_x = x
-        lam_g = np.array(res["lam_g"]).ravel()
-        lam_x = np.array(res["lam_x"]).ravel()
-        for v, val, z in zip(self.variables, x, lam_x):
+        lam_x = np.asarray(info["mult_x_U"]) - np.asarray(info["mult_x_L"])
+        for v, val, zz in zip(self.pyomo_vars, x, lam_x):
             v.set_value(float(val), skip_validation=True)
-            m.bound_dual[v] = float(z)
-        for c, lam in zip(self.constraints, lam_g):
+            m.bound_dual[v] = float(zz)
+        for c, lam in zip(self.pyomo_cons, np.asarray(info["mult_g"])):
             m.dual[c] = float(lam)
         times["load"] = time.perf_counter() - t0
-        g = np.array(res["g"]).ravel()
-        b = self.bounds
-        viol = np.concatenate([[0.0], np.abs(g), x - b["ubx"], b["lbx"] - x])
-        ipopt_status = stats.get("return_status", "Internal_Error")
+        g = np.asarray(info["g"], float)
+        viol = np.concatenate([[0.0], np.abs(g), x - self.ub, self.lb - x])
+        ipopt_status, status = _RETURN.get(int(info["status"]), ("Internal_Error", "error"))
         return SolveReport(
-            status=_STATUS.get(ipopt_status, "error"), ipopt_status=ipopt_status,
-            iterations=int(stats.get("iter_count", 0)), objective=float(res["f"]),
+            status=status, ipopt_status=ipopt_status, iterations=self.iterations,
+            objective=float(x[0]),
             constraint_violation=float(np.max(viol)) if np.all(np.isfinite(g)) else np.inf,
             times=times)

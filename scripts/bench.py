@@ -1,0 +1,208 @@
+"""Benchmark: auvplan's NLP chain against the obvious alternative, CasADi's Opti stack.
+
+    python scripts/bench.py [--quick] [--json bench.json] [--solver casadi-map]
+
+Each side runs in its own process (so that peak RSS is its own), on the paper mission,
+with the same Heun NLP, the same refinement schedule and the same Ipopt tolerances
+(tol 1e-8, mu_strategy adaptive):
+
+- auvplan: ``solve_nlp`` from the built-in mission to the HDF5 file (YAML to HDF5);
+- peer: the same transcription written directly in CasADi ``Opti`` (``expand=True``,
+  ``mu_strategy adaptive``), each level warm-started by interpolating the previous
+  one (primal only, which is what Opti's ``set_initial`` offers), from the cold start
+  T0 = 15.3 s (the one of auvplan's three cold starts that wins on this mission).
+
+Then STPP_p for p = 1..5 from auvplan's NLP result. ``--quick`` uses the schedule
+50,100,200 and p = 1..2. A baseline level that exceeds ``--peer-limit`` seconds of
+Ipopt is stopped by Ipopt's ``max_wall_time`` and reported as such.
+"""
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def rss_mb():
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def run_auvplan(refine, solver, out):
+    from auvplan.config import load_mission, with_overrides
+    from auvplan.io import write_nlp
+    from auvplan.nlp.method import solve_nlp
+
+    t0 = time.perf_counter()
+    mission = load_mission()
+    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine, solver=solver))
+    write_nlp(out, result)
+    wall = time.perf_counter() - t0
+    return {"wall": wall, "T": result.final_time, "status": result.status,
+            "peak_rss_mb": rss_mb(),
+            "levels": [{"N": lv.nodes, "iterations": lv.iterations,
+                        "iterations_all_starts": lv.iterations_total, "status": lv.status,
+                        "T": lv.final_time, "times": lv.times} for lv in result.levels]}
+
+
+def run_opti(refine, limit):
+    import casadi as ca
+
+    from auvplan.config import load_mission
+    from auvplan.problem import Problem
+
+    t_all = time.perf_counter()
+    problem = Problem.from_mission(load_mission())
+    F = problem.model.casadi_rhs()
+    levels, prev = [], None
+    for N in refine:
+        t0 = time.perf_counter()
+        opti = ca.Opti()
+        X = opti.variable(12, N + 1)
+        U = opti.variable(6, N)
+        T = opti.variable()
+        h = T / N
+        for k in range(N):
+            k1 = F(X[:, k], U[:, k])
+            k2 = F(X[:, k] + h * k1, U[:, k])
+            opti.subject_to(X[:, k + 1] == X[:, k] + h / 2 * (k1 + k2))
+        opti.subject_to(X[:, 0] == problem.chi0)
+        opti.subject_to(X[:, N] == problem.chiT)
+        for j in range(6):
+            opti.subject_to(opti.bounded(problem.tau_min[j], U[j, :], problem.tau_max[j]))
+        opti.subject_to(T >= 1e-3)
+        opti.minimize(T)
+        s = np.linspace(0, 1, N + 1)
+        if prev is None:
+            T0 = 15.3
+            chi = problem.chi0[:, None] + s[None, :] * (problem.chiT - problem.chi0)[:, None]
+            tau = np.zeros((6, N))
+        else:
+            T0, chi_p, tau_p = prev
+            s_old = np.linspace(0, 1, chi_p.shape[1])
+            chi = np.vstack([np.interp(s, s_old, chi_p[i]) for i in range(12)])
+            mid = (np.arange(N) + 0.5) / N
+            tau = tau_p[:, np.minimum((mid * tau_p.shape[1]).astype(int), tau_p.shape[1] - 1)]
+        opti.set_initial(X, chi)
+        opti.set_initial(U, tau)
+        opti.set_initial(T, T0)
+        opti.solver("ipopt", {"expand": True, "print_time": False},
+                    {"tol": 1e-8, "mu_strategy": "adaptive", "print_level": 0, "sb": "yes",
+                     "max_wall_time": float(limit)})
+        build = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        try:
+            sol = opti.solve()
+            stats = sol.stats()
+            val = sol.value
+        except RuntimeError:
+            stats = opti.stats()
+            val = opti.debug.value
+        total = time.perf_counter() - t1
+        ipopt = float(stats.get("t_wall_total", total))  # inside Ipopt; the rest is set-up
+        prev = (float(val(T)), np.array(val(X)), np.array(val(U)))
+        levels.append({"N": N, "iterations": int(stats.get("iter_count", -1)),
+                       "status": stats.get("return_status", "?"), "T": prev[0],
+                       "times": {"build": build, "setup": total - ipopt, "ipopt": ipopt,
+                                 "total": build + total}})
+        if stats.get("return_status") not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
+            break
+    return {"wall": time.perf_counter() - t_all, "T": prev[0], "peak_rss_mb": rss_mb(),
+            "status": levels[-1]["status"], "levels": levels}
+
+
+def run_stpp(nlp_file, max_p):
+    from auvplan.config import load_mission, with_overrides
+    from auvplan.io import read_nlp
+    from auvplan.stpp.method import solve_stpp
+
+    mission = load_mission()
+    nlp = read_nlp(nlp_file)
+    rows, prev = [], None
+    for p in range(1, max_p + 1):
+        t0 = time.perf_counter()
+        prev = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp,
+                          previous=prev)
+        rows.append({"p": p, "T": prev.final_time, "status": prev.status,
+                     "time": time.perf_counter() - t0, "starts": len(prev.starts),
+                     "converged": prev.starts_converged,
+                     "terminal_error": prev.terminal_error})
+    return {"rows": rows}
+
+
+def child(args):
+    """Run one side and print its JSON (used through subprocesses)."""
+    refine = tuple(int(n) for n in args.refine.split(","))
+    if args.child == "auvplan":
+        out = run_auvplan(refine, args.solver, args.out)
+    elif args.child == "opti":
+        out = run_opti(refine, args.peer_limit)
+    else:
+        out = run_stpp(args.out, args.max_p)
+    print(json.dumps(out))
+
+
+def spawn(kind, args, out):
+    cmd = [sys.executable, __file__, "--child", kind, "--refine", args.refine,
+           "--solver", args.solver, "--out", out, "--peer-limit", str(args.peer_limit),
+           "--max-p", str(args.max_p)]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json")
+    ap.add_argument("--solver", default="casadi-map")
+    ap.add_argument("--refine")
+    ap.add_argument("--peer-limit", type=float, default=600.0)
+    ap.add_argument("--max-p", type=int)
+    ap.add_argument("--child")
+    ap.add_argument("--out")
+    args = ap.parse_args()
+    if args.refine is None:
+        args.refine = "50,100,200" if args.quick else "100,400,1000,4000"
+    if args.max_p is None:
+        args.max_p = 2 if args.quick else 5
+    if args.child:
+        return child(args)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "nlp.h5")
+        ours = spawn("auvplan", args, out)
+        peer = spawn("opti", args, out)
+        stpp = spawn("stpp", args, out)
+    stages = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
+    lines = [f"Machine: {os.cpu_count()} cores; schedule {args.refine}; auvplan solver "
+             f"{args.solver}", "",
+             "| side | N | status | T (s) | iterations | " + " | ".join(stages) + " |",
+             "|---" * (5 + len(stages)) + "|"]
+    for name, side in (("auvplan", ours), ("CasADi Opti", peer)):
+        for lv in side["levels"]:
+            lines.append(f"| {name} | {lv['N']} | {lv['status']} | {lv['T']:.6f} | "
+                         f"{lv['iterations']} | " + " | ".join(
+                             f"{lv['times'].get(s, 0.0):.1f}" for s in stages) + " |")
+    lines += ["", "| side | total wall (s) | peak RSS (MB) | final T (s) |", "|---|---|---|---|",
+              f"| auvplan (YAML to HDF5) | {ours['wall']:.1f} | {ours['peak_rss_mb']:.0f} | "
+              f"{ours['T']:.6f} |",
+              f"| CasADi Opti | {peer['wall']:.1f} | {peer['peak_rss_mb']:.0f} | "
+              f"{peer['T']:.6f} |",
+              "", f"Speed-up: {peer['wall'] / ours['wall']:.1f}x", "",
+              "| p | T (s) | status | time per solve (s) | starts converged | terminal error |",
+              "|---|---|---|---|---|---|"]
+    for r in stpp["rows"]:
+        lines.append(f"| {r['p']} | {r['T']:.6f} | {r['status']} | {r['time']:.1f} | "
+                     f"{r['converged']}/{r['starts']} | {r['terminal_error']:.1e} |")
+    print("\n".join(lines))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"auvplan": ours, "opti": peer, "stpp": stpp,
+                       "speedup": peer["wall"] / ours["wall"]}, fh, indent=1)
+
+
+if __name__ == "__main__":
+    main()
