@@ -154,6 +154,9 @@ class StppSettings:
         Seed of the perturbed starts.
     warm_nodes : int
         Grid of the internal NLP used for the warm start when no NLP result is given.
+    jobs : int
+        Processes solving the starts in parallel (0: one per CPU core). The result does
+        not depend on it.
     """
 
     switches: int = 3
@@ -162,9 +165,10 @@ class StppSettings:
     rtol: float = 1e-11
     atol: float = 1e-12
     tol: float = 1e-9
-    max_iter: int = 500
+    max_iter: int = 150
     seed: int = 0
     warm_nodes: int = 100
+    jobs: int = 0
 
 
 # --------------------------------------------------------------------------- mission
@@ -487,10 +491,10 @@ def _stpp_settings(chk: _Checker, data) -> StppSettings:
         data = {}
     chk.mapping(data, [f.name for f in dataclasses.fields(StppSettings)])
     kw = {}
-    for key in ("switches", "starts", "max_iter", "seed", "warm_nodes"):
+    for key in ("switches", "starts", "max_iter", "seed", "warm_nodes", "jobs"):
         if key in data:
             minimum = {"switches": 1, "starts": 1, "max_iter": 0, "seed": 0,
-                       "warm_nodes": 2}[key]
+                       "warm_nodes": 2, "jobs": 0}[key]
             maximum = 50 if key == "switches" else None
             kw[key] = chk.integer(data, key, minimum=minimum, maximum=maximum)
     if "ramp" in data:

@@ -54,6 +54,37 @@ _STATUS = {
     "Insufficient_Memory": "error",
     "Internal_Error": "error",
 }
+#: Ipopt's integer return codes (cyipopt's ``info['status']``) -> return status.
+RETURN_CODES = {
+    0: "Solve_Succeeded",
+    1: "Solved_To_Acceptable_Level",
+    2: "Infeasible_Problem_Detected",
+    3: "Search_Direction_Becomes_Too_Small",
+    4: "Diverging_Iterates",
+    5: "User_Requested_Stop",
+    6: "Feasible_Point_Found",
+    -1: "Maximum_Iterations_Exceeded",
+    -2: "Restoration_Failed",
+    -3: "Error_In_Step_Computation",
+    -4: "Maximum_CpuTime_Exceeded",
+    -5: "Maximum_WallTime_Exceeded",
+    -10: "Not_Enough_Degrees_Of_Freedom",
+    -11: "Invalid_Problem_Definition",
+    -12: "Invalid_Option",
+    -13: "Invalid_Number_Detected",
+    -100: "Unrecoverable_Exception",
+    -101: "NonIpopt_Exception_Thrown",
+    -102: "Insufficient_Memory",
+    -199: "Internal_Error",
+}
+
+
+def from_return_code(code: int) -> tuple:
+    """(Ipopt return status, auvplan status) of an integer return code (cyipopt)."""
+    name = RETURN_CODES.get(int(code), "Internal_Error")
+    return name, _STATUS.get(name, "error")
+
+
 #: Messages of the Ipopt executable (AMPL interface) -> Ipopt return status.
 _MESSAGES = {
     "Optimal Solution Found": "Solve_Succeeded",

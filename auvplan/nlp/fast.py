@@ -28,7 +28,7 @@ from pyomo.core.expr.numvalue import native_numeric_types
 
 from ..errors import SolverError
 from .backends import (DEFAULT_OPTIONS, WARM_START_OPTIONS, Backend, Compiled,
-                       SolveReport, _STATUS)
+                       SolveReport, from_return_code)
 
 _FUNCTIONS = {"sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan",
               "sinh", "cosh", "tanh"}
@@ -280,8 +280,6 @@ class _MapCompiled(Compiled):
     def solve(self, warm_start=False):
         import cyipopt
 
-        from ..stpp.method import _RETURN
-
         m = self.model
         times = dict(self.setup_times) if self.first else {}
         self.first = False
@@ -315,7 +313,7 @@ class _MapCompiled(Compiled):
         times["load"] = time.perf_counter() - t0
         g = np.asarray(info["g"], float)
         viol = np.concatenate([[0.0], np.abs(g), x - self.ub, self.lb - x])
-        ipopt_status, status = _RETURN.get(int(info["status"]), ("Internal_Error", "error"))
+        ipopt_status, status = from_return_code(info["status"])
         return SolveReport(
             status=status, ipopt_status=ipopt_status, iterations=self.iterations,
             objective=float(x[0]),

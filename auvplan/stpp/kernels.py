@@ -93,14 +93,16 @@ class _Compiled:
             self._res[i] = o.ctypes.data
         self._iw_p = ctypes.c_void_p(self._iw.ctypes.data)
         self._w_p = ctypes.c_void_p(self._w.ctypes.data)
+        # inputs are copied into fixed buffers, so the pointers are set once
+        self._in = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        for i, buf in enumerate(self._in):
+            self._args[i] = buf.ctypes.data
+        self._call = lambda: self._f(self._args, self._res, self._iw_p, self._w_p, 0)
 
     def __call__(self, *args):
-        keep = []  # the buffers must live until the call returns
-        for i, a in enumerate(args):
-            a = np.ascontiguousarray(a, dtype=float)
-            keep.append(a)
-            self._args[i] = a.ctypes.data
-        if self._f(self._args, self._res, self._iw_p, self._w_p, 0):
+        for buf, a in zip(self._in, args):
+            buf[:] = a
+        if self._call():
             raise ArithmeticError("evaluation failed")
         return self._out[0].copy()
 

@@ -9,34 +9,19 @@ solution is kept.
 """
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from ..config import Mission, StppSettings
 from ..problem import Problem
+from ..nlp.backends import from_return_code
 from ..result import CONVERGED, StppResult
 from .shooting import ArcSystem, InvalidPoint, Shooting, pitch_domain
 from . import warmstart as ws
-
-#: Ipopt's integer return codes -> (return status, auvplan status).
-_RETURN = {
-    0: ("Solve_Succeeded", "optimal"), 1: ("Solved_To_Acceptable_Level", "acceptable"),
-    2: ("Infeasible_Problem_Detected", "infeasible"),
-    3: ("Search_Direction_Becomes_Too_Small", "not_converged"),
-    4: ("Diverging_Iterates", "not_converged"), 5: ("User_Requested_Stop", "not_converged"),
-    6: ("Feasible_Point_Found", "not_converged"),
-    -1: ("Maximum_Iterations_Exceeded", "not_converged"),
-    -2: ("Restoration_Failed", "not_converged"), -3: ("Error_In_Step_Computation", "error"),
-    -4: ("Maximum_CpuTime_Exceeded", "not_converged"),
-    -5: ("Maximum_WallTime_Exceeded", "not_converged"),
-    -10: ("Not_Enough_Degrees_Of_Freedom", "error"),
-    -11: ("Invalid_Problem_Definition", "error"), -12: ("Invalid_Option", "error"),
-    -13: ("Invalid_Number_Detected", "error"), -100: ("Unrecoverable_Exception", "error"),
-    -101: ("NonIpopt_Exception_Thrown", "error"), -102: ("Insufficient_Memory", "error"),
-    -199: ("Internal_Error", "error"),
-}
-
 
 def auv_system(problem: Problem) -> ArcSystem:
     """The vehicle's dynamics as an :class:`ArcSystem` (pitch kept off +-pi/2)."""
@@ -123,7 +108,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                 "final_time": float("nan"), "durations": start[0], "thrusts": start[1],
                 "iterations": 0, "constraint_violation": float("inf"),
                 "integrations": sh.integrations}
-    ipopt_status, status = _RETURN.get(int(info["status"]), ("Internal_Error", "error"))
+    ipopt_status, status = from_return_code(info["status"])
     g = np.asarray(info["g"], float)
     durations, thrusts = sh.split(z)
     return {"status": status, "ipopt_status": ipopt_status, "final_time": sh.final_time(z),
@@ -132,6 +117,37 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             "constraint_violation": float(np.max(np.abs(g - xT))) if np.all(
                 np.isfinite(g)) else float("inf"),
             "integrations": sh.integrations}
+
+
+_TASK = None  # (system, problem, p, settings, ramp) of the starts being solved
+
+
+def _solve_start(start):
+    system, problem, p, settings, ramp = _TASK
+    name, d, t = start
+    t0 = time.perf_counter()
+    rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
+                         problem.tau_max, p, (d, t), settings, ramp)
+    rec.update(name=name, wall_time=time.perf_counter() - t0, initial_durations=d,
+               initial_thrusts=t)
+    return rec
+
+
+def _run_starts(task, starts, jobs):
+    """Solve every start, in forked worker processes when ``jobs`` > 1 (or 0: one per
+    core). Each start is independent and deterministic, so the records (in start
+    order) are those of a serial run."""
+    global _TASK
+    jobs = os.cpu_count() or 1 if jobs == 0 else jobs
+    jobs = min(jobs, len(starts))
+    _TASK = task
+    try:
+        if jobs <= 1 or "fork" not in mp.get_all_start_methods():
+            return [_solve_start(s) for s in starts]
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
+            return list(pool.map(_solve_start, starts))
+    finally:
+        _TASK = None
 
 
 def _starts(nlp, problem, p, settings, previous, ramp):
@@ -191,16 +207,14 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
             say(f"warning: the warm-start NLP did not converge ({nlp.status})")
     p, ramp = settings.switches, settings.ramp
     system = auv_system(problem)
+    starts = _starts(nlp, problem, p, settings, previous, ramp)
+    task = (system, problem, p, settings, ramp)
     records = []
-    for name, d, t in _starts(nlp, problem, p, settings, previous, ramp):
-        t0 = time.perf_counter()
-        rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
-                             problem.tau_max, p, (d, t), settings, ramp)
-        rec.update(name=name, wall_time=time.perf_counter() - t0,
-                   initial_durations=d, initial_thrusts=t)
+    for rec in _run_starts(task, starts, settings.jobs):
         records.append(rec)
-        say(f"p = {p}, start {name}: {rec['status']}, T = {rec['final_time']:.6f} s, "
-            f"{rec['iterations']} iterations, {rec['wall_time']:.1f} s")
+        say(f"p = {p}, start {rec['name']}: {rec['status']}, T = "
+            f"{rec['final_time']:.6f} s, {rec['iterations']} iterations, "
+            f"{rec['wall_time']:.1f} s")
     converged = [r for r in records if r["status"] in CONVERGED]
     if converged:
         best = min(converged, key=lambda r: r["final_time"])

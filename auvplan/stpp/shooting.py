@@ -28,6 +28,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 
+#: atol of the sensitivity components, relative to the state's atol.
+SENSITIVITY_ATOL_FACTOR = 1e4
+
+
 class InvalidPoint(Exception):
     """The state left the model's valid domain (or became non-finite) on an arc."""
 
@@ -153,8 +157,14 @@ class Shooting:
     def _integrate(self, fun, y0, duration):
         if duration <= 0.0:
             return y0
+        # step control led by the state: the sensitivities ride on the same steps with
+        # an absolute tolerance SENSITIVITY_ATOL_FACTOR times looser (measured with the
+        # defaults: 40 instead of 55 steps on a 5.5 s arc, state and sensitivities
+        # still within 3e-12 of an rtol 1e-13 run)
+        atol = np.full(y0.size, self.atol * SENSITIVITY_ATOL_FACTOR)
+        atol[: self.system.nx] = self.atol
         sol = solve_ivp(fun, (0.0, duration), y0, method="DOP853", rtol=self.rtol,
-                        atol=self.atol, events=_events(self.system))
+                        atol=atol, events=_events(self.system))
         if sol.status == 1:
             raise InvalidPoint("the state left the model's valid domain")
         if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):

@@ -91,8 +91,9 @@ def insert_switch(durations, thrusts, time, tau, lo, hi):
 
     The arc split is the one whose NLP control (on the same fraction of the time
     axis) is worst represented by a constant, at the point that represents it best
-    by two constants; both halves keep the arc's thrust, so the start flies the same
-    trajectory as the (p-1) solution.
+    by two constants; each half's thrust is halfway between the arc's and the NLP's
+    mean on that half (the start stays close to the (p-1) trajectory without a flat
+    direction in the new switching time).
     """
     durations = np.asarray(durations, float)
     T = durations.sum()
@@ -106,18 +107,22 @@ def insert_switch(durations, thrusts, time, tau, lo, hi):
             continue
         sub_t = np.concatenate([time[idx], [time[idx[-1] + 1]]])
         _, _, one = segment(sub_t, tau[idx], lo, hi, 1)
-        d2, _, two = segment(sub_t, tau[idx], lo, hi, 2)
+        d2, t2, two = segment(sub_t, tau[idx], lo, hi, 2)
         gain = one - two
         if best is None or gain > best[0]:
-            frac = d2[0] / d2.sum()
-            best = (gain, i, frac)
+            best = (gain, i, d2[0] / d2.sum(), t2)
     if best is None:  # no grid inside any arc: split the longest in half
-        best = (0.0, int(np.argmax(durations)), 0.5)
-    _, i, frac = best
+        i = int(np.argmax(durations))
+        best = (0.0, i, 0.5, np.vstack([thrusts[i], thrusts[i]]))
+    _, i, frac, t2 = best
     new_d = np.concatenate([durations[:i], [durations[i] * frac, durations[i] * (1 - frac)],
                             durations[i + 1:]])
-    new_t = np.concatenate([thrusts[:i + 1], thrusts[i:]], axis=0)
-    return new_d, new_t
+    # the halves move halfway from the arc's thrust towards the NLP's on each sub-piece:
+    # identical halves leave the new switching time undetermined (a flat direction
+    # that quasi-Newton steps wander along)
+    halves = 0.5 * (thrusts[i][None, :] + t2)
+    new_t = np.concatenate([thrusts[:i], halves, thrusts[i + 1:]], axis=0)
+    return new_d, np.clip(new_t, lo, hi)
 
 
 def variants(durations, thrusts, lo, hi, count: int, seed: int = 0):
