@@ -6,13 +6,14 @@ Commands parse their options, call the library and map its exceptions to exit co
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import traceback
 
 import click
 
-from . import __version__
+from . import __version__, interrupt
 from .errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
 
 REPORT_URL = "the auvplan issue tracker"
@@ -25,6 +26,7 @@ class _Group(click.Group):
              **extra):
         argv = list(sys.argv[1:] if args is None else args)
         debug = "--debug" in argv
+        previous = interrupt.install()
         try:
             rv = super().main(argv, prog_name, complete_var, standalone_mode=False, **extra)
         except click.UsageError as exc:
@@ -32,8 +34,10 @@ class _Group(click.Group):
             _fail(f"usage{cmd}: {exc.format_message()}", exc.exit_code)
         except click.ClickException as exc:
             _fail(exc.format_message(), exc.exit_code)
+        except interrupt.Interrupted as exc:
+            _fail(f"interrupted ({exc}); no result file was left behind", exc.exit_code)
         except (KeyboardInterrupt, click.exceptions.Abort):
-            _fail("interrupted", 130)
+            _fail("interrupted (SIGINT); no result file was left behind", 130)
         except AuvplanError as exc:
             if debug:
                 traceback.print_exc()
@@ -45,6 +49,8 @@ class _Group(click.Group):
             _fail(f"internal error: {type(exc).__name__}: {exc} (at "
                   f"{where.filename.rsplit('/', 1)[-1]}:{where.lineno}; please report it "
                   f"to {REPORT_URL}, with the --debug output)", EXIT_INTERNAL)
+        finally:
+            interrupt.restore(previous)
         sys.exit(rv if isinstance(rv, int) else 0)
 
 
@@ -166,6 +172,7 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
         mission_ = load_mission(mission)
     if nlp_result is not None:
         _check_same_problem(mission_, nlp_result, from_nlp)
+        mission_ = dataclasses.replace(mission_, inputs=mission_.inputs + (str(from_nlp),))
     settings = with_overrides(mission_.stpp, switches=switches, starts=starts, ramp=ramp)
     out = output or f"{mission_.name}-stpp{settings.switches}.h5"
     result = solve_stpp(mission_, settings, nlp=nlp_result, progress=_progress(quiet))
@@ -196,6 +203,155 @@ def _check_same_problem(mission, nlp_result, path):
     if not nlp_result.converged:
         raise ConfigError(f"holds an NLP that did not converge ({nlp_result.status})",
                           file=str(path))
+
+
+def _summary(path) -> dict:
+    from .io import read_attrs, read_result
+
+    result = read_result(path)
+    attrs = read_attrs(path)
+    out = {"file": str(path), "method": result.method, "status": result.status,
+           "converged": result.converged, "mission": result.mission_name,
+           "final_time": result.final_time if result.converged else None,
+           "wall_time": attrs.get("wall_time"),
+           "provenance": {k: attrs.get(k) for k in (
+               "auvplan_version", "created", "host", "command", "ipopt_version",
+               "inputs", "inputs_sha256") if k in attrs}}
+    if result.method == "nlp":
+        out.update(nodes=result.nodes, solver=result.solver, levels=[
+            {"nodes": lv.nodes, "status": lv.status, "iterations": lv.iterations,
+             "final_time": lv.final_time, "wall_time": lv.times.get("total")}
+            for lv in result.levels],
+            switches={k: len(v) - 1 for k, v in result.structure.items()})
+    else:
+        out.update(switches=result.switches, ramp=result.ramp,
+                   terminal_error=result.terminal_error,
+                   nlp_final_time=result.nlp_final_time,
+                   arcs=[{"duration": float(d), "thrust": [float(x) for x in t]}
+                         for d, t in zip(result.durations, result.thrusts)],
+                   starts_converged=result.starts_converged, starts=len(result.starts))
+    return out
+
+
+@cli.command()
+@click.argument("result", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+def show(result, as_json):
+    """Summarise a result file: method, status, T, arcs, solver statistics, provenance."""
+    info = _summary(result)
+    if as_json:
+        click.echo(json.dumps(info, sort_keys=True, default=str))
+        return EXIT_OK
+    T = f"{info['final_time']:.6f} s" if info["final_time"] is not None else "none (not converged)"
+    lines = [f"{info['file']}: {info['method'].upper()} result for mission '{info['mission']}'",
+             f"  status      {info['status']}", f"  final time  {T}"]
+    if info["method"] == "nlp":
+        lines.append(f"  grid        N = {info['nodes']}, backend {info['solver']}")
+        for lv in info["levels"]:
+            lines.append(f"  level N={lv['nodes']:<5} {lv['status']:<12} T={lv['final_time']:.6f}"
+                         f"  {lv['iterations']} iterations  {lv['wall_time']:.1f} s")
+        lines.append("  switchings per thrust: " + ", ".join(
+            f"{k} {v}" for k, v in info["switches"].items()))
+    else:
+        lines.append(f"  switches    p = {info['switches']}, ramp {info['ramp']:g} s, "
+                     f"terminal error {info['terminal_error']:.1e}")
+        lines.append(f"  starts      {info['starts_converged']}/{info['starts']} converged")
+        lines.append("  arc  duration (s)   X      Y      Z      K      M      N")
+        for i, arc in enumerate(info["arcs"]):
+            lines.append(f"  {i:<4} {arc['duration']:10.4f}  " + " ".join(
+                f"{x:6.2f}" for x in arc["thrust"]))
+    prov = info["provenance"]
+    lines.append(f"  made by     auvplan {prov.get('auvplan_version')} on {prov.get('host')} "
+                 f"at {prov.get('created')} (Ipopt {prov.get('ipopt_version')})")
+    click.echo("\n".join(lines))
+    return EXIT_OK
+
+
+@cli.command()
+@click.argument("result", type=click.Path(dir_okay=False))
+@click.option("--tol", type=float, help="Accepted terminal error (default: 1e-6 for STPP, "
+                                        "1e-2 for NLP).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+def verify(result, tol, as_json):
+    """Re-fly the stored control with DOP853 and report the terminal error."""
+    from .io import read_result
+    from .verify import DEFAULT_TOLERANCE, verify as _verify
+
+    res = read_result(result)
+    if not res.converged:
+        raise ConfigError(f"holds no solution to verify (status {res.status})", file=result)
+    tol = DEFAULT_TOLERANCE[res.method] if tol is None else tol
+    v = _verify(res)
+    ok = v.terminal_error <= tol
+    payload = {"file": result, "terminal_error": v.terminal_error,
+               "position_error": v.position_error, "attitude_error": v.attitude_error,
+               "tolerance": tol, "ok": ok}
+    _emit(payload, as_json, f"{result}: terminal error {v.terminal_error:.2e} (position "
+                            f"{v.position_error:.2e} m, attitude {v.attitude_error:.2e} rad): "
+                            f"{'within' if ok else 'NOT within'} {tol:g}")
+    return EXIT_OK if ok else EXIT_NOT_CONVERGED
+
+
+@cli.command()
+@click.argument("result", type=click.Path(dir_okay=False))
+@click.option("--compare", multiple=True, type=click.Path(dir_okay=False),
+              help="Further results to overlay.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Figure file, .png/.pdf/.svg (default: RESULT with .png).")
+def plot(result, compare, output):
+    """Plot states and thrust of a result (and others, overlaid)."""
+    from pathlib import Path
+
+    from .io import read_result
+    from .plots import plot_results
+
+    results = [read_result(p) for p in (result, *compare)]
+    out = output or str(Path(result).with_suffix(".png"))
+    if Path(out).suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise click.BadParameter("the figure must be .png, .pdf or .svg", param_hint="'-o'")
+    plot_results(results, out)
+    click.echo(out)
+    return EXIT_OK
+
+
+@cli.command()
+@click.argument("missions", nargs=-1)
+@click.option("--switches", "-p", default="1-5", show_default=True,
+              help="Switch counts: a range 1-6 or a list 1,3,5.")
+@click.option("--jobs", "-j", type=int, default=1, callback=_positive_int(1),
+              show_default=True, help="Missions solved in parallel (processes).")
+@click.option("-o", "--output", "outdir", default="sweep", show_default=True,
+              type=click.Path(file_okay=False), help="Directory of the result files.")
+@click.option("--resume", is_flag=True, help="Reuse results made from the same inputs.")
+@click.option("--scheduler", help="Dask scheduler address (needs auvplan[cluster]).")
+@click.option("--json", "as_json", is_flag=True, help="One JSON line per case on stdout.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
+def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
+    """One NLP per mission, then STPP_p for each p; a file per case and a summary."""
+    from .config import load_mission
+    from .sweep import format_table, parse_switches, run_sweep
+
+    try:
+        ps = parse_switches(switches)
+    except ValueError:
+        raise click.BadParameter(f"must be like 1-6 or 1,3,5 (1 to 50), not {switches!r}",
+                                 param_hint="'--switches'") from None
+    loaded = [load_mission(m) for m in (missions or (None,))]  # all input checked first
+    names = [m.name for m in loaded]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"two missions are named alike ({', '.join(names)}): their result "
+                          "files would collide; give them distinct 'name:' keys")
+    rows = run_sweep(loaded, ps, outdir, jobs=jobs, resume=resume, scheduler=scheduler,
+                     progress=_progress(quiet))
+    if as_json:
+        for r in rows:
+            click.echo(json.dumps({k: (None if v != v else v) for k, v in r.items()},
+                                  sort_keys=True))
+    else:
+        click.echo(format_table(rows))
+        click.echo(f"summary: {outdir}/summary.csv, {outdir}/summary.png")
+    ok = all(r["status"] in ("optimal", "acceptable") for r in rows)
+    return EXIT_OK if ok else EXIT_NOT_CONVERGED
 
 
 @cli.command()

@@ -187,6 +187,8 @@ class Mission:
     stpp : StppSettings
     source : str
         Where the mission came from (a path, or ``builtin:<name>``).
+    inputs : tuple of str
+        The files read to make it (mission, vehicle), for provenance.
     """
 
     name: str
@@ -196,6 +198,7 @@ class Mission:
     nlp: NlpSettings = NlpSettings()
     stpp: StppSettings = StppSettings()
     source: str = ""
+    inputs: tuple = ()
 
     def to_dict(self) -> dict:
         """The resolved mission (vehicle inline) as plain data."""
@@ -566,7 +569,8 @@ def load_mission_text(text: str, file: str = "<text>") -> Mission:
 
     A relative vehicle path is resolved against the working directory.
     """
-    return _mission(yamlio.parse(text, file), base=Path("."), default_name="mission")
+    mission = _mission(yamlio.parse(text, file), base=Path("."), default_name="mission")
+    return dataclasses.replace(mission, inputs=())  # not read from a file of its own
 
 
 def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Mission:
@@ -577,7 +581,9 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
     name = chk.string(data, "name") if "name" in data else default_name
     if "description" in data:
         chk.string(data, "description")
-    vehicle = _mission_vehicle(chk, data["vehicle"], base)
+    vehicle, vehicle_file = _mission_vehicle(chk, data["vehicle"], base)
+    inputs = tuple(f for f in (None if doc.file.startswith(("builtin:", "<")) else doc.file,
+                               vehicle_file) if f)
     return Mission(
         name=name,
         vehicle=vehicle,
@@ -586,24 +592,25 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
         nlp=_nlp_settings(chk.sub("nlp"), data.get("nlp")),
         stpp=_stpp_settings(chk.sub("stpp"), data.get("stpp")),
         source=doc.file,
+        inputs=inputs,
     )
 
 
 def _mission_vehicle(chk: _Checker, value, base: Path | None) -> Vehicle:
     if isinstance(value, dict):
-        return _vehicle(chk.sub("vehicle"), value, "vehicle")
+        return _vehicle(chk.sub("vehicle"), value, "vehicle"), None
     if not isinstance(value, str) or not value.strip():
         raise chk.error("vehicle", "must be a file path, a built-in vehicle name "
                                    f"({', '.join(BUILTIN_VEHICLES)}) or a mapping")
     if value in BUILTIN_VEHICLES:
-        return builtin_vehicle(value)
+        return builtin_vehicle(value), None
     path = Path(value)
     if not path.is_absolute() and base is not None:
         path = base / path
     if not path.exists():
         raise chk.error("vehicle", f"vehicle file '{path}' does not exist (and "
                                    f"'{value}' is not a built-in vehicle)")
-    return load_vehicle(path)
+    return load_vehicle(path), str(path)
 
 
 def with_overrides(settings, **changes):

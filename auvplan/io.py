@@ -39,11 +39,24 @@ from .structure import KINDS
 _STAGES = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
 
 
+def _remove_stale_temporaries(path: Path):
+    """Delete temporaries of ``path`` left by writers that were killed (SIGKILL)."""
+    for tmp in path.parent.glob(f".{path.name}.tmp-*"):
+        try:
+            pid = int(tmp.name.rsplit("-", 1)[1])
+            os.kill(pid, 0)  # still running: its file, leave it
+        except ProcessLookupError:
+            tmp.unlink(missing_ok=True)
+        except (ValueError, PermissionError, OSError):
+            continue
+
+
 @contextmanager
 def atomic_h5(path):
     """Open ``path`` for writing through a temporary file renamed over it on success."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         with h5py.File(tmp, "w") as fh:
@@ -54,40 +67,89 @@ def atomic_h5(path):
             tmp.unlink()
 
 
-def _common_attrs(fh, result, method):
+def _sha256(path) -> str:
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return "unreadable"
+
+
+def provenance(result) -> dict:
+    """Versions, command line, time, host and input hashes, as root attributes."""
+    import platform
+    import socket
+
+    versions = {"auvplan_version": __version__, "python_version": platform.python_version(),
+                "hdf5_version": h5py.version.hdf5_version, "h5py_version": h5py.__version__}
+    for mod in ("numpy", "scipy", "pyomo", "casadi", "cyipopt"):
+        try:
+            versions[f"{mod}_version"] = __import__(mod).__version__
+        except Exception:  # an optional piece missing is no reason to lose a result
+            versions[f"{mod}_version"] = "unavailable"
+    try:
+        import cyipopt
+
+        versions["ipopt_version"] = ".".join(map(str, cyipopt.IPOPT_VERSION))
+    except Exception:
+        versions["ipopt_version"] = "unavailable"
+    versions.update({
+        "command": " ".join(sys.argv),
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "host": socket.gethostname(),
+        "inputs": [str(p) for p in result.inputs],
+        "inputs_sha256": [_sha256(p) for p in result.inputs],
+    })
+    return versions
+
+
+def _common_attrs(fh, result, method, extra=None):
     fh.attrs["method"] = method
     fh.attrs["status"] = result.status
     fh.attrs["converged"] = bool(result.converged)
     fh.attrs["final_time"] = float(result.final_time) if result.converged else np.nan
     fh.attrs["final_time_units"] = "s"
-    fh.attrs["auvplan_version"] = __version__
     fh.attrs["mission"] = result.mission_name
-    fh.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-    fh.attrs["command"] = " ".join(sys.argv)
+    for key, value in provenance(result).items():
+        fh.attrs[key] = value
+    for key, value in (extra or {}).items():
+        fh.attrs[key] = value
     fh.create_dataset("config/mission", data=result.mission_yaml)
 
 
 def _trajectory(fh, result):
     name = "trajectory" if result.converged else "last_iterate"
-    g = fh.create_group(name)
+    g = fh.require_group(name)
     if not result.converged:
         g.attrs["warning"] = f"not a solution: the solver stopped with status {result.status}"
         g.attrs["final_time"] = float(result.final_time)
     t = g.create_dataset("time", data=result.time)
     t.attrs["units"] = "s"
+    t.make_scale("time")
     s = g.create_dataset("state", data=result.state)
     s.attrs["units"] = list(STATE_UNITS)
     s.attrs["names"] = list(STATE_NAMES)
+    s.dims[0].attach_scale(t)
     c = g.create_dataset("control", data=result.control)
     c.attrs["units"] = list(CONTROL_UNITS)
     c.attrs["names"] = list(CONTROL_NAMES)
-    c.attrs["piecewise"] = "constant on [time[k], time[k+1])"
+    if c.shape[0] == t.shape[0]:
+        c.attrs["piecewise"] = "sampled at time"
+        c.dims[0].attach_scale(t)
+    else:  # NLP: one value per interval
+        c.attrs["piecewise"] = "constant on [time[k], time[k+1])"
+        ct = g.create_dataset("control_time", data=result.time[:-1])
+        ct.attrs["units"] = "s"
+        ct.attrs["description"] = "start of each control interval"
+        ct.make_scale("control_time")
+        c.dims[0].attach_scale(ct)
 
 
-def write_nlp(path, result) -> Path:
+def write_nlp(path, result, attrs=None) -> Path:
     """Write an :class:`~auvplan.result.NlpResult` to ``path`` (atomically)."""
     with atomic_h5(path) as fh:
-        _common_attrs(fh, result, "nlp")
+        _common_attrs(fh, result, "nlp", attrs)
         fh.attrs["solver"] = result.solver
         fh.attrs["nodes"] = result.nodes
         fh.attrs["wall_time"] = result.wall_time
@@ -117,7 +179,7 @@ def write_nlp(path, result) -> Path:
     return Path(path)
 
 
-def write_stpp(path, result) -> Path:
+def write_stpp(path, result, attrs=None) -> Path:
     """Write a :class:`~auvplan.result.StppResult` to ``path`` (atomically).
 
     Layout: root attributes as for the NLP plus ``switches``, ``terminal_error`` (max
@@ -128,7 +190,7 @@ def write_stpp(path, result) -> Path:
     keeps arcs and trajectory under ``/last_iterate`` instead.
     """
     with atomic_h5(path) as fh:
-        _common_attrs(fh, result, "stpp")
+        _common_attrs(fh, result, "stpp", attrs)
         fh.attrs["switches"] = int(result.switches)
         fh.attrs["terminal_error"] = float(result.terminal_error)
         fh.attrs["nlp_final_time"] = float(result.nlp_final_time)
@@ -176,13 +238,7 @@ def read_nlp(path):
     from .result import LevelStats, NlpResult
 
     path = Path(path)
-    try:
-        fh = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise ResultFileError(f"{path}: file does not exist") from None
-    except OSError:
-        raise ResultFileError(f"{path}: not an HDF5 file") from None
-    with fh:
+    with _open(path) as fh:
         if fh.attrs.get("method") != "nlp":
             raise ResultFileError(f"{path}: not an auvplan NLP result "
                                   f"(method {fh.attrs.get('method')!r})")
@@ -212,4 +268,76 @@ def read_nlp(path):
             mission_yaml=_text(fh["config/mission"]),
             mission_name=str(fh.attrs.get("mission", "")),
             wall_time=float(fh.attrs.get("wall_time", 0.0)), structure=structure,
-            options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {})
+            options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {},
+            inputs=tuple(fh.attrs.get("inputs", ())))
+
+
+def _open(path):
+    from .errors import ResultFileError
+
+    path = Path(path)
+    try:
+        return h5py.File(path, "r")
+    except FileNotFoundError:
+        raise ResultFileError(f"{path}: file does not exist") from None
+    except OSError:
+        raise ResultFileError(f"{path}: not an HDF5 file (or a damaged one)") from None
+
+
+def read_stpp(path):
+    """Read an STPP result file back into an :class:`~auvplan.result.StppResult`."""
+    from .errors import ResultFileError
+    from .result import StppResult
+
+    with _open(path) as fh:
+        if fh.attrs.get("method") != "stpp":
+            raise ResultFileError(f"{path}: not an auvplan STPP result")
+        conv = "trajectory" in fh
+        base = fh if conv else fh["last_iterate"]
+        traj = fh["trajectory"] if conv else fh["last_iterate"]
+        T = float(fh.attrs["final_time"]) if conv else float(traj.attrs["final_time"])
+        starts = [{"name": r["name"].decode(), "status": r["status"].decode(),
+                   "ipopt_status": r["ipopt_status"].decode(),
+                   "final_time": float(r["final_time"]), "iterations": int(r["iterations"]),
+                   "constraint_violation": float(r["constraint_violation"]),
+                   "wall_time": float(r["wall_time"])} for r in fh["stpp/starts"][()]]
+        guess = fh["stpp/initial_guess"]
+        return StppResult(
+            status=str(fh.attrs["status"]), final_time=T,
+            switches=int(fh.attrs["switches"]), durations=base["arcs/duration"][()],
+            thrusts=base["arcs/thrust"][()], ramp=float(base["arcs/ramp"][()]),
+            terminal_error=float(fh.attrs["terminal_error"]), time=traj["time"][()],
+            state=traj["state"][()], control=traj["control"][()], starts=starts,
+            initial_guess={"name": str(guess.attrs.get("start", "")),
+                           "durations": guess["duration"][()],
+                           "thrusts": guess["thrust"][()]},
+            nlp_final_time=float(fh.attrs.get("nlp_final_time", np.nan)),
+            mission_yaml=_text(fh["config/mission"]),
+            mission_name=str(fh.attrs.get("mission", "")),
+            wall_time=float(fh.attrs.get("wall_time", 0.0)),
+            options=yaml.safe_load(_text(fh["stpp/options"])) or {},
+            inputs=tuple(fh.attrs.get("inputs", ())))
+
+
+def read_result(path):
+    """Read any auvplan result file: an NlpResult or an StppResult."""
+    from .errors import ResultFileError
+
+    with _open(path) as fh:
+        method = fh.attrs.get("method")
+    if method == "nlp":
+        return read_nlp(path)
+    if method == "stpp":
+        return read_stpp(path)
+    raise ResultFileError(f"{path}: not an auvplan result file (no 'method' attribute)")
+
+
+def write_result(path, result, attrs=None) -> Path:
+    """Write an NLP or STPP result (atomically); ``attrs`` go on the root as well."""
+    return (write_nlp if result.method == "nlp" else write_stpp)(path, result, attrs)
+
+
+def read_attrs(path) -> dict:
+    """The root attributes of a result file (provenance and summary)."""
+    with _open(path) as fh:
+        return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in fh.attrs.items()}

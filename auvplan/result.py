@@ -81,6 +81,7 @@ class NlpResult:
     wall_time: float = 0.0
     structure: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    inputs: tuple = ()
     method: str = "nlp"
 
     @property
@@ -150,6 +151,7 @@ class StppResult:
     mission_name: str = ""
     wall_time: float = 0.0
     options: dict = field(default_factory=dict)
+    inputs: tuple = ()
     method: str = "stpp"
 
     @property

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyomo.environ as pe
 
+from .. import interrupt
 from ..errors import SolverError
 from ..result import CONVERGED
 
@@ -273,6 +274,7 @@ class _CasadiCompiled(Compiled):
                                       float)
         t0 = time.perf_counter()
         res = solver(**args)
+        interrupt.check()
         times["ipopt"] = time.perf_counter() - t0
         stats = solver.stats()
         t0 = time.perf_counter()

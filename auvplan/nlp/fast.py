@@ -26,6 +26,7 @@ import numpy as np
 import pyomo.environ as pe
 from pyomo.core.expr.numvalue import native_numeric_types
 
+from .. import interrupt
 from ..errors import SolverError
 from .backends import (DEFAULT_OPTIONS, WARM_START_OPTIONS, Backend, Compiled,
                        SolveReport, from_return_code)
@@ -275,7 +276,7 @@ class _MapCompiled(Compiled):
 
     def intermediate(self, alg_mod, iter_count, *args):
         self.iterations = iter_count
-        return True
+        return not interrupt.pending()  # False stops Ipopt
 
     def solve(self, warm_start=False):
         import cyipopt
@@ -301,6 +302,7 @@ class _MapCompiled(Compiled):
         self.iterations = 0
         t0 = time.perf_counter()
         x, info = problem.solve(x0, **kw)
+        interrupt.check()
         times["ipopt"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         self.last_x = x

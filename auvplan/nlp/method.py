@@ -139,7 +139,7 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
         status=last.status, final_time=T, time=np.linspace(0.0, T, N + 1), state=chi,
         control=tau, costate=lam, levels=levels, solver=backend.name,
         mission_yaml=mission.to_yaml(), mission_name=mission.name,
-        wall_time=time.perf_counter() - t_start, options=options)
+        wall_time=time.perf_counter() - t_start, options=options, inputs=mission.inputs)
     result.structure = switching_structure(result.time, tau, problem.tau_min, problem.tau_max)
     return result
 

@@ -16,6 +16,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from .. import interrupt
 from ..config import Mission, StppSettings
 from ..problem import Problem
 from ..nlp.backends import from_return_code
@@ -60,7 +61,7 @@ class _Nlp:
 
     def intermediate(self, alg_mod, iter_count, *args):
         self.iterations = iter_count
-        return True
+        return not interrupt.pending()  # False stops Ipopt
 
 
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
@@ -103,6 +104,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         nlp.add_option(key, value)
     try:
         z, info = nlp.solve(z0)
+        interrupt.check()
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "final_time": float("nan"), "durations": start[0], "thrusts": start[1],
@@ -240,7 +242,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         iterations=best["iterations"],
         nlp_final_time=nlp.final_time if nlp.converged else float("nan"),
         mission_yaml=mission.to_yaml(), mission_name=mission.name,
-        wall_time=time.perf_counter() - t_start,
+        wall_time=time.perf_counter() - t_start, inputs=mission.inputs,
         options={"tol": settings.tol, "rtol": settings.rtol, "atol": settings.atol,
                  "max_iter": settings.max_iter, "starts": settings.starts,
                  "seed": settings.seed, "hessian_approximation": "limited-memory"})

@@ -1,0 +1,4 @@
+"""``python -m auvplan`` runs the command line."""
+from .cli import main
+
+main()

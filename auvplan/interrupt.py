@@ -1,0 +1,53 @@
+"""SIGINT and SIGTERM that cannot be swallowed.
+
+A signal that arrives inside an Ipopt callback would raise there, and the wrapper
+would turn it into a failed evaluation and carry on. So the handler also *records* the
+signal: solver loops ask :func:`pending` (and stop Ipopt through its intermediate
+callback) and call :func:`check` after every solve, which raises again.
+"""
+from __future__ import annotations
+
+import signal
+
+_pending: int | None = None
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM was received; ``exit_code`` is 128 + the signal number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+        self.exit_code = 128 + signum
+
+
+def _handler(signum, frame):
+    global _pending
+    _pending = signum
+    raise Interrupted(signum)
+
+
+def install():
+    """Install the handlers (main thread only); returns the previous ones."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
+
+
+def restore(previous):
+    global _pending
+    _pending = None
+    for s, h in (previous or {}).items():
+        signal.signal(s, h)
+
+
+def pending() -> bool:
+    return _pending is not None
+
+
+def check():
+    """Raise :class:`Interrupted` if a signal arrived (even if it was swallowed)."""
+    if _pending is not None:
+        raise Interrupted(_pending)

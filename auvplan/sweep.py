@@ -1,0 +1,210 @@
+"""Batch sweeps: for each mission one NLP, then STPP_p for each p, a result file per case.
+
+Each mission's cases run in order (STPP_p warm-starts from the mission's NLP and from
+STPP_{p-1}); missions are independent and run in parallel with ``jobs`` > 1 (forked
+processes) or on a Dask cluster (``scheduler``). Every case is deterministic, so the
+results do not depend on how they were scheduled. A failed case is recorded and the
+sweep goes on. With ``resume``, a case whose result file exists and was made from the
+same inputs (the SHA-256 of the resolved mission, the settings and p, stored in the
+file as ``input_hash``) is read instead of solved.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import multiprocessing as mp
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import h5py
+
+from .config import Mission, as_mapping, with_overrides
+from .io import read_result, write_result
+
+COLUMNS = ("mission", "p", "final_time", "ratio_to_nlp", "status", "time_s", "file",
+           "message")
+
+
+def case_hash(mission: Mission, p) -> str:
+    """SHA-256 of everything a case's result depends on."""
+    text = mission.to_yaml() + repr(as_mapping(mission.nlp)) + repr(as_mapping(mission.stpp))
+    return hashlib.sha256(f"{text}|case={p}".encode()).hexdigest()
+
+
+def _reusable(path: Path, digest: str):
+    if not path.exists():
+        return None
+    try:
+        with h5py.File(path, "r") as fh:
+            if fh.attrs.get("input_hash") != digest:
+                return None
+        result = read_result(path)
+    except Exception:  # unreadable or stale: solve again
+        return None
+    return result if result.converged else None
+
+
+def _row(mission, p, result, wall, path, nlp_T, message=""):
+    T = result.final_time if result is not None and result.converged else float("nan")
+    return {"mission": mission.name, "p": "nlp" if p is None else p, "final_time": T,
+            "ratio_to_nlp": T / nlp_T if nlp_T == nlp_T and nlp_T else float("nan"),
+            "status": result.status if result is not None else "error",
+            "time_s": round(wall, 3), "file": str(path), "message": message}
+
+
+def mission_cases(mission: Mission, switches, outdir, resume=False, progress=None):
+    """Run one mission's NLP and STPP_p cases; returns their summary rows."""
+    from .nlp.method import solve_nlp
+    from .stpp.method import solve_stpp
+
+    say = progress or (lambda msg: None)
+    outdir = Path(outdir)
+    rows = []
+    path = outdir / f"{mission.name}-nlp.h5"
+    digest = case_hash(mission, "nlp")
+    t0 = time.perf_counter()
+    nlp = _reusable(path, digest) if resume else None
+    reused = nlp is not None
+    try:
+        if nlp is None:
+            nlp = solve_nlp(mission)
+            write_result(path, nlp, {"input_hash": digest})
+        message = "reused" if reused else ""
+    except Exception as exc:  # record and go on
+        nlp, message = None, f"{type(exc).__name__}: {exc}"
+    nlp_T = nlp.final_time if nlp is not None and nlp.converged else float("nan")
+    rows.append(_row(mission, None, nlp, time.perf_counter() - t0, path, nlp_T, message))
+    say(f"{mission.name}: NLP {rows[-1]['status']}")
+    previous = None
+    for p in switches:
+        path = outdir / f"{mission.name}-stpp{p}.h5"
+        t0 = time.perf_counter()
+        if nlp is None or not nlp.converged:
+            rows.append(_row(mission, p, None, 0.0, "", nlp_T,
+                             "skipped: the mission's NLP did not converge"))
+            continue
+        digest = case_hash(mission, p)
+        result = _reusable(path, digest) if resume else None
+        message = "reused" if result is not None else ""
+        try:
+            if result is None:
+                settings = with_overrides(mission.stpp, switches=p, jobs=1)
+                result = solve_stpp(mission, settings, nlp=nlp, previous=previous)
+                write_result(path, result, {"input_hash": digest})
+        except Exception as exc:
+            result, message = None, f"{type(exc).__name__}: {exc}"
+        rows.append(_row(mission, p, result, time.perf_counter() - t0, path, nlp_T, message))
+        say(f"{mission.name}: STPP_{p} {rows[-1]['status']}")
+        previous = result if result is not None and result.converged else None
+    return rows
+
+
+def _worker(args):
+    return mission_cases(*args)
+
+
+def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
+              progress=None):
+    """Run every mission's cases; returns all summary rows (missions in order).
+
+    Parameters
+    ----------
+    missions : list of Mission
+    switches : list of int
+    outdir : path
+    jobs : int
+        Processes on this machine (missions in parallel).
+    resume : bool
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:port``); needs ``auvplan[cluster]``.
+    """
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    tasks = [(m, list(switches), str(outdir), resume) for m in missions]
+    if scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            from .errors import ConfigError
+
+            raise ConfigError("--scheduler needs Dask: pip install 'auvplan[cluster]'") \
+                from None
+        with Client(scheduler) as client:
+            futures = client.map(_worker, tasks, pure=False)
+            results = client.gather(futures)
+    elif jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(min(jobs, len(tasks)),
+                                 mp_context=mp.get_context("fork")) as pool:
+            results = list(pool.map(_worker, tasks))
+    else:
+        results = []
+        for t in tasks:
+            results.append(mission_cases(*t, progress=progress))
+    rows = [r for rs in results for r in rs]
+    write_summary(rows, outdir)
+    return rows
+
+
+def write_summary(rows, outdir):
+    """``summary.csv`` and ``summary.png`` (T against p, the NLP bound dashed)."""
+    outdir = Path(outdir)
+    with open(outdir / "summary.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    for name in dict.fromkeys(r["mission"] for r in rows):
+        mine = [r for r in rows if r["mission"] == name]
+        pts = [(r["p"], r["final_time"]) for r in mine if r["p"] != "nlp"
+               and r["final_time"] == r["final_time"]]
+        line = ax.plot([p for p, _ in pts], [t for _, t in pts], "o-", label=name)[0]
+        nlp = [r["final_time"] for r in mine if r["p"] == "nlp"]
+        if nlp and nlp[0] == nlp[0]:
+            ax.axhline(nlp[0], color=line.get_color(), ls="--", lw=1)
+    ax.set_xlabel("number of switching times p")
+    ax.set_ylabel("final time T (s)")
+    ax.set_title("STPP_p final time; dashed: NLP bound")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.savefig(outdir / "summary.png", dpi=110)
+    plt.close(fig)
+
+
+def format_table(rows) -> str:
+    """The summary as a plain-text table."""
+    head = f"{'mission':<20} {'p':>4} {'T (s)':>11} {'T/T_NLP':>8} {'status':<14} {'time (s)':>8}"
+    out = [head, "-" * len(head)]
+    for r in rows:
+        T = f"{r['final_time']:.6f}" if r["final_time"] == r["final_time"] else "-"
+        ratio = f"{r['ratio_to_nlp']:.4f}" if r["ratio_to_nlp"] == r["ratio_to_nlp"] else "-"
+        out.append(f"{r['mission']:<20} {str(r['p']):>4} {T:>11} {ratio:>8} "
+                   f"{r['status']:<14} {r['time_s']:>8.1f}")
+    return "\n".join(out)
+
+
+def parse_switches(text: str) -> list:
+    """'1-6' or '1,3,5' -> a sorted list of switch counts."""
+    out = set()
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            a, b = part.split("-", 1)
+            lo, hi = int(a), int(b)
+            if lo > hi:
+                raise ValueError(text)
+            out.update(range(lo, hi + 1))
+        else:
+            out.add(int(part))
+    if not out or min(out) < 1 or max(out) > 50:
+        raise ValueError(text)
+    return sorted(out)
+
+
+__all__ = ["run_sweep", "mission_cases", "parse_switches", "format_table"]

@@ -1,0 +1,262 @@
+"""Result files, show/verify/plot, interruption safety and batch sweeps."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from auvplan.cli import cli
+from auvplan.config import load_mission, with_overrides
+from auvplan.io import read_result, write_result
+from auvplan.nlp.method import solve_nlp
+from auvplan.stpp.method import solve_stpp
+from conftest import CONFIGS
+
+SURVEY = CONFIGS / "survey_dive_turn.yaml"
+PROVENANCE = ("auvplan_version", "python_version", "numpy_version", "scipy_version",
+              "pyomo_version", "casadi_version", "cyipopt_version", "h5py_version",
+              "hdf5_version", "ipopt_version", "command", "created", "host", "inputs",
+              "inputs_sha256")
+
+
+@pytest.fixture(scope="module")
+def results():
+    mission = load_mission(SURVEY)
+    nlp = solve_nlp(mission, with_overrides(mission.nlp, refine=(40,)))
+    stpp = solve_stpp(mission, with_overrides(mission.stpp, switches=2, starts=2), nlp=nlp)
+    assert nlp.converged and stpp.converged
+    return mission, nlp, stpp
+
+
+def test_round_trip_both_kinds(results, tmp_path):
+    _, nlp, stpp = results
+    for res in (nlp, stpp):
+        path = write_result(tmp_path / f"{res.method}.h5", res)
+        back = read_result(path)
+        assert type(back) is type(res) and back.status == res.status
+        assert back.final_time == res.final_time
+        for name in ("time", "state", "control"):
+            np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
+        assert back.mission_yaml == res.mission_yaml
+    back = read_result(tmp_path / "stpp.h5")
+    np.testing.assert_array_equal(back.durations, stpp.durations)
+    np.testing.assert_array_equal(back.thrusts, stpp.thrusts)
+    assert back.terminal_error == stpp.terminal_error and back.starts == stpp.starts
+    back = read_result(tmp_path / "nlp.h5")
+    np.testing.assert_array_equal(back.costate, nlp.costate)
+    assert back.structure == nlp.structure and back.levels[0].nodes == 40
+
+
+def test_provenance_and_schema(results, tmp_path):
+    mission, nlp, _ = results
+    path = write_result(tmp_path / "n.h5", nlp)
+    with h5py.File(path) as fh:
+        for key in PROVENANCE:
+            assert key in fh.attrs, key
+        assert list(fh.attrs["inputs"]) == [str(SURVEY), str(CONFIGS / "survey_auv.yaml")]
+        import hashlib
+        assert fh.attrs["inputs_sha256"][0] == hashlib.sha256(SURVEY.read_bytes()).hexdigest()
+        state = fh["trajectory/state"]
+        assert state.dims[0][0].name == "/trajectory/time"      # dimension scale attached
+        assert fh["trajectory/control"].dims[0][0].name == "/trajectory/control_time"
+        assert fh["trajectory/time"].attrs["units"] == "s"
+
+
+def test_show_prints_summary_and_json(results, tmp_path):
+    _, _, stpp = results
+    path = write_result(tmp_path / "s.h5", stpp)
+    res = CliRunner().invoke(cli, ["show", str(path), "--json"])
+    assert res.exit_code == 0, res.stderr
+    info = json.loads(res.stdout)
+    assert info["method"] == "stpp" and info["switches"] == 2 and len(info["arcs"]) == 3
+    assert info["provenance"]["auvplan_version"]
+    res = CliRunner().invoke(cli, ["show", str(path)])
+    assert "terminal error" in res.stdout and "arc" in res.stdout
+
+
+def test_verify_good_and_tampered(results, tmp_path):
+    _, _, stpp = results
+    path = write_result(tmp_path / "s.h5", stpp)
+    res = CliRunner().invoke(cli, ["verify", str(path), "--json"])
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["terminal_error"] < 1e-7
+    with h5py.File(path, "r+") as fh:
+        fh["arcs/thrust"][1, 0] += 1.0          # one thrust value changed by 1 N
+    res = CliRunner().invoke(cli, ["verify", str(path), "--json"])
+    assert res.exit_code == 3
+    assert json.loads(res.stdout)["terminal_error"] > 1e-3
+
+
+def test_plot_writes_png_with_18_axes(results, tmp_path):
+    from auvplan.plots import plot_results
+
+    _, nlp, stpp = results
+    fig = plot_results([nlp, stpp], tmp_path / "f.png")
+    assert len(fig.axes) == 18
+    assert all(ax.get_ylabel() for ax in fig.axes)
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+    a, b = write_result(tmp_path / "a.h5", nlp), write_result(tmp_path / "b.h5", stpp)
+    res = CliRunner().invoke(cli, ["plot", str(a), "--compare", str(b), "-o",
+                                   str(tmp_path / "c.svg")])
+    assert res.exit_code == 0 and (tmp_path / "c.svg").stat().st_size > 10_000
+
+
+WRITER = """
+import pickle, sys
+from auvplan.io import write_result
+res = pickle.load(open(sys.argv[1], "rb"))
+print("ready", flush=True)
+while True:
+    write_result(sys.argv[2], res)
+"""
+
+
+def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path):
+    import pickle
+
+    _, nlp, _ = results
+    big = nlp
+    big.state = np.repeat(nlp.state, 200, axis=0)       # a slower write
+    big.time = np.linspace(0, nlp.final_time, big.state.shape[0])
+    big.control = np.repeat(nlp.control, 200, axis=0)[: big.state.shape[0] - 1]
+    pkl = tmp_path / "r.pkl"
+    pkl.write_bytes(pickle.dumps(big))
+    target = tmp_path / "out" / "r.h5"
+    rng = np.random.default_rng(7)
+    for trial in range(8):
+        proc = subprocess.Popen([sys.executable, "-c", WRITER, str(pkl), str(target)],
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.0, 0.4))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        if target.exists():
+            back = read_result(target)                  # complete and readable
+            np.testing.assert_array_equal(back.state, big.state)
+        leftovers = [p for p in target.parent.iterdir() if p.name.startswith(".")]
+        assert len(leftovers) <= 1                       # at most the killed temporary
+    write_result(target, big)                            # a later run cleans it up
+    assert [p.name for p in target.parent.iterdir()] == ["r.h5"]
+
+
+def test_sigterm_during_solve_leaves_nothing(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "auvplan", "nlp", "--refine", "100,400",
+                             "-o", "r.h5"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "interrupted (SIGTERM)" in err.strip().splitlines()[-1]
+    assert list(tmp_path.iterdir()) == []
+
+
+def _sweep_missions(tmp_path):
+    paths = []
+    for name, src in (("m-survey", SURVEY), ("m-paper", CONFIGS / "paper_mission.yaml")):
+        data = yaml.safe_load(src.read_text())
+        data["vehicle"] = str(CONFIGS / data["vehicle"])
+        data["name"] = name
+        data["nlp"] = {"nodes": 40}
+        data["stpp"] = {"starts": 2}
+        p = tmp_path / f"{name}.yaml"
+        p.write_text(yaml.safe_dump(data))
+        paths.append(str(p))
+    return paths
+
+
+def _arcs(directory):
+    out = {}
+    for f in sorted(Path(directory).glob("*-stpp*.h5")):
+        with h5py.File(f) as fh:
+            out[f.name] = (fh["arcs/duration"][()], fh["arcs/thrust"][()])
+    return out
+
+
+@pytest.fixture(scope="module")
+def sweeps(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sweep")
+    missions = _sweep_missions(tmp)
+    runner = CliRunner()
+    serial = runner.invoke(cli, ["sweep", *missions, "-p", "1-2", "-o", str(tmp / "a"),
+                                 "--json", "-q"])
+    parallel = runner.invoke(cli, ["sweep", *missions, "-p", "1-2", "-o", str(tmp / "b"),
+                                   "--jobs", "2", "--json", "-q"])
+    return tmp, missions, serial, parallel
+
+
+def test_sweep_serial_and_parallel_are_identical(sweeps):
+    tmp, _, serial, parallel = sweeps
+    assert serial.exit_code == 0, serial.stderr
+    assert parallel.exit_code == 0, parallel.stderr
+    rows_a = [json.loads(l) for l in serial.stdout.splitlines()]
+    rows_b = [json.loads(l) for l in parallel.stdout.splitlines()]
+    assert len(rows_a) == 6
+    key = lambda r: (r["mission"], str(r["p"]), r["final_time"], r["status"])
+    assert [key(r) for r in rows_a] == [key(r) for r in rows_b]
+    a, b = _arcs(tmp / "a"), _arcs(tmp / "b")
+    assert a.keys() == b.keys() and len(a) == 4
+    for k in a:
+        np.testing.assert_array_equal(a[k][0], b[k][0])
+        np.testing.assert_array_equal(a[k][1], b[k][1])
+    assert (tmp / "a" / "summary.csv").read_text().count("\n") == 7
+    assert (tmp / "a" / "summary.png").stat().st_size > 5_000
+
+
+def test_sweep_resume_solves_only_what_is_missing(sweeps):
+    tmp, missions, _, _ = sweeps
+    out = tmp / "a"
+    (out / "m-paper-stpp2.h5").unlink()
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("*.h5")}
+    res = CliRunner().invoke(cli, ["sweep", *missions, "-p", "1-2", "-o", str(out),
+                                   "--resume", "--json", "-q"])
+    assert res.exit_code == 0, res.stderr
+    rows = [json.loads(l) for l in res.stdout.splitlines()]
+    assert sum(r["message"] == "reused" for r in rows) == 5
+    after = {p.name: p.stat().st_mtime_ns for p in out.glob("*.h5")}
+    assert "m-paper-stpp2.h5" in after
+    assert all(after[k] == v for k, v in before.items())
+
+
+def test_sweep_with_a_failing_case_finishes_the_others(tmp_path):
+    missions = _sweep_missions(tmp_path)
+    bad = yaml.safe_load(Path(missions[0]).read_text())
+    bad["nlp"] = {"nodes": 40, "max_iter": 2}            # this mission's NLP cannot converge
+    Path(missions[0]).write_text(yaml.safe_dump(bad))
+    res = CliRunner().invoke(cli, ["sweep", *missions, "-p", "1", "-o", str(tmp_path / "o"),
+                                   "--json", "-q"])
+    assert res.exit_code == 3
+    rows = [json.loads(l) for l in res.stdout.splitlines()]
+    by = {(r["mission"], str(r["p"])): r for r in rows}
+    assert by[("m-survey", "nlp")]["status"] == "not_converged"
+    assert "skipped" in by[("m-survey", "1")]["message"]
+    assert by[("m-paper", "1")]["status"] == "optimal"
+
+
+def test_sweep_rejects_bad_input_before_solving(tmp_path):
+    res = CliRunner().invoke(cli, ["sweep", str(tmp_path / "missing.yaml"), "-o",
+                                   str(tmp_path / "o")])
+    assert res.exit_code == 2 and not (tmp_path / "o").exists()
+    res = CliRunner().invoke(cli, ["sweep", "-p", "0-3", "-o", str(tmp_path / "o")])
+    assert res.exit_code == 2
+
+
+def test_sweep_on_a_local_dask_cluster(sweeps):
+    distributed = pytest.importorskip("distributed")
+    tmp, missions, serial, _ = sweeps
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        res = CliRunner().invoke(cli, ["sweep", *missions, "-p", "1-2", "-o",
+                                       str(tmp / "d"), "--scheduler",
+                                       cluster.scheduler_address, "--json", "-q"])
+    assert res.exit_code == 0, res.stderr
+    key = lambda r: (r["mission"], str(r["p"]), r["final_time"], r["status"])
+    assert [key(json.loads(l)) for l in res.stdout.splitlines()] == \
+        [key(json.loads(l)) for l in serial.stdout.splitlines()]
