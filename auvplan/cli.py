@@ -72,12 +72,14 @@ def cli(ctx, debug):
     ctx.obj = {"debug": debug}
 
 
-def _positive_int(minimum):
+def _positive_int(minimum, maximum=None):
     def convert(ctx, param, value):
         if value is None:
             return None
         if value < minimum:
             raise click.BadParameter(f"must be at least {minimum}, not {value}")
+        if maximum is not None and value > maximum:
+            raise click.BadParameter(f"must be at most {maximum}, not {value}")
         return value
 
     return convert
@@ -95,10 +97,33 @@ def _grid_list(ctx, param, value):
     return grids
 
 
+class _Progress:
+    """Progress on stderr: one line per stage; Ipopt iterations as one updating line
+    when stderr is a terminal. Nothing of it goes to stdout."""
+
+    def __init__(self):
+        self.tty = sys.stderr.isatty()
+        self.open_line = False
+
+    def __call__(self, msg):
+        self._end_line()
+        click.echo(f"auvplan: {msg}", err=True)
+
+    def iteration(self, label, it, objective, infeasibility):
+        if not self.tty:
+            return
+        click.echo(f"\rauvplan: {label}: iteration {it:4d}  objective {objective:.6f}  "
+                   f"infeasibility {infeasibility:.1e}   ", err=True, nl=False)
+        self.open_line = True
+
+    def _end_line(self):
+        if self.open_line:
+            click.echo("", err=True)
+            self.open_line = False
+
+
 def _progress(quiet):
-    if quiet:
-        return None
-    return lambda msg: click.echo(f"auvplan: {msg}", err=True)
+    return None if quiet else _Progress()
 
 
 def _emit(payload: dict, as_json: bool, line: str):
@@ -110,7 +135,7 @@ def _emit(payload: dict, as_json: bool, line: str):
 
 @cli.command()
 @click.argument("mission", required=False)
-@click.option("--nodes", type=int, callback=_positive_int(2),
+@click.option("--nodes", type=int, callback=_positive_int(2, 100_000),
               help="Grid size N of a single solve.")
 @click.option("--refine", callback=_grid_list, metavar="N1,N2,...",
               help="Refinement schedule, e.g. 100,400,1000,4000.")
@@ -145,8 +170,8 @@ def nlp(mission, nodes, refine, solver, time_limit, output, as_json, quiet):
 
 @cli.command()
 @click.argument("mission", required=False)
-@click.option("--switches", "-p", type=int, callback=_positive_int(1),
-              help="Number p of switching times (p + 1 arcs).")
+@click.option("--switches", "-p", type=int, callback=_positive_int(1, 50),
+              help="Number p of switching times (p + 1 arcs), 1 to 50.")
 @click.option("--from", "from_nlp", type=click.Path(dir_okay=False),
               help="NLP result whose switching structure seeds the starts.")
 @click.option("--starts", type=int, callback=_positive_int(1),

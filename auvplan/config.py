@@ -371,6 +371,9 @@ _VEHICLE_REQUIRED = ("mass", "inertia", "center_of_gravity", "center_of_buoyancy
 
 
 def _vehicle(chk: _Checker, data, default_name: str) -> Vehicle:
+    if isinstance(data, dict) and ("vehicle" in data or "final_state" in data):
+        raise chk.error(None, "is a mission, not a vehicle (it has "
+                              f"'{'vehicle' if 'vehicle' in data else 'final_state'}')")
     chk.mapping(data, _VEHICLE_KEYS, _VEHICLE_REQUIRED)
     name = chk.string(data, "name") if "name" in data else default_name
     if "description" in data:

@@ -151,6 +151,8 @@ def write_nlp(path, result, attrs=None) -> Path:
     with atomic_h5(path) as fh:
         _common_attrs(fh, result, "nlp", attrs)
         fh.attrs["solver"] = result.solver
+        if result.diagnosis:
+            fh.attrs["diagnosis"] = result.diagnosis
         fh.attrs["nodes"] = result.nodes
         fh.attrs["wall_time"] = result.wall_time
         _trajectory(fh, result)
@@ -269,7 +271,8 @@ def read_nlp(path):
             mission_name=str(fh.attrs.get("mission", "")),
             wall_time=float(fh.attrs.get("wall_time", 0.0)), structure=structure,
             options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {},
-            inputs=tuple(fh.attrs.get("inputs", ())))
+            inputs=tuple(fh.attrs.get("inputs", ())),
+            diagnosis=str(fh.attrs.get("diagnosis", "")))
 
 
 def _open(path):

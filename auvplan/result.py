@@ -82,6 +82,7 @@ class NlpResult:
     structure: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
     inputs: tuple = ()
+    diagnosis: str = ""
     method: str = "nlp"
 
     @property
@@ -98,7 +99,8 @@ class NlpResult:
         if self.converged:
             return f"T = {self.final_time:.6f} s ({self.status}, N = {self.nodes})"
         where = f" at N = {last.nodes} (Ipopt: {last.ipopt_status})" if last else ""
-        return f"the NLP did not converge{where}: status {self.status}"
+        why = f"; {self.diagnosis}" if self.diagnosis else ""
+        return f"the NLP did not converge{where}: status {self.status}{why}"
 
 
 @dataclass

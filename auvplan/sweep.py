@@ -139,8 +139,12 @@ def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
             results = list(pool.map(_worker, tasks))
     else:
         results = []
-        for t in tasks:
-            results.append(mission_cases(*t, progress=progress))
+        for i, t in enumerate(tasks, 1):
+            say = None
+            if progress is not None:
+                def say(msg, i=i):
+                    progress(f"[mission {i}/{len(tasks)}] {msg}")
+            results.append(mission_cases(*t, progress=say))
     rows = [r for rs in results for r in rs]
     write_summary(rows, outdir)
     return rows

@@ -88,13 +88,14 @@ def parse(text: str, file: str) -> Document:
     """
     if len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
         raise ConfigError(f"larger than the {MAX_FILE_BYTES} bytes accepted", file=file)
+    _check_events(text, file)
     try:
         nodes = list(yaml.compose_all(text, Loader=yaml.SafeLoader))
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else None
         problem = exc.problem or exc.context or "invalid YAML"
-        if "\t" in problem or "tab" in problem:
+        if "\t" in problem or "'\\t'" in problem or "tab" in problem:
             problem = "tab characters cannot indent YAML (use spaces)"
         raise ConfigError(f"YAML syntax error: {problem}", file=file, line=line) from None
     except yaml.YAMLError as exc:
@@ -111,6 +112,26 @@ def parse(text: str, file: str) -> Document:
     lines[()] = root.start_mark.line + 1
     data = _convert(root, (), lines, file, set(), 0, yaml.SafeLoader(""))
     return Document(data, lines, file)
+
+
+def _check_events(text: str, file: str):
+    """Refuse aliases and deep nesting from the (iterative) event stream, before the
+    (recursive) composer sees them."""
+    depth = 0
+    try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ConfigError(f"nested deeper than {MAX_DEPTH} levels", file=file,
+                                      line=event.start_mark.line + 1)
+            elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                depth -= 1
+            elif isinstance(event, yaml.AliasEvent):
+                raise ConfigError("YAML aliases (*name) are not accepted", file=file,
+                                  line=event.start_mark.line + 1)
+    except yaml.YAMLError:
+        return  # the composer reports syntax errors with their context
 
 
 def load(path: Path) -> Document:

@@ -155,7 +155,13 @@ class SolveReport:
 
 
 class Compiled:
-    """A model compiled for a backend; :meth:`solve` solves it from the current values."""
+    """A model compiled for a backend; :meth:`solve` solves it from the current values.
+
+    ``monitor``, if set, is called as ``monitor(label, iteration, objective,
+    infeasibility)`` by backends that see Ipopt's iterations.
+    """
+
+    monitor = None
 
     def solve(self, warm_start: bool = False) -> SolveReport:  # pragma: no cover
         raise NotImplementedError

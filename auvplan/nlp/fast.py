@@ -223,6 +223,7 @@ class _MapCompiled(Compiled):
         self.first = True
         self.last_x = None
         self.iterations = 0
+        self.monitor = None  # monitor(label, iteration, objective, infeasibility)
 
     # -- evaluation (also used by the tests) ------------------------------------------
     def _Z(self, x):
@@ -274,8 +275,10 @@ class _MapCompiled(Compiled):
     def hessianstructure(self):
         return self.hess_rows, self.hess_cols
 
-    def intermediate(self, alg_mod, iter_count, *args):
+    def intermediate(self, alg_mod, iter_count, obj_value, inf_pr, *args):
         self.iterations = iter_count
+        if self.monitor is not None:
+            self.monitor(f"N = {self.N}", iter_count, obj_value, inf_pr)
         return not interrupt.pending()  # False stops Ipopt
 
     def solve(self, warm_start=False):

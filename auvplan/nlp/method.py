@@ -110,6 +110,7 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
         model = tr.build_model(problem, N, sharing)
         build = time.perf_counter() - t0
         compiled = backend.compile(model, options)
+        compiled.monitor = getattr(progress, "iteration", None)
         if previous is None:
             stats, previous = _cold_level(problem, model, compiled, N, settings, say)
         else:
@@ -141,7 +142,24 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
         mission_yaml=mission.to_yaml(), mission_name=mission.name,
         wall_time=time.perf_counter() - t_start, options=options, inputs=mission.inputs)
     result.structure = switching_structure(result.time, tau, problem.tau_min, problem.tau_max)
+    if not result.converged:
+        result.diagnosis = diagnose(problem, result)
     return result
+
+
+def diagnose(problem: Problem, result: NlpResult) -> str:
+    """Which constraint set an unconverged NLP could not meet, in words."""
+    from ..config import STATE_NAMES
+
+    if not np.all(np.isfinite(result.state)) or not np.isfinite(result.final_time):
+        return "the iterate holds invalid numbers (NaN or inf)"
+    d = np.abs(tr.heun_defects(problem, result.final_time, result.state, result.control))
+    k, i = np.unravel_index(int(np.argmax(d)), d.shape)
+    what = ("the dynamics (Heun defects) could not be met between the fixed initial and "
+            "final states within the thrust bounds" if result.status == "infeasible" else
+            "the dynamics (Heun defects) are not yet met")
+    return (f"{what}: largest defect {d[k, i]:.3g} in {STATE_NAMES[i]} on interval {k} "
+            f"(t = {result.time[k]:.3f} s)")
 
 
 def _cold_level(problem, model, compiled, N, settings, say):

@@ -1,0 +1,2 @@
+vehicle: paper-auv
+final_state: {x: yes}

@@ -1,0 +1,2 @@
+vehicle: inertia_not_symmetric_vehicle.yaml
+final_state: {x: 5, y: 3}

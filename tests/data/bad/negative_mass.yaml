@@ -1,0 +1,2 @@
+vehicle: negative_mass_vehicle.yaml
+final_state: {x: 5, y: 3}

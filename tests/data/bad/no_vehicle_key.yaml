@@ -1,0 +1,1 @@
+final_state: {x: 5}

@@ -1,0 +1,3 @@
+vehicle: paper-auv
+name: café
+final_state: {x: 5}

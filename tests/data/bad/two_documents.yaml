@@ -1,0 +1,4 @@
+vehicle: paper-auv
+final_state: {x: 5}
+---
+vehicle: paper-auv

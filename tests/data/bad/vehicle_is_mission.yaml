@@ -1,0 +1,2 @@
+vehicle: vehicle_is_mission.yaml
+final_state: {x: 5}

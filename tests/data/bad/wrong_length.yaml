@@ -1,0 +1,2 @@
+vehicle: wrong_length_vehicle.yaml
+final_state: {x: 5, y: 3}

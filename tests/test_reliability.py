@@ -1,0 +1,270 @@
+"""Reliability: malformed input, impossible missions, forced failures, interruptions,
+fuzzing. Nothing is lost, nothing unconverged is passed off as a solution."""
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from auvplan.cli import cli
+from auvplan.config import load_mission, load_mission_text
+from auvplan.errors import ConfigError
+from conftest import CONFIGS
+
+DATA = Path(__file__).parent / "data"
+BAD = DATA / "bad"
+EXPECTED = [tuple(line.split("\t", 1)) for line in (BAD / "EXPECTED.tsv").read_text()
+            .splitlines() if line and not line.startswith("#")]
+
+
+def test_corpus_is_large_enough():
+    assert len(EXPECTED) >= 25
+    listed = {f for f, _ in EXPECTED}
+    cases = {p.name for p in BAD.glob("*.yaml") if not p.name.endswith("_vehicle.yaml")}
+    assert listed == cases
+
+
+@pytest.fixture
+def corpus(tmp_path, monkeypatch):
+    work = tmp_path / "bad"
+    shutil.copytree(BAD, work)
+    monkeypatch.chdir(work)
+    return work
+
+
+@pytest.mark.parametrize("case,message", EXPECTED, ids=[c for c, _ in EXPECTED])
+def test_malformed_input(corpus, case, message):
+    before = sorted(p.name for p in corpus.iterdir())
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(cli, ["nlp", case])
+    elapsed = time.perf_counter() - t0
+    assert res.exit_code == 2
+    assert res.stderr.splitlines() == [message]
+    assert "Traceback" not in res.output
+    assert elapsed < 1.0
+    assert sorted(p.name for p in corpus.iterdir()) == before
+
+
+def test_ten_megabyte_file_is_refused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    Path("big.yaml").write_text("vehicle: paper-auv\nfinal_state: {x: 5}\n" + "#" * 10_000_000)
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(cli, ["stpp", "big.yaml", "-p", "2"])
+    assert time.perf_counter() - t0 < 1.0
+    assert res.exit_code == 2
+    assert res.stderr.splitlines() == [
+        f"auvplan: big.yaml: file is {Path('big.yaml').stat().st_size} bytes, larger than the "
+        "1000000 accepted"]
+    assert sorted(os.listdir()) == ["big.yaml"]
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["stpp", "--switches", "0"], "must be at least 1, not 0"),
+    (["stpp", "--switches", "-1"], "must be at least 1, not -1"),
+    (["stpp", "--switches", "a"], "'a' is not a valid integer"),
+    (["stpp", "--switches", "100"], "must be at most 50, not 100"),
+    (["nlp", "--nodes", "1"], "must be at least 2, not 1"),
+    (["nlp", "--refine", "100,50"], "grid sizes must be at least 2 and increase"),
+    (["stpp", "-p", "2", "--ramp", "-1"], "must not be negative"),
+    (["sweep", "--switches", "3-1"], "must be like 1-6"),
+])
+def test_bad_options(tmp_path, monkeypatch, args, fragment):
+    monkeypatch.chdir(tmp_path)
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(cli, args)
+    assert time.perf_counter() - t0 < 1.0
+    assert res.exit_code == 2
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("auvplan: ") and fragment in lines[0]
+    assert os.listdir() == []
+
+
+def test_no_traceback_from_the_real_executable(tmp_path):
+    for case in ("syntax_error.yaml", "negative_mass.yaml", "python_tag.yaml"):
+        proc = subprocess.run([sys.executable, "-m", "auvplan", "stpp", str(BAD / case),
+                               "-p", "3"], cwd=tmp_path, capture_output=True, text=True)
+        assert proc.returncode == 2
+        assert len(proc.stderr.splitlines()) == 1 and "Traceback" not in proc.stderr
+        assert proc.stdout == ""
+    assert os.listdir(tmp_path) == []
+
+
+def test_impossible_mission_is_reported_infeasible(tmp_path):
+    out = tmp_path / "r.h5"
+    res = CliRunner().invoke(cli, ["nlp", str(DATA / "cannot_dive.yaml"), "-o", str(out),
+                                   "-q"])
+    assert res.exit_code == 3
+    assert "status infeasible" in res.stdout
+    assert "dynamics (Heun defects) could not be met" in res.stdout
+    _assert_marked_unconverged(out, "infeasible")
+
+
+def _assert_marked_unconverged(path, status):
+    with h5py.File(path) as fh:
+        assert fh.attrs["status"] == status and not fh.attrs["converged"]
+        assert math.isnan(fh.attrs["final_time"])
+        assert "trajectory" not in fh and "arcs" not in fh
+        assert "last_iterate" in fh and "not a solution" in fh["last_iterate"].attrs["warning"]
+
+
+def test_forced_failures_are_never_results(tmp_path, monkeypatch):
+    runner = CliRunner()
+    # Ipopt stopped by the wall-clock limit
+    out = tmp_path / "limit.h5"
+    res = runner.invoke(cli, ["nlp", "--nodes", "200", "--time-limit", "0.01", "-o",
+                              str(out), "-q"])
+    assert res.exit_code == 3
+    _assert_marked_unconverged(out, "not_converged")
+    # STPP stopped by max_iter
+    mission = tmp_path / "m.yaml"
+    mission.write_text("vehicle: paper-auv\nfinal_state: {x: 5, y: 3}\n"
+                       "stpp: {max_iter: 1, starts: 2, warm_nodes: 40}\n")
+    out = tmp_path / "stpp.h5"
+    res = runner.invoke(cli, ["stpp", str(mission), "-p", "2", "-o", str(out), "-q",
+                              "--json"])
+    assert res.exit_code == 3
+    assert '"final_time": null' in res.stdout
+    _assert_marked_unconverged(out, "not_converged")
+    # an invalid number in the dynamics: every cold start evaluates NaN at one node
+    # (at exactly theta = pi/2 the model still gives finite floats, tan = 1.6e16)
+    import auvplan.nlp.method as method
+
+    line = method.straight_line
+
+    def singular(problem, N):
+        chi = line(problem, N)
+        chi[N // 2, 4] = np.nan
+        return chi
+
+    monkeypatch.setattr(method, "straight_line", singular)
+    out = tmp_path / "nan.h5"
+    res = runner.invoke(cli, ["nlp", "--nodes", "30", "-o", str(out), "-q"])
+    assert res.exit_code == 3
+    with h5py.File(out) as fh:
+        assert fh["nlp/levels"][0]["ipopt_status"] == b"Invalid_Number_Detected"
+    _assert_marked_unconverged(out, "error")
+
+
+def test_stpp_start_outside_the_domain_is_an_answer_not_a_crash():
+    from auvplan.config import StppSettings
+    from auvplan.problem import Problem
+    from auvplan.stpp.method import auv_system, solve_shooting
+
+    problem = Problem.from_mission(load_mission())
+    rec = solve_shooting(auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
+                         problem.tau_max, 0, (np.array([30.0]),
+                                              np.array([[0, 0, 0, 0, 5.0, 0]])),
+                         StppSettings(max_iter=20))
+    assert rec["status"] in ("error", "not_converged", "infeasible")
+
+
+WRITER = """
+import pickle, sys
+from auvplan import interrupt
+from auvplan.io import write_result
+interrupt.install()
+res = pickle.load(open(sys.argv[1], "rb"))
+print("ready", flush=True)
+try:
+    while True:
+        write_result(sys.argv[2], res)
+except interrupt.Interrupted as exc:
+    sys.exit(exc.exit_code)
+"""
+
+
+def test_signals_during_the_write_leave_no_partial_or_temporary_file(tmp_path):
+    import pickle
+
+    from auvplan.nlp.method import solve_nlp
+    from auvplan.config import with_overrides
+
+    mission = load_mission()
+    res = solve_nlp(mission, with_overrides(mission.nlp, refine=(30,)))
+    res.state = np.repeat(res.state, 300, axis=0)
+    res.time = np.linspace(0, res.final_time, res.state.shape[0])
+    res.control = np.repeat(res.control, 300, axis=0)[: res.state.shape[0] - 1]
+    pkl = tmp_path / "r.pkl"
+    pkl.write_bytes(pickle.dumps(res))
+    target = tmp_path / "out" / "r.h5"
+    rng = np.random.default_rng(3)
+    trials = 0
+    for sig in (signal.SIGINT, signal.SIGTERM) * 5:
+        proc = subprocess.Popen([sys.executable, "-c", WRITER, str(pkl), str(target)],
+                                stdout=subprocess.PIPE, text=True)
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.0, 0.3))
+        proc.send_signal(sig)
+        assert proc.wait(timeout=30) == 128 + sig
+        names = sorted(p.name for p in target.parent.iterdir()) if target.parent.exists() else []
+        assert names in ([], ["r.h5"])                   # no temporary left behind
+        if names:
+            np.testing.assert_array_equal(
+                __import__("auvplan.io").io.read_result(target).state, res.state)
+        trials += 1
+    assert trials == 10
+
+
+VALID = [p.read_text() for p in sorted(CONFIGS.glob("*mission*.yaml"))] + \
+    [(CONFIGS / "survey_dive_turn.yaml").read_text()]
+
+
+def _mutate(text, data):
+    ops = data.draw(st.lists(st.tuples(st.sampled_from(["delete", "insert", "replace"]),
+                                       st.integers(0, max(len(text) - 1, 0)),
+                                       st.text(alphabet=":-[]{}#&*!|>'\"\t\n 0123456789.eE"
+                                               "abcxyz", min_size=1, max_size=4)),
+                             max_size=6))
+    for op, i, s in ops:
+        if op == "delete":
+            text = text[:i] + text[i + len(s):]
+        elif op == "insert":
+            text = text[:i] + s + text[i:]
+        else:
+            text = text[:i] + s + text[i + len(s):]
+    return text
+
+
+@settings(derandomize=True, max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_fuzzed_configs_raise_only_config_errors(data):
+    base = data.draw(st.sampled_from(VALID))
+    text = _mutate(base.replace("vehicle: paper_auv.yaml", "vehicle: paper-auv")
+                   .replace("vehicle: survey_auv.yaml", "vehicle: paper-auv"), data)
+    try:
+        load_mission_text(text, "fuzz.yaml")
+    except ConfigError as exc:
+        assert "\n" not in str(exc)
+
+
+yaml_values = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=4)
+    | st.dictionaries(st.sampled_from(["vehicle", "final_state", "initial_state", "x",
+                                       "mass", "nlp", "stpp", "nodes", "theta", "name",
+                                       "inertia"]) | st.text(max_size=5), children,
+                      max_size=5), max_leaves=25)
+
+
+@settings(derandomize=True, max_examples=200, deadline=None)
+@given(doc=yaml_values)
+def test_random_yaml_documents_raise_only_config_errors(doc):
+    try:
+        text = yaml.safe_dump(doc)
+    except Exception:
+        return
+    try:
+        load_mission_text(text, "random.yaml")
+    except ConfigError as exc:
+        assert "\n" not in str(exc)
