@@ -323,7 +323,8 @@ def verify(result, tol, as_json):
               help="Further results to overlay.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Figure file, .png/.pdf/.svg (default: RESULT with .png).")
-def plot(result, compare, output):
+@click.option("--pmp", is_flag=True, help="Switching functions over the controls (NLP).")
+def plot(result, compare, output, pmp):
     """Plot states and thrust of a result (and others, overlaid)."""
     from pathlib import Path
 
@@ -334,7 +335,14 @@ def plot(result, compare, output):
     out = output or str(Path(result).with_suffix(".png"))
     if Path(out).suffix.lower() not in (".png", ".pdf", ".svg"):
         raise click.BadParameter("the figure must be .png, .pdf or .svg", param_hint="'-o'")
-    plot_results(results, out)
+    if pmp:
+        from .pmp import check, plot as plot_pmp
+
+        if results[0].method != "nlp" or not results[0].converged:
+            raise ConfigError("--pmp needs a converged NLP result", file=result)
+        plot_pmp(results[0], check(results[0]), out)
+    else:
+        plot_results(results, out)
     click.echo(out)
     return EXIT_OK
 
@@ -377,6 +385,75 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
         click.echo(f"summary: {outdir}/summary.csv, {outdir}/summary.png")
     ok = all(r["status"] in ("optimal", "acceptable") for r in rows)
     return EXIT_OK if ok else EXIT_NOT_CONVERGED
+
+
+@cli.command(name="check")
+@click.argument("result", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+def check_cmd(result, as_json):
+    """Pontryagin check of an NLP result: costate, switching functions, Hamiltonian;
+    written into the file under /pmp."""
+    from .io import read_result
+    from .pmp import check, write
+
+    res = read_result(result)
+    if res.method != "nlp" or not res.converged:
+        raise ConfigError("needs a converged NLP result (the costate comes from its "
+                          "defect multipliers)", file=result)
+    report = check(res)
+    write(result, report)
+    info = {"file": result, **report.summary()}
+    if as_json:
+        click.echo(json.dumps(info, sort_keys=True))
+        return EXIT_OK
+    lines = [f"{result}: Pontryagin check (N = {res.nodes})",
+             f"  Hamiltonian  mean {report.hamiltonian_mean:.6f}, relative spread "
+             f"{report.hamiltonian_spread:.2e} (constant along an extremal)",
+             "  thrust  consistent  decisive  singular arcs (s)"]
+    for name, frac in report.consistency.items():
+        arcs = ", ".join(f"{a:.2f}-{b:.2f}" for a, b in report.singular_arcs[name]) or "-"
+        lines.append(f"  {name:<6}  {frac:10.4f}  {report.decisive[name]:8.3f}  {arcs}")
+    click.echo("\n".join(lines))
+    return EXIT_OK
+
+
+@cli.command(name="robust")
+@click.argument("results", nargs=-1, required=True)
+@click.option("--samples", "-k", type=int, default=1000, show_default=True,
+              callback=_positive_int(1), help="Number of sampled vehicles.")
+@click.option("--spread", type=float, default=0.2, show_default=True,
+              help="Relative half-width of the coefficient factors.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--jobs", "-j", type=int, default=1, callback=_positive_int(1))
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Plot file.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON line per plan on stdout.")
+def robust_cmd(results, samples, spread, seed, jobs, output, as_json):
+    """Fly open-loop plans on vehicles with perturbed damping and added mass."""
+    from .io import read_result
+    from .robust import plot as plot_robust, robustness
+
+    if not 0 <= spread < 1:
+        raise click.BadParameter("must be in [0, 1)", param_hint="'--spread'")
+    loaded = [read_result(p) for p in results]
+    for p, r in zip(results, loaded):
+        if not r.converged:
+            raise ConfigError(f"holds no converged plan (status {r.status})", file=p)
+    rows = robustness(loaded, samples, spread, seed, jobs)
+    if output:
+        plot_robust(rows, output, spread)
+    keys = ("plan", "final_time", "position_median", "position_p90", "position_p99",
+            "attitude_median", "attitude_p90", "attitude_p99", "failed")
+    if as_json:
+        for r in rows:
+            click.echo(json.dumps({k: r[k] for k in keys}, sort_keys=True))
+        return EXIT_OK
+    click.echo(f"{samples} vehicles, spread {spread:g}, seed {seed}: terminal errors")
+    click.echo(f"{'plan':<12} {'T (s)':>9} {'pos med':>9} {'pos p90':>9} {'pos p99':>9} "
+               f"{'att med':>9} {'att p90':>9} {'att p99':>9}")
+    for r in rows:
+        click.echo(f"{r['plan']:<12} {r['final_time']:9.4f} " + " ".join(
+            f"{r[k]:9.2e}" for k in keys[2:8]))
+    return EXIT_OK
 
 
 @cli.command()

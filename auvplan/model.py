@@ -79,17 +79,32 @@ def math_for(*values):
 
 
 def _lin(coeffs, terms):
-    """sum_j coeffs[j] * terms[j], skipping zero coefficients (constant coeffs)."""
+    """sum_j coeffs[j] * terms[j], skipping zero coefficients.
+
+    Coefficients are Python floats, or arrays of one value per vehicle of a batch
+    (:meth:`VehicleModel.batch`), never symbols.
+    """
     out = 0.0
     for c, t in zip(coeffs, terms):
-        if c == 0.0:
-            continue
-        out = out + (t if c == 1.0 else c * t)
+        if c.__class__ is float:
+            if c == 0.0:
+                continue
+            out = out + (t if c == 1.0 else c * t)
+        else:
+            out = out + c * t
     return out
 
 
 def _scale(c, t):
-    return 0.0 if c == 0.0 else (t if c == 1.0 else c * t)
+    if c.__class__ is float:
+        return 0.0 if c == 0.0 else (t if c == 1.0 else c * t)
+    return c * t
+
+
+def _per_vehicle(values):
+    """One float if all vehicles agree, else an array over the batch."""
+    arr = np.asarray(values, float)
+    return float(arr[0]) if np.all(arr == arr[0]) else arr
 
 
 def cross(a, b):
@@ -188,6 +203,29 @@ class VehicleModel:
         self._M = self.M.tolist()
         self._Minv = self.Minv.tolist()
 
+    @classmethod
+    def batch(cls, vehicles):
+        """One model of K vehicles (for sampling): every coefficient that differs is an
+        array over the batch, and :meth:`rhs_array` takes states of shape (12, K).
+
+        The physics is the same code as for one vehicle.
+        """
+        models = [cls(v) for v in vehicles]
+        out = cls(vehicles[0])
+        out.M = np.stack([m.M for m in models])
+        out.Minv = np.stack([m.Minv for m in models])
+        out.G = None  # differs per vehicle
+        out._WB = _per_vehicle([m._WB for m in models])
+        out._mom = [_per_vehicle([m._mom[i] for m in models]) for i in range(3)]
+        out._lin = [_per_vehicle([m._lin[i] for m in models]) for i in range(6)]
+        out._quad = [_per_vehicle([m._quad[i] for m in models]) for i in range(6)]
+        out._M = [[_per_vehicle([m._M[i][j] for m in models]) for j in range(6)]
+                  for i in range(6)]
+        out._Minv = [[_per_vehicle([m._Minv[i][j] for m in models]) for j in range(6)]
+                     for i in range(6)]
+        out.size = len(vehicles)
+        return out
+
     # -- the terms of M nu_dot + C nu + D nu + g = tau --------------------------------
     def coriolis(self, nu, ops=None):
         """C(nu) nu in Kirchhoff form: h = M nu, (nu2 x h1, nu2 x h2 + nu1 x h1).
@@ -205,7 +243,8 @@ class VehicleModel:
     def damping(self, nu, ops=None):
         """D(nu) nu = -(X_u u + X_uu |u| u, ..., N_r r + N_rr |r| r)."""
         ops = ops or math_for(nu)
-        return [-(_scale(a, x) + _scale(b, ops.abs(x) * x)) if b != 0.0 else -_scale(a, x)
+        return [-_scale(a, x) if (b.__class__ is float and b == 0.0)
+                else -(_scale(a, x) + _scale(b, ops.abs(x) * x))
                 for a, b, x in zip(self._lin, self._quad, nu)]
 
     def restoring(self, eta, ops=None):

@@ -83,6 +83,7 @@ class NlpResult:
     options: dict = field(default_factory=dict)
     inputs: tuple = ()
     diagnosis: str = ""
+    level_costates: dict = field(default_factory=dict)  # N -> (T, costate), in memory
     method: str = "nlp"
 
     @property

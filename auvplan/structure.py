@@ -63,7 +63,9 @@ def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None
     codes = classify(tau, np.asarray(tau_min), np.asarray(tau_max), tol)
     names = {v: k for k, v in KINDS.items()}
     out = {}
-    for j, name in enumerate(CONTROL_NAMES):
+    names_j = CONTROL_NAMES if tau.shape[1] == len(CONTROL_NAMES) else \
+        tuple(f"u{j}" for j in range(tau.shape[1]))
+    for j, name in enumerate(names_j):
         arcs = []  # [code, first interval, last interval + 1]
         for k, c in enumerate(codes[:, j]):
             if arcs and arcs[-1][0] == c:

@@ -165,6 +165,8 @@ class MapBackend(Backend):
                 raise SolverError("the map backend needs a model from build_model")
         if getattr(model, "sharing", "expression") != "expression":
             raise SolverError("the map backend needs k1 as named expressions")
+        if (model.nx, model.nu) != (12, 6):
+            raise SolverError("the map backend is written for the 12-state vehicle")
         N = model.N
         times = {"nl_write": 0.0}
         t0 = time.perf_counter()

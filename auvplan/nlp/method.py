@@ -97,12 +97,22 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
         that does not converge; its (unconverged) point is what the result holds.
     """
     settings = settings or mission.nlp
-    problem = Problem.from_mission(mission)
+    result = solve_problem(Problem.from_mission(mission), settings, progress, sharing)
+    result.mission_yaml, result.mission_name = mission.to_yaml(), mission.name
+    result.inputs = mission.inputs
+    return result
+
+
+def solve_problem(problem, settings: NlpSettings, progress=None,
+                  sharing: str = "expression") -> NlpResult:
+    """:func:`solve_nlp` for a :class:`~auvplan.problem.Problem` (or any object with
+    ``rhs``, ``chi0``, ``chiT``, ``tau_min``, ``tau_max`` and ``model.rhs_array``)."""
     backend = get_backend(settings.solver)
     options = _options(settings)
     say = progress or (lambda msg: None)
     t_start = time.perf_counter()
     levels = []
+    level_costates = {}
     previous = None
     for N in settings.refine:
         t_level = time.perf_counter()
@@ -131,6 +141,7 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
         levels.append(stats)
         say(f"N = {N}: {stats.status}, T = {stats.final_time:.6f} s, "
             f"{stats.iterations} iterations, {stats.times['total']:.1f} s")
+        level_costates[N] = (previous[0], previous[3])
         if stats.status not in ("optimal", "acceptable"):
             break
     T, chi, tau, lam, _ = previous
@@ -139,8 +150,8 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
     result = NlpResult(
         status=last.status, final_time=T, time=np.linspace(0.0, T, N + 1), state=chi,
         control=tau, costate=lam, levels=levels, solver=backend.name,
-        mission_yaml=mission.to_yaml(), mission_name=mission.name,
-        wall_time=time.perf_counter() - t_start, options=options, inputs=mission.inputs)
+        wall_time=time.perf_counter() - t_start, options=options)
+    result.level_costates = level_costates
     result.structure = switching_structure(result.time, tau, problem.tau_min, problem.tau_max)
     if not result.converged:
         result.diagnosis = diagnose(problem, result)
@@ -165,7 +176,7 @@ def diagnose(problem: Problem, result: NlpResult) -> str:
 def _cold_level(problem, model, compiled, N, settings, say):
     """Solve from every initial T, keep the best converged point (else the last)."""
     chi0 = straight_line(problem, N)
-    tau0 = np.zeros((N, 6))
+    tau0 = np.zeros((N, len(problem.tau_min)))
     best = None
     starts = []
     times = {}

@@ -60,14 +60,16 @@ def build_model(problem: Problem, N: int, sharing: str = "expression") -> pe.Con
     m.problem = problem
     m.K = pe.RangeSet(0, N)
     m.Kint = pe.RangeSet(0, N - 1)
-    m.I = pe.RangeSet(0, 11)
-    m.J = pe.RangeSet(0, 5)
+    nx, nu = len(problem.chi0), len(problem.tau_min)
+    m.nx, m.nu = nx, nu
+    m.I = pe.RangeSet(0, nx - 1)
+    m.J = pe.RangeSet(0, nu - 1)
     lo, hi = problem.tau_min, problem.tau_max
     m.T = pe.Var(bounds=(T_MIN, None), initialize=1.0)
     m.chi = pe.Var(m.K, m.I, initialize=0.0)
     m.tau = pe.Var(m.Kint, m.J, bounds=lambda m, k, j: (float(lo[j]), float(hi[j])),
                    initialize=0.0)
-    for i in range(12):  # boundary conditions as lb = ub (see module docstring)
+    for i in range(nx):  # boundary conditions as lb = ub (see module docstring)
         m.chi[0, i].setlb(float(problem.chi0[i]))
         m.chi[0, i].setub(float(problem.chi0[i]))
         m.chi[N, i].setlb(float(problem.chiT[i]))
@@ -85,18 +87,18 @@ def build_model(problem: Problem, N: int, sharing: str = "expression") -> pe.Con
         m.k1def = pe.Constraint(m.Kint, m.I)
     m.defect = pe.Constraint(m.Kint, m.I)
     for k in range(N):
-        tau_k = [m.tau[k, j] for j in range(6)]
-        k1 = problem.rhs([m.chi[k, i] for i in range(12)], tau_k)
-        for i in range(12):
+        tau_k = [m.tau[k, j] for j in range(nu)]
+        k1 = problem.rhs([m.chi[k, i] for i in range(nx)], tau_k)
+        for i in range(nx):
             if sharing == "expression":
                 m.k1[k, i] = k1[i]
                 m.pred[k, i] = m.chi[k, i] + h * m.k1[k, i]          # chi_k + h k1
             else:
                 m.k1def[k, i] = m.k1[k, i] - k1[i] == 0
-        pred = ([m.pred[k, i] for i in range(12)] if sharing == "expression" else
-                [m.chi[k, i] + h * m.k1[k, i] for i in range(12)])
+        pred = ([m.pred[k, i] for i in range(nx)] if sharing == "expression" else
+                [m.chi[k, i] + h * m.k1[k, i] for i in range(nx)])
         k2 = problem.rhs(pred, tau_k)
-        for i in range(12):
+        for i in range(nx):
             m.defect[k, i] = (m.chi[k + 1, i] - m.chi[k, i]
                               - (h / 2) * (m.k1[k, i] + k2[i]) == 0)
     m.final_time = pe.Objective(expr=m.T, sense=pe.minimize)
@@ -119,26 +121,26 @@ def initialise(m: pe.ConcreteModel, T: float, chi: np.ndarray, tau: np.ndarray,
     bound_dual : ndarray, shape (N, 6), optional
         Multipliers of the thrust bounds (z_U - z_L).
     """
-    N = m.N
+    N, nx, nu = m.N, m.nx, m.nu
     m.T.set_value(float(T), skip_validation=True)
     for k in range(N + 1):
-        for i in range(12):
+        for i in range(nx):
             m.chi[k, i].set_value(float(chi[k, i]), skip_validation=True)
     for k in range(N):
-        for j in range(6):
+        for j in range(nu):
             m.tau[k, j].set_value(float(tau[k, j]), skip_validation=True)
     if m.sharing == "variable":  # k1 consistent with the states and controls
         k1 = m.problem.model.rhs_array(chi[:-1].T, tau.T).T
         for k in range(N):
-            for i in range(12):
+            for i in range(nx):
                 m.k1[k, i].set_value(float(k1[k, i]))
     if costate is not None:
         for k in range(N):
-            for i in range(12):
+            for i in range(nx):
                 m.dual[m.defect[k, i]] = float(costate[k, i])
     if bound_dual is not None:
         for k in range(N):
-            for j in range(6):
+            for j in range(nu):
                 m.bound_dual[m.tau[k, j]] = float(bound_dual[k, j])
 
 
@@ -154,12 +156,12 @@ def extract(m: pe.ConcreteModel):
         Defect multipliers (NaN where the backend gave none).
     bound_dual : ndarray, shape (N, 6)
     """
-    N = m.N
-    chi = np.array([[m.chi[k, i].value for i in range(12)] for k in range(N + 1)], float)
-    tau = np.array([[m.tau[k, j].value for j in range(6)] for k in range(N)], float)
-    lam = np.array([[m.dual.get(m.defect[k, i], np.nan) for i in range(12)]
+    N, nx, nu = m.N, m.nx, m.nu
+    chi = np.array([[m.chi[k, i].value for i in range(nx)] for k in range(N + 1)], float)
+    tau = np.array([[m.tau[k, j].value for j in range(nu)] for k in range(N)], float)
+    lam = np.array([[m.dual.get(m.defect[k, i], np.nan) for i in range(nx)]
                     for k in range(N)], float)
-    z = np.array([[m.bound_dual.get(m.tau[k, j], 0.0) for j in range(6)] for k in range(N)],
+    z = np.array([[m.bound_dual.get(m.tau[k, j], 0.0) for j in range(nu)] for k in range(N)],
                  float)
     return float(m.T.value), chi, tau, lam, z
 
@@ -197,7 +199,8 @@ def interpolate(T, chi, tau, costate, bound_dual, N_new):
     N = tau.shape[0]
     s_old = np.linspace(0.0, 1.0, N + 1)
     s_new = np.linspace(0.0, 1.0, N_new + 1)
-    chi_new = np.column_stack([np.interp(s_new, s_old, chi[:, i]) for i in range(12)])
+    chi_new = np.column_stack([np.interp(s_new, s_old, chi[:, i])
+                               for i in range(chi.shape[1])])
     mid = (np.arange(N_new) + 0.5) / N_new
     idx = np.minimum((mid * N).astype(int), N - 1)
     lam_new = None if costate is None else costate[idx]

@@ -1,0 +1,185 @@
+r"""Pontryagin check of an NLP solution (MODEL.md section 7).
+
+With Ipopt's Lagrangian :math:`L = T + \sum_k \lambda_k^T c_k` of the Heun defects
+:math:`c_k = \chi_{k+1} - \chi_k - \tfrac h2 (k_1 + k_2)`, stationarity in
+:math:`\chi_k` is the discrete adjoint equation
+:math:`\lambda_{k-1} - \lambda_k = h\,\partial_\chi(\lambda^T F) + O(h^2)`, so the
+defect multipliers estimate the costate :math:`\lambda(t_k)` with no factor of the
+grid size (they converge as N grows). Stationarity in :math:`\tau_k` reads
+:math:`-h\,\lambda_k^T g_i + z^U_{k,i} - z^L_{k,i} = 0`, so the switching function
+:math:`\varphi_i = \lambda^T g_i` (:math:`g_i` the i-th column of G) prescribes
+:math:`\tau_i = \beta_i` where :math:`\varphi_i > 0` and :math:`\tau_i = \alpha_i`
+where :math:`\varphi_i < 0`, the maximum principle's rule; where :math:`\varphi_i`
+stays near zero the arc is singular. Stationarity in T normalises the Hamiltonian:
+:math:`H = \lambda^T (f + G\tau) \equiv 1` along the solution.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import CONTROL_NAMES, load_mission_text
+from .problem import Problem
+
+#: |phi_i| below this fraction of max |phi_i| does not prescribe a bound.
+DECISIVE = 1e-2
+#: |phi_i| below this fraction of max |phi_i| for at least SINGULAR_MIN_FRACTION of T is
+#: flagged as a singular arc, whatever the control does there (on a coarse grid the
+#: discretised singular control chatters between the bounds).
+SINGULAR = 1e-3
+SINGULAR_MIN_FRACTION = 0.02
+
+
+@dataclass
+class PmpReport:
+    """The maximum-principle diagnostics of an NLP solution.
+
+    Attributes
+    ----------
+    time : ndarray, shape (N,)
+        Start of each interval, s.
+    costate : ndarray, shape (N, 12)
+    switching : ndarray, shape (N, nu)
+        phi_i = lambda^T g_i.
+    hamiltonian : ndarray, shape (N,)
+    consistency : dict
+        Per thrust component: the fraction of intervals with a decisive phi_i whose
+        control sits at the bound that the sign of phi_i prescribes.
+    decisive : dict
+        Per component: the fraction of intervals where |phi_i| is decisive.
+    singular_arcs : dict
+        Per component: [(start, end), ...] of flagged singular arcs, s.
+    """
+
+    time: np.ndarray
+    costate: np.ndarray
+    switching: np.ndarray
+    hamiltonian: np.ndarray
+    consistency: dict
+    decisive: dict
+    singular_arcs: dict = field(default_factory=dict)
+
+    @property
+    def hamiltonian_mean(self) -> float:
+        return float(np.mean(self.hamiltonian))
+
+    @property
+    def hamiltonian_spread(self) -> float:
+        """Standard deviation of H relative to its mean."""
+        return float(np.std(self.hamiltonian) / abs(np.mean(self.hamiltonian)))
+
+    def summary(self) -> dict:
+        return {"hamiltonian_mean": self.hamiltonian_mean,
+                "hamiltonian_spread": self.hamiltonian_spread,
+                "consistency": self.consistency, "decisive": self.decisive,
+                "singular_arcs": self.singular_arcs}
+
+
+def check(result, problem=None, names=CONTROL_NAMES, bound_tol=1e-3) -> PmpReport:
+    """The Pontryagin diagnostics of an NLP result.
+
+    Parameters
+    ----------
+    result : NlpResult
+    problem : Problem, optional
+        Defaults to the result's stored mission. Anything with ``model.G``,
+        ``model.rhs_array``, ``tau_min`` and ``tau_max`` works.
+    bound_tol : float
+        A control within this fraction of its range from a bound is at the bound.
+    """
+    if problem is None:
+        problem = Problem.from_mission(load_mission_text(result.mission_yaml))
+    lam = np.asarray(result.costate, float)
+    G = np.asarray(problem.model.G, float)
+    phi = lam @ G                                                   # phi_i = lambda . g_i
+    F = problem.model.rhs_array(result.state[:-1].T, result.control.T).T
+    H = np.einsum("ki,ki->k", lam, F)
+    lo, hi = np.asarray(problem.tau_min), np.asarray(problem.tau_max)
+    span = hi - lo
+    u = result.control
+    at_hi, at_lo = u >= hi - bound_tol * span, u <= lo + bound_tol * span
+    t = result.time[:-1]
+    dt = np.diff(result.time)
+    T = result.time[-1] - result.time[0]
+    consistency, decisive, singular = {}, {}, {}
+    for j, name in enumerate(names[: phi.shape[1]]):
+        scale = np.abs(phi[:, j]).max() or 1.0
+        dec = np.abs(phi[:, j]) > DECISIVE * scale
+        ok = ((phi[:, j] > 0) & at_hi[:, j]) | ((phi[:, j] < 0) & at_lo[:, j])
+        consistency[name] = float(ok[dec].mean()) if dec.any() else float("nan")
+        decisive[name] = float(dec.mean())
+        near = np.abs(phi[:, j]) < SINGULAR * scale
+        arcs, start = [], None
+        for k in range(len(near) + 1):
+            if k < len(near) and near[k]:
+                start = k if start is None else start
+            elif start is not None:
+                if dt[start:k].sum() >= SINGULAR_MIN_FRACTION * T:
+                    arcs.append((float(t[start]), float(t[k - 1] + dt[k - 1])))
+                start = None
+        singular[name] = arcs
+    return PmpReport(time=t, costate=lam, switching=phi, hamiltonian=H,
+                     consistency=consistency, decisive=decisive, singular_arcs=singular)
+
+
+def write(path, report: PmpReport):
+    """Add ``/pmp`` to a result file (through a temporary copy renamed over it)."""
+    import os
+    import shutil
+
+    import h5py
+
+    tmp = f"{path}.pmp-{os.getpid()}"
+    shutil.copyfile(path, tmp)
+    try:
+        with h5py.File(tmp, "r+") as fh:
+            if "pmp" in fh:
+                del fh["pmp"]
+            g = fh.create_group("pmp")
+            g.create_dataset("time", data=report.time).attrs["units"] = "s"
+            g.create_dataset("costate", data=report.costate)
+            g.create_dataset("switching_function", data=report.switching)
+            g.create_dataset("hamiltonian", data=report.hamiltonian)
+            g.attrs["hamiltonian_mean"] = report.hamiltonian_mean
+            g.attrs["hamiltonian_spread"] = report.hamiltonian_spread
+            for name, value in report.consistency.items():
+                g.attrs[f"consistency_{name}"] = value
+                g.attrs[f"decisive_{name}"] = report.decisive[name]
+                arcs = np.array(report.singular_arcs[name], float).reshape(-1, 2)
+                g.create_dataset(f"singular_arcs/{name}", data=arcs).attrs["units"] = "s"
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def plot(result, report: PmpReport, path):
+    """Switching functions over the controls, one panel per thrust component."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = report.switching.shape[1]
+    fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n), sharex=True,
+                             constrained_layout=True)
+    for j, ax in enumerate(np.atleast_1d(axes)):
+        ax.step(result.time[:-1], result.control[:, j], where="post", color="C0",
+                label="thrust")
+        ax.set_ylabel(f"$\\tau_{{{CONTROL_NAMES[j]}}}$", color="C0")
+        ax2 = ax.twinx()
+        ax2.plot(report.time, report.switching[:, j], color="C3", label="$\\varphi$")
+        ax2.axhline(0, color="C3", lw=0.6, ls=":")
+        ax2.set_ylabel(f"$\\varphi_{{{CONTROL_NAMES[j]}}}$", color="C3")
+        for a, b in report.singular_arcs.get(CONTROL_NAMES[j], []):
+            ax.axvspan(a, b, color="0.85", zorder=0)
+        ax.set_title(f"{CONTROL_NAMES[j]}: consistency "
+                     f"{report.consistency.get(CONTROL_NAMES[j], float('nan')):.3f}",
+                     fontsize=9, loc="left")
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    fig.suptitle(f"switching functions and thrust (H = {report.hamiltonian_mean:.4f}, "
+                 f"spread {report.hamiltonian_spread:.1e}; grey: singular arcs)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return fig
