@@ -120,15 +120,10 @@ while True:
 
 
 def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path):
-    import pickle
+    from conftest import pickled_large_copy
 
-    _, nlp, _ = results
-    big = nlp
-    big.state = np.repeat(nlp.state, 200, axis=0)       # a slower write
-    big.time = np.linspace(0, nlp.final_time, big.state.shape[0])
-    big.control = np.repeat(nlp.control, 200, axis=0)[: big.state.shape[0] - 1]
     pkl = tmp_path / "r.pkl"
-    pkl.write_bytes(pickle.dumps(big))
+    big = pickled_large_copy(results[1], 200, pkl)       # a slower write
     target = tmp_path / "out" / "r.h5"
     rng = np.random.default_rng(7)
     for trial in range(8):

@@ -184,18 +184,16 @@ except interrupt.Interrupted as exc:
 
 
 def test_signals_during_the_write_leave_no_partial_or_temporary_file(tmp_path):
-    import pickle
 
     from auvplan.nlp.method import solve_nlp
     from auvplan.config import with_overrides
 
     mission = load_mission()
-    res = solve_nlp(mission, with_overrides(mission.nlp, refine=(30,)))
-    res.state = np.repeat(res.state, 300, axis=0)
-    res.time = np.linspace(0, res.final_time, res.state.shape[0])
-    res.control = np.repeat(res.control, 300, axis=0)[: res.state.shape[0] - 1]
+    from conftest import pickled_large_copy
+
     pkl = tmp_path / "r.pkl"
-    pkl.write_bytes(pickle.dumps(res))
+    res = pickled_large_copy(solve_nlp(mission, with_overrides(mission.nlp, refine=(30,))),
+                             300, pkl)
     target = tmp_path / "out" / "r.h5"
     rng = np.random.default_rng(3)
     trials = 0
