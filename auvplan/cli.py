@@ -391,22 +391,31 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
 @click.argument("result", type=click.Path(dir_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 def check_cmd(result, as_json):
-    """Pontryagin check of an NLP result: costate, switching functions, Hamiltonian;
-    written into the file under /pmp."""
+    """Pontryagin check: costate, switching functions, Hamiltonian; written into the
+    file under /pmp. NLP: costate from the defect multipliers; STPP: carried back from
+    the terminal multipliers through the arcs' transition matrices."""
     from .io import read_result
     from .pmp import check, write
 
+    from .pmp import check_stpp
+
     res = read_result(result)
-    if res.method != "nlp" or not res.converged:
-        raise ConfigError("needs a converged NLP result (the costate comes from its "
-                          "defect multipliers)", file=result)
-    report = check(res)
+    if not res.converged:
+        raise ConfigError(f"holds no solution to check (status {res.status})", file=result)
+    if res.method == "nlp":
+        report = check(res)
+    else:
+        try:
+            report = check_stpp(res)
+        except ValueError as exc:
+            raise ConfigError(str(exc), file=result) from None
     write(result, report)
     info = {"file": result, **report.summary()}
     if as_json:
         click.echo(json.dumps(info, sort_keys=True))
         return EXIT_OK
-    lines = [f"{result}: Pontryagin check (N = {res.nodes})",
+    what = f"N = {res.nodes}" if res.method == "nlp" else f"STPP_{res.switches}"
+    lines = [f"{result}: Pontryagin check ({what})",
              f"  Hamiltonian  mean {report.hamiltonian_mean:.6f}, relative spread "
              f"{report.hamiltonian_spread:.2e} (constant along an extremal)",
              "  thrust  consistent  decisive  singular arcs (s)"]

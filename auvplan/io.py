@@ -220,6 +220,11 @@ def write_stpp(path, result, attrs=None) -> Path:
             [(s["name"], s["status"], s["ipopt_status"], s["final_time"], s["iterations"],
               s["constraint_violation"], s["wall_time"]) for s in result.starts], dtype=dt))
         fh.create_dataset("stpp/options", data=yaml.safe_dump(result.options))
+        if result.terminal_multipliers is not None:
+            m = fh.create_dataset("stpp/terminal_multipliers",
+                                  data=np.asarray(result.terminal_multipliers, float))
+            m.attrs["description"] = ("Ipopt's multipliers y of x(t_f) = chi_T (L = t_f + "
+                                      "y^T x(t_f)); the costate at t_f is -y")
     return Path(path)
 
 
@@ -319,7 +324,9 @@ def read_stpp(path):
             mission_name=str(fh.attrs.get("mission", "")),
             wall_time=float(fh.attrs.get("wall_time", 0.0)),
             options=yaml.safe_load(_text(fh["stpp/options"])) or {},
-            inputs=tuple(fh.attrs.get("inputs", ())))
+            inputs=tuple(fh.attrs.get("inputs", ())),
+            terminal_multipliers=(fh["stpp/terminal_multipliers"][()]
+                                  if "stpp/terminal_multipliers" in fh else None))
 
 
 def read_result(path):

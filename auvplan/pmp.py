@@ -123,6 +123,49 @@ def check(result, problem=None, names=CONTROL_NAMES, bound_tol=1e-3) -> PmpRepor
                      consistency=consistency, decisive=decisive, singular_arcs=singular)
 
 
+def check_stpp(result, problem=None, sub: int = 40, names=CONTROL_NAMES,
+               bound_tol=1e-3) -> PmpReport:
+    """The same diagnostics for an STPP plan, from its terminal multipliers.
+
+    With ``L = t_f + y^T x(t_f)``, the costate at t_f is ``-y`` and
+    ``lambda(t) = (dx(t_f)/dx(t))^T lambda(t_f)``: each arc is cut into ``sub`` pieces
+    with the same thrust and lambda is carried back through their transition matrices
+    (the shooting's variational equations). Stationarity in each duration gives
+    ``H = 1`` at the end of every arc; inside the arcs, and for the sign rule, an STPP
+    plan is not an extremal of the original problem, which the consistency measures.
+    """
+    from .stpp.method import auv_system
+    from .stpp.shooting import Shooting
+
+    if result.ramp > 0:
+        raise ValueError("the Pontryagin check of a plan with ramps is not implemented")
+    if result.terminal_multipliers is None:
+        raise ValueError("the result holds no terminal multipliers")
+    if problem is None:
+        problem = Problem.from_mission(load_mission_text(result.mission_yaml))
+    d = np.repeat(np.asarray(result.durations, float) / sub, sub)
+    u = np.repeat(np.asarray(result.thrusts, float), sub, axis=0)
+    sh = Shooting(auv_system(problem), problem.chi0, len(d) - 1,
+                  rtol=result.options.get("rtol", 1e-11),
+                  atol=result.options.get("atol", 1e-12))
+    sh._evaluate(sh.join(d, u))
+    lam = -np.asarray(result.terminal_multipliers, float)
+    lams = []
+    for x_end, Phi in reversed(sh.trace):          # lambda at the end of each piece
+        lams.append(lam)
+        lam = Phi.T @ lam
+    lams = np.array(lams[::-1])
+    xs = np.array([x for x, _ in sh.trace])
+    t_end = np.cumsum(d)
+    fake = type("Plan", (), {})()
+    fake.costate, fake.control = lams, u
+    fake.state = np.vstack([xs, xs[-1:]])          # rows: states at the piece ends
+    fake.time = np.concatenate([t_end, [t_end[-1] + 1e-9]])
+    report = check(fake, problem, names, bound_tol)
+    report.time = t_end
+    return report
+
+
 def write(path, report: PmpReport):
     """Add ``/pmp`` to a result file (through a temporary copy renamed over it)."""
     import os

@@ -149,6 +149,7 @@ class StppResult:
     starts: list
     initial_guess: dict
     iterations: int = 0
+    terminal_multipliers: np.ndarray = None  # Ipopt's y of x(t_f) = chi_T, shape (12,)
     nlp_final_time: float = float("nan")
     mission_yaml: str = ""
     mission_name: str = ""

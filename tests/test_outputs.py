@@ -142,14 +142,16 @@ def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path):
     assert [p.name for p in target.parent.iterdir()] == ["r.h5"]
 
 
-def test_sigterm_during_solve_leaves_nothing(tmp_path):
+@pytest.mark.parametrize("sig,delay", [(signal.SIGTERM, 4.0), (signal.SIGINT, 2.5),
+                                       (signal.SIGTERM, 7.0)])
+def test_signal_during_solve_leaves_nothing(tmp_path, sig, delay):
     proc = subprocess.Popen([sys.executable, "-m", "auvplan", "nlp", "--refine", "100,400",
                              "-o", "r.h5"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
-    proc.send_signal(signal.SIGTERM)
+    time.sleep(delay)
+    proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
-    assert "interrupted (SIGTERM)" in err.strip().splitlines()[-1]
+    assert proc.returncode == 128 + sig, err
+    assert f"interrupted ({signal.Signals(sig).name})" in err.strip().splitlines()[-1]
     assert list(tmp_path.iterdir()) == []
 
 

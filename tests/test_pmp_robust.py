@@ -139,3 +139,21 @@ def test_cli_robust_compares_plans(stpp_plan, paper_chain, tmp_path):
     rows = [json.loads(l) for l in res.stdout.splitlines()]
     assert [r["plan"] for r in rows] == ["STPP_2", "NLP N=400"]
     assert (tmp_path / "r.png").stat().st_size > 5_000
+
+
+def test_pontryagin_check_of_an_stpp_plan(stpp_plan, tmp_path):
+    """Stationarity in every arc duration gives H = 1 at every arc end, and H is
+    constant on constant-thrust arcs of this autonomous system; the terminal
+    multipliers carried back through the arcs give a costate whose sign rule the plan
+    follows only partly (an STPP plan is not an extremal of the original problem)."""
+    import json
+
+    report = pmp.check_stpp(stpp_plan, sub=20)
+    assert report.hamiltonian_mean == pytest.approx(1.0, abs=1e-6)
+    assert report.hamiltonian_spread < 1e-6
+    assert report.consistency["X"] > 0.9               # surge: mostly at its bound
+    assert min(report.consistency.values()) < 1.0
+    path = write_result(tmp_path / "s.h5", stpp_plan)
+    res = CliRunner().invoke(cli, ["check", str(path), "--json"])
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["hamiltonian_spread"] < 1e-6

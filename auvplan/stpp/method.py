@@ -109,6 +109,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "final_time": float("nan"), "durations": start[0], "thrusts": start[1],
                 "iterations": 0, "constraint_violation": float("inf"),
+                "multipliers": np.full(len(x0), np.nan),
                 "integrations": sh.integrations}
     ipopt_status, status = from_return_code(info["status"])
     g = np.asarray(info["g"], float)
@@ -116,6 +117,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     return {"status": status, "ipopt_status": ipopt_status, "final_time": sh.final_time(z),
             "durations": durations, "thrusts": thrusts.reshape(n, nu),
             "iterations": obj.iterations,
+            "multipliers": np.asarray(info["mult_g"], float),
             "constraint_violation": float(np.max(np.abs(g - xT))) if np.all(
                 np.isfinite(g)) else float("inf"),
             "integrations": sh.integrations}
@@ -239,7 +241,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         ramp=ramp, terminal_error=err, time=tt, state=xx, control=uu, starts=starts,
         initial_guess={"name": best["name"], "durations": best["initial_durations"],
                        "thrusts": best["initial_thrusts"]},
-        iterations=best["iterations"],
+        iterations=best["iterations"], terminal_multipliers=best["multipliers"],
         nlp_final_time=nlp.final_time if nlp.converged else float("nan"),
         mission_yaml=mission.to_yaml(), mission_name=mission.name,
         wall_time=time.perf_counter() - t_start, inputs=mission.inputs,

@@ -202,6 +202,7 @@ class Shooting:
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         xi, taus = self.split(z)
         self.integrations += 1
+        self.trace = []  # (state at the end, transition matrix) of each constant arc
         x = self.x0.copy()
         J = np.zeros((nx, self.nz))
         eye = np.eye(nx).ravel(order="F")
@@ -215,6 +216,7 @@ class Shooting:
             J = Phi @ J
             J[:, n + i * nu:n + (i + 1) * nu] += Psi
             J[:, i] += sysm.f(x, taus[i])      # d x_end / d xi_i = F(x_end, tau^i)
+            self.trace.append((x.copy(), Phi))
             if self.ramp > 0.0 and i < n - 1:
                 y0 = np.concatenate([x, eye, np.zeros(2 * nx * nu)])
                 y = self._integrate(sysm.ramp_rhs(taus[i], taus[i + 1], self.ramp), y0,
