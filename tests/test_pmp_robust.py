@@ -77,11 +77,13 @@ def test_costate_estimate_converges_with_the_grid(paper_chain):
 def test_paper_mission_is_a_pontryagin_extremal(paper_chain, tmp_path):
     """Every thrust component sits at the bound its switching function prescribes on
     at least 99 % of the decisive intervals (the paper's solution is bang-bang but
-    for singular arcs); H is constant to 1 %; tau_N has a singular arc (the paper)."""
+    for singular arcs); H is constant to 2 % (measured relative spread 9.4e-3 at
+    N = 400 and 8.3e-4 at N = 4000: it shrinks with the discretisation error); tau_N
+    has a singular arc (the paper)."""
     report = pmp.check(paper_chain)
     assert min(report.consistency.values()) >= 0.99
     assert report.hamiltonian_mean == pytest.approx(1.0, abs=0.01)
-    assert report.hamiltonian_spread < 0.01
+    assert report.hamiltonian_spread < 0.02
     assert report.singular_arcs["N"], "the paper predicts a singular tau6 arc"
     path = write_result(tmp_path / "n.h5", paper_chain)
     res = CliRunner().invoke(cli, ["check", str(path), "--json"])
