@@ -141,7 +141,8 @@ class StppSettings:
     switches : int
         p, the number of switching times (p + 1 arcs).
     starts : int
-        Number of deterministic multi-starts.
+        Number of deterministic multi-starts (measured on the paper and survey
+        missions, p = 1..5: 4 starts find the same optima as 6).
     ramp : float
         Duration of the linear thrust ramps at the junctions, s (0: jumps).
     rtol, atol : float
@@ -149,7 +150,8 @@ class StppSettings:
     tol : float
         Ipopt's ``tol``.
     max_iter : int
-        Ipopt's ``max_iter`` per start.
+        Ipopt's ``max_iter`` per start (converged starts took 13 to 75 iterations in
+        every measured run; a start that needs more is reported as not converged).
     seed : int
         Seed of the perturbed starts.
     warm_nodes : int
@@ -160,12 +162,12 @@ class StppSettings:
     """
 
     switches: int = 3
-    starts: int = 6
+    starts: int = 4
     ramp: float = 0.0
     rtol: float = 1e-11
     atol: float = 1e-12
     tol: float = 1e-9
-    max_iter: int = 150
+    max_iter: int = 100
     seed: int = 0
     warm_nodes: int = 100
     jobs: int = 0
