@@ -142,7 +142,7 @@ def _run_starts(task, starts, jobs):
     core). Each start is independent and deterministic, so the records (in start
     order) are those of a serial run."""
     global _TASK
-    jobs = os.cpu_count() or 1 if jobs == 0 else jobs
+    jobs = (os.cpu_count() or 1) if jobs == 0 else jobs
     jobs = min(jobs, len(starts))
     _TASK = task
     try:
