@@ -179,3 +179,11 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     fallback = kernels.fast_function(system._arc)
     assert isinstance(fallback, kernels._Fallback)
     np.testing.assert_array_equal(fallback(y, u), reference)
+
+
+def test_jobs_one_solves_the_starts_in_this_process(monkeypatch):
+    from auvplan.stpp import method
+
+    monkeypatch.setattr(method, "ProcessPoolExecutor", None)   # any pool use would fail
+    monkeypatch.setattr(method, "_solve_start", lambda start: start * 2)
+    assert method._run_starts(None, [1, 2, 3], jobs=1) == [2, 4, 6]
