@@ -14,6 +14,7 @@ import traceback
 import click
 
 from . import __version__, interrupt
+from .config import SOLVERS
 from .errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
 
 REPORT_URL = "the auvplan issue tracker"
@@ -139,8 +140,7 @@ def _emit(payload: dict, as_json: bool, line: str):
               help="Grid size N of a single solve.")
 @click.option("--refine", callback=_grid_list, metavar="N1,N2,...",
               help="Refinement schedule, e.g. 100,400,1000,4000.")
-@click.option("--solver", type=click.Choice(["casadi", "casadi-map", "ipopt"]),
-              help="Ipopt backend.")
+@click.option("--solver", type=click.Choice(SOLVERS), help="Ipopt backend.")
 @click.option("--time-limit", type=float, help="Wall-clock limit per Ipopt solve, s.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Result file (default: <mission>-nlp.h5).")

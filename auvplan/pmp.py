@@ -16,6 +16,7 @@ stays near zero the arc is singular. Stationarity in T normalises the Hamiltonia
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -157,11 +158,10 @@ def check_stpp(result, problem=None, sub: int = 40, names=CONTROL_NAMES,
     lams = np.array(lams[::-1])
     xs = np.array([x for x, _ in sh.trace])
     t_end = np.cumsum(d)
-    fake = type("Plan", (), {})()
-    fake.costate, fake.control = lams, u
-    fake.state = np.vstack([xs, xs[-1:]])          # rows: states at the piece ends
-    fake.time = np.concatenate([t_end, [t_end[-1] + 1e-9]])
-    report = check(fake, problem, names, bound_tol)
+    pieces = SimpleNamespace(costate=lams, control=u,
+                             state=np.vstack([xs, xs[-1:]]),  # rows: states at piece ends
+                             time=np.concatenate([t_end, [t_end[-1] + 1e-9]]))
+    report = check(pieces, problem, names, bound_tol)
     report.time = t_end
     return report
 

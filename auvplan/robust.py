@@ -16,12 +16,10 @@ import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-from scipy.integrate import solve_ivp
-
 from .config import load_mission_text
 from .model import VehicleModel
 from .problem import Problem
-from .verify import plan_segments
+from .verify import fly, plan_segments
 
 #: DOP853 tolerances of the re-flights (errors of interest are >= 1e-6).
 RTOL, ATOL = 1e-10, 1e-11
@@ -40,35 +38,9 @@ def sample_vehicles(vehicle, samples: int, spread: float, seed: int = 0):
     return out
 
 
-def _merge(segments):
-    """Join consecutive segments with the same constant thrust."""
-    out = []
-    for dur, ua, ub in segments:
-        if dur <= 0:
-            continue
-        if out and np.array_equal(ua, ub) and np.array_equal(out[-1][1], out[-1][2]) \
-                and np.array_equal(out[-1][1], ua):
-            out[-1] = (out[-1][0] + dur, ua, ub)
-        else:
-            out.append((dur, np.asarray(ua, float), np.asarray(ub, float)))
-    return out
-
-
 def refly(segments, chi0, vehicles) -> np.ndarray:
     """Fly the control segments on every vehicle; final states, shape (K, 12)."""
-    model = VehicleModel.batch(vehicles)
-    K = len(vehicles)
-    y = np.repeat(np.asarray(chi0, float)[:, None], K, axis=1).ravel()
-    for dur, ua, ub in _merge(segments):
-        if np.array_equal(ua, ub):
-            def fun(t, yy, u=ua):
-                return model.rhs_array(yy.reshape(12, K), u).ravel()
-        else:
-            def fun(t, yy, ua=ua, ub=ub, d=dur):
-                return model.rhs_array(yy.reshape(12, K), ua + (t / d) * (ub - ua)).ravel()
-        sol = solve_ivp(fun, (0.0, dur), y, method="DOP853", rtol=RTOL, atol=ATOL)
-        y = sol.y[:, -1] if sol.status == 0 else np.full_like(y, np.nan)
-    return y.reshape(12, K).T
+    return fly(VehicleModel.batch(vehicles), segments, chi0, RTOL, ATOL)
 
 
 def _refly_chunk(args):

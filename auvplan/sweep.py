@@ -140,10 +140,8 @@ def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
     else:
         results = []
         for i, t in enumerate(tasks, 1):
-            say = None
-            if progress is not None:
-                def say(msg, i=i):
-                    progress(f"[mission {i}/{len(tasks)}] {msg}")
+            say = None if progress is None else (
+                lambda msg, i=i: progress(f"[mission {i}/{len(tasks)}] {msg}"))
             results.append(mission_cases(*t, progress=say))
     rows = [r for rs in results for r in rs]
     write_summary(rows, outdir)

@@ -40,27 +40,57 @@ class Verification:
     final_state: np.ndarray
 
 
-def fly(problem: Problem, segments, chi0=None, rtol=1e-11, atol=1e-12):
-    """Integrate chi' = f + G tau over (duration, tau_start, tau_end) segments.
-
-    The thrust moves linearly from tau_start to tau_end over each segment (constant
-    when they are equal). Returns the final state, shape (12,).
-    """
-    rhs = problem.model.rhs_array
-    x = np.array(problem.chi0 if chi0 is None else chi0, float)
+def merge_segments(segments):
+    """Drop empty segments and join consecutive ones with the same constant thrust."""
+    out = []
     for dur, ua, ub in segments:
         if dur <= 0:
             continue
         ua, ub = np.asarray(ua, float), np.asarray(ub, float)
-        if np.array_equal(ua, ub):
-            fun = (lambda t, y, u=ua: rhs(y, u))
+        if out and np.array_equal(ua, ub) and np.array_equal(out[-1][1], out[-1][2]) \
+                and np.array_equal(out[-1][1], ua):
+            out[-1] = (out[-1][0] + dur, ua, ub)
         else:
-            fun = (lambda t, y, ua=ua, ub=ub, d=dur: rhs(y, ua + (t / d) * (ub - ua)))
-        sol = solve_ivp(fun, (0.0, dur), x, method="DOP853", rtol=rtol, atol=atol)
+            out.append((dur, ua, ub))
+    return out
+
+
+def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
+    """Integrate chi' = f + G tau with DOP853 over (duration, tau_start, tau_end) segments.
+
+    The thrust moves linearly from tau_start to tau_end over each segment (constant
+    when they are equal).
+
+    Parameters
+    ----------
+    model : VehicleModel
+        One vehicle, or a batch of K (:meth:`VehicleModel.batch`), flown in one
+        integration of 12 K states.
+    chi0 : ndarray, shape (12,)
+
+    Returns
+    -------
+    ndarray, shape (12,), or (K, 12) for a batch
+        NaN where the integration failed.
+    """
+    K = getattr(model, "size", None)
+    shape = (12,) if K is None else (12, K)
+    y = np.asarray(chi0, float)
+    y = (y if K is None else np.repeat(y[:, None], K, axis=1)).ravel()
+    rhs = model.rhs_array
+    for dur, ua, ub in merge_segments(segments):
+        if np.array_equal(ua, ub):
+            def fun(t, yy, u=ua):
+                return rhs(yy.reshape(shape), u).ravel()
+        else:
+            def fun(t, yy, ua=ua, ub=ub, d=dur):
+                return rhs(yy.reshape(shape), ua + (t / d) * (ub - ua)).ravel()
+        sol = solve_ivp(fun, (0.0, dur), y, method="DOP853", rtol=rtol, atol=atol)
         if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-            return np.full(12, np.nan)
-        x = sol.y[:, -1]
-    return x
+            y = np.full_like(y, np.nan)
+            break
+        y = sol.y[:, -1]
+    return y if K is None else y.reshape(shape).T
 
 
 def plan_segments(result):
@@ -82,7 +112,7 @@ def verify(result, problem: Problem | None = None) -> Verification:
     if problem is None:
         problem = Problem.from_mission(load_mission_text(result.mission_yaml))
     chi0 = result.state[0] if len(result.state) else problem.chi0
-    xf = fly(problem, plan_segments(result), chi0)
+    xf = fly(problem.model, plan_segments(result), chi0)
     err = np.abs(xf - problem.chiT)
     return Verification(terminal_error=float(np.max(err)),
                         position_error=float(np.linalg.norm(xf[:3] - problem.chiT[:3])),

@@ -1,6 +1,5 @@
 """Configuration files: the shipped ones, and every validation rule through the CLI."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest

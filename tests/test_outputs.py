@@ -1,6 +1,5 @@
 """Result files, show/verify/plot, interruption safety and batch sweeps."""
 import json
-import os
 import signal
 import subprocess
 import sys

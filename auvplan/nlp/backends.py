@@ -243,14 +243,13 @@ class CasadiBackend(Backend):
         # the Ipopt solver (expansion to SX, derivative graphs) is built at the first
         # solve, cold or warm, so that a warm-started level pays for one set-up only
         times["setup"] = time.perf_counter() - t0
-        compiled = _CasadiCompiled(model, info, nl, solver, times)
-        compiled._x, compiled._g = nlp["x"], nlp["g"]
-        return compiled
+        return _CasadiCompiled(model, info, nl, nlp, solver, times)
 
 
 class _CasadiCompiled(Compiled):
-    def __init__(self, model, info, nl, solver, times):
+    def __init__(self, model, info, nl, nlp, solver, times):
         self.model, self.info, self.solver, self.setup_times = model, info, solver, times
+        self._x, self._g = nlp["x"], nlp["g"]  # the imported NLP (tests evaluate it)
         self.bounds = {"lbx": np.array(nl.x_lb), "ubx": np.array(nl.x_ub),
                        "lbg": np.array(nl.g_lb), "ubg": np.array(nl.g_ub)}
         self.first = True
