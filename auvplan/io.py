@@ -32,7 +32,7 @@ import h5py
 import numpy as np
 import yaml
 
-from . import __version__
+from . import __version__, interrupt
 from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
 from .structure import KINDS
 
@@ -59,8 +59,12 @@ def atomic_h5(path):
     _remove_stale_temporaries(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
+        interrupt.check()
         with h5py.File(tmp, "w") as fh:
             yield fh
+        # a signal that arrived inside h5py's C code or a destructor may have been
+        # swallowed there: ask before the file takes its final name
+        interrupt.check()
         os.replace(tmp, path)
     finally:
         if tmp.exists():
