@@ -44,6 +44,10 @@ class _Group(click.Group):
                 traceback.print_exc()
             _fail(str(exc), exc.exit_code)
         except Exception as exc:  # a bug: say so, and where to report it
+            signalled = interrupt.pending_error()
+            if signalled is not None:  # a signal raised inside a C extension comes out
+                _fail(f"interrupted ({signalled}); no result file was left behind",
+                      signalled.exit_code)  # wrapped (e.g. SystemError): still a signal
             if debug:
                 traceback.print_exc()
             where = traceback.extract_tb(exc.__traceback__)[-1]

@@ -47,6 +47,11 @@ def pending() -> bool:
     return _pending is not None
 
 
+def pending_error():
+    """The :class:`Interrupted` of a pending signal, or None."""
+    return None if _pending is None else Interrupted(_pending)
+
+
 def check():
     """Raise :class:`Interrupted` if a signal arrived (even if it was swallowed)."""
     if _pending is not None:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import h5py
 
+from . import interrupt
 from .config import Mission, as_mapping, with_overrides
 from .io import read_result, write_result
 
@@ -71,7 +72,8 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
             nlp = solve_nlp(mission)
             write_result(path, nlp, {"input_hash": digest})
         message = "reused" if reused else ""
-    except Exception as exc:  # record and go on
+    except Exception as exc:  # record and go on, unless it is a signal in disguise
+        interrupt.check()
         nlp, message = None, f"{type(exc).__name__}: {exc}"
     nlp_T = nlp.final_time if nlp is not None and nlp.converged else float("nan")
     rows.append(_row(mission, None, nlp, time.perf_counter() - t0, path, nlp_T, message))
@@ -93,6 +95,7 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
                 result = solve_stpp(mission, settings, nlp=nlp, previous=previous)
                 write_result(path, result, {"input_hash": digest})
         except Exception as exc:
+            interrupt.check()
             result, message = None, f"{type(exc).__name__}: {exc}"
         rows.append(_row(mission, p, result, time.perf_counter() - t0, path, nlp_T, message))
         say(f"{mission.name}: STPP_{p} {rows[-1]['status']}")
