@@ -146,27 +146,38 @@ def _emit(payload: dict, as_json: bool, line: str):
               help="Refinement schedule, e.g. 100,400,1000,4000.")
 @click.option("--solver", type=click.Choice(SOLVERS), help="Ipopt backend.")
 @click.option("--time-limit", type=float, help="Wall-clock limit per Ipopt solve, s.")
+@click.option("--from", "from_plan", type=click.Path(dir_okay=False),
+              help="A plan of this mission (STPP or NLP result) to start from.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Result file (default: <mission>-nlp.h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
-def nlp(mission, nodes, refine, solver, time_limit, output, as_json, quiet):
-    """Solve the discretised time-optimal NLP (Heun's scheme) with Ipopt."""
-    from .config import load_mission, with_overrides
-    from .io import write_nlp
+def nlp(mission, nodes, refine, solver, time_limit, from_plan, output, as_json, quiet):
+    """Solve the discretised time-optimal NLP (Heun's scheme) with Ipopt.
+
+    Without --nodes or --refine the grids are chosen from the vehicle (stable for
+    Heun's scheme) and refined until T and the flown control have converged."""
+    from .config import with_overrides
+    from .io import read_result, write_nlp
     from .nlp.method import solve_nlp
 
     if nodes is not None and refine is not None:
         raise click.UsageError("give either --nodes or --refine, not both")
-    mission_ = load_mission(mission)
+    plan = read_result(from_plan) if from_plan else None
+    mission_ = _mission_and_source(mission, plan, from_plan)
     settings = with_overrides(mission_.nlp, refine=(nodes,) if nodes else refine,
                               solver=solver, time_limit=time_limit)
     out = output or f"{mission_.name}-nlp.h5"
-    result = solve_nlp(mission_, settings, progress=_progress(quiet))
+    result = solve_nlp(mission_, settings, progress=_progress(quiet), plan=plan)
+    if quiet:  # warnings reach stderr even without progress
+        for w in result.warnings:
+            click.echo(f"auvplan: warning: {w}", err=True)
     write_nlp(out, result)
     payload = {"method": "nlp", "final_time": result.final_time if result.converged else None,
                "status": result.status, "output": str(out), "nodes": result.nodes,
+               "levels": [lv.nodes for lv in result.levels],
                "iterations": [lv.iterations for lv in result.levels],
+               "start": result.start, "warnings": result.warnings,
                "wall_time": round(result.wall_time, 3), "mission": mission_.name}
     _emit(payload, as_json, f"{result.message} -> {out}")
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
@@ -188,20 +199,14 @@ def nlp(mission, nodes, refine, solver, time_limit, output, as_json, quiet):
 def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     """Solve STPP_p, the switching-time parameterisation: p switching times, constant
     thrust on each arc, arcs integrated with DOP853."""
-    from .config import load_mission, load_mission_text, with_overrides
+    from .config import with_overrides
     from .io import read_nlp, write_stpp
     from .stpp.method import solve_stpp
 
     if ramp is not None and not ramp >= 0:
         raise click.BadParameter("must not be negative", param_hint="'--ramp'")
     nlp_result = read_nlp(from_nlp) if from_nlp else None
-    if nlp_result is not None and mission is None:
-        mission_ = load_mission_text(nlp_result.mission_yaml, f"{from_nlp}:/config/mission")
-    else:
-        mission_ = load_mission(mission)
-    if nlp_result is not None:
-        _check_same_problem(mission_, nlp_result, from_nlp)
-        mission_ = dataclasses.replace(mission_, inputs=mission_.inputs + (str(from_nlp),))
+    mission_ = _mission_and_source(mission, nlp_result, from_nlp)
     settings = with_overrides(mission_.stpp, switches=switches, starts=starts, ramp=ramp)
     out = output or f"{mission_.name}-stpp{settings.switches}.h5"
     result = solve_stpp(mission_, settings, nlp=nlp_result, progress=_progress(quiet))
@@ -217,7 +222,23 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     return EXIT_OK if result.converged else EXIT_NOT_CONVERGED
 
 
+def _mission_and_source(mission, result, path):
+    """The mission to solve: the MISSION argument, or with only ``--from`` the one stored
+    in that result; a ``--from`` result must be of the same mission and converged."""
+    from .config import load_mission, load_mission_text
+
+    if result is not None and mission is None:
+        mission_ = load_mission_text(result.mission_yaml, f"{path}:/config/mission")
+    else:
+        mission_ = load_mission(mission)
+    if result is None:
+        return mission_
+    _check_same_problem(mission_, result, path)
+    return dataclasses.replace(mission_, inputs=mission_.inputs + (str(path),))
+
+
 def _check_same_problem(mission, nlp_result, path):
+    """A result file given with --from must be of this mission, and converged."""
     import numpy as np
 
     from .config import load_mission_text
@@ -230,8 +251,8 @@ def _check_same_problem(mission, nlp_result, path):
         raise ConfigError(f"was computed for another mission or vehicle "
                           f"('{stored.name}'), not for '{mission.name}'", file=str(path))
     if not nlp_result.converged:
-        raise ConfigError(f"holds an NLP that did not converge ({nlp_result.status})",
-                          file=str(path))
+        raise ConfigError(f"holds a {nlp_result.method.upper()} result that did not "
+                          f"converge ({nlp_result.status})", file=str(path))
 
 
 def _summary(path) -> dict:

@@ -105,8 +105,11 @@ class NlpSettings:
 
     Attributes
     ----------
-    refine : tuple of int
-        Grid sizes N solved in turn, each warm-started from the previous one.
+    refine : tuple of int or None
+        Grid sizes N solved in turn, each warm-started from the previous one. None
+        (the default, or ``refine: auto``): chosen from the vehicle's fastest mode and
+        refined until ``accuracy`` and ``flight_tolerance`` hold
+        (:mod:`auvplan.nlp.method`).
     solver : {"casadi-map", "casadi", "ipopt"}
         Ipopt backend (:mod:`auvplan.nlp.backends`, :mod:`auvplan.nlp.fast`).
     initial_times : tuple of float
@@ -121,15 +124,32 @@ class NlpSettings:
         Wall-clock limit per Ipopt solve, s.
     ipopt : dict
         Further Ipopt options, passed through unchanged.
+    margin : float or None
+        Fraction of Heun's stability bound h |lambda| <= 2 a grid may use (None:
+        :data:`auvplan.grid.DEFAULT_MARGIN`, 0.75).
+    accuracy : float
+        Automatic grids: the estimated relative error in T to reach.
+    flight_tolerance : float
+        Automatic grids: the largest terminal error of the control flown with DOP853
+        (``auvplan verify``'s default for the NLP, 1e-2, with a 20 % margin).
+    max_nodes : int
+        Automatic grids: the largest N.
+    start_max_iter : int
+        Ipopt iterations per cold start on the first grid.
     """
 
-    refine: tuple = (100,)
+    refine: tuple | None = None
     solver: str = "casadi-map"
     initial_times: tuple = ()
     tol: float = 1e-8
     max_iter: int = 3000
     time_limit: float | None = None
     ipopt: dict = field(default_factory=dict)
+    margin: float | None = None
+    accuracy: float = 1e-3
+    flight_tolerance: float = 8e-3
+    max_nodes: int = 16000
+    start_max_iter: int = 300
 
 
 @dataclass(frozen=True)
@@ -154,8 +174,9 @@ class StppSettings:
         every measured run; a start that needs more is reported as not converged).
     seed : int
         Seed of the perturbed starts.
-    warm_nodes : int
-        Grid of the internal NLP used for the warm start when no NLP result is given.
+    warm_nodes : int or None
+        Grid of the internal NLP used for the warm start when no NLP result is given
+        (None: the first stable grid of the automatic NLP).
     jobs : int
         Processes solving the starts in parallel (0: one per CPU core). The result does
         not depend on it.
@@ -169,7 +190,7 @@ class StppSettings:
     tol: float = 1e-9
     max_iter: int = 100
     seed: int = 0
-    warm_nodes: int = 100
+    warm_nodes: int | None = None
     jobs: int = 0
 
 
@@ -239,7 +260,7 @@ def _settings_to_dict(settings) -> dict:
 
 # --------------------------------------------------------------------------- built-ins
 _PAPER_MASS = 120.9091
-#: The vehicle of Chyba & Haberkorn (MODEL.md section 3), as plain data.
+#: The vehicle of Chyba & Haberkorn (docs/model.md section 3), as plain data.
 PAPER_VEHICLE = {
     "name": "paper-auv",
     "mass": _PAPER_MASS,
@@ -254,7 +275,7 @@ PAPER_VEHICLE = {
     "thrust_min": [-20.0, -20.0, -20.0, -5.0, -5.0, -5.0],
     "thrust_max": [20.0, 20.0, 50.0, 5.0, 5.0, 5.0],
 }
-#: The reference mission (MODEL.md section 4): 5 m in x, 3 m in y, rest to rest.
+#: The reference mission (docs/model.md section 4): 5 m in x, 3 m in y, rest to rest.
 PAPER_MISSION = {
     "name": "paper",
     "vehicle": "paper-auv",
@@ -439,14 +460,27 @@ def _nlp_settings(chk: _Checker, data) -> NlpSettings:
     if data is None:
         data = {}
     chk.mapping(data, ("nodes", "refine", "solver", "initial_times", "tol", "max_iter",
-                       "time_limit", "ipopt"))
+                       "time_limit", "ipopt", "margin", "accuracy", "flight_tolerance",
+                       "max_nodes", "start_max_iter"))
     kw = {}
     if "nodes" in data and "refine" in data:
         raise chk.error("nodes", "give either 'nodes' or 'refine', not both")
     if "nodes" in data:
         kw["refine"] = (chk.integer(data, "nodes", minimum=2, maximum=100_000),)
-    if "refine" in data:
+    if "refine" in data and data["refine"] != "auto":
         kw["refine"] = _int_list(chk, data, "refine")
+    if "margin" in data:
+        kw["margin"] = chk.number(data, "margin", positive=True)
+        if kw["margin"] > 1:
+            raise chk.error("margin", f"must be at most 1 (the stability bound itself), "
+                                      f"not {kw['margin']:g}")
+    for key in ("accuracy", "flight_tolerance"):
+        if key in data:
+            kw[key] = chk.number(data, key, positive=True)
+    if "max_nodes" in data:
+        kw["max_nodes"] = chk.integer(data, "max_nodes", minimum=2, maximum=1_000_000)
+    if "start_max_iter" in data:
+        kw["start_max_iter"] = chk.integer(data, "start_max_iter", minimum=1)
     if "solver" in data:
         solver = chk.string(data, "solver")
         if solver not in SOLVERS:
@@ -474,7 +508,7 @@ def _nlp_settings(chk: _Checker, data) -> NlpSettings:
 def _int_list(chk: _Checker, data, key) -> tuple:
     value = data[key]
     if not isinstance(value, list) or not value:
-        raise chk.error(key, "must be a non-empty list of grid sizes")
+        raise chk.error(key, "must be a non-empty list of grid sizes (or auto)")
     sub = chk.sub(key)
     grids = tuple(sub.integer(value, i, minimum=2, maximum=100_000) for i in range(len(value)))
     if any(b <= a for a, b in zip(grids, grids[1:])):

@@ -11,7 +11,11 @@ Layout of an NLP result (units as attributes of each dataset):
   so that nothing in the file can be mistaken for a solution;
 - ``/config/mission``: the resolved mission and vehicle as YAML text;
 - ``/nlp/levels``: one row per grid level (nodes, status, iterations, T, wall time
-  per stage); ``/nlp/costate`` (N, 12): the defect multipliers;
+  per stage, the winning cold start, h |lambda| / 2, the estimated error in T, the
+  DOP853 flight error); ``/nlp/starts``: every cold start of the first grid (name,
+  T0, status, T, iterations, wall time); root attributes ``start`` (the start that
+  won), ``warnings``, ``stiffness`` (|lambda_max|, 1/s); ``/nlp/costate`` (N, 12): the
+  defect multipliers;
   ``/nlp/ipopt_options``: the options as YAML text;
 - ``/structure/<X|Y|Z|K|M|N>``: the arcs of each thrust component (kind, start, end,
   mean), kind -1 lower bound, 0 interior, +1 upper bound.
@@ -22,6 +26,7 @@ final name.
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import os
 import sys
@@ -34,7 +39,11 @@ import yaml
 
 from . import __version__, interrupt
 from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
+from .result import StartOutcome
 from .structure import KINDS
+
+#: HDF5 column types of record fields, by their annotation.
+_H5_TYPES = {"str": "S24", "float": "f8", "int": "i8", "bool": "?"}
 
 _STAGES = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
 
@@ -160,16 +169,28 @@ def write_nlp(path, result, attrs=None) -> Path:
         fh.attrs["nodes"] = result.nodes
         fh.attrs["wall_time"] = result.wall_time
         _trajectory(fh, result)
+        fh.attrs["start"] = result.start
+        fh.attrs["stiffness"] = float(result.stiffness)
+        fh.attrs["stiffness_units"] = "1/s"
+        fh.attrs["warnings"] = list(result.warnings) or [""]
         dt = np.dtype([("nodes", "i8"), ("status", "S16"), ("ipopt_status", "S40"),
                        ("iterations", "i8"), ("iterations_total", "i8"),
                        ("final_time", "f8"), ("constraint_violation", "f8"),
-                       ("warm_start", "?")] + [(f"time_{s}", "f8") for s in _STAGES])
+                       ("warm_start", "?"), ("winner", "S24"), ("step_ratio", "f8"),
+                       ("time_error", "f8"), ("flight_error", "f8")]
+                      + [(f"time_{s}", "f8") for s in _STAGES])
         rows = np.array([(lv.nodes, lv.status, lv.ipopt_status, lv.iterations,
                           lv.iterations_total, lv.final_time, lv.constraint_violation,
-                          lv.warm_start) + tuple(lv.times.get(s, 0.0) for s in _STAGES)
+                          lv.warm_start, lv.winner, lv.step_ratio, lv.time_error,
+                          lv.flight_error) + tuple(lv.times.get(s, 0.0) for s in _STAGES)
                          for lv in result.levels], dtype=dt)
         levels = fh.create_dataset("nlp/levels", data=rows)
         levels.attrs["time_units"] = "s"
+        levels.attrs["step_ratio"] = "h |lambda_max| / 2 for the solved T (stable: <= 1)"
+        starts = [s for lv in result.levels for s in lv.starts]
+        sdt0 = np.dtype([(f.name, _H5_TYPES[f.type]) for f in dataclasses.fields(StartOutcome)])
+        fh.create_dataset("nlp/starts", data=np.array(
+            [tuple(getattr(o, f) for f in sdt0.names) for o in starts], dtype=sdt0))
         lam = fh.create_dataset("nlp/costate", data=result.costate)
         lam.attrs["description"] = ("multipliers of the Heun defects, Ipopt's convention "
                                     "L = f + lambda^T g: estimates of the costate")
@@ -246,7 +267,7 @@ def read_nlp(path):
         If the file is missing, not HDF5 or not an auvplan NLP result.
     """
     from .errors import ResultFileError
-    from .result import LevelStats, NlpResult
+    from .result import LevelStats, NlpResult, StartOutcome
 
     path = Path(path)
     with _open(path) as fh:
@@ -264,8 +285,16 @@ def read_nlp(path):
                              constraint_violation=float(r["constraint_violation"]),
                              times={s: float(r[f"time_{s}"]) for s in _STAGES},
                              iterations_total=int(r["iterations_total"]),
-                             warm_start=bool(r["warm_start"]))
+                             warm_start=bool(r["warm_start"]),
+                             winner=r["winner"].decode(), step_ratio=float(r["step_ratio"]),
+                             time_error=float(r["time_error"]),
+                             flight_error=float(r["flight_error"]))
                   for r in fh["nlp/levels"][()]]
+        if levels and "nlp/starts" in fh:
+            levels[0].starts = [StartOutcome(**{k: (v.decode() if isinstance(v, bytes)
+                                                    else v.item()) for k, v in
+                                                zip(r.dtype.names, r)})
+                                for r in fh["nlp/starts"][()]]
         structure = {}
         names = {v: k for k, v in KINDS.items()}
         for name in fh.get("structure", {}):
@@ -281,7 +310,10 @@ def read_nlp(path):
             wall_time=float(fh.attrs.get("wall_time", 0.0)), structure=structure,
             options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {},
             inputs=tuple(fh.attrs.get("inputs", ())),
-            diagnosis=str(fh.attrs.get("diagnosis", "")))
+            diagnosis=str(fh.attrs.get("diagnosis", "")),
+            warnings=[str(w) for w in fh.attrs.get("warnings", ()) if str(w)],
+            start=str(fh.attrs.get("start", "")),
+            stiffness=float(fh.attrs.get("stiffness", np.nan)))
 
 
 def _open(path):

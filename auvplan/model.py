@@ -1,6 +1,6 @@
 r"""The 6-DOF vehicle model, written once for numbers and for symbols.
 
-Fossen's form (MODEL.md section 2; Fossen, *Guidance and Control of Ocean Vehicles*,
+Fossen's form (docs/model.md section 2; Fossen, *Guidance and Control of Ocean Vehicles*,
 1994):
 
 .. math::
@@ -118,7 +118,7 @@ def skew(a) -> np.ndarray:
 
 
 def rotation(phi, theta, psi, ops=None):
-    """Body-to-earth rotation R(phi, theta, psi), zyx Euler angles (MODEL.md eq. R).
+    """Body-to-earth rotation R(phi, theta, psi), zyx Euler angles (docs/model.md section 1).
 
     Returns
     -------
@@ -137,7 +137,7 @@ def rotation(phi, theta, psi, ops=None):
 
 
 def kinematics(eta, nu, ops=None):
-    """eta_dot = J(eta) nu, J = blockdiag(R, T) (MODEL.md section 1).
+    """eta_dot = J(eta) nu, J = blockdiag(R, T) (docs/model.md section 1).
 
     Parameters
     ----------
@@ -248,7 +248,7 @@ class VehicleModel:
                 for a, b, x in zip(self._lin, self._quad, nu)]
 
     def restoring(self, eta, ops=None):
-        """g(eta), the weight and buoyancy forces and moments (MODEL.md section 2)."""
+        """g(eta), the weight and buoyancy forces and moments (docs/model.md section 2)."""
         ops = ops or math_for(eta)
         sf, cf = ops.sin(eta[3]), ops.cos(eta[3])
         st, ct = ops.sin(eta[4]), ops.cos(eta[4])

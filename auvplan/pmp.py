@@ -1,4 +1,4 @@
-r"""Pontryagin check of an NLP solution (MODEL.md section 7).
+r"""Pontryagin check of an NLP solution (docs/model.md section 7).
 
 With Ipopt's Lagrangian :math:`L = T + \sum_k \lambda_k^T c_k` of the Heun defects
 :math:`c_k = \chi_{k+1} - \chi_k - \tfrac h2 (k_1 + k_2)`, stationarity in

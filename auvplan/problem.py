@@ -3,7 +3,7 @@
     min T  subject to  chi' = f(chi) + G tau,  chi(0) = chi_0,  chi(T) = chi_T,
                        tau_min <= tau(t) <= tau_max
 
-(MODEL.md sections 4-6). Both methods take a :class:`Problem`.
+(docs/model.md sections 4-5). Both methods take a :class:`Problem`.
 """
 from __future__ import annotations
 

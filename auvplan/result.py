@@ -7,6 +7,35 @@ import numpy as np
 
 #: Statuses that count as a solution.
 CONVERGED = ("optimal", "acceptable")
+#: Ipopt status of a level that was never solved (the mission failed a necessary
+#: condition of :mod:`auvplan.reach` first).
+NOT_SOLVED = "Not_Solved"
+
+
+@dataclass
+class StartOutcome:
+    """How one cold start of the NLP's first grid ended.
+
+    Attributes
+    ----------
+    name : str
+        The candidate (:mod:`auvplan.nlp.starts`): ``line``, ``tilt+++``, ``plan``, ...
+    initial_time : float
+        T0 of the start, s.
+    status : str
+    final_time : float
+        T where Ipopt stopped, s.
+    iterations : int
+    wall_time : float
+        s.
+    """
+
+    name: str
+    initial_time: float
+    status: str
+    final_time: float
+    iterations: int
+    wall_time: float = 0.0
 
 
 @dataclass
@@ -26,8 +55,18 @@ class LevelStats:
     times : dict
         Wall time per stage, s (``build``, ``nl_write``, ``import``, ``setup``,
         ``ipopt``, ``load``, ``total``).
-    starts : list of dict
-        For a cold level: the initial T of each start, its status, T and iterations.
+    starts : list of StartOutcome
+        For a cold level: every candidate start.
+    winner : str
+        For a cold level: the name of the start kept.
+    step_ratio : float
+        h |lambda_max| / 2 for the solved T (at most the margin on a stable grid; NaN
+        without a vehicle model).
+    time_error : float
+        Richardson estimate of the relative error in T, |T_N - T_prev| / ((N /
+        N_prev)^2 - 1) / T_N (NaN on the first level).
+    flight_error : float
+        max |chi(T) - chi_T| of the control flown with DOP853 (NaN if not measured).
     """
 
     nodes: int
@@ -40,6 +79,10 @@ class LevelStats:
     iterations_total: int = 0
     warm_start: bool = False
     starts: list = field(default_factory=list)
+    winner: str = ""
+    step_ratio: float = float("nan")
+    time_error: float = float("nan")
+    flight_error: float = float("nan")
 
 
 @dataclass
@@ -66,6 +109,12 @@ class NlpResult:
         Backend name.
     mission_yaml : str
         The resolved mission.
+    warnings : list of str
+        E.g. a grid that breaks the stability bound; also in the result file.
+    start : str
+        The cold start that won on the first grid.
+    stiffness : float
+        |lambda_max| of the vehicle, 1/s (:mod:`auvplan.grid`).
     """
 
     status: str
@@ -84,6 +133,9 @@ class NlpResult:
     inputs: tuple = ()
     diagnosis: str = ""
     level_costates: dict = field(default_factory=dict)  # N -> (T, costate), in memory
+    warnings: list = field(default_factory=list)
+    start: str = ""
+    stiffness: float = float("nan")
     method: str = "nlp"
 
     @property
@@ -98,7 +150,10 @@ class NlpResult:
     def message(self) -> str:
         last = self.levels[-1] if self.levels else None
         if self.converged:
-            return f"T = {self.final_time:.6f} s ({self.status}, N = {self.nodes})"
+            start = f", start {self.start}" if self.start else ""
+            return f"T = {self.final_time:.6f} s ({self.status}, N = {self.nodes}{start})"
+        if last is not None and last.ipopt_status == NOT_SOLVED:
+            return f"the mission is {self.status}, no solve was needed: {self.diagnosis}"
         where = f" at N = {last.nodes} (Ipopt: {last.ipopt_status})" if last else ""
         why = f"; {self.diagnosis}" if self.diagnosis else ""
         return f"the NLP did not converge{where}: status {self.status}{why}"

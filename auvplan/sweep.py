@@ -1,7 +1,9 @@
 """Batch sweeps: for each mission one NLP, then STPP_p for each p, a result file per case.
 
 Each mission's cases run in order (STPP_p warm-starts from the mission's NLP and from
-STPP_{p-1}); missions are independent and run in parallel with ``jobs`` > 1 (forked
+STPP_{p-1}). The two methods check each other: when an STPP plan is faster than the
+NLP beyond its discretisation error, the NLP is solved again from that plan and the
+summary and the NLP file say so (``resolved_from_plan``). Missions are independent and run in parallel with ``jobs`` > 1 (forked
 processes) or on a Dask cluster (``scheduler``). Every case is deterministic, so the
 results do not depend on how they were scheduled. A failed case is recorded and the
 sweep goes on. With ``resume``, a case whose result file exists and was made from the
@@ -79,6 +81,7 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
     rows.append(_row(mission, None, nlp, time.perf_counter() - t0, path, nlp_T, message))
     say(f"{mission.name}: NLP {rows[-1]['status']}")
     previous = None
+    plans = []
     for p in switches:
         path = outdir / f"{mission.name}-stpp{p}.h5"
         t0 = time.perf_counter()
@@ -100,6 +103,61 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
         rows.append(_row(mission, p, result, time.perf_counter() - t0, path, nlp_T, message))
         say(f"{mission.name}: STPP_{p} {rows[-1]['status']}")
         previous = result if result is not None and result.converged else None
+        if previous is not None:
+            plans.append(previous)
+    beaten = plan_beating(nlp, plans) if nlp is not None and nlp.converged else None
+    if beaten is not None:
+        rows = _resolve_from_plan(mission, nlp, beaten, rows, outdir, say)
+    return rows
+
+
+def plan_beating(nlp, plans):
+    """The fastest plan that beats the NLP beyond its discretisation error, or None.
+
+    Every STPP_p plan is feasible for the continuous problem, so the continuous optimum
+    is at most its T; the NLP's T may exceed it by its discretisation error only
+    (:func:`auvplan.nlp.method.time_slack`). A plan faster than that shows that the NLP
+    sits in a worse local optimum.
+    """
+    from .nlp.method import time_slack
+
+    best = min(plans, key=lambda r: r.final_time, default=None)
+    if best is None or nlp.final_time <= best.final_time * (1 + time_slack(nlp)):
+        return None
+    return best
+
+
+def _resolve_from_plan(mission, nlp, plan, rows, outdir, say):
+    """Solve the mission's NLP again from ``plan``; keep it if it is better, and record
+    what happened in the summary rows and the NLP file."""
+    from .nlp.method import solve_nlp
+
+    say(f"{mission.name}: STPP_{plan.switches} (T = {plan.final_time:.6f}) beats the NLP "
+        f"(T = {nlp.final_time:.6f}): solving the NLP again from that plan")
+    t0 = time.perf_counter()
+    again = solve_nlp(mission, plan=plan, default_starts_too=False)
+    wall = time.perf_counter() - t0
+    path = Path(outdir) / f"{mission.name}-nlp.h5"
+    note = (f"re-solved from the STPP_{plan.switches} plan: T {nlp.final_time:.6f} -> "
+            f"{again.final_time:.6f}" if again.converged else
+            f"re-solve from the STPP_{plan.switches} plan did not converge "
+            f"({again.status}); the first NLP is kept")
+    if again.converged and again.final_time < nlp.final_time:
+        again.warnings = list(again.warnings) + [note]
+        write_result(path, again, {"input_hash": case_hash(mission, "nlp"),
+                                   "resolved_from_plan": f"stpp{plan.switches}"})
+        nlp_T = again.final_time
+        for r in rows:
+            if r["p"] == "nlp":
+                r.update(final_time=nlp_T, time_s=round(r["time_s"] + wall, 3),
+                         message=note, ratio_to_nlp=1.0)
+            elif r["final_time"] == r["final_time"]:
+                r["ratio_to_nlp"] = r["final_time"] / nlp_T
+    else:
+        for r in rows:
+            if r["p"] == "nlp":
+                r["message"] = note
+    say(f"{mission.name}: {note}")
     return rows
 
 

@@ -3,5 +3,5 @@ name: survey-dive-turn
 vehicle: survey_auv.yaml
 initial_state: {}
 final_state: {x: 4, z: 1.5, psi: 0.5}
-nlp: {nodes: 100}
+nlp: {}
 stpp: {switches: 3}

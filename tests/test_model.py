@@ -1,4 +1,4 @@
-"""The vehicle model against MODEL.md section 2 and Fossen's explicit matrices."""
+"""The vehicle model against docs/model.md section 2 and Fossen's explicit matrices."""
 import numpy as np
 import pyomo.environ as pe
 import pytest

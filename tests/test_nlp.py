@@ -1,6 +1,6 @@
 """The NLP method: the Pyomo model, its NL/CasADi round trip, solves and refinement.
 
-Reference values: MODEL.md section 5 (paper mission, Heun's scheme): T(N=100) =
+Reference values: docs/model.md section 5 (paper mission, Heun's scheme): T(N=100) =
 12.4552 s, from two independent implementations.
 """
 import json
@@ -19,7 +19,7 @@ from auvplan.nlp.method import solve_nlp, straight_line
 from auvplan.problem import Problem
 from conftest import CONFIGS
 
-PAPER_T100 = 12.4552   # MODEL.md section 5
+PAPER_T100 = 12.4552   # docs/model.md section 5
 SURVEY = CONFIGS / "survey_dive_turn.yaml"
 
 
@@ -120,9 +120,11 @@ def test_refinement_matches_direct_solve_in_fewer_iterations(survey):
 def test_default_initialisation_on_the_second_mission(survey):
     _, direct, _ = survey
     starts = direct.levels[0].starts
-    assert len(starts) >= 2
-    converged = [s["final_time"] for s in starts if s["status"] in ("optimal", "acceptable")]
+    assert [s.name for s in starts] == ["line", "tilt+++", "tilt+-+", "tilt++0"]
+    converged = [s.final_time for s in starts if s.status in ("optimal", "acceptable")]
     assert direct.final_time == min(converged)
+    assert direct.start == direct.levels[0].winner == next(
+        s.name for s in starts if s.final_time == min(converged))
 
 
 def test_costate_estimates_are_stored(paper100):
@@ -140,7 +142,7 @@ def test_switching_structure_of_paper_solution(paper100):
         assert arcs[0]["start"] == 0.0 and arcs[-1]["end"] == pytest.approx(result.final_time)
         for a, b in zip(arcs, arcs[1:]):
             assert a["end"] == b["start"] and a["kind"] != b["kind"]
-    # surge starts at full forward thrust, MODEL.md: bang arcs at the bounds
+    # surge starts at full forward thrust, docs/model.md: bang arcs at the bounds
     assert s["X"][0]["kind"] == "upper"
 
 
@@ -180,7 +182,7 @@ def test_not_converged_is_reported_and_marked(tmp_path):
     mission = tmp_path / "m.yaml"
     mission.write_text(SURVEY.read_text().replace("vehicle: survey_auv.yaml",
                                                   f"vehicle: {CONFIGS / 'survey_auv.yaml'}")
-                       .replace("nlp: {nodes: 100}", "nlp: {nodes: 30, max_iter: 3}"))
+                       .replace("nlp: {}", "nlp: {nodes: 30, max_iter: 3}"))
     res = CliRunner().invoke(cli, ["nlp", str(mission), "-o", str(out), "--json", "--quiet"])
     assert res.exit_code == 3, res.stderr
     payload = json.loads(res.stdout)

@@ -137,7 +137,7 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
     _assert_marked_unconverged(out, "not_converged")
     # an invalid number in the dynamics: every cold start evaluates NaN at one node
     # (at exactly theta = pi/2 the model still gives finite floats, tan = 1.6e16)
-    import auvplan.nlp.method as method
+    import auvplan.nlp.starts as method
 
     line = method.straight_line
 

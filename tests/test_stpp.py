@@ -15,7 +15,7 @@ from auvplan.stpp.method import auv_system, solve_shooting, solve_stpp
 from auvplan.stpp.shooting import ArcSystem, InvalidPoint, Shooting
 from auvplan.stpp import warmstart as ws
 
-#: MODEL.md section 5: the paper's N = 4000 optimum, the best known value of the
+#: docs/model.md section 5: the paper's N = 4000 optimum, the best known value of the
 #: continuous problem (STPP integrates the continuous dynamics).
 PAPER_T_OPT = 12.441
 
@@ -166,13 +166,15 @@ def test_cli_stpp_rejects_an_nlp_of_another_mission(tmp_path, monkeypatch):
 
 def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     """The C kernel (when a compiler exists) and the CasADi call give the same numbers."""
-    from auvplan.stpp import kernels
+    from auvplan import kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
     y = np.random.default_rng(5).normal(size=12 + 144 + 72)
     u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
     reference = system._arc(y, u).full().ravel()
+    if kernels._compiler() is not None:  # where a compiler exists, the C kernel runs
+        assert isinstance(system._arc_call, kernels._Compiled)
     np.testing.assert_array_equal(system._arc_call(y, u), reference)
     monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")
     monkeypatch.setattr(kernels, "_LIBS", {})

@@ -3,7 +3,7 @@
 The NLP of :func:`~auvplan.nlp.transcription.build_model` is N copies of one block: the
 12 defects of interval k involve only ``chi[k, :]``, ``tau[k, :]``, ``chi[k+1, :]`` and
 ``T``. Writing and importing all N copies as an NL file and expanding them to CasADi SX
-costs minutes at N = 4000 (MODEL.md, the NLP issue); this backend instead
+costs minutes at N = 4000 (measured: README, "Performance"); this backend instead
 
 1. reads the defect expressions of one interval *from the Pyomo model* and converts
    them into a CasADi SX function ``step(chi_k, tau_k, chi_k1, T)`` (a walk over the
@@ -57,6 +57,8 @@ def pyomo_to_casadi(expr, symbols: dict, cache: dict | None = None):
     def conv(e):
         if e.__class__ in native_numeric_types:
             return float(e)
+        if id(e) in symbols:  # a variable or parameter of the block
+            return symbols[id(e)]
         if e.is_variable_type():
             key = id(e)
             if key in symbols:
@@ -106,7 +108,8 @@ def _step_function(model, k):
     tau_k = ca.SX.sym("tau_k", 6)
     chi_k1 = ca.SX.sym("chi_k1", 12)
     T = ca.SX.sym("T")
-    symbols = {id(model.T): T}
+    inv_N = ca.SX.sym("inv_N")
+    symbols = {id(model.T): T, id(model.inv_N): inv_N}
     for i in range(12):
         symbols[id(model.chi[k, i])] = chi_k[i]
         symbols[id(model.chi[k + 1, i])] = chi_k1[i]
@@ -117,7 +120,13 @@ def _step_function(model, k):
     for i in range(12):
         c = model.defect[k, i]
         rows.append(pyomo_to_casadi(c.body, symbols, cache) - pe.value(c.upper))
-    return ca.Function("step", [chi_k, tau_k, chi_k1, T], [ca.vertcat(*rows)])
+    return ca.Function("step", [chi_k, tau_k, chi_k1, T, inv_N], [ca.vertcat(*rows)])
+
+
+#: Rank of each local unknown z = (chi_k, tau_k, chi_k1, T) in the global ordering
+#: (T, chi_0..chi_N, tau_0..tau_N-1) of :class:`_MapCompiled`: the same for every k.
+_LOCAL_RANK = np.array(list(range(12)) + [100 + j for j in range(6)]
+                       + [12 + i for i in range(12)] + [-1])
 
 
 def _step_derivatives(step):
@@ -126,26 +135,29 @@ def _step_derivatives(step):
     Returns
     -------
     dict
-        ``g(z) -> (12,)``, ``jac(z) -> nnz values``, ``hess(z, lam) -> nnz values`` of
-        the full (symmetric) Hessian of ``lam . g``, and their local (row, col)
-        patterns, with z = (chi_k, tau_k, chi_k1, T) of length 31.
+        ``g(z) -> (12,)``, ``jac(z) -> nnz values`` and ``hess(z, lam) -> values`` of
+        the lower triangle (in the global ordering, :data:`_LOCAL_RANK`) of the
+        Hessian of ``lam . g``, and their local (row, col) patterns, with
+        z = (chi_k, tau_k, chi_k1, T, 1/N) of length 32, differentiated in its first
+        31 entries (1/N is a parameter: one kernel serves every grid).
     """
     import casadi as ca
 
-    z = ca.SX.sym("z", 31)
+    z = ca.SX.sym("z", 32)
     lam = ca.SX.sym("lam", 12)
-    g = step(z[0:12], z[12:18], z[18:30], z[30])
-    J = ca.jacobian(g, z)
-    H = ca.hessian(ca.dot(lam, g), z)[0]
+    g = step(z[0:12], z[12:18], z[18:30], z[30], z[31])
+    J = ca.jacobian(g, z[:31])
+    H = ca.hessian(ca.dot(lam, g), z[:31])[0]
     Jsp, Hsp = J.sparsity(), H.sparsity()
     Jr, Jc = Jsp.get_triplet()
-    Hr, Hc = Hsp.get_triplet()
+    Hr, Hc = (np.array(a) for a in Hsp.get_triplet())
+    keep = np.flatnonzero(_LOCAL_RANK[Hr] >= _LOCAL_RANK[Hc])  # Ipopt takes one triangle
     return {
         "g": ca.Function("g_step", [z], [g]),
         "jac": ca.Function("jac_step", [z], [J.nz[:]]),
-        "hess": ca.Function("hess_step", [z, lam], [H.nz[:]]),
+        "hess": ca.Function("hess_step", [z, lam], [H.nz[keep.tolist()]]),
         "jac_pattern": (np.array(Jr), np.array(Jc)),
-        "hess_pattern": (np.array(Hr), np.array(Hc)),
+        "hess_pattern": (Hr[keep], Hc[keep]),
     }
 
 
@@ -177,7 +189,8 @@ class MapBackend(Backend):
         for k in sorted({0, N // 2, N - 1} - {k_ref}):
             probe = _step_function(model, k)
             rng = np.random.default_rng(k)
-            args = [rng.normal(size=12), rng.normal(size=6), rng.normal(size=12), 7.3]
+            args = [rng.normal(size=12), rng.normal(size=6), rng.normal(size=12), 7.3,
+                    1.0 / N]
             if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
                                atol=1e-14):
                 raise SolverError(f"interval {k} is not the same block as interval {k_ref}")
@@ -191,9 +204,13 @@ class MapBackend(Backend):
 
 
 class _MapCompiled(Compiled):
-    """Triplet assembly of the grid's NLP from mapped step kernels, for cyipopt."""
+    """Triplet assembly of the grid's NLP from step kernels evaluated over the grid
+    (:func:`~auvplan.kernels.grid_function`: one compiled C loop per evaluation, into
+    preallocated arrays), for cyipopt."""
 
     def __init__(self, model, kernels, options):
+        from ..kernels import grid_function
+
         N = model.N
         self.model, self.options, self.N = model, options, N
         self.pyomo_vars = [model.T] + [model.chi[k, i] for k in range(N + 1)
@@ -202,23 +219,31 @@ class _MapCompiled(Compiled):
         self.pyomo_cons = [model.defect[k, i] for k in range(N) for i in range(12)]
         n_chi = 12 * (N + 1)
         k = np.arange(N)
-        # global index of each local entry z = (chi_k, tau_k, chi_k1, T): (31, N)
+        n = 1 + n_chi + 6 * N
+        # global index of each local entry z = (chi_k, tau_k, chi_k1, T, 1/N): (N, 32);
+        # 1/N is read from one entry past the unknowns
         self.idx = np.vstack([1 + 12 * k + i for i in range(12)]
                              + [1 + n_chi + 6 * k + j for j in range(6)]
                              + [1 + 12 * (k + 1) + i for i in range(12)]
-                             + [np.zeros(N, dtype=int)])
-        self.g_map = kernels["g"].map(N, "thread", 2)
-        self.jac_map = kernels["jac"].map(N, "thread", 2)
-        self.hess_map = kernels["hess"].map(N, "thread", 2)
+                             + [np.zeros(N, dtype=int), np.full(N, n)]).T.copy()
+        self._xbuf = np.empty(n + 1)
+        self._xbuf[n] = 1.0 / N
+        self.g_grid = grid_function(kernels["g"])
+        self.jac_grid = grid_function(kernels["jac"])
+        self.hess_grid = grid_function(kernels["hess"])
         Jr, Jc = kernels["jac_pattern"]
-        self.jac_rows = (12 * k[None, :] + Jr[:, None]).ravel(order="F")
-        self.jac_cols = self.idx[Jc, :].ravel(order="F")
+        self.jac_rows = (12 * k[:, None] + Jr[None, :]).ravel()
+        self.jac_cols = self.idx[:, Jc].ravel()
         Hr, Hc = kernels["hess_pattern"]
-        R, C = self.idx[Hr, :], self.idx[Hc, :]
-        lower = R >= C  # Ipopt takes the lower triangle (duplicates are summed)
-        self.hess_keep = lower.ravel(order="F")
-        self.hess_rows = R.ravel(order="F")[self.hess_keep]
-        self.hess_cols = C.ravel(order="F")[self.hess_keep]
+        self.hess_rows = self.idx[:, Hr].ravel()
+        self.hess_cols = self.idx[:, Hc].ravel()
+        if np.any(self.hess_rows < self.hess_cols):  # _LOCAL_RANK is the global order
+            raise SolverError("the step Hessian is not in the lower triangle")
+        # preallocated buffers: gathered unknowns, multipliers, outputs
+        self._Zbuf = np.empty((N, 32))
+        self._g = np.empty((N, 12))
+        self._jac = np.empty((N, len(Jr)))
+        self._hess = np.empty((N, len(Hr)))
         lb = [v.lb if v.lb is not None else -np.inf for v in self.pyomo_vars]
         ub = [v.ub if v.ub is not None else np.inf for v in self.pyomo_vars]
         self.lb, self.ub = np.array(lb, float), np.array(ub, float)
@@ -229,18 +254,18 @@ class _MapCompiled(Compiled):
 
     # -- evaluation (also used by the tests) ------------------------------------------
     def _Z(self, x):
-        return np.asarray(x, float)[self.idx]
+        self._xbuf[:-1] = x
+        return np.take(self._xbuf, self.idx, out=self._Zbuf)
 
     def constraints_at(self, x):
-        return np.array(self.g_map(self._Z(x))).ravel(order="F")
+        return self.g_grid(self._g, self._Z(x)).ravel().copy()
 
     def jacobian_values(self, x):
-        return np.array(self.jac_map(self._Z(x))).ravel(order="F")
+        return self.jac_grid(self._jac, self._Z(x)).ravel().copy()
 
     def hessian_values(self, x, lam):
-        L = np.asarray(lam, float).reshape(self.N, 12).T
-        vals = np.array(self.hess_map(self._Z(x), L)).ravel(order="F")
-        return vals[self.hess_keep]
+        L = np.ascontiguousarray(lam, float).reshape(self.N, 12)
+        return self.hess_grid(self._hess, self._Z(x), L).ravel().copy()
 
     def evaluate(self, x, lam):
         """g (m,), Jacobian (m, n) and the full Hessian of lam . g (n, n) as dense

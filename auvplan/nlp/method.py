@@ -1,29 +1,65 @@
-"""The NLP method: cold starts on the first grid, then refinement with warm starts.
+"""The NLP method: candidate cold starts on a stable first grid, then refinement with
+primal-dual warm starts until the answer stops depending on the grid.
 
-Initialisation without a user guess: from zero thrust and the straight line between
-the boundary states, a single initial T can end in a poor local optimum (measured on
-the paper mission at N = 100: T0 = 20 s converges near 20.2 s, while 10, 15 or 25 s
-give 12.4552 s), and a good T0 depends on the vehicle and the mission. So the first
-level is solved from several T0, multiples of a physical time scale
-(:func:`time_scale`) unless ``NlpSettings.initial_times`` gives them (one
-compilation, several Ipopt runs), and the best converged solution is kept. Every further level is warm-started, primal and dual, from
-the previous one (:func:`~auvplan.nlp.transcription.interpolate`).
+Grids (docs/methods.md, "Grids"). By default (``NlpSettings.refine`` unset) the grid is
+chosen from the vehicle: the first N keeps h |lambda_max| within half of Heun's
+stability bound (:mod:`auvplan.grid`) for the estimated transfer time
+(:func:`~auvplan.nlp.starts.time_scale`), and every solved T is checked again against
+the margin (a level whose solved T breaks it is followed by a finer one). Levels
+double N (or more, when the flown control is far off) until three things hold on the
+last one: the step is stable for the solved T, the
+Richardson estimate of the error in T, |T_N - T_N/2| / 3 (Heun is second order), is
+at most ``accuracy`` times T, and the control flown with DOP853 ends within
+``flight_tolerance`` of the target. An explicit ``refine`` (or ``--nodes``) is solved as
+given, with a warning (on the progress channel and in the result) for every level that
+breaks the stability bound.
+
+Cold starts (:mod:`auvplan.nlp.starts`): the first level is solved from every
+candidate start on one compiled model, each capped at ``start_max_iter`` Ipopt
+iterations; the converged candidate with the smallest T wins (the first in order on a
+tie). Every further level is warm-started, primal and dual, from the previous one
+(:func:`~auvplan.nlp.transcription.interpolate`).
 """
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 
 import numpy as np
 
-from ..config import Mission, NlpSettings
+from ..config import Mission, NlpSettings, STATE_NAMES
+from ..grid import DEFAULT_MARGIN, stiffness
 from ..problem import Problem
-from ..result import LevelStats, NlpResult
+from ..reach import unreachable
+from ..result import CONVERGED, NOT_SOLVED, LevelStats, NlpResult, StartOutcome
 from ..structure import switching_structure
 from . import transcription as tr
 from .backends import get_backend
+from .starts import default_starts, plan_start, straight_line, time_scale
+
+__all__ = ["solve_nlp", "solve_problem", "ipopt_options", "time_scale", "straight_line",
+           "flight_error", "time_slack"]
+
+#: Refinement factor of the automatic grids, and the largest one: a level whose flown
+#: control misses the target by e refines by sqrt(e / flight_tolerance) (Heun's error
+#: goes as h^2), within [REFINE_FACTOR, MAX_FACTOR].
+REFINE_FACTOR = 2
+MAX_FACTOR = 4
+#: Fraction of the stability bound used by the first automatic grid. It is built for
+#: the *estimated* T, which can fall short of the optimum by tens of percent, and cold
+#: starts near the edge of the bound converge badly (paper vehicle, 10 m sideways:
+#: no start converged in 300 iterations at h |lambda| = 1.7, all did at 1.2).
+COLD_MARGIN = 0.5
+#: Ipopt options of the cold starts (user options override them). A degenerate start
+#: can drive Ipopt's Hessian regularisation up to 1e15 with many factorisations per
+#: iteration (the straight line of a 40 m transit: minutes for 100 iterations); capped
+#: at 1e8, such a start simply fails its 300 iterations in seconds.
+COLD_OPTIONS = {"max_hessian_perturbation": 1e8}
 
 
-def _options(settings: NlpSettings) -> dict:
+def ipopt_options(settings: NlpSettings) -> dict:
+    """The Ipopt options of the settings (backend defaults are merged under them)."""
     opts = {"tol": settings.tol, "max_iter": settings.max_iter}
     if settings.time_limit is not None:
         opts["max_wall_time"] = float(settings.time_limit)
@@ -31,53 +67,9 @@ def _options(settings: NlpSettings) -> dict:
     return opts
 
 
-#: Multiples of :func:`time_scale` tried as initial T when ``initial_times`` is not set.
-TIME_FACTORS = (0.6, 0.9, 1.5)
-
-
-def time_scale(problem: Problem) -> float:
-    """A physical estimate of the transfer time, s.
-
-    For each degree of freedom separately: the steady speed v at full thrust F against
-    the damping (|X_u| v + |X_uu| v^2 = F), the distance d at that speed, plus the time
-    M_ii v / F to reach it and to lose it again; the largest over the six. It ignores
-    coupling, so the optimum can be shorter (the paper mission: estimate 17.0 s,
-    optimum 12.44 s), but it sets the scale of the cold starts for any vehicle.
-    """
-    v = problem.model.vehicle
-    delta = problem.chiT[:6] - problem.chi0[:6]
-    times = [1.0]
-    for i in range(6):
-        d = abs(delta[i])
-        if d == 0.0:
-            continue
-        F = problem.tau_max[i] if delta[i] > 0 else -problem.tau_min[i]
-        if F <= 0.0:
-            continue
-        c1, c2 = abs(v.damping_linear[i]), abs(v.damping_quadratic[i])
-        speed = (F / c1 if c1 else np.inf) if c2 == 0 else (
-            (-c1 + np.sqrt(c1 * c1 + 4 * c2 * F)) / (2 * c2))
-        if np.isfinite(speed):
-            times.append(d / speed + problem.model.M[i, i] * speed / F)
-    return float(max(times))
-
-
-def initial_times(problem: Problem, settings: NlpSettings) -> tuple:
-    """The initial final times of the cold starts: the settings' or the automatic ones."""
-    if settings.initial_times:
-        return tuple(settings.initial_times)
-    scale = time_scale(problem)
-    return tuple(round(f * scale, 3) for f in TIME_FACTORS)
-
-
-def straight_line(problem: Problem, N: int) -> np.ndarray:
-    """The states on the straight line from chi_0 to chi_T, shape (N + 1, 12)."""
-    s = np.linspace(0.0, 1.0, N + 1)[:, None]
-    return problem.chi0 + s * (problem.chiT - problem.chi0)
-
-
-def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
-              progress=None, sharing: str = "expression") -> NlpResult:
+def solve_nlp(mission: Mission, settings: NlpSettings | None = None, progress=None,
+              sharing: str = "expression", plan=None, default_starts_too: bool = True,
+              first_level_only: bool = False) -> NlpResult:
     """Solve the discretised time-optimal problem of a mission.
 
     Parameters
@@ -89,6 +81,13 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
         Called as ``progress(message)`` at each stage.
     sharing : {"expression", "variable"}
         How k1 is shared (:func:`~auvplan.nlp.transcription.build_model`).
+    plan : NlpResult or StppResult, optional
+        A plan of the same mission to start from (the ``plan`` candidate).
+    default_starts_too : bool
+        With a plan: also try the default candidates (else the plan alone).
+    first_level_only : bool
+        Stop after the first level whose step is stable for its solved T (the STPP
+        warm start needs the switching structure, not the last digit of T).
 
     Returns
     -------
@@ -97,71 +96,230 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
         that does not converge; its (unconverged) point is what the result holds.
     """
     settings = settings or mission.nlp
-    result = solve_problem(Problem.from_mission(mission), settings, progress, sharing)
+    result = solve_problem(Problem.from_mission(mission), settings, progress, sharing,
+                           plan=plan, default_starts_too=default_starts_too,
+                           first_level_only=first_level_only)
     result.mission_yaml, result.mission_name = mission.to_yaml(), mission.name
     result.inputs = mission.inputs
     return result
 
 
+#: Relative discretisation error assumed for an NLP without an estimate of its own
+#: (explicit grids of a single level).
+DEFAULT_TIME_SLACK = 1e-3
+
+
+def time_slack(result: NlpResult) -> float:
+    """How far above the continuous optimum the NLP's T may lie, relative: twice the
+    Richardson estimate of its last level (:data:`DEFAULT_TIME_SLACK` without one),
+    and at least 1e-4."""
+    est = result.levels[-1].time_error if result.levels else float("nan")
+    return max(2 * est, 1e-4) if est == est else DEFAULT_TIME_SLACK
+
+
+def flight_error(problem, T: float, control: np.ndarray) -> float:
+    """max |chi(T) - chi_T| of the piecewise-constant control flown with DOP853 from
+    chi_0 (what ``auvplan verify`` measures), in the state's units."""
+    from ..verify import fly
+
+    N = control.shape[0]
+    segments = [(T / N, u, u) for u in control]
+    xf = fly(problem.model, segments, problem.chi0, rtol=1e-9, atol=1e-10)
+    return float(np.max(np.abs(xf - problem.chiT)))
+
+
+def _round_nodes(n: int) -> int:
+    """Grid sizes in steps of 10 (20 at least)."""
+    return max(20, int(math.ceil(n / 10.0)) * 10)
+
+
+def _stability_warning(stiff, T, N, margin, what):
+    ratio = stiff.step_ratio(T, N)
+    if ratio <= margin + 1e-12:
+        return ""
+    return (f"N = {N} breaks Heun's stability bound for the {what} T = {T:.4g} s: "
+            f"h |lambda| = {2 * ratio:.3g} > {2 * margin:.3g} (fastest mode "
+            f"{stiff.rate:.3g} 1/s); the NLP may exploit numerical growth; use N >= "
+            f"{stiff.min_nodes(T, margin)} or the automatic grid")
+
+
 def solve_problem(problem, settings: NlpSettings, progress=None,
-                  sharing: str = "expression") -> NlpResult:
+                  sharing: str = "expression", plan=None, default_starts_too: bool = True,
+                  first_level_only: bool = False) -> NlpResult:
     """:func:`solve_nlp` for a :class:`~auvplan.problem.Problem` (or any object with
-    ``rhs``, ``chi0``, ``chiT``, ``tau_min``, ``tau_max`` and ``model.rhs_array``)."""
+    ``rhs``, ``chi0``, ``chiT``, ``tau_min``, ``tau_max`` and ``model.rhs_array``; the
+    stability bound and the tilted starts need a vehicle model)."""
     backend = get_backend(settings.solver)
-    options = _options(settings)
+    options = ipopt_options(settings)
     say = progress or (lambda msg: None)
     t_start = time.perf_counter()
+    vehicle = getattr(problem.model, "vehicle", None) is not None and len(problem.chi0) == 12
+    stiff = stiffness(problem) if vehicle else None
+    margin = settings.margin if settings.margin is not None else DEFAULT_MARGIN
+    warnings = []
+
+    def warn(message):
+        if message:
+            warnings.append(message)
+            say(f"warning: {message}")
+
+    reason = unreachable(problem) if vehicle else ""
+    if reason:
+        say(f"infeasible before any solve: {reason}")
+        return _unsolved(problem, "infeasible", reason, backend.name, options, t_start,
+                         stiff, warnings)
+    T_est = (plan.final_time if plan is not None and not default_starts_too
+             else time_scale(problem))
+    auto = settings.refine is None
+    if auto:
+        cold_margin = min(margin, COLD_MARGIN)
+        N = _round_nodes(stiff.min_nodes(T_est, cold_margin)) if stiff else 100
+        if plan is not None and stiff is not None:
+            N = max(N, _round_nodes(stiff.min_nodes(plan.final_time, cold_margin)))
+        schedule = [N]
+    else:
+        schedule = list(settings.refine)
+        if stiff is not None:
+            warn(_stability_warning(stiff, T_est, schedule[0], margin, "estimated"))
     levels = []
     level_costates = {}
     previous = None
-    for N in settings.refine:
+    while True:
+        N = schedule[len(levels)]
         t_level = time.perf_counter()
         t0 = time.perf_counter()
         model = tr.build_model(problem, N, sharing)
         build = time.perf_counter() - t0
-        compiled = backend.compile(model, options)
-        compiled.monitor = getattr(progress, "iteration", None)
         if previous is None:
-            stats, previous = _cold_level(problem, model, compiled, N, settings, say)
+            cold = dict(COLD_OPTIONS, **options)
+            cold["max_iter"] = min(settings.max_iter, settings.start_max_iter)
+            compiled = backend.compile(model, cold)
+            compiled.monitor = getattr(progress, "iteration", None)
+            starts = _candidates(problem, N, settings, T_est, plan, default_starts_too)
+            stats, previous = _cold_level(model, compiled, N, starts, say)
         else:
-            T, chi, tau, lam, z = previous
-            chi_n, tau_n, lam_n, z_n = tr.interpolate(T, chi, tau, lam, z, N)
-            tr.initialise(model, T, chi_n, tau_n, lam_n, z_n)
-            say(f"N = {N}: warm start from T = {T:.6f}")
+            compiled = backend.compile(model, options)
+            compiled.monitor = getattr(progress, "iteration", None)
+            chi_n, tau_n, lam_n, z_n = tr.interpolate(previous, N)
+            tr.initialise(model, previous.final_time, chi_n, tau_n, lam_n, z_n)
+            say(f"N = {N}: warm start from T = {previous.final_time:.6f}")
             report = compiled.solve(warm_start=True)
             previous = tr.extract(model)
             stats = LevelStats(nodes=N, status=report.status,
                                ipopt_status=report.ipopt_status,
-                               iterations=report.iterations, final_time=previous[0],
+                               iterations=report.iterations, final_time=previous.final_time,
                                constraint_violation=report.constraint_violation,
                                times=dict(report.times), iterations_total=report.iterations,
                                warm_start=True)
         stats.times["build"] = build
-        stats.times["total"] = time.perf_counter() - t_level
         levels.append(stats)
-        say(f"N = {N}: {stats.status}, T = {stats.final_time:.6f} s, "
-            f"{stats.iterations} iterations, {stats.times['total']:.1f} s")
-        level_costates[N] = (previous[0], previous[3])
-        if stats.status not in ("optimal", "acceptable"):
+        level_costates[N] = (previous.final_time, previous.costate)
+        if stats.status not in CONVERGED:
+            stats.times["total"] = time.perf_counter() - t_level
+            say(f"N = {N}: {stats.status} after {stats.iterations} iterations")
             break
-    T, chi, tau, lam, _ = previous
-    N = tau.shape[0]
+        T = previous.final_time
+        if stiff is not None:
+            stats.step_ratio = stiff.step_ratio(T, N)
+        if len(levels) > 1:
+            T_prev, N_prev = levels[-2].final_time, levels[-2].nodes
+            r2 = (N / N_prev) ** 2
+            stats.time_error = abs(T - T_prev) / (r2 - 1) / T
+        if auto and not first_level_only:
+            stats.flight_error = flight_error(problem, T, previous.control)
+        stats.times["total"] = time.perf_counter() - t_level
+        say(f"N = {N}: {stats.status}, T = {T:.6f} s, {stats.iterations} iterations, "
+            f"{stats.times['total']:.1f} s" + _level_note(stats))
+        if not auto:
+            if stiff is not None:
+                warn(_stability_warning(stiff, T, N, margin, "solved"))
+            if len(levels) == len(schedule):
+                break
+            continue
+        stable = stiff is None or stats.step_ratio <= margin + 1e-12
+        if first_level_only and stable:
+            break
+        done = (stable and stats.time_error <= settings.accuracy
+                and stats.flight_error <= settings.flight_tolerance)
+        if done:
+            break
+        N_next = REFINE_FACTOR * N
+        if stats.flight_error > settings.flight_tolerance:  # Heun: the error goes as h^2
+            need = N * math.sqrt(stats.flight_error / settings.flight_tolerance) * 1.1
+            N_next = max(N_next, _round_nodes(min(need, MAX_FACTOR * N)))
+        if stiff is not None:
+            N_next = max(N_next, _round_nodes(stiff.min_nodes(T, margin)))
+        if N_next > settings.max_nodes:
+            warn(f"the automatic grid stopped at N = {N} (max_nodes {settings.max_nodes}): "
+                 f"estimated error in T {stats.time_error:.2g} (accuracy "
+                 f"{settings.accuracy:g}), flight error {stats.flight_error:.2g}")
+            if stiff is not None:
+                warn(_stability_warning(stiff, T, N, margin, "solved"))
+            break
+        schedule.append(N_next)
+    final = previous
     last = levels[-1]
     result = NlpResult(
-        status=last.status, final_time=T, time=np.linspace(0.0, T, N + 1), state=chi,
-        control=tau, costate=lam, levels=levels, solver=backend.name,
-        wall_time=time.perf_counter() - t_start, options=options)
+        status=last.status, final_time=final.final_time,
+        time=np.linspace(0.0, final.final_time, final.control.shape[0] + 1),
+        state=final.state, control=final.control, costate=final.costate, levels=levels,
+        solver=backend.name, wall_time=time.perf_counter() - t_start, options=options)
     result.level_costates = level_costates
-    result.structure = switching_structure(result.time, tau, problem.tau_min, problem.tau_max)
+    result.warnings = warnings
+    result.start = levels[0].winner
+    result.stiffness = stiff.rate if stiff is not None else float("nan")
+    result.structure = switching_structure(result.time, final.control, problem.tau_min,
+                                           problem.tau_max)
     if not result.converged:
         result.diagnosis = diagnose(problem, result)
     return result
 
 
-def diagnose(problem: Problem, result: NlpResult) -> str:
-    """Which constraint set an unconverged NLP could not meet, in words."""
-    from ..config import STATE_NAMES
+def _level_note(stats) -> str:
+    parts = []
+    if stats.step_ratio == stats.step_ratio:
+        parts.append(f"h|lambda| = {2 * stats.step_ratio:.2f}")
+    if stats.time_error == stats.time_error:
+        parts.append(f"error in T ~ {stats.time_error:.1e}")
+    if stats.flight_error == stats.flight_error:
+        parts.append(f"flight error {stats.flight_error:.1e}")
+    return f" ({', '.join(parts)})" if parts else ""
 
+
+def _unsolved(problem, status, reason, solver, options, t_start, stiff, warnings):
+    """An NLP result without a solve (a mission found unreachable beforehand)."""
+    N = 1
+    line = straight_line(problem, N)
+    result = NlpResult(
+        status=status, final_time=float("nan"), time=np.array([0.0, 1.0]), state=line,
+        control=np.zeros((N, len(problem.tau_min))),
+        costate=np.full((N, len(problem.chi0)), np.nan),
+        levels=[LevelStats(nodes=0, status=status, ipopt_status=NOT_SOLVED,
+                           iterations=0, final_time=float("nan"),
+                           constraint_violation=float("nan"))],
+        solver=solver, wall_time=time.perf_counter() - t_start, options=options)
+    result.diagnosis = reason
+    result.warnings = warnings
+    result.stiffness = stiff.rate if stiff is not None else float("nan")
+    return result
+
+
+def _candidates(problem, N, settings, T_est, plan, default_starts_too):
+    out = []
+    if plan is not None:
+        out.append(plan_start(problem, plan, N))
+    if plan is None or default_starts_too:
+        times = settings.initial_times or (T_est,)
+        for T0 in times:
+            starts = default_starts(problem, N, T0)
+            if len(times) > 1:  # name the start by its T0 too
+                starts = [dataclasses.replace(s, name=f"{s.name}@{T0:g}") for s in starts]
+            out.extend(starts)
+    return out
+
+
+def diagnose(problem, result: NlpResult) -> str:
+    """Which constraint set an unconverged NLP could not meet, in words."""
     if not np.all(np.isfinite(result.state)) or not np.isfinite(result.final_time):
         return "the iterate holds invalid numbers (NaN or inf)"
     d = np.abs(tr.heun_defects(problem, result.final_time, result.state, result.control))
@@ -173,32 +331,49 @@ def diagnose(problem: Problem, result: NlpResult) -> str:
             f"(t = {result.time[k]:.3f} s)")
 
 
-def _cold_level(problem, model, compiled, N, settings, say):
-    """Solve from every initial T, keep the best converged point (else the last)."""
-    chi0 = straight_line(problem, N)
-    tau0 = np.zeros((N, len(problem.tau_min)))
-    best = None
-    starts = []
+def _cold_level(model, compiled, N, starts, say):
+    """Solve from every candidate start; the converged one with the smallest T wins.
+
+    Returns
+    -------
+    stats : LevelStats
+        With one :class:`~auvplan.result.StartOutcome` per start and the winner's name.
+    best : transcription.Iterate
+        The winner's solution (also loaded into ``model``); with no converged start,
+        the first start's.
+    """
+    best, best_outcome, best_report = None, None, None
+    outcomes = []
     times = {}
     total_iters = 0
-    for T0 in initial_times(problem, settings):
-        tr.initialise(model, T0, chi0, tau0)
-        say(f"N = {N}: cold start from T = {T0:g} s")
+    for start in starts:
+        tr.initialise(model, start.final_time, start.state, start.control)
+        say(f"N = {N}: cold start '{start.name}' from T = {start.final_time:.4g} s")
+        t0 = time.perf_counter()
         report = compiled.solve(warm_start=False)
         total_iters += report.iterations
         for k, v in report.times.items():
             times[k] = times.get(k, 0.0) + v
         sol = tr.extract(model)
-        starts.append({"initial_time": T0, "status": report.status,
-                       "final_time": sol[0], "iterations": report.iterations})
-        better = best is None or (report.converged and (not best[0].converged
-                                                         or sol[0] < best[1][0]))
+        outcome = StartOutcome(name=start.name, initial_time=float(start.final_time),
+                               status=report.status, final_time=sol.final_time,
+                               iterations=report.iterations,
+                               wall_time=time.perf_counter() - t0)
+        outcomes.append(outcome)
+        say(f"N = {N}: start '{start.name}': {report.status}, T = {sol.final_time:.6f} s, "
+            f"{report.iterations} iterations")
+        better = best is None or (report.converged and (
+            not best_report.converged or sol.final_time < best.final_time - 1e-9))
         if better:
-            best = (report, sol)
-    report, sol = best
-    stats = LevelStats(nodes=N, status=report.status, ipopt_status=report.ipopt_status,
-                       iterations=report.iterations, final_time=sol[0],
-                       constraint_violation=report.constraint_violation, times=times,
-                       iterations_total=total_iters, starts=starts)
-    tr.initialise(model, *sol[:3], costate=sol[3], bound_dual=sol[4])  # model holds the best
-    return stats, sol
+            best, best_outcome, best_report = sol, outcome, report
+    status = best_report.status
+    if not best_report.converged and any(o.status == "infeasible" for o in outcomes):
+        status = "infeasible"
+    stats = LevelStats(nodes=N, status=status, ipopt_status=best_report.ipopt_status,
+                       iterations=best_report.iterations, final_time=best.final_time,
+                       constraint_violation=best_report.constraint_violation, times=times,
+                       iterations_total=total_iters, starts=outcomes,
+                       winner=best_outcome.name)
+    tr.initialise(model, best.final_time, best.state, best.control, costate=best.costate,
+                  bound_dual=best.bound_dual)  # the model holds the winner
+    return stats, best

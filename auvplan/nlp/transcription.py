@@ -1,4 +1,4 @@
-r"""Heun's transcription of the time-optimal problem as a Pyomo model (MODEL.md section 5).
+r"""Heun's transcription of the time-optimal problem as a Pyomo model (docs/model.md section 5).
 
 Grid t_k = k h, h = T/N, k = 0..N; unknowns chi_k (k = 0..N), tau_k held constant on
 interval k (k = 0..N-1) and T. The defects of the explicit trapezoid rule
@@ -18,6 +18,8 @@ fixing turns linear (measured: one defect of the first interval off by 3e-3), wh
 Ipopt's ``fixed_variable_treatment`` removes lb = ub variables exactly.
 """
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import pyomo.environ as pe
@@ -78,7 +80,10 @@ def build_model(problem: Problem, N: int, sharing: str = "expression") -> pe.Con
     if sharing not in SHARING:
         raise ValueError(f"sharing must be one of {SHARING}")
     m.sharing = sharing
-    h = m.T / N
+    # h = T / N with 1/N a mutable parameter: the step is then the same expression on
+    # every grid (the casadi-map backend compiles it once for all N)
+    m.inv_N = pe.Param(initialize=1.0 / N, mutable=True)
+    h = m.T * m.inv_N
     if sharing == "expression":
         m.k1 = pe.Expression(m.Kint, m.I)
         m.pred = pe.Expression(m.Kint, m.I)
@@ -144,18 +149,30 @@ def initialise(m: pe.ConcreteModel, T: float, chi: np.ndarray, tau: np.ndarray,
                 m.bound_dual[m.tau[k, j]] = float(bound_dual[k, j])
 
 
-def extract(m: pe.ConcreteModel):
-    """Read a model's values back as arrays.
+class Iterate(NamedTuple):
+    """A point of the Heun NLP with its multipliers (what a level hands the next).
 
-    Returns
-    -------
-    T : float
-    chi : ndarray, shape (N + 1, 12)
-    tau : ndarray, shape (N, 6)
-    costate : ndarray, shape (N, 12)
+    Attributes
+    ----------
+    final_time : float
+        T, s.
+    state : ndarray, shape (N + 1, n_x)
+    control : ndarray, shape (N, n_u)
+    costate : ndarray, shape (N, n_x)
         Defect multipliers (NaN where the backend gave none).
-    bound_dual : ndarray, shape (N, 6)
+    bound_dual : ndarray, shape (N, n_u)
+        Thrust-bound multipliers z_U - z_L.
     """
+
+    final_time: float
+    state: np.ndarray
+    control: np.ndarray
+    costate: np.ndarray
+    bound_dual: np.ndarray
+
+
+def extract(m: pe.ConcreteModel) -> Iterate:
+    """Read a model's values and multipliers back as an :class:`Iterate`."""
     N, nx, nu = m.N, m.nx, m.nu
     chi = np.array([[m.chi[k, i].value for i in range(nx)] for k in range(N + 1)], float)
     tau = np.array([[m.tau[k, j].value for j in range(nu)] for k in range(N)], float)
@@ -163,7 +180,7 @@ def extract(m: pe.ConcreteModel):
                     for k in range(N)], float)
     z = np.array([[m.bound_dual.get(m.tau[k, j], 0.0) for j in range(nu)] for k in range(N)],
                  float)
-    return float(m.T.value), chi, tau, lam, z
+    return Iterate(float(m.T.value), chi, tau, lam, z)
 
 
 def heun_defects(problem: Problem, T: float, chi: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -182,7 +199,7 @@ def heun_defects(problem: Problem, T: float, chi: np.ndarray, tau: np.ndarray) -
     return (chi[1:].T - chi[:-1].T - h / 2 * (k1 + k2)).T
 
 
-def interpolate(T, chi, tau, costate, bound_dual, N_new):
+def interpolate(it: Iterate, N_new: int):
     """Carry a solution on N intervals over to N_new intervals (warm start).
 
     States are interpolated linearly in normalised time; controls, defect multipliers
@@ -196,6 +213,7 @@ def interpolate(T, chi, tau, costate, bound_dual, N_new):
         (chi (N_new + 1, 12), tau (N_new, 6), costate (N_new, 12),
         bound_dual (N_new, 6)).
     """
+    chi, tau, costate, bound_dual = it.state, it.control, it.costate, it.bound_dual
     N = tau.shape[0]
     s_old = np.linspace(0.0, 1.0, N + 1)
     s_new = np.linspace(0.0, 1.0, N_new + 1)

@@ -205,8 +205,13 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     t_start = time.perf_counter()
     problem = Problem.from_mission(mission)
     if nlp is None:
-        say(f"solving the NLP on N = {settings.warm_nodes} for the switching structure")
-        nlp = solve_nlp(mission, with_overrides(mission.nlp, refine=(settings.warm_nodes,)))
+        if settings.warm_nodes is None:  # the first stable grid of the automatic NLP
+            say("solving the NLP on its first stable grid for the switching structure")
+            nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
+        else:
+            say(f"solving the NLP on N = {settings.warm_nodes} for the switching structure")
+            nlp = solve_nlp(mission, with_overrides(mission.nlp,
+                                                    refine=(settings.warm_nodes,)))
         if not nlp.converged:
             say(f"warning: the warm-start NLP did not converge ({nlp.status})")
     p, ramp = settings.switches, settings.ramp

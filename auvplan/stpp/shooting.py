@@ -80,7 +80,7 @@ class ArcSystem:
             fr, ca.vec(Ar @ Phi), ca.vec(Ar @ Psi + (1 - s) * Br),
             ca.vec(Ar @ Psib + s * Br)))])
         self._f = ca.Function("f", [x, u], [f])
-        from .kernels import fast_function
+        from ..kernels import fast_function
 
         self._arc_call = fast_function(self._arc)
         self._ramp_call = fast_function(self._ramp)

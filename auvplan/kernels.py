@@ -1,4 +1,5 @@
-"""Fast numeric evaluation of CasADi functions for the integrator's right-hand side.
+"""Fast numeric evaluation of CasADi functions (the integrator's right-hand side, the
+NLP's step derivatives).
 
 DOP853 calls the right-hand side of the variational equations thousands of times per
 shooting evaluation, and a CasADi ``Function`` call from Python costs ~50-70 us of
@@ -6,7 +7,9 @@ argument conversion for a few microseconds of arithmetic. :func:`fast_function`
 generates C code for the function (CasADi's code generator), compiles it once with
 the system C compiler into a shared library cached under ``~/.cache/auvplan`` (keyed
 by a hash of the code), and calls it through ctypes with preallocated buffers (~2 us).
-Without a compiler (or with ``AUVPLAN_NO_CODEGEN=1``) it falls back to the CasADi call:
+:func:`grid_function` does the same for a function evaluated at every interval of a
+grid: one C call loops over the N columns and writes into a caller's array.
+Without a compiler (or with ``AUVPLAN_NO_CODEGEN=1``) both fall back to CasADi calls:
 the same numbers, only slower.
 """
 from __future__ import annotations
@@ -38,8 +41,9 @@ def _compiler():
     return None
 
 
-def _build(fn) -> Path | None:
-    """Compile ``fn`` to a shared library; None if that is not possible here."""
+def _build(fn, extra: str = "") -> Path | None:
+    """Compile ``fn`` (and the C text ``extra`` appended to its code) to a shared
+    library; None if that is not possible here."""
     cc = _compiler()
     if cc is None:
         return None
@@ -51,7 +55,8 @@ def _build(fn) -> Path | None:
             fn.generate(name, {"with_header": False})
         finally:
             os.chdir(cwd)
-        source = (Path(tmp) / name).read_text()
+        source = (Path(tmp) / name).read_text() + extra
+        (Path(tmp) / name).write_text(source)
         digest = hashlib.sha256(source.encode()).hexdigest()[:24]
         lib = _cache_dir() / f"{fn.name()}_{digest}.so"
         if lib.exists():
@@ -138,3 +143,99 @@ def fast_function(fn):
         except (OSError, ValueError):
             pass
     return _Fallback(fn)
+
+
+# ----------------------------------------------------------------------- grid loops
+_LOOP = """
+int {name}_grid(const casadi_real* a0, const casadi_real* a1, casadi_real* out,
+                casadi_int n, casadi_int s0, casadi_int s1, casadi_int so,
+                casadi_int* iw, casadi_real* w) {{
+  const casadi_real* arg[{n_arg}];
+  casadi_real* res[{n_res}];
+  casadi_int k;
+  for (k = 0; k < n; ++k) {{
+    arg[0] = a0 + k * s0;
+    arg[1] = a1 ? a1 + k * s1 : 0;
+    res[0] = out + k * so;
+    if ({name}(arg, res, iw, w, 0)) return 1;
+  }}
+  return 0;
+}}
+"""
+
+
+def _work_sizes(fn):
+    return [int(fn.sz_arg()), int(fn.sz_res()), max(int(fn.sz_iw()), 1),
+            max(int(fn.sz_w()), 1)]
+
+
+class _GridCompiled:
+    """ctypes caller of ``<name>_grid``: one C loop over the columns of a grid."""
+
+    def __init__(self, fn, lib_path):
+        lib = ctypes.CDLL(str(lib_path))
+        self._f = getattr(lib, f"{fn.name()}_grid")
+        self._f.restype = ctypes.c_int
+        dp, ip = ctypes.c_void_p, ctypes.c_longlong
+        self._f.argtypes = [dp, dp, dp, ip, ip, ip, ip, dp, dp]
+        _, _, n_iw, n_w = _work_sizes(fn)
+        self._iw = np.zeros(n_iw, dtype=np.int64)
+        self._w = np.zeros(n_w)
+        self.sizes = [fn.nnz_in(i) for i in range(fn.n_in())]
+        self.size_out = fn.nnz_out(0)
+
+    def __call__(self, out, *args):
+        n = out.shape[0]
+        a0 = args[0]
+        a1 = args[1] if len(args) > 1 else None
+        if self._f(a0.ctypes.data, None if a1 is None else a1.ctypes.data,
+                   out.ctypes.data, n, self.sizes[0],
+                   self.sizes[1] if a1 is not None else 0, self.size_out,
+                   self._iw.ctypes.data, self._w.ctypes.data):
+            raise ArithmeticError("evaluation failed")
+        return out
+
+
+class _GridFallback:
+    """The same loop through CasADi's ``Function.map`` (no compiler here)."""
+
+    def __init__(self, fn):
+        self.fn, self.maps = fn, {}
+
+    def __call__(self, out, *args):
+        n = out.shape[0]
+        if n not in self.maps:
+            self.maps[n] = self.fn.map(n, "thread", 2)
+        res = self.maps[n](*[a.T for a in args])  # columns are the grid intervals
+        out[:] = res.full().T
+        return out
+
+
+def grid_function(fn):
+    """A caller of a CasADi ``Function`` of one or two dense inputs and one dense output,
+    evaluated at every interval of a grid.
+
+    Returns
+    -------
+    callable
+        ``call(out, a0[, a1]) -> out``: ``a0`` of shape (n, nnz_in(0)) and ``a1`` of
+        shape (n, nnz_in(1)), C-contiguous float arrays (row k is interval k); writes
+        row k of ``out`` (n, nnz_out(0)) with ``fn(a0[k], a1[k])``.
+    """
+    if fn.n_in() > 2 or fn.n_out() != 1:
+        raise ValueError("grid functions take one or two inputs and give one output")
+    key = ("grid", fn.serialize())
+    if key not in _LIBS:
+        n_arg, n_res, _, _ = _work_sizes(fn)
+        extra = _LOOP.format(name=fn.name(), n_arg=max(n_arg, 2), n_res=max(n_res, 1))
+        try:
+            _LIBS[key] = _build(fn, extra)
+        except Exception:  # code generation is an optimisation, never a failure
+            _LIBS[key] = None
+    lib = _LIBS[key]
+    if lib is not None:
+        try:
+            return _GridCompiled(fn, lib)
+        except (OSError, AttributeError):
+            pass
+    return _GridFallback(fn)

@@ -1,0 +1,178 @@
+r"""Cold starts of the NLP: a physical estimate of the transfer time and the candidate
+initial guesses compared on the first grid (docs/methods.md, "Cold starts").
+
+The straight line between the boundary states with zero thrust is a poor start for
+most missions: it is symmetric (no roll, no pitch, no heading change), and Ipopt's
+Newton steps keep a guess in the symmetric subspace when the problem is symmetric, so
+optima that tilt the vehicle (crabbing to add surge and sway thrust, rolling to bring
+heave thrust to bear, turning about several body axes at once) are never found from
+it. Measured with the paper's vehicle on stable grids: turning 180 degrees in place
+ends at T = 37.04 s from the line and at 28.53 s from a tilted guess; moving 10 m
+sideways, 40 m ahead or surfacing does not converge from the line in 300 iterations,
+and converges from a tilted guess.
+
+So the first grid is solved from several deterministic candidates, all on the same
+compiled model, and the converged one with the smallest T wins:
+
+``line``
+    the straight line, zero thrust;
+``tilt+++``, ``tilt+-+``, ``tilt++0``
+    the line with a half-sine bump of :data:`TILT` rad added to (phi, theta, psi)
+    with those signs: the bump is zero at both ends, so the boundary states hold;
+``plan``
+    a given plan (an STPP or NLP result) sampled onto the grid, when one is given.
+
+Nothing in them depends on the mission beyond its boundary states and the time
+estimate.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Amplitude of the attitude bumps of the tilted starts, rad.
+TILT = 0.5
+#: Sign patterns of the bumps on (phi, theta, psi).
+TILT_SIGNS = {"tilt+++": (1, 1, 1), "tilt+-+": (1, -1, 1), "tilt++0": (1, 1, 0)}
+
+
+@dataclass(frozen=True)
+class Start:
+    """An initial guess of the first grid.
+
+    Attributes
+    ----------
+    name : str
+        ``line``, ``tilt+++``, ..., ``plan``.
+    final_time : float
+        T0, s.
+    state : ndarray, shape (N + 1, n_x)
+        chi_k on the grid t_k = k T0 / N.
+    control : ndarray, shape (N, n_u)
+        tau_k on [t_k, t_k+1).
+    """
+
+    name: str
+    final_time: float
+    state: np.ndarray
+    control: np.ndarray
+
+
+def straight_line(problem, N: int) -> np.ndarray:
+    """The states on the straight line from chi_0 to chi_T, shape (N + 1, n_x)."""
+    s = np.linspace(0.0, 1.0, N + 1)[:, None]
+    return problem.chi0 + s * (problem.chiT - problem.chi0)
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    """n unit vectors spread evenly over the sphere (deterministic), shape (n, 3)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    r = np.sqrt(1.0 - z * z)
+    a = math.pi * (3.0 - math.sqrt(5.0)) * k
+    return np.column_stack([r * np.cos(a), r * np.sin(a), z])
+
+
+def _axis_time(d, F, c1, c2, m):
+    """Distance d along one axis at the steady speed of thrust F, plus the time m v / F
+    to reach that speed and to lose it."""
+    if d == 0.0 or F <= 0.0:
+        return 0.0
+    v = (F / c1 if c1 else math.inf) if c2 == 0 else (
+        (-c1 + math.sqrt(c1 * c1 + 4 * c2 * F)) / (2 * c2))
+    return d / v + m * v / F if math.isfinite(v) else 0.0
+
+
+def time_scale(problem) -> float:
+    """A physical estimate of the transfer time, s.
+
+    Rotations: for each attitude angle separately, the change at the steady rate of
+    full torque against the damping, plus the time to reach that rate. Translation:
+    the vehicle may point any body direction b along the path, so the speed is the
+    largest s with ``|d1_i| s |b_i| + |d2_i| s^2 b_i^2 <= F_i`` for the three surge,
+    sway and heave thrusts (maximised over 4000 directions b), over the straight-line
+    distance. The estimate is the largest of these. It ignores the time to reorient
+    and the coupling, so the optimum may be longer or shorter; it sets the scale of the
+    cold starts and of the first grid, whose step is checked again for the solved T.
+    """
+    model = problem.model
+    vehicle = getattr(model, "vehicle", None)
+    if vehicle is None or len(problem.chi0) != 12:
+        return 1.0
+    delta = problem.chiT[:6] - problem.chi0[:6]
+    c1 = np.abs(np.asarray(vehicle.damping_linear, float))
+    c2 = np.abs(np.asarray(vehicle.damping_quadratic, float))
+    M = np.diag(model.M)
+    times = [1.0]
+    for i in range(3, 6):
+        F = problem.tau_max[i] if delta[i] > 0 else -problem.tau_min[i]
+        times.append(_axis_time(abs(delta[i]), F, c1[i], c2[i], M[i]))
+    d = float(np.linalg.norm(delta[:3]))
+    if d > 0:
+        b = _fibonacci_sphere(4000)
+        F = np.where(b > 0, problem.tau_max[:3], -problem.tau_min[:3])
+        a2, a1 = c2[:3] * b * b, c1[:3] * np.abs(b)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.where(a2 > 0, (-a1 + np.sqrt(a1 * a1 + 4 * a2 * np.maximum(F, 0)))
+                            / (2 * a2), np.where(a1 > 0, np.maximum(F, 0) / a1, np.inf))
+        root = np.where(np.abs(b) < 1e-12, np.inf, root)
+        speed = root.min(axis=1)
+        best = int(np.argmax(speed))
+        v = float(speed[best])
+        if math.isfinite(v) and v > 0:
+            bb, FF = np.abs(b[best]), F[best]
+            accel = max(M[i] * v * bb[i] / FF[i] for i in range(3) if FF[i] > 0)
+            times.append(d / v + accel)
+    return float(max(times))
+
+
+def default_starts(problem, N: int, T0: float) -> list:
+    """The deterministic candidates of the module docstring on N intervals.
+
+    Returns
+    -------
+    list of Start
+        ``line`` first; the tilted starts for a 12-state vehicle.
+    """
+    line = straight_line(problem, N)
+    tau = np.zeros((N, len(problem.tau_min)))
+    out = [Start("line", T0, line, tau)]
+    if line.shape[1] != 12:
+        return out
+    bump = np.sin(np.pi * np.linspace(0.0, 1.0, N + 1))[:, None]
+    for name, signs in TILT_SIGNS.items():
+        chi = line.copy()
+        chi[:, 3:6] += TILT * bump * np.asarray(signs, float)
+        out.append(Start(name, T0, chi, tau))
+    return out
+
+
+def plan_start(problem, plan, N: int) -> Start:
+    """A plan (an :class:`~auvplan.result.NlpResult` or
+    :class:`~auvplan.result.StppResult`) sampled onto N intervals of its own final time.
+
+    States are interpolated at the grid times, the thrust is the plan's at the middle
+    of each interval (:func:`auvplan.verify.plan_segments` gives the plan's control,
+    ramps included).
+    """
+    from ..verify import plan_segments
+
+    T = float(plan.final_time)
+    t = np.linspace(0.0, T, N + 1)
+    chi = np.column_stack([np.interp(t, plan.time, plan.state[:, i])
+                           for i in range(plan.state.shape[1])])
+    chi[0], chi[-1] = problem.chi0, problem.chiT
+    segments = plan_segments(plan)
+    ends = np.cumsum([d for d, _, _ in segments])
+    starts = ends - np.array([d for d, _, _ in segments])
+    mid = 0.5 * (t[:-1] + t[1:])
+    idx = np.minimum(np.searchsorted(ends, mid, side="right"), len(segments) - 1)
+    tau = np.empty((N, len(problem.tau_min)))
+    for k, j in enumerate(idx):
+        d, ua, ub = segments[j]
+        w = 0.0 if d <= 0 else min(max((mid[k] - starts[j]) / d, 0.0), 1.0)
+        tau[k] = np.asarray(ua) + w * (np.asarray(ub) - np.asarray(ua))
+    tau = np.clip(tau, problem.tau_min, problem.tau_max)
+    return Start("plan", T, chi, tau)

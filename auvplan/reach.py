@@ -1,0 +1,101 @@
+r"""Necessary conditions of reachability, checked before any solve (docs/methods.md,
+"Missions that cannot be flown").
+
+The kinetic energy :math:`K = \tfrac12 \nu^T M \nu` obeys, since the Kirchhoff form of
+the Coriolis term does no work (:math:`\nu^T C(\nu)\nu = 0`),
+
+.. math::
+
+    \dot K = \nu^T \tau - \nu^T D(\nu)\nu - \nu^T g(\eta)
+      \le \sum_i q_i(|\nu_i|), \qquad
+    q_i(s) = (F_i + G_i)\, s - |d_{1,i}|\, s^2 - |d_{2,i}|\, s^3,
+
+with F_i the larger thrust bound of degree of freedom i in absolute value and G_i a
+bound of the restoring force or moment |g_i(eta)| over all attitudes. K can only grow
+where the right-hand side is non-negative, a bounded set R of velocities, so no
+trajectory ever has more kinetic energy than :math:`\max(K(\nu_0), \sup_R K)`. A final
+velocity above that is unreachable, whatever the plan: the mission is reported as
+``infeasible`` without a solve.
+
+:math:`\sup_R K` is bounded from above by weak duality, with
+:math:`K(\nu) \le \tfrac12 \sum_i a_i \nu_i^2`, :math:`a_i = \sum_j |M_{ij}|`
+(Gershgorin): for every :math:`\mu > 0`,
+:math:`\sup_R K \le \sum_i \sup_{s \ge 0} (\tfrac12 a_i s^2 + \mu\, q_i(s))`, minimised
+over mu. The bound is rigorous but not tight: a final speed under it may still be
+unreachable, and the solve then decides.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+
+def restoring_bounds(model) -> np.ndarray:
+    """Upper bounds of |g_i(eta)| over all attitudes, shape (6,) (N, N m)."""
+    wb = abs(float(model._WB))
+    mx, my, mz = (abs(float(m)) for m in model._mom)
+    return np.array([wb, wb, wb, my + mz, mz + mx, mx + my])
+
+
+def energy_bound(problem) -> float:
+    """An upper bound of the kinetic energy any trajectory can reach from rest, J
+    (module docstring); ``inf`` when a degree of freedom has no damping."""
+    model = problem.model
+    v = model.vehicle
+    F = np.maximum(np.abs(problem.tau_max), np.abs(problem.tau_min)) + restoring_bounds(model)
+    c1 = np.abs(np.asarray(v.damping_linear, float))
+    c2 = np.abs(np.asarray(v.damping_quadratic, float))
+    a = np.abs(model.M).sum(axis=1)
+
+    def dual(log_mu):
+        mu = math.exp(log_mu)
+        total = 0.0
+        for i in range(6):
+            b = 2 * mu * c1[i] - a[i]
+            if c2[i] > 0:
+                s = (-b + math.sqrt(b * b + 12 * mu * mu * c2[i] * F[i])) / (6 * mu * c2[i])
+            elif b > 0:
+                s = mu * F[i] / b
+            else:
+                return math.inf
+            h = 0.5 * a[i] * s * s + mu * (F[i] * s - c1[i] * s * s - c2[i] * s ** 3)
+            total += max(h, 0.0)
+        return total
+
+    grid = np.linspace(-12.0, 12.0, 97)
+    values = np.array([dual(x) for x in grid])
+    if not np.isfinite(values).any():
+        return math.inf
+    k = int(np.argmin(values))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    best = minimize_scalar(dual, bounds=(lo, hi), method="bounded",
+                           options={"xatol": 1e-6})
+    return float(min(values[k], best.fun))
+
+
+def kinetic_energy(problem, chi) -> float:
+    """1/2 nu^T M nu of a state, J."""
+    nu = np.asarray(chi, float)[6:12]
+    return float(0.5 * nu @ problem.model.M @ nu)
+
+
+def unreachable(problem) -> str:
+    """Why the mission cannot be flown, or ``""`` when the necessary conditions hold.
+
+    Checked: the final kinetic energy against :func:`energy_bound` (and the initial
+    kinetic energy, which may be higher).
+    """
+    if getattr(problem.model, "vehicle", None) is None or len(problem.chiT) != 12:
+        return ""
+    K_T = kinetic_energy(problem, problem.chiT)
+    if K_T == 0.0:
+        return ""
+    K_0 = kinetic_energy(problem, problem.chi0)
+    bound = energy_bound(problem)
+    if K_T > max(K_0, bound) * (1 + 1e-9):
+        return (f"the final velocity cannot be reached: its kinetic energy "
+                f"{K_T:.4g} J exceeds {bound:.4g} J, the most the thrust can sustain "
+                f"against the damping (and the initial {K_0:.4g} J)")
+    return ""

@@ -1,0 +1,4 @@
+# A long transit: 40 m ahead, rest to rest.
+name: suite-transit-40m
+vehicle: paper-auv
+final_state: {x: 40}

@@ -1,0 +1,4 @@
+# Turn round in place: heading 0 to pi, rest to rest.
+name: suite-turn-180
+vehicle: paper-auv
+final_state: {psi: 3.14159}
