@@ -268,7 +268,8 @@ def _summary(path) -> dict:
                "auvplan_version", "created", "host", "command", "ipopt_version",
                "inputs", "inputs_sha256") if k in attrs}}
     if result.method == "nlp":
-        out.update(nodes=result.nodes, solver=result.solver, levels=[
+        out.update(nodes=result.nodes, solver=result.solver, start=result.start,
+                   warnings=result.warnings, levels=[
             {"nodes": lv.nodes, "status": lv.status, "iterations": lv.iterations,
              "final_time": lv.final_time, "wall_time": lv.times.get("total")}
             for lv in result.levels],
@@ -300,6 +301,9 @@ def show(result, as_json):
         for lv in info["levels"]:
             lines.append(f"  level N={lv['nodes']:<5} {lv['status']:<12} T={lv['final_time']:.6f}"
                          f"  {lv['iterations']} iterations  {lv['wall_time']:.1f} s")
+        if info["start"]:
+            lines.append(f"  cold start  '{info['start']}' won on the first grid")
+        lines.extend(f"  warning     {w}" for w in info["warnings"])
         lines.append("  switchings per thrust: " + ", ".join(
             f"{k} {v}" for k, v in info["switches"].items()))
     else:

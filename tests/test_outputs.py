@@ -45,6 +45,16 @@ def test_round_trip_both_kinds(results, tmp_path):
         for name in ("time", "state", "control"):
             np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
         assert back.mission_yaml == res.mission_yaml
+    back = read_result(tmp_path / "nlp.h5")
+    assert back.start == nlp.start and back.warnings == nlp.warnings
+    assert back.levels[0].starts == nlp.levels[0].starts and len(nlp.levels[0].starts) == 4
+    for a, b in zip(back.levels, nlp.levels):
+        assert (a.winner, a.nodes) == (b.winner, b.nodes)
+        np.testing.assert_array_equal([a.step_ratio, a.time_error, a.flight_error],
+                                      [b.step_ratio, b.time_error, b.flight_error])
+    assert back.stiffness == nlp.stiffness
+    res = CliRunner().invoke(cli, ["show", str(tmp_path / "nlp.h5")])
+    assert f"cold start  '{nlp.start}' won" in res.stdout
     back = read_result(tmp_path / "stpp.h5")
     np.testing.assert_array_equal(back.durations, stpp.durations)
     np.testing.assert_array_equal(back.thrusts, stpp.thrusts)
