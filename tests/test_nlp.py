@@ -210,3 +210,28 @@ def test_auxiliary_variable_sharing_is_the_same_nlp():
     b = solve_nlp(mission, settings, sharing="variable")
     assert a.converged and b.converged
     assert b.final_time == pytest.approx(a.final_time, abs=1e-6)
+
+
+def test_cli_nlp_from_a_plan(tmp_path, monkeypatch):
+    """``auvplan nlp --from plan.h5``: the plan (here STPP_2) is one of the starts, it is
+    sampled onto the grid close to feasible, and the file records the inputs."""
+    monkeypatch.chdir(tmp_path)
+    runner = CliRunner()
+    assert runner.invoke(cli, ["nlp", str(SURVEY), "--nodes", "40", "-q", "-o",
+                               "n.h5"]).exit_code == 0
+    assert runner.invoke(cli, ["stpp", "--from", "n.h5", "-p", "2", "--starts", "2", "-q",
+                               "-o", "s.h5"]).exit_code == 0
+    res = runner.invoke(cli, ["nlp", "--from", "s.h5", "--nodes", "40", "-q", "--json",
+                              "-o", "again.h5"])
+    assert res.exit_code == 0, res.stderr
+    with h5py.File("again.h5") as fh:
+        starts = fh["nlp/starts"][()]
+        assert starts["name"][0] == b"plan" and len(starts) == 5
+        assert starts["status"][0] == b"optimal"
+        assert any(str(p).endswith("s.h5") for p in fh.attrs["inputs"])
+    nlp40 = json.loads(runner.invoke(cli, ["show", "n.h5", "--json"]).stdout)
+    assert json.loads(res.stdout)["final_time"] == pytest.approx(nlp40["final_time"],
+                                                                 rel=1e-4)
+    # a plan of another mission is refused in one line
+    res = runner.invoke(cli, ["nlp", "--from", "s.h5", "--nodes", "40"] + ["paper"])
+    assert res.exit_code == 2 and "another mission" in res.stderr
