@@ -69,11 +69,31 @@ class Stiffness:
         return max(2, int(math.ceil(T / self.max_step(margin) - 1e-9)))
 
 
-def steady_speeds(problem) -> np.ndarray:
-    """Per degree of freedom, the speed at which full thrust balances the damping.
+def steady_speed(F, d1, d2) -> np.ndarray:
+    """The speed s >= 0 at which a force F balances the damping, elementwise:
+    ``|d1| s + |d2| s^2 = max(F, 0)``; ``inf`` where there is no damping.
 
-    ``|d1| s + |d2| s^2 = F`` with F the larger of the two thrust bounds in absolute
-    value; ``inf`` for a degree of freedom without damping.
+    Parameters
+    ----------
+    F, d1, d2 : array_like
+        Force or moment (N, N m) and the linear and quadratic coefficients.
+
+    Returns
+    -------
+    ndarray
+        m/s or rad/s, the broadcast shape of the arguments.
+    """
+    F = np.maximum(np.asarray(F, float), 0.0)
+    c1, c2 = np.abs(np.asarray(d1, float)), np.abs(np.asarray(d2, float))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        quad = (-c1 + np.sqrt(c1 * c1 + 4 * c2 * F)) / (2 * c2)
+        lin = np.where(c1 > 0, F / c1, np.inf)
+    return np.where(c2 > 0, quad, lin)
+
+
+def steady_speeds(problem) -> np.ndarray:
+    """Per degree of freedom, the speed at which full thrust balances the damping
+    (:func:`steady_speed` with F the larger of the two thrust bounds in absolute value).
 
     Returns
     -------
@@ -81,15 +101,8 @@ def steady_speeds(problem) -> np.ndarray:
         m/s for (u, v, w), rad/s for (p, q, r).
     """
     v = problem.model.vehicle
-    out = np.empty(6)
-    for i in range(6):
-        F = max(abs(problem.tau_max[i]), abs(problem.tau_min[i]))
-        c1, c2 = abs(v.damping_linear[i]), abs(v.damping_quadratic[i])
-        if c2 > 0:
-            out[i] = (-c1 + math.sqrt(c1 * c1 + 4 * c2 * F)) / (2 * c2)
-        else:
-            out[i] = F / c1 if c1 > 0 else math.inf
-    return out
+    F = np.maximum(np.abs(problem.tau_max), np.abs(problem.tau_min))
+    return steady_speed(F, v.damping_linear, v.damping_quadratic)
 
 
 def stiffness(problem) -> Stiffness:

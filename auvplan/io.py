@@ -188,9 +188,10 @@ def write_nlp(path, result, attrs=None) -> Path:
         levels.attrs["time_units"] = "s"
         levels.attrs["step_ratio"] = "h |lambda_max| / 2 for the solved T (stable: <= 1)"
         starts = [s for lv in result.levels for s in lv.starts]
-        sdt0 = np.dtype([(f.name, _H5_TYPES[f.type]) for f in dataclasses.fields(StartOutcome)])
+        start_dt = np.dtype([(f.name, _H5_TYPES[f.type])
+                             for f in dataclasses.fields(StartOutcome)])
         fh.create_dataset("nlp/starts", data=np.array(
-            [tuple(getattr(o, f) for f in sdt0.names) for o in starts], dtype=sdt0))
+            [tuple(getattr(o, f) for f in start_dt.names) for o in starts], dtype=start_dt))
         lam = fh.create_dataset("nlp/costate", data=result.costate)
         lam.attrs["description"] = ("multipliers of the Heun defects, Ipopt's convention "
                                     "L = f + lambda^T g: estimates of the costate")

@@ -75,6 +75,17 @@ def _build(fn, extra: str = "") -> Path | None:
     return lib
 
 
+def _library(key, fn, extra: str = "") -> Path | None:
+    """The shared library of ``fn`` (:func:`_build`), built once per process and key;
+    None where it cannot be built."""
+    if key not in _LIBS:
+        try:
+            _LIBS[key] = _build(fn, extra)
+        except Exception:  # code generation is an optimisation, never a failure
+            _LIBS[key] = None
+    return _LIBS[key]
+
+
 class _Compiled:
     """ctypes caller of a CasADi-generated function with dense vector inputs/outputs."""
 
@@ -128,15 +139,7 @@ def fast_function(fn):
     callable
         ``call(*inputs) -> ndarray`` (the first output, flattened column-major).
     """
-    key = fn.serialize() if hasattr(fn, "serialize") else id(fn)
-    if key not in _LIBS:
-        lib = None
-        try:
-            lib = _build(fn)
-        except Exception:  # code generation is an optimisation, never a failure
-            lib = None
-        _LIBS[key] = lib
-    lib = _LIBS[key]
+    lib = _library(fn.serialize() if hasattr(fn, "serialize") else id(fn), fn)
     if lib is not None:
         try:
             return _Compiled(fn, lib)
@@ -224,15 +227,9 @@ def grid_function(fn):
     """
     if fn.n_in() > 2 or fn.n_out() != 1:
         raise ValueError("grid functions take one or two inputs and give one output")
-    key = ("grid", fn.serialize())
-    if key not in _LIBS:
-        n_arg, n_res, _, _ = _work_sizes(fn)
-        extra = _LOOP.format(name=fn.name(), n_arg=max(n_arg, 2), n_res=max(n_res, 1))
-        try:
-            _LIBS[key] = _build(fn, extra)
-        except Exception:  # code generation is an optimisation, never a failure
-            _LIBS[key] = None
-    lib = _LIBS[key]
+    n_arg, n_res, _, _ = _work_sizes(fn)
+    extra = _LOOP.format(name=fn.name(), n_arg=max(n_arg, 2), n_res=max(n_res, 1))
+    lib = _library(("grid", fn.serialize()), fn, extra)
     if lib is not None:
         try:
             return _GridCompiled(fn, lib)

@@ -3,9 +3,10 @@
 Each mission's cases run in order (STPP_p warm-starts from the mission's NLP and from
 STPP_{p-1}). The two methods check each other: when an STPP plan is faster than the
 NLP beyond its discretisation error, the NLP is solved again from that plan and the
-summary and the NLP file say so (``resolved_from_plan``). Missions are independent and run in parallel with ``jobs`` > 1 (forked
-processes) or on a Dask cluster (``scheduler``). Every case is deterministic, so the
-results do not depend on how they were scheduled. A failed case is recorded and the
+summary and the NLP file say so (``resolved_from_plan``). Missions are independent
+and run in parallel with ``jobs`` > 1 (forked processes) or on a Dask cluster
+(``scheduler``). Every case is deterministic, so the results do not depend on how they
+were scheduled. A failed case is recorded and the
 sweep goes on. With ``resume``, a case whose result file exists and was made from the
 same inputs (the SHA-256 of the resolved mission, the settings and p, stored in the
 file as ``input_hash``) is read instead of solved.

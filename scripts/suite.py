@@ -24,8 +24,9 @@ sys.path.insert(0, str(ROOT))
 
 from auvplan.config import load_mission, with_overrides  # noqa: E402
 from auvplan.io import write_nlp  # noqa: E402
-from auvplan.nlp.method import solve_nlp, time_slack  # noqa: E402
+from auvplan.nlp.method import solve_nlp  # noqa: E402
 from auvplan.stpp.method import solve_stpp  # noqa: E402
+from auvplan.sweep import plan_beating  # noqa: E402
 from auvplan.verify import verify  # noqa: E402
 
 
@@ -50,8 +51,8 @@ def run(path: Path, switches, outdir: Path) -> dict:
         res = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp)
         row["stpp"][p] = {"final_time": res.final_time if res.converged else None,
                           "status": res.status, "wall_time": round(time.perf_counter() - t0, 1),
-                          "nlp_not_above": bool(res.converged and nlp.final_time
-                                                <= res.final_time * (1 + time_slack(nlp)))}
+                          "nlp_not_above": bool(res.converged
+                                                and plan_beating(nlp, [res]) is None)}
     return row
 
 

@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..grid import steady_speed
+
 #: Amplitude of the attitude bumps of the tilted starts, rad.
 TILT = 0.5
 #: Sign patterns of the bumps on (phi, theta, psi).
@@ -80,8 +82,7 @@ def _axis_time(d, F, c1, c2, m):
     to reach that speed and to lose it."""
     if d == 0.0 or F <= 0.0:
         return 0.0
-    v = (F / c1 if c1 else math.inf) if c2 == 0 else (
-        (-c1 + math.sqrt(c1 * c1 + 4 * c2 * F)) / (2 * c2))
+    v = float(steady_speed(F, c1, c2))
     return d / v + m * v / F if math.isfinite(v) else 0.0
 
 
@@ -113,10 +114,8 @@ def time_scale(problem) -> float:
     if d > 0:
         b = _fibonacci_sphere(4000)
         F = np.where(b > 0, problem.tau_max[:3], -problem.tau_min[:3])
-        a2, a1 = c2[:3] * b * b, c1[:3] * np.abs(b)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            root = np.where(a2 > 0, (-a1 + np.sqrt(a1 * a1 + 4 * a2 * np.maximum(F, 0)))
-                            / (2 * a2), np.where(a1 > 0, np.maximum(F, 0) / a1, np.inf))
+        # |d1_i| s |b_i| + |d2_i| s^2 b_i^2 = F_i: the steady speed of a scaled axis
+        root = steady_speed(F, c1[:3] * np.abs(b), c2[:3] * b * b)
         root = np.where(np.abs(b) < 1e-12, np.inf, root)
         speed = root.min(axis=1)
         best = int(np.argmax(speed))
