@@ -111,7 +111,7 @@ class NlpSettings:
         refined until ``accuracy`` and ``flight_tolerance`` hold
         (:mod:`auvplan.nlp.method`).
     solver : {"casadi-map", "casadi", "ipopt"}
-        Ipopt backend (:mod:`auvplan.nlp.backends`, :mod:`auvplan.nlp.fast`).
+        Ipopt backend (:mod:`auvplan.nlp.backends`, :mod:`auvplan.nlp.mapped`).
     initial_times : tuple of float
         Final-time guesses (s) of the cold starts on the first grid; the best
         converged one is kept. Empty: multiples of a physical time scale
@@ -136,6 +136,9 @@ class NlpSettings:
         Automatic grids: the largest N.
     start_max_iter : int
         Ipopt iterations per cold start on the first grid.
+    jobs : int
+        Processes solving the cold starts of the first grid in parallel (0: one per
+        CPU core). The result does not depend on it.
     """
 
     refine: tuple | None = None
@@ -150,6 +153,7 @@ class NlpSettings:
     flight_tolerance: float = 8e-3
     max_nodes: int = 16000
     start_max_iter: int = 300
+    jobs: int = 0
 
 
 @dataclass(frozen=True)
@@ -461,7 +465,7 @@ def _nlp_settings(chk: _Checker, data) -> NlpSettings:
         data = {}
     chk.mapping(data, ("nodes", "refine", "solver", "initial_times", "tol", "max_iter",
                        "time_limit", "ipopt", "margin", "accuracy", "flight_tolerance",
-                       "max_nodes", "start_max_iter"))
+                       "max_nodes", "start_max_iter", "jobs"))
     kw = {}
     if "nodes" in data and "refine" in data:
         raise chk.error("nodes", "give either 'nodes' or 'refine', not both")
@@ -481,6 +485,8 @@ def _nlp_settings(chk: _Checker, data) -> NlpSettings:
         kw["max_nodes"] = chk.integer(data, "max_nodes", minimum=2, maximum=1_000_000)
     if "start_max_iter" in data:
         kw["start_max_iter"] = chk.integer(data, "start_max_iter", minimum=1)
+    if "jobs" in data:
+        kw["jobs"] = chk.integer(data, "jobs", minimum=0)
     if "solver" in data:
         solver = chk.string(data, "solver")
         if solver not in SOLVERS:

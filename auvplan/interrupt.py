@@ -8,8 +8,10 @@ callback) and call :func:`check` after every solve, which raises again.
 from __future__ import annotations
 
 import signal
+from contextlib import contextmanager
 
 _pending: int | None = None
+_deferred = 0  # > 0 inside deferred(): the handler records and does not raise
 
 
 class Interrupted(BaseException):
@@ -24,7 +26,23 @@ class Interrupted(BaseException):
 def _handler(signum, frame):
     global _pending
     _pending = signum
-    raise Interrupted(signum)
+    if not _deferred:
+        raise Interrupted(signum)
+
+
+@contextmanager
+def deferred():
+    """A block in which a signal is only recorded: for native code calling back into
+    Python (Ipopt), where an exception raised at an arbitrary bytecode of a callback
+    cannot be caught. The solver loop polls :func:`pending` and stops; :func:`check`
+    raises at the end of the block."""
+    global _deferred
+    _deferred += 1
+    try:
+        yield
+    finally:
+        _deferred -= 1
+    check()
 
 
 def install():

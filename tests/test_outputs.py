@@ -151,16 +151,31 @@ def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path):
     assert [p.name for p in target.parent.iterdir()] == ["r.h5"]
 
 
-@pytest.mark.parametrize("sig,delay", [(signal.SIGTERM, 4.0), (signal.SIGINT, 2.5),
-                                       (signal.SIGTERM, 7.0)])
-def test_signal_during_solve_leaves_nothing(tmp_path, sig, delay):
-    proc = subprocess.Popen([sys.executable, "-m", "auvplan", "nlp", "--refine", "100,400",
-                             "-o", "r.h5"], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
+@pytest.mark.parametrize("sig,ready", [
+    (signal.SIGTERM, "cold start 'tilt++0'"),   # while the cold starts run (workers)
+    (signal.SIGINT, "cold start 'tilt++0'"),
+    (signal.SIGTERM, "N = 3000: warm start"),   # while a warm level runs (this process)
+])
+def test_signal_during_solve_leaves_nothing(tmp_path, sig, ready):
+    """The signal is sent when the progress line ``ready`` appears: the solve of that
+    stage is then under way (N = 1000 cold starts, N = 3000 warm level: each several
+    seconds of Ipopt iterations), whatever this machine's speed."""
+    proc = subprocess.Popen([sys.executable, "-m", "auvplan", "nlp", "--refine",
+                             "1000,3000", "-o", "r.h5"], cwd=tmp_path,
+                            stderr=subprocess.PIPE, text=True)
+    seen = []
+    for line in proc.stderr:
+        seen.append(line)
+        if ready in line:
+            proc.send_signal(sig)
+            break
+    assert any(ready in line for line in seen), "".join(seen)
+    rest = proc.stderr.read()
+    proc.wait(timeout=60)
+    err = "".join(seen) + rest
     assert proc.returncode == 128 + sig, err
     assert f"interrupted ({signal.Signals(sig).name})" in err.strip().splitlines()[-1]
+    assert "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
 
 

@@ -184,8 +184,19 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
 
 
 def test_jobs_one_solves_the_starts_in_this_process(monkeypatch):
-    from auvplan.stpp import method
+    from auvplan import parallel
 
-    monkeypatch.setattr(method, "ProcessPoolExecutor", None)   # any pool use would fail
-    monkeypatch.setattr(method, "_solve_start", lambda start: start * 2)
-    assert method._run_starts(None, [1, 2, 3], jobs=1) == [2, 4, 6]
+    monkeypatch.setattr(parallel, "ProcessPoolExecutor", None)   # any pool use would fail
+    assert parallel.map_forked(lambda start: start * 2, [1, 2, 3], jobs=1) == [2, 4, 6]
+
+
+def test_forked_map_keeps_the_order_and_runs_in_workers():
+    import os
+
+    from auvplan import parallel
+
+    if parallel.workers(2, 3) < 2:
+        pytest.skip("no fork here")
+    out = parallel.map_forked(lambda x: (x * x, os.getpid()), [3, 1, 2], jobs=2)
+    assert [v for v, _ in out] == [9, 1, 4]
+    assert os.getpid() not in {pid for _, pid in out}

@@ -7,13 +7,17 @@ problem from the Pyomo model and loads the primal solution, the constraint multi
 (``model.dual``, Ipopt's sign convention: L = f + lambda^T g) and the bound multipliers
 (``model.bound_dual`` = z_U - z_L) back into it. The model is the single source of truth.
 
-- ``casadi`` (default, always available): Pyomo's NL writer, then the Ipopt bundled in
+- ``casadi-map`` (default, :mod:`.mapped`): one Heun step read from the model,
+  compiled and mapped over the grid, Ipopt from ``cyipopt-wheels``.
+- ``casadi``: Pyomo's NL writer, then the Ipopt bundled in
   the ``casadi`` wheel (``NlpBuilder.import_nl`` and ``nlpsol('ipopt')`` with
   ``expand=True``: the expression graph is expanded to SX, without which the Hessian
   evaluation is ~25x slower).
 - ``ipopt``: Pyomo's ``SolverFactory('ipopt')``, where an ``ipopt`` executable is on PATH.
 
-Status comes from Ipopt's own return status (never from Pyomo's legacy status).
+Status comes from Ipopt's own return status (never from Pyomo's legacy status); the
+interface, the status tables, the option merge and the violation measure are those of
+the solver layer, :mod:`auvplan.ipopt`.
 """
 from __future__ import annotations
 
@@ -23,174 +27,26 @@ import re
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 import pyomo.environ as pe
 
 from .. import interrupt
 from ..errors import SolverError
-from ..result import CONVERGED
-
-#: Ipopt return status -> auvplan status.
-_STATUS = {
-    "Solve_Succeeded": "optimal",
-    "Solved_To_Acceptable_Level": "acceptable",
-    "Infeasible_Problem_Detected": "infeasible",
-    "Maximum_Iterations_Exceeded": "not_converged",
-    "Maximum_CpuTime_Exceeded": "not_converged",
-    "Maximum_WallTime_Exceeded": "not_converged",
-    "Restoration_Failed": "not_converged",
-    "Search_Direction_Becomes_Too_Small": "not_converged",
-    "Diverging_Iterates": "not_converged",
-    "User_Requested_Stop": "not_converged",
-    "Feasible_Point_Found": "not_converged",
-    "Error_In_Step_Computation": "error",
-    "Invalid_Number_Detected": "error",
-    "Not_Enough_Degrees_Of_Freedom": "error",
-    "Invalid_Problem_Definition": "error",
-    "Invalid_Option": "error",
-    "Unrecoverable_Exception": "error",
-    "NonIpopt_Exception_Thrown": "error",
-    "Insufficient_Memory": "error",
-    "Internal_Error": "error",
-}
-#: Ipopt's integer return codes (cyipopt's ``info['status']``) -> return status.
-RETURN_CODES = {
-    0: "Solve_Succeeded",
-    1: "Solved_To_Acceptable_Level",
-    2: "Infeasible_Problem_Detected",
-    3: "Search_Direction_Becomes_Too_Small",
-    4: "Diverging_Iterates",
-    5: "User_Requested_Stop",
-    6: "Feasible_Point_Found",
-    -1: "Maximum_Iterations_Exceeded",
-    -2: "Restoration_Failed",
-    -3: "Error_In_Step_Computation",
-    -4: "Maximum_CpuTime_Exceeded",
-    -5: "Maximum_WallTime_Exceeded",
-    -10: "Not_Enough_Degrees_Of_Freedom",
-    -11: "Invalid_Problem_Definition",
-    -12: "Invalid_Option",
-    -13: "Invalid_Number_Detected",
-    -100: "Unrecoverable_Exception",
-    -101: "NonIpopt_Exception_Thrown",
-    -102: "Insufficient_Memory",
-    -199: "Internal_Error",
-}
+from ..ipopt import MESSAGES, Backend, Compiled, SolveReport, merge_options, status_of, violation
+from .mapped import MapBackend
 
 
-def from_return_code(code: int) -> tuple:
-    """(Ipopt return status, auvplan status) of an integer return code (cyipopt)."""
-    name = RETURN_CODES.get(int(code), "Internal_Error")
-    return name, _STATUS.get(name, "error")
-
-
-#: Messages of the Ipopt executable (AMPL interface) -> Ipopt return status.
-_MESSAGES = {
-    "Optimal Solution Found": "Solve_Succeeded",
-    "Solved To Acceptable Level": "Solved_To_Acceptable_Level",
-    "Converged to a locally infeasible point": "Infeasible_Problem_Detected",
-    "Maximum Number of Iterations Exceeded": "Maximum_Iterations_Exceeded",
-    "Maximum CPU Time Exceeded": "Maximum_CpuTime_Exceeded",
-    "Maximum wallclock time exceeded": "Maximum_WallTime_Exceeded",
-    "Restoration Phase Failed": "Restoration_Failed",
-    "Search Direction is becoming Too Small": "Search_Direction_Becomes_Too_Small",
-    "Iterates diverging": "Diverging_Iterates",
-    "Invalid number in NLP function or derivative detected": "Invalid_Number_Detected",
-    "Error in step computation": "Error_In_Step_Computation",
-}
-
-#: Options of every solve; user options override them.
-DEFAULT_OPTIONS = {
-    "tol": 1e-8,
-    "mu_strategy": "adaptive",
-    "honor_original_bounds": "yes",
-    "fixed_variable_treatment": "make_parameter",
-    "print_level": 0,
-    "sb": "yes",
-}
-#: Options of a primal-dual warm start (see the NLP issue: costate and bound multipliers
-#: carried over, the barrier started small so that bang arcs stay on their bounds).
-WARM_START_OPTIONS = {
-    "warm_start_init_point": "yes",
-    "warm_start_bound_push": 1e-9,
-    "warm_start_bound_frac": 1e-9,
-    "warm_start_slack_bound_push": 1e-9,
-    "warm_start_slack_bound_frac": 1e-9,
-    "warm_start_mult_bound_push": 1e-9,
-    "mu_init": 1e-7,
-}
-
-
-@dataclass
-class SolveReport:
-    """What one Ipopt solve returned.
-
-    Attributes
-    ----------
-    status : str
-        ``optimal``, ``acceptable``, ``not_converged``, ``infeasible`` or ``error``.
-    ipopt_status : str
-        Ipopt's own return status, e.g. ``Solve_Succeeded``.
-    iterations : int
-    objective : float
-    constraint_violation : float
-        Largest absolute constraint residual at the returned point.
-    times : dict
-        Wall time per stage, s: ``nl_write``, ``import``, ``setup`` (compilation),
-        ``ipopt`` and ``load``.
-    """
-
-    status: str
-    ipopt_status: str
-    iterations: int
-    objective: float
-    constraint_violation: float
-    times: dict = field(default_factory=dict)
-
-    @property
-    def converged(self) -> bool:
-        return self.status in CONVERGED
-
-
-class Compiled:
-    """A model compiled for a backend; :meth:`solve` solves it from the current values.
-
-    ``monitor``, if set, is called as ``monitor(label, iteration, objective,
-    infeasibility)`` by backends that see Ipopt's iterations.
-    """
-
-    monitor = None
-
-    def solve(self, warm_start: bool = False) -> SolveReport:  # pragma: no cover
-        raise NotImplementedError
-
-
-class Backend:
-    """An Ipopt backend. Subclasses implement :meth:`compile`."""
-
-    name = "?"
-
-    def compile(self, model: pe.ConcreteModel, options: dict) -> Compiled:  # pragma: no cover
-        raise NotImplementedError
-
-    @staticmethod
-    def available() -> bool:
-        return True
-
-
-def _violation(model) -> float:
-    worst = 0.0
+def _model_violation(model) -> float:
+    """:func:`~auvplan.ipopt.violation` of a Pyomo model's active constraints at its
+    current values."""
+    body, lower, upper = [], [], []
     for c in model.component_data_objects(pe.Constraint, active=True):
-        body = pe.value(c.body, exception=False)
-        if body is None or not np.isfinite(body):
-            return float("inf")
-        if c.upper is not None:
-            worst = max(worst, body - pe.value(c.upper))
-        if c.lower is not None:
-            worst = max(worst, pe.value(c.lower) - body)
-    return float(worst)
+        value = pe.value(c.body, exception=False)
+        body.append(np.nan if value is None else value)
+        lower.append(-np.inf if c.lower is None else pe.value(c.lower))
+        upper.append(np.inf if c.upper is None else pe.value(c.upper))
+    return violation(body, np.array(lower, float), np.array(upper, float))
 
 
 # ----------------------------------------------------------------------------- casadi
@@ -231,10 +87,7 @@ class CasadiBackend(Backend):
 
         def solver(warm):
             if warm not in solvers:
-                o = dict(DEFAULT_OPTIONS)
-                if warm:
-                    o.update(WARM_START_OPTIONS)
-                o.update(options)
+                o = merge_options(options, warm)
                 solvers[warm] = casadi.nlpsol("auvplan", "ipopt", nlp, {
                     "expand": True, "print_time": False, "error_on_fail": False,
                     "ipopt": o})
@@ -252,7 +105,6 @@ class _CasadiCompiled(Compiled):
         self._x, self._g = nlp["x"], nlp["g"]  # the imported NLP (tests evaluate it)
         self.bounds = {"lbx": np.array(nl.x_lb), "ubx": np.array(nl.x_ub),
                        "lbg": np.array(nl.g_lb), "ubg": np.array(nl.g_ub)}
-        self.first = True
         self.last_x = None
 
     def nl_residuals(self, x) -> np.ndarray:
@@ -265,8 +117,7 @@ class _CasadiCompiled(Compiled):
 
     def solve(self, warm_start=False):
         m, info = self.model, self.info
-        times = dict(self.setup_times) if self.first else {}
-        self.first = False
+        times = {}
         t0 = time.perf_counter()
         solver = self.solver(bool(warm_start))
         times["setup"] = times.get("setup", 0.0) + time.perf_counter() - t0
@@ -294,13 +145,12 @@ class _CasadiCompiled(Compiled):
             m.dual[c] = float(lam)
         times["load"] = time.perf_counter() - t0
         ipopt_status = stats.get("return_status", "Internal_Error")
-        g = np.array(res["g"]).ravel()
         b = self.bounds
-        viol = np.concatenate([[0.0], g - b["ubg"], b["lbg"] - g, x - b["ubx"], b["lbx"] - x])
         return SolveReport(
-            status=_STATUS.get(ipopt_status, "error"), ipopt_status=ipopt_status,
+            status=status_of(ipopt_status), ipopt_status=ipopt_status,
             iterations=int(stats.get("iter_count", 0)), objective=float(res["f"]),
-            constraint_violation=float(np.max(viol)) if np.all(np.isfinite(g)) else np.inf,
+            constraint_violation=violation(np.array(res["g"]).ravel(), b["lbg"], b["ubg"],
+                                           x, b["lbx"], b["ubx"]),
             times=times)
 
 
@@ -333,11 +183,7 @@ class _ExecutableCompiled(Compiled):
     def solve(self, warm_start=False):
         m = self.model
         opt = pe.SolverFactory("ipopt")
-        opts = dict(DEFAULT_OPTIONS)
-        opts.pop("sb", None)
-        if warm_start:
-            opts.update(WARM_START_OPTIONS)
-        opts.update(self.options)
+        opts = merge_options(self.options, warm_start, drop=("sb",))
         if warm_start:
             for v, z in m.bound_dual.items():
                 m.ipopt_zL_in[v] = max(-z, 0.0)
@@ -357,7 +203,7 @@ class _ExecutableCompiled(Compiled):
             elapsed = time.perf_counter() - t0
             text = open(log).read() if os.path.exists(log) else ""
         message = str(results.solver.message or "")
-        ipopt_status = next((s for msg, s in _MESSAGES.items() if msg in message),
+        ipopt_status = next((s for msg, s in MESSAGES.items() if msg in message),
                             "Internal_Error")
         t0 = time.perf_counter()
         m.solutions.load_from(results)
@@ -369,21 +215,15 @@ class _ExecutableCompiled(Compiled):
             m.bound_dual[v] = float(-zu - zl) if zu or zl else 0.0
         iters = re.search(r"Number of Iterations\.*:\s*(\d+)", text)
         return SolveReport(
-            status=_STATUS.get(ipopt_status, "error"), ipopt_status=ipopt_status,
+            status=status_of(ipopt_status), ipopt_status=ipopt_status,
             iterations=int(iters.group(1)) if iters else -1,
             objective=float(pe.value(m.final_time)),
-            constraint_violation=_violation(m),
+            constraint_violation=_model_violation(m),
             times={"ipopt": elapsed, "load": time.perf_counter() - t0})
 
 
-def _map_backend():
-    from .fast import MapBackend  # imports this module
-
-    return MapBackend()
-
-
-BACKENDS = {"casadi": CasadiBackend, "ipopt": IpoptExecutableBackend,
-            "casadi-map": _map_backend}
+BACKENDS = {"casadi-map": MapBackend, "casadi": CasadiBackend,
+            "ipopt": IpoptExecutableBackend}
 
 
 def get_backend(name: str) -> Backend:

@@ -23,13 +23,17 @@ tie). Every further level is warm-started, primal and dual, from the previous on
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 
 from ..config import Mission, NlpSettings, STATE_NAMES
 from ..grid import DEFAULT_MARGIN, stiffness
+from ..ipopt import SolveReport
+from ..parallel import map_forked, workers
 from ..problem import Problem
 from ..reach import unreachable
 from ..result import CONVERGED, NOT_SOLVED, LevelStats, NlpResult, StartOutcome
@@ -196,7 +200,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None,
             compiled = backend.compile(model, cold)
             compiled.monitor = getattr(progress, "iteration", None)
             starts = _candidates(problem, N, settings, T_est, plan, default_starts_too)
-            stats, previous = _cold_level(model, compiled, N, starts, say)
+            stats, previous = _cold_level(model, compiled, N, starts, say, settings.jobs)
         else:
             compiled = backend.compile(model, options)
             compiled.monitor = getattr(progress, "iteration", None)
@@ -212,6 +216,8 @@ def solve_problem(problem, settings: NlpSettings, progress=None,
                                times=dict(report.times), iterations_total=report.iterations,
                                warm_start=True)
         stats.times["build"] = build
+        for key, value in compiled.setup_times.items():
+            stats.times[key] = stats.times.get(key, 0.0) + value
         levels.append(stats)
         level_costates[N] = (previous.final_time, previous.costate)
         if stats.status not in CONVERGED:
@@ -331,8 +337,32 @@ def diagnose(problem, result: NlpResult) -> str:
             f"(t = {result.time[k]:.3f} s)")
 
 
-def _cold_level(model, compiled, N, starts, say):
+class _ColdRun(NamedTuple):
+    """One cold start solved on the first grid (what a worker hands back)."""
+
+    report: SolveReport
+    iterate: tr.Iterate
+    wall_time: float
+
+
+def _solve_cold(model, compiled, start) -> _ColdRun:
+    tr.initialise(model, start.final_time, start.state, start.control)
+    t0 = time.perf_counter()
+    report = compiled.solve(warm_start=False)
+    return _ColdRun(report, tr.extract(model), time.perf_counter() - t0)
+
+
+def _solve_cold_quietly(model, compiled, start) -> _ColdRun:
+    compiled.monitor = None  # a worker process: no live iteration line
+    return _solve_cold(model, compiled, start)
+
+
+def _cold_level(model, compiled, N, starts, say, jobs=1):
     """Solve from every candidate start; the converged one with the smallest T wins.
+
+    The starts are independent and deterministic: with ``jobs`` != 1 they are solved
+    in forked processes (:func:`auvplan.parallel.map_forked`), with the same results
+    as in one process.
 
     Returns
     -------
@@ -342,23 +372,25 @@ def _cold_level(model, compiled, N, starts, say):
         The winner's solution (also loaded into ``model``); with no converged start,
         the first start's.
     """
+    for start in starts:
+        say(f"N = {N}: cold start '{start.name}' from T = {start.final_time:.4g} s")
+    if workers(jobs, len(starts)) > 1:
+        runs = map_forked(functools.partial(_solve_cold_quietly, model, compiled), starts,
+                          jobs)
+    else:
+        runs = [_solve_cold(model, compiled, start) for start in starts]
     best, best_outcome, best_report = None, None, None
     outcomes = []
     times = {}
     total_iters = 0
-    for start in starts:
-        tr.initialise(model, start.final_time, start.state, start.control)
-        say(f"N = {N}: cold start '{start.name}' from T = {start.final_time:.4g} s")
-        t0 = time.perf_counter()
-        report = compiled.solve(warm_start=False)
+    for start, run in zip(starts, runs):
+        report, sol = run.report, run.iterate
         total_iters += report.iterations
         for k, v in report.times.items():
             times[k] = times.get(k, 0.0) + v
-        sol = tr.extract(model)
         outcome = StartOutcome(name=start.name, initial_time=float(start.final_time),
                                status=report.status, final_time=sol.final_time,
-                               iterations=report.iterations,
-                               wall_time=time.perf_counter() - t0)
+                               iterations=report.iterations, wall_time=run.wall_time)
         outcomes.append(outcome)
         say(f"N = {N}: start '{start.name}': {report.status}, T = {sol.final_time:.6f} s, "
             f"{report.iterations} iterations")

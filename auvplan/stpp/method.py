@@ -2,24 +2,23 @@
 
     min  sum(xi) + p S   s.t.  x(t_f; z) = chi_T,  xi >= 0,  tau^i in U
 
-through ``cyipopt`` with exact first derivatives from :mod:`.shooting` and a
+through :func:`auvplan.ipopt.minimize` with exact first derivatives from :mod:`.shooting` and a
 limited-memory quasi-Newton Hessian. The problem is small and non-convex: it is
 solved from several deterministic starts (:mod:`.warmstart`) and the best converged
 solution is kept.
 """
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
+import functools
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from .. import interrupt
 from ..config import Mission, StppSettings
 from ..problem import Problem
-from ..nlp.backends import from_return_code
+from ..ipopt import EvaluationError, minimize, violation
+from ..parallel import map_forked
 from ..result import CONVERGED, StppResult
 from .shooting import ArcSystem, InvalidPoint, Shooting, pitch_domain
 from . import warmstart as ws
@@ -31,7 +30,7 @@ def auv_system(problem: Problem) -> ArcSystem:
 
 
 class _Nlp:
-    """The cyipopt problem object of one STPP_p."""
+    """The problem object (:func:`auvplan.ipopt.minimize`'s protocol) of one STPP_p."""
 
     def __init__(self, shooting: Shooting):
         self.sh = shooting
@@ -46,18 +45,20 @@ class _Nlp:
         return self.grad
 
     def _eval(self, z):
-        import cyipopt
-
         try:
             return self.sh.evaluate(z)
         except InvalidPoint as exc:
-            raise cyipopt.CyIpoptEvaluationError(str(exc)) from None
+            raise EvaluationError(str(exc)) from None
 
     def constraints(self, z):
         return self._eval(z)[0]
 
     def jacobian(self, z):
         return self._eval(z)[1].ravel()
+
+    def jacobianstructure(self):
+        rows, cols = np.indices((self.sh.system.nx, self.sh.nz))
+        return rows.ravel(), cols.ravel()
 
     def intermediate(self, alg_mod, iter_count, *args):
         self.iterations = iter_count
@@ -86,8 +87,6 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         ``status``, ``ipopt_status``, ``final_time``, ``durations``, ``thrusts``,
         ``iterations``, ``constraint_violation``, ``integrations``.
     """
-    import cyipopt
-
     sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol)
     n = sh.n_arcs
     nu = system.nu
@@ -95,15 +94,12 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     lb = np.concatenate([np.zeros(n), np.tile(lo, n)])
     ub = np.concatenate([np.full(n, np.inf), np.tile(hi, n)])
     obj = _Nlp(sh)
-    nlp = cyipopt.Problem(n=sh.nz, m=system.nx, problem_obj=obj, lb=lb, ub=ub,
-                          cl=np.asarray(xT, float), cu=np.asarray(xT, float))
-    for key, value in {"hessian_approximation": "limited-memory", "tol": settings.tol,
-                       "constr_viol_tol": max(settings.tol, 1e-10),
-                       "mu_strategy": "adaptive", "max_iter": settings.max_iter,
-                       "print_level": 0, "sb": "yes"}.items():
-        nlp.add_option(key, value)
+    xT = np.asarray(xT, float)
+    options = {"hessian_approximation": "limited-memory", "tol": settings.tol,
+               "constr_viol_tol": max(settings.tol, 1e-10), "mu_strategy": "adaptive",
+               "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
     try:
-        z, info = nlp.solve(z0)
+        out = minimize(obj, z0, lb, ub, xT, xT, options)
         interrupt.check()
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
@@ -111,23 +107,19 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                 "iterations": 0, "constraint_violation": float("inf"),
                 "multipliers": np.full(len(x0), np.nan),
                 "integrations": sh.integrations}
-    ipopt_status, status = from_return_code(info["status"])
-    g = np.asarray(info["g"], float)
+    z = out.x
     durations, thrusts = sh.split(z)
-    return {"status": status, "ipopt_status": ipopt_status, "final_time": sh.final_time(z),
+    return {"status": out.status, "ipopt_status": out.ipopt_status,
+            "final_time": sh.final_time(z),
             "durations": durations, "thrusts": thrusts.reshape(n, nu),
             "iterations": obj.iterations,
-            "multipliers": np.asarray(info["mult_g"], float),
-            "constraint_violation": float(np.max(np.abs(g - xT))) if np.all(
-                np.isfinite(g)) else float("inf"),
+            "multipliers": out.mult_g,
+            "constraint_violation": violation(out.g, xT, xT),
             "integrations": sh.integrations}
 
 
-_TASK = None  # (system, problem, p, settings, ramp) of the starts being solved
-
-
-def _solve_start(start):
-    system, problem, p, settings, ramp = _TASK
+def _solve_start(task, start):
+    system, problem, p, settings, ramp = task
     name, d, t = start
     t0 = time.perf_counter()
     rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
@@ -135,23 +127,6 @@ def _solve_start(start):
     rec.update(name=name, wall_time=time.perf_counter() - t0, initial_durations=d,
                initial_thrusts=t)
     return rec
-
-
-def _run_starts(task, starts, jobs):
-    """Solve every start, in forked worker processes when ``jobs`` > 1 (or 0: one per
-    core). Each start is independent and deterministic, so the records (in start
-    order) are those of a serial run."""
-    global _TASK
-    jobs = (os.cpu_count() or 1) if jobs == 0 else jobs
-    jobs = min(jobs, len(starts))
-    _TASK = task
-    try:
-        if jobs <= 1 or "fork" not in mp.get_all_start_methods():
-            return [_solve_start(s) for s in starts]
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
-            return list(pool.map(_solve_start, starts))
-    finally:
-        _TASK = None
 
 
 def _starts(nlp, problem, p, settings, previous, ramp):
@@ -219,7 +194,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     starts = _starts(nlp, problem, p, settings, previous, ramp)
     task = (system, problem, p, settings, ramp)
     records = []
-    for rec in _run_starts(task, starts, settings.jobs):
+    for rec in map_forked(functools.partial(_solve_start, task), starts, settings.jobs):
         records.append(rec)
         say(f"p = {p}, start {rec['name']}: {rec['status']}, T = "
             f"{rec['final_time']:.6f} s, {rec['iterations']} iterations, "

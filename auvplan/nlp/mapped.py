@@ -28,8 +28,7 @@ from pyomo.core.expr.numvalue import native_numeric_types
 
 from .. import interrupt
 from ..errors import SolverError
-from .backends import (DEFAULT_OPTIONS, WARM_START_OPTIONS, Backend, Compiled,
-                       SolveReport, from_return_code)
+from ..ipopt import Backend, Compiled, SolveReport, merge_options, minimize, violation
 
 _FUNCTIONS = {"sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan",
               "sinh", "cosh", "tanh"}
@@ -164,7 +163,7 @@ def _step_derivatives(step):
 class MapBackend(Backend):
     """One Heun step read from the Pyomo model; its derivatives mapped over the grid.
 
-    Ipopt (through ``cyipopt``) gets the constraints, the sparse Jacobian and the sparse
+    Ipopt (:func:`auvplan.ipopt.minimize`) gets the constraints, the sparse Jacobian and the sparse
     Hessian of the Lagrangian as triplets assembled from N evaluations of one compiled
     step (``Function.map``), instead of a symbolic graph of the whole grid.
     """
@@ -206,7 +205,7 @@ class MapBackend(Backend):
 class _MapCompiled(Compiled):
     """Triplet assembly of the grid's NLP from step kernels evaluated over the grid
     (:func:`~auvplan.kernels.grid_function`: one compiled C loop per evaluation, into
-    preallocated arrays), for cyipopt."""
+    preallocated arrays), for :func:`auvplan.ipopt.minimize`."""
 
     def __init__(self, model, kernels, options):
         from ..kernels import grid_function
@@ -247,7 +246,6 @@ class _MapCompiled(Compiled):
         lb = [v.lb if v.lb is not None else -np.inf for v in self.pyomo_vars]
         ub = [v.ub if v.ub is not None else np.inf for v in self.pyomo_vars]
         self.lb, self.ub = np.array(lb, float), np.array(ub, float)
-        self.first = True
         self.last_x = None
         self.iterations = 0
         self.monitor = None  # monitor(label, iteration, objective, infeasibility)
@@ -278,7 +276,7 @@ class _MapCompiled(Compiled):
         H = Hl + Hl.T - np.diag(np.diag(Hl))
         return self.constraints_at(x), J, H
 
-    # -- cyipopt problem interface -----------------------------------------------------
+    # -- the problem protocol of auvplan.ipopt.minimize ----------------------------
     def objective(self, x):
         return float(x[0])
 
@@ -309,45 +307,34 @@ class _MapCompiled(Compiled):
         return not interrupt.pending()  # False stops Ipopt
 
     def solve(self, warm_start=False):
-        import cyipopt
-
         m = self.model
-        times = dict(self.setup_times) if self.first else {}
-        self.first = False
+        times = {}
         x0 = np.array([v.value if v.value is not None else 0.0 for v in self.pyomo_vars])
         mm = len(self.pyomo_cons)
-        problem = cyipopt.Problem(n=len(x0), m=mm, problem_obj=self, lb=self.lb,
-                                  ub=self.ub, cl=np.zeros(mm), cu=np.zeros(mm))
-        opts = dict(DEFAULT_OPTIONS)
-        if warm_start:
-            opts.update(WARM_START_OPTIONS)
-        opts.update(self.options)
-        for key, value in opts.items():
-            problem.add_option(key, value)
-        kw = {}
+        zeros = np.zeros(mm)
+        warm = {}
         if warm_start:
             z = np.array([m.bound_dual.get(v, 0.0) for v in self.pyomo_vars])
-            kw = {"lagrange": np.array([m.dual.get(c, 0.0) for c in self.pyomo_cons]),
-                  "zl": np.maximum(-z, 0.0), "zu": np.maximum(z, 0.0)}
+            warm = {"mult_g": np.array([m.dual.get(c, 0.0) for c in self.pyomo_cons]),
+                    "mult_x_L": np.maximum(-z, 0.0), "mult_x_U": np.maximum(z, 0.0)}
         self.iterations = 0
         t0 = time.perf_counter()
-        x, info = problem.solve(x0, **kw)
+        out = minimize(self, x0, self.lb, self.ub, zeros, zeros,
+                       merge_options(self.options, warm_start), **warm)
         interrupt.check()
         times["ipopt"] = time.perf_counter() - t0
         t0 = time.perf_counter()
+        x = out.x
         self.last_x = x
-        lam_x = np.asarray(info["mult_x_U"]) - np.asarray(info["mult_x_L"])
+        lam_x = out.mult_x_U - out.mult_x_L
         for v, val, zz in zip(self.pyomo_vars, x, lam_x):
             v.set_value(float(val), skip_validation=True)
             m.bound_dual[v] = float(zz)
-        for c, lam in zip(self.pyomo_cons, np.asarray(info["mult_g"])):
+        for c, lam in zip(self.pyomo_cons, out.mult_g):
             m.dual[c] = float(lam)
         times["load"] = time.perf_counter() - t0
-        g = np.asarray(info["g"], float)
-        viol = np.concatenate([[0.0], np.abs(g), x - self.ub, self.lb - x])
-        ipopt_status, status = from_return_code(info["status"])
         return SolveReport(
-            status=status, ipopt_status=ipopt_status, iterations=self.iterations,
+            status=out.status, ipopt_status=out.ipopt_status, iterations=self.iterations,
             objective=float(x[0]),
-            constraint_violation=float(np.max(viol)) if np.all(np.isfinite(g)) else np.inf,
+            constraint_violation=violation(out.g, zeros, zeros, x, self.lb, self.ub),
             times=times)

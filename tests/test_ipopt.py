@@ -1,0 +1,132 @@
+"""The solver layer (auvplan/ipopt.py): Ipopt's C interface against cyipopt on the same
+problem, warm starts, evaluation errors, option merging; cold starts in parallel."""
+import numpy as np
+import pytest
+
+from auvplan import ipopt
+
+
+class HS071:
+    """Hock-Schittkowski problem 71 (the Ipopt documentation's example): optimum
+    f* = 17.0140173 at x* = (1, 4.7429994, 3.8211503, 1.3794082)."""
+
+    def __init__(self, hole=None):
+        self.hole = hole  # (lo, hi): where lo < x2 < hi the functions are "undefined"
+        self.failures = 0
+        self.iterations = 0
+
+    def _check(self, x):
+        if self.hole is not None and self.hole[0] < x[2] < self.hole[1]:
+            self.failures += 1
+            raise ipopt.EvaluationError("outside the domain")
+
+    def objective(self, x):
+        self._check(x)
+        return x[0] * x[3] * (x[0] + x[1] + x[2]) + x[2]
+
+    def gradient(self, x):
+        return np.array([x[0] * x[3] + x[3] * (x[0] + x[1] + x[2]), x[0] * x[3],
+                         x[0] * x[3] + 1.0, x[0] * (x[0] + x[1] + x[2])])
+
+    def constraints(self, x):
+        self._check(x)
+        return np.array([np.prod(x), np.dot(x, x)])
+
+    def jacobian(self, x):
+        return np.concatenate([np.prod(x) / x, 2 * x])
+
+    def jacobianstructure(self):
+        return np.repeat([0, 1], 4), np.tile(np.arange(4), 2)
+
+    def hessianstructure(self):
+        return np.tril_indices(4)
+
+    def hessian(self, x, lam, f):
+        H = f * np.array([[2 * x[3], 0, 0, 0], [x[3], 0, 0, 0], [x[3], 0, 0, 0],
+                          [2 * x[0] + x[1] + x[2], x[0], x[0], 0]])
+        H += lam[0] * np.array([[0, 0, 0, 0], [x[2] * x[3], 0, 0, 0],
+                                [x[1] * x[3], x[0] * x[3], 0, 0],
+                                [x[1] * x[2], x[0] * x[2], x[0] * x[1], 0]])
+        H += lam[1] * 2 * np.eye(4)
+        return H[np.tril_indices(4)]
+
+    def intermediate(self, alg_mod, it, *args):
+        self.iterations = it
+        return True
+
+
+ARGS = dict(x0=np.array([1.0, 5.0, 5.0, 1.0]), lb=np.ones(4), ub=np.full(4, 5.0),
+            cl=np.array([25.0, 40.0]), cu=np.array([np.inf, 40.0]))
+OPTS = {"tol": 1e-10, "print_level": 0, "sb": "yes"}
+
+
+def test_the_c_interface_is_found_and_matches_cyipopt():
+    assert ipopt._library() is not None, "libipopt of cyipopt-wheels not found"
+    a = ipopt.minimize(HS071(), options=OPTS, **ARGS)
+    b = ipopt._minimize_cyipopt(HS071(), options=OPTS, mult_g=None, mult_x_L=None,
+                                mult_x_U=None, **ARGS)
+    assert a.status == b.status == "optimal"
+    # reference: the Ipopt documentation's HS071 solution (7 digits given)
+    assert a.objective == pytest.approx(17.0140173, abs=1e-6)
+    np.testing.assert_allclose(a.x, [1.0, 4.7429994, 3.8211503, 1.3794082], atol=1e-6)
+    # the same algorithm on the same callbacks: the same iterates
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.mult_g, b.mult_g, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(a.mult_x_L, b.mult_x_L, rtol=1e-9, atol=1e-12)
+    # Ipopt relaxes bounds by bound_relax_factor = 1e-8 (relative): 25 -> 2.5e-7
+    assert ipopt.violation(a.g, ARGS["cl"], ARGS["cu"], a.x, ARGS["lb"], ARGS["ub"]) < 1e-6
+
+
+def test_a_warm_start_from_the_solution_takes_few_iterations():
+    cold = HS071()
+    a = ipopt.minimize(cold, options=OPTS, **ARGS)
+    warm = HS071()
+    args = dict(ARGS, x0=a.x)
+    b = ipopt.minimize(warm, options=ipopt.merge_options(OPTS, True, defaults={}),
+                       mult_g=a.mult_g, mult_x_L=a.mult_x_L, mult_x_U=a.mult_x_U, **args)
+    assert b.converged and b.objective == pytest.approx(a.objective, rel=1e-10)
+    assert warm.iterations < cold.iterations
+
+
+def test_an_evaluation_error_shortens_the_step_and_a_bug_is_raised():
+    # a hole between the start (x2 = 5) and the optimum (x2* = 3.82): Ipopt is told of
+    # each failed evaluation, shortens its steps and still finds the optimum
+    problem = HS071(hole=(3.9, 4.2))
+    out = ipopt.minimize(problem, options=OPTS, **ARGS)
+    assert problem.failures > 0
+    assert out.converged and out.objective == pytest.approx(17.0140173, abs=1e-6)
+
+    class Broken(HS071):
+        def jacobian(self, x):
+            raise ZeroDivisionError("a bug, not an undefined point")
+
+    with pytest.raises(ZeroDivisionError):
+        ipopt.minimize(Broken(), options=OPTS, **ARGS)
+
+
+def test_option_merge_order_and_bad_options():
+    opts = ipopt.merge_options({"tol": 1e-3, "mu_init": 0.5}, warm_start=True, drop=("sb",))
+    assert opts["tol"] == 1e-3 and opts["mu_init"] == 0.5      # the user's last
+    assert opts["warm_start_init_point"] == "yes" and "sb" not in opts
+    assert ipopt.merge_options({})["tol"] == ipopt.DEFAULT_OPTIONS["tol"]
+    with pytest.raises(ValueError, match="no_such_option"):
+        ipopt.minimize(HS071(), options={"no_such_option": 1, **OPTS}, **ARGS)
+    assert ipopt.from_return_code(-1) == ("Maximum_Iterations_Exceeded", "not_converged")
+    assert ipopt.from_return_code(12345) == ("Internal_Error", "error")
+
+
+def test_cold_starts_in_parallel_end_as_in_one_process():
+    from auvplan import parallel
+    from auvplan.config import load_mission, with_overrides
+    from auvplan.nlp.method import solve_nlp
+    from conftest import CONFIGS
+
+    if parallel.workers(2, 4) < 2:
+        pytest.skip("no fork here")
+    mission = load_mission(CONFIGS / "paper_mission.yaml")
+    runs = [solve_nlp(mission, with_overrides(mission.nlp, refine=(60,), jobs=j))
+            for j in (1, 2)]
+    one, two = ([(s.name, s.status, s.final_time, s.iterations) for s in r.levels[0].starts]
+                for r in runs)
+    assert one == two and len(one) >= 4
+    np.testing.assert_array_equal(runs[0].control, runs[1].control)

@@ -1,0 +1,102 @@
+"""The package's layout: no import cycle, and STPP without Pyomo (docs: README,
+"Layout"). Module-level imports only: an import inside a function is a deliberate
+late binding and does not make a cycle at import time."""
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import auvplan
+
+PACKAGE = Path(auvplan.__file__).parent
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path, name: str) -> set:
+    """auvplan modules imported at module level by the file (``if TYPE_CHECKING``
+    blocks excluded)."""
+    tree = ast.parse(path.read_text())
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    out = set()
+    for node in tree.body:
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.dump(node.test):
+            continue
+        for sub in ast.walk(node) if not isinstance(node, (ast.FunctionDef, ast.ClassDef)) \
+                else ():
+            if isinstance(sub, ast.ImportFrom):
+                if sub.level:
+                    base = package.split(".")
+                    base = base[: len(base) - sub.level + 1]
+                    mod = ".".join(base + ([sub.module] if sub.module else []))
+                else:
+                    mod = sub.module or ""
+                if mod.startswith("auvplan"):
+                    out.add(mod)
+                    for alias in sub.names:  # "from . import x" imports module x
+                        cand = f"{mod}.{alias.name}"
+                        if (PACKAGE.parent / (cand.replace(".", "/") + ".py")).exists():
+                            out.add(cand)
+            elif isinstance(sub, ast.Import):
+                out.update(a.name for a in sub.names if a.name.startswith("auvplan"))
+    return out
+
+
+def _graph() -> dict:
+    graph = {}
+    for path in PACKAGE.rglob("*.py"):
+        name = _module_name(path)
+        graph[name] = {m for m in _imports(path, name) if m != name}
+    return graph
+
+
+def _cycles(graph: dict) -> list:
+    """The import cycles of a graph {module: imported modules} (depth-first search)."""
+    state, cycles = {}, []
+
+    def visit(node, stack):
+        state[node] = "open"
+        for nxt in sorted(graph.get(node, ())):
+            if nxt not in graph:
+                continue
+            if state.get(nxt) == "open":
+                cycles.append(stack[stack.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt, stack + [nxt])
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    # a package imports its own submodules (auvplan.nlp -> auvplan.nlp.method), and
+    # they import the package's siblings through it: not a cycle between modules
+    return [c for c in cycles if not all(x == c[0] or x.startswith(c[0] + ".") for x in c)]
+
+
+def test_no_import_cycle():
+    graph = _graph()
+    assert "auvplan.ipopt" in graph and "auvplan.nlp.mapped" in graph
+    assert _cycles(graph) == []
+
+
+def test_the_detector_finds_a_cycle(tmp_path):
+    a = tmp_path / "a.py"
+    a.write_text("from .b import x\n")
+    assert _imports(a, "auvplan.a") == {"auvplan.b"}
+    graph = {"auvplan.a": {"auvplan.b"}, "auvplan.b": {"auvplan.c"},
+             "auvplan.c": {"auvplan.a"}}
+    assert _cycles(graph) == [["auvplan.a", "auvplan.b", "auvplan.c", "auvplan.a"]]
+
+
+def test_stpp_and_the_solver_layer_do_not_import_pyomo():
+    code = ("import sys, auvplan.stpp.method, auvplan.ipopt, auvplan.verify, "
+            "auvplan.io; print('pyomo' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
