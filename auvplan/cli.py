@@ -14,7 +14,8 @@ import traceback
 import click
 
 from . import __version__, interrupt
-from .config import SOLVERS
+from .config import MAX_SWITCHES, SOLVERS
+from .result import CONVERGED
 from .errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
 
 REPORT_URL = "the auvplan issue tracker"
@@ -185,8 +186,8 @@ def nlp(mission, nodes, refine, solver, time_limit, from_plan, output, as_json, 
 
 @cli.command()
 @click.argument("mission", required=False)
-@click.option("--switches", "-p", type=int, callback=_positive_int(1, 50),
-              help="Number p of switching times (p + 1 arcs), 1 to 50.")
+@click.option("--switches", "-p", type=int, callback=_positive_int(1, MAX_SWITCHES),
+              help=f"Number p of switching times (p + 1 arcs), 1 to {MAX_SWITCHES}.")
 @click.option("--from", "from_nlp", type=click.Path(dir_okay=False),
               help="NLP result whose switching structure seeds the starts.")
 @click.option("--starts", type=int, callback=_positive_int(1),
@@ -396,7 +397,8 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
     try:
         ps = parse_switches(switches)
     except ValueError:
-        raise click.BadParameter(f"must be like 1-6 or 1,3,5 (1 to 50), not {switches!r}",
+        raise click.BadParameter(f"must be like 1-6 or 1,3,5 (1 to {MAX_SWITCHES}), "
+                                 f"not {switches!r}",
                                  param_hint="'--switches'") from None
     loaded = [load_mission(m) for m in (missions or (None,))]  # all input checked first
     names = [m.name for m in loaded]
@@ -412,7 +414,7 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
     else:
         click.echo(format_table(rows))
         click.echo(f"summary: {outdir}/summary.csv, {outdir}/summary.png")
-    ok = all(r["status"] in ("optimal", "acceptable") for r in rows)
+    ok = all(r["status"] in CONVERGED for r in rows)
     return EXIT_OK if ok else EXIT_NOT_CONVERGED
 
 

@@ -14,7 +14,6 @@ import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import yaml
@@ -97,6 +96,8 @@ class Vehicle:
 
 # --------------------------------------------------------------------------- settings
 SOLVERS = ("casadi", "casadi-map", "ipopt")
+#: The largest number of switching times of STPP_p (p + 1 arcs).
+MAX_SWITCHES = 50
 
 
 @dataclass(frozen=True)
@@ -543,7 +544,7 @@ def _stpp_settings(chk: _Checker, data) -> StppSettings:
         if key in data:
             minimum = {"switches": 1, "starts": 1, "max_iter": 0, "seed": 0,
                        "warm_nodes": 2, "jobs": 0}[key]
-            maximum = 50 if key == "switches" else None
+            maximum = MAX_SWITCHES if key == "switches" else None
             kw[key] = chk.integer(data, key, minimum=minimum, maximum=maximum)
     if "ramp" in data:
         kw["ramp"] = chk.number(data, "ramp", nonnegative=True)
@@ -641,7 +642,8 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
     )
 
 
-def _mission_vehicle(chk: _Checker, value, base: Path | None) -> Vehicle:
+def _mission_vehicle(chk: _Checker, value, base: Path | None) -> tuple:
+    """(Vehicle, the vehicle file's path or None) of a mission's ``vehicle`` key."""
     if isinstance(value, dict):
         return _vehicle(chk.sub("vehicle"), value, "vehicle"), None
     if not isinstance(value, str) or not value.strip():
@@ -666,7 +668,3 @@ def with_overrides(settings, **changes):
     changes = {k: v for k, v in changes.items() if v is not None}
     return dataclasses.replace(settings, **changes) if changes else settings
 
-
-def as_mapping(obj: Any) -> dict:
-    """Plain-data form of a settings dataclass."""
-    return _settings_to_dict(obj)

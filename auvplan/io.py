@@ -6,9 +6,13 @@ Layout of an NLP result (units as attributes of each dataset):
   NaN unless converged), ``auvplan_version``, ``mission``, ``solver``, ``created``
   (UTC, ISO 8601), ``command``;
 - ``/trajectory/time`` (N+1), ``/trajectory/state`` (N+1, 12),
-  ``/trajectory/control`` (N, 6) — for a converged solve only; an unconverged one
-  stores the last iterate under ``/last_iterate/`` instead, with the same datasets,
-  so that nothing in the file can be mistaken for a solution;
+  ``/trajectory/control`` (N, 6) on ``/trajectory/control_time`` (N) — for a converged
+  solve only; an unconverged one stores the last iterate under ``/last_iterate/``
+  instead, with the same datasets, so that nothing in the file can be mistaken for a
+  solution. ``time``, ``control_time``, ``state_component`` (x ... r) and
+  ``thrust_component`` (X ... N) are HDF5 dimension scales attached to the axes of
+  ``state`` and ``control``, so that ``xarray.open_dataset(path, group="trajectory",
+  engine="h5netcdf")`` gives named dimensions and coordinates;
 - ``/config/mission``: the resolved mission and vehicle as YAML text;
 - ``/nlp/levels``: one row per grid level (nodes, status, iterations, T, wall time
   per stage, the winning cold start, h |lambda| / 2, the estimated error in T, the
@@ -39,11 +43,28 @@ import yaml
 
 from . import __version__, interrupt
 from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
-from .result import StartOutcome
+from .result import StartOutcome, StppStartOutcome
 from .structure import KINDS
 
 #: HDF5 column types of record fields, by their annotation.
-_H5_TYPES = {"str": "S24", "float": "f8", "int": "i8", "bool": "?"}
+_H5_TYPES = {"str": "S40", "float": "f8", "int": "i8", "bool": "?"}
+_CASTS = {"str": lambda v: v.decode() if isinstance(v, bytes) else str(v), "float": float,
+          "int": int, "bool": bool}
+
+
+def _write_records(fh, name, records, cls):
+    """A list of ``cls`` dataclass records as one compound dataset, a column per field."""
+    dt = np.dtype([(f.name, _H5_TYPES[f.type]) for f in dataclasses.fields(cls)])
+    return fh.create_dataset(name, data=np.array(
+        [tuple(getattr(r, f) for f in dt.names) for r in records], dtype=dt))
+
+
+def _read_records(ds, cls) -> list:
+    """The records written by :func:`_write_records` (fields the file lacks keep their
+    defaults)."""
+    types = {f.name: f.type for f in dataclasses.fields(cls)}
+    return [cls(**{k: _CASTS[types[k]](row[k]) for k in ds.dtype.names if k in types})
+            for row in ds[()]]
 
 _STAGES = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
 
@@ -61,15 +82,24 @@ def _remove_stale_temporaries(path: Path):
 
 
 @contextmanager
-def atomic_h5(path):
-    """Open ``path`` for writing through a temporary file renamed over it on success."""
+def atomic_h5(path, update: bool = False):
+    """Open ``path`` for writing through a temporary file renamed over it on success.
+
+    With ``update``, the temporary starts as a copy of the existing file (to add or
+    replace groups); the file keeps its old content until the new one is complete.
+    Every writer of result files goes through here.
+    """
+    import shutil
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_temporaries(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         interrupt.check()
-        with h5py.File(tmp, "w") as fh:
+        if update:
+            shutil.copyfile(path, tmp)
+        with h5py.File(tmp, "r+" if update else "w") as fh:
             yield fh
         # a signal that arrived inside h5py's C code or a destructor may have been
         # swallowed there: ask before the file takes its final name
@@ -140,13 +170,24 @@ def _trajectory(fh, result):
     t = g.create_dataset("time", data=result.time)
     t.attrs["units"] = "s"
     t.make_scale("time")
+    # the component axes as labelled dimension scales: xarray (h5netcdf) then opens
+    # the group with named dimensions and coordinates
+    labels = {}
+    for axis, names, units in (("state_component", STATE_NAMES, STATE_UNITS),
+                               ("thrust_component", CONTROL_NAMES, CONTROL_UNITS)):
+        d = g.create_dataset(axis, data=np.array(names, dtype=h5py.string_dtype()))
+        d.attrs["units_of_each"] = list(units)
+        d.make_scale(axis)
+        labels[axis] = d
     s = g.create_dataset("state", data=result.state)
     s.attrs["units"] = list(STATE_UNITS)
     s.attrs["names"] = list(STATE_NAMES)
     s.dims[0].attach_scale(t)
+    s.dims[1].attach_scale(labels["state_component"])
     c = g.create_dataset("control", data=result.control)
     c.attrs["units"] = list(CONTROL_UNITS)
     c.attrs["names"] = list(CONTROL_NAMES)
+    c.dims[1].attach_scale(labels["thrust_component"])
     if c.shape[0] == t.shape[0]:
         c.attrs["piecewise"] = "sampled at time"
         c.dims[0].attach_scale(t)
@@ -187,11 +228,8 @@ def write_nlp(path, result, attrs=None) -> Path:
         levels = fh.create_dataset("nlp/levels", data=rows)
         levels.attrs["time_units"] = "s"
         levels.attrs["step_ratio"] = "h |lambda_max| / 2 for the solved T (stable: <= 1)"
-        starts = [s for lv in result.levels for s in lv.starts]
-        start_dt = np.dtype([(f.name, _H5_TYPES[f.type])
-                             for f in dataclasses.fields(StartOutcome)])
-        fh.create_dataset("nlp/starts", data=np.array(
-            [tuple(getattr(o, f) for f in start_dt.names) for o in starts], dtype=start_dt))
+        _write_records(fh, "nlp/starts", [s for lv in result.levels for s in lv.starts],
+                       StartOutcome)
         lam = fh.create_dataset("nlp/costate", data=result.costate)
         lam.attrs["description"] = ("multipliers of the Heun defects, Ipopt's convention "
                                     "L = f + lambda^T g: estimates of the costate")
@@ -239,12 +277,7 @@ def write_stpp(path, result, attrs=None) -> Path:
         g.attrs["start"] = result.initial_guess.get("name", "")
         g.create_dataset("duration", data=np.asarray(result.initial_guess["durations"]))
         g.create_dataset("thrust", data=np.asarray(result.initial_guess["thrusts"]))
-        dt = np.dtype([("name", "S24"), ("status", "S16"), ("ipopt_status", "S40"),
-                       ("final_time", "f8"), ("iterations", "i8"),
-                       ("constraint_violation", "f8"), ("wall_time", "f8")])
-        fh.create_dataset("stpp/starts", data=np.array(
-            [(s["name"], s["status"], s["ipopt_status"], s["final_time"], s["iterations"],
-              s["constraint_violation"], s["wall_time"]) for s in result.starts], dtype=dt))
+        _write_records(fh, "stpp/starts", result.starts, StppStartOutcome)
         fh.create_dataset("stpp/options", data=yaml.safe_dump(result.options))
         if result.terminal_multipliers is not None:
             m = fh.create_dataset("stpp/terminal_multipliers",
@@ -292,10 +325,7 @@ def read_nlp(path):
                              flight_error=float(r["flight_error"]))
                   for r in fh["nlp/levels"][()]]
         if levels and "nlp/starts" in fh:
-            levels[0].starts = [StartOutcome(**{k: (v.decode() if isinstance(v, bytes)
-                                                    else v.item()) for k, v in
-                                                zip(r.dtype.names, r)})
-                                for r in fh["nlp/starts"][()]]
+            levels[0].starts = _read_records(fh["nlp/starts"], StartOutcome)
         structure = {}
         names = {v: k for k, v in KINDS.items()}
         for name in fh.get("structure", {}):
@@ -341,11 +371,7 @@ def read_stpp(path):
         base = fh if conv else fh["last_iterate"]
         traj = fh["trajectory"] if conv else fh["last_iterate"]
         T = float(fh.attrs["final_time"]) if conv else float(traj.attrs["final_time"])
-        starts = [{"name": r["name"].decode(), "status": r["status"].decode(),
-                   "ipopt_status": r["ipopt_status"].decode(),
-                   "final_time": float(r["final_time"]), "iterations": int(r["iterations"]),
-                   "constraint_violation": float(r["constraint_violation"]),
-                   "wall_time": float(r["wall_time"])} for r in fh["stpp/starts"][()]]
+        starts = _read_records(fh["stpp/starts"], StppStartOutcome)
         guess = fh["stpp/initial_guess"]
         return StppResult(
             status=str(fh.attrs["status"]), final_time=T,

@@ -291,10 +291,6 @@ class VehicleModel:
         force = [tau[i] - c[i] - d[i] - g[i] for i in range(6)]
         return kinematics(eta, nu, ops) + [_lin(row, force) for row in self._Minv]
 
-    def drift(self, chi, ops=None):
-        """f(chi) = chi_dot at zero thrust."""
-        return self.rhs(chi, [0.0] * 6, ops)
-
     def rhs_array(self, chi, tau) -> np.ndarray:
         """Numeric chi_dot as an array.
 

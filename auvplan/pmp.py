@@ -16,7 +16,6 @@ stays near zero the arc is singular. Stationarity in T normalises the Hamiltonia
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -91,18 +90,33 @@ def check(result, problem=None, names=CONTROL_NAMES, bound_tol=1e-3) -> PmpRepor
     """
     if problem is None:
         problem = Problem.from_mission(load_mission_text(result.mission_yaml))
-    lam = np.asarray(result.costate, float)
+    return _diagnose(problem, result.time[:-1], np.diff(result.time), result.time[:-1],
+                     result.costate, result.state[:-1], result.control, names, bound_tol)
+
+
+def _diagnose(problem, start, duration, at, costate, state, control, names,
+              bound_tol) -> PmpReport:
+    """Switching functions, Hamiltonian, sign consistency and singular arcs of K pieces.
+
+    Parameters
+    ----------
+    start, duration : ndarray, shape (K,)
+        Piece k covers [start[k], start[k] + duration[k]), s.
+    at : ndarray, shape (K,)
+        The time of piece k where costate, state and control are given, s.
+    costate, state : ndarray, shape (K, 12)
+    control : ndarray, shape (K, 6)
+    """
+    lam = np.asarray(costate, float)
     G = np.asarray(problem.model.G, float)
     phi = lam @ G                                                   # phi_i = lambda . g_i
-    F = problem.model.rhs_array(result.state[:-1].T, result.control.T).T
+    F = problem.model.rhs_array(np.asarray(state, float).T, np.asarray(control, float).T).T
     H = np.einsum("ki,ki->k", lam, F)
     lo, hi = np.asarray(problem.tau_min), np.asarray(problem.tau_max)
     span = hi - lo
-    u = result.control
+    u = np.asarray(control, float)
     at_hi, at_lo = u >= hi - bound_tol * span, u <= lo + bound_tol * span
-    t = result.time[:-1]
-    dt = np.diff(result.time)
-    T = result.time[-1] - result.time[0]
+    T = float(np.sum(duration))
     consistency, decisive, singular = {}, {}, {}
     for j, name in enumerate(names[: phi.shape[1]]):
         scale = np.abs(phi[:, j]).max() or 1.0
@@ -111,17 +125,19 @@ def check(result, problem=None, names=CONTROL_NAMES, bound_tol=1e-3) -> PmpRepor
         consistency[name] = float(ok[dec].mean()) if dec.any() else float("nan")
         decisive[name] = float(dec.mean())
         near = np.abs(phi[:, j]) < SINGULAR * scale
-        arcs, start = [], None
+        arcs, first = [], None
         for k in range(len(near) + 1):
             if k < len(near) and near[k]:
-                start = k if start is None else start
-            elif start is not None:
-                if dt[start:k].sum() >= SINGULAR_MIN_FRACTION * T:
-                    arcs.append((float(t[start]), float(t[k - 1] + dt[k - 1])))
-                start = None
+                first = k if first is None else first
+            elif first is not None:
+                if duration[first:k].sum() >= SINGULAR_MIN_FRACTION * T:
+                    arcs.append((float(start[first]),
+                                 float(start[k - 1] + duration[k - 1])))
+                first = None
         singular[name] = arcs
-    return PmpReport(time=t, costate=lam, switching=phi, hamiltonian=H,
-                     consistency=consistency, decisive=decisive, singular_arcs=singular)
+    return PmpReport(time=np.asarray(at, float), costate=lam, switching=phi,
+                     hamiltonian=H, consistency=consistency, decisive=decisive,
+                     singular_arcs=singular)
 
 
 def check_stpp(result, problem=None, sub: int = 40, names=CONTROL_NAMES,
@@ -156,45 +172,31 @@ def check_stpp(result, problem=None, sub: int = 40, names=CONTROL_NAMES,
         lams.append(lam)
         lam = Phi.T @ lam
     lams = np.array(lams[::-1])
-    xs = np.array([x for x, _ in sh.trace])
+    xs = np.array([x for x, _ in sh.trace])                     # states at piece ends
     t_end = np.cumsum(d)
-    pieces = SimpleNamespace(costate=lams, control=u,
-                             state=np.vstack([xs, xs[-1:]]),  # rows: states at piece ends
-                             time=np.concatenate([t_end, [t_end[-1] + 1e-9]]))
-    report = check(pieces, problem, names, bound_tol)
-    report.time = t_end
-    return report
+    return _diagnose(problem, t_end - d, d, t_end, lams, xs, u, names, bound_tol)
 
 
 def write(path, report: PmpReport):
-    """Add ``/pmp`` to a result file (through a temporary copy renamed over it)."""
-    import os
-    import shutil
+    """Add ``/pmp`` to a result file (:func:`auvplan.io.atomic_h5`: a temporary copy
+    renamed over it when complete)."""
+    from .io import atomic_h5
 
-    import h5py
-
-    tmp = f"{path}.pmp-{os.getpid()}"
-    shutil.copyfile(path, tmp)
-    try:
-        with h5py.File(tmp, "r+") as fh:
-            if "pmp" in fh:
-                del fh["pmp"]
-            g = fh.create_group("pmp")
-            g.create_dataset("time", data=report.time).attrs["units"] = "s"
-            g.create_dataset("costate", data=report.costate)
-            g.create_dataset("switching_function", data=report.switching)
-            g.create_dataset("hamiltonian", data=report.hamiltonian)
-            g.attrs["hamiltonian_mean"] = report.hamiltonian_mean
-            g.attrs["hamiltonian_spread"] = report.hamiltonian_spread
-            for name, value in report.consistency.items():
-                g.attrs[f"consistency_{name}"] = value
-                g.attrs[f"decisive_{name}"] = report.decisive[name]
-                arcs = np.array(report.singular_arcs[name], float).reshape(-1, 2)
-                g.create_dataset(f"singular_arcs/{name}", data=arcs).attrs["units"] = "s"
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_h5(path, update=True) as fh:
+        if "pmp" in fh:
+            del fh["pmp"]
+        g = fh.create_group("pmp")
+        g.create_dataset("time", data=report.time).attrs["units"] = "s"
+        g.create_dataset("costate", data=report.costate)
+        g.create_dataset("switching_function", data=report.switching)
+        g.create_dataset("hamiltonian", data=report.hamiltonian)
+        g.attrs["hamiltonian_mean"] = report.hamiltonian_mean
+        g.attrs["hamiltonian_spread"] = report.hamiltonian_spread
+        for name, value in report.consistency.items():
+            g.attrs[f"consistency_{name}"] = value
+            g.attrs[f"decisive_{name}"] = report.decisive[name]
+            arcs = np.array(report.singular_arcs[name], float).reshape(-1, 2)
+            g.create_dataset(f"singular_arcs/{name}", data=arcs).attrs["units"] = "s"
 
 
 def plot(result, report: PmpReport, path):

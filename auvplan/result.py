@@ -39,6 +39,34 @@ class StartOutcome:
 
 
 @dataclass
+class StppStartOutcome:
+    """How one start of STPP_p ended (written to and read from ``/stpp/starts``).
+
+    Attributes
+    ----------
+    name : str
+        The start (:mod:`auvplan.stpp.warmstart`): ``nlp-structure``, ``from-p-1``, ...
+    status : str
+    ipopt_status : str
+    final_time : float
+        t_f where Ipopt stopped, s.
+    iterations : int
+    constraint_violation : float
+        max |x(t_f) - chi_T| at that point.
+    wall_time : float
+        s.
+    """
+
+    name: str
+    status: str
+    ipopt_status: str
+    final_time: float
+    iterations: int
+    constraint_violation: float
+    wall_time: float
+
+
+@dataclass
 class LevelStats:
     """One grid level of an NLP solve (one Ipopt run, or the best of the cold starts).
 
@@ -183,8 +211,8 @@ class StppResult:
         state only).
     time, state, control : ndarray
         The re-integrated trajectory: (K,), (K, 12), (K, 6).
-    starts : list of dict
-        Every start: name, status, final time, iterations, constraint violation.
+    starts : list of StppStartOutcome
+        Every start's outcome.
     initial_guess : dict
         ``durations`` and ``thrusts`` of the start that won.
     nlp_final_time : float
@@ -219,7 +247,7 @@ class StppResult:
 
     @property
     def starts_converged(self) -> int:
-        return sum(s["status"] in CONVERGED for s in self.starts)
+        return sum(s.status in CONVERGED for s in self.starts)
 
     @property
     def message(self) -> str:

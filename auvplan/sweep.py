@@ -23,7 +23,7 @@ from pathlib import Path
 import h5py
 
 from . import interrupt
-from .config import Mission, as_mapping, with_overrides
+from .config import MAX_SWITCHES, Mission, with_overrides
 from .io import read_result, write_result
 
 COLUMNS = ("mission", "p", "final_time", "ratio_to_nlp", "status", "time_s", "file",
@@ -31,9 +31,9 @@ COLUMNS = ("mission", "p", "final_time", "ratio_to_nlp", "status", "time_s", "fi
 
 
 def case_hash(mission: Mission, p) -> str:
-    """SHA-256 of everything a case's result depends on."""
-    text = mission.to_yaml() + repr(as_mapping(mission.nlp)) + repr(as_mapping(mission.stpp))
-    return hashlib.sha256(f"{text}|case={p}".encode()).hexdigest()
+    """SHA-256 of everything a case's result depends on: the resolved mission (vehicle,
+    boundary states, every NLP and STPP setting) and the case."""
+    return hashlib.sha256(f"{mission.to_yaml()}|case={p}".encode()).hexdigest()
 
 
 def _reusable(path: Path, digest: str):
@@ -266,7 +266,7 @@ def parse_switches(text: str) -> list:
             out.update(range(lo, hi + 1))
         else:
             out.add(int(part))
-    if not out or min(out) < 1 or max(out) > 50:
+    if not out or min(out) < 1 or max(out) > MAX_SWITCHES:
         raise ValueError(text)
     return sorted(out)
 

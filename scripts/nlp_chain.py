@@ -20,7 +20,6 @@ def main():
     ap.add_argument("--refine", default="100,400,1000,4000")
     ap.add_argument("--json", help="write the table as JSON here")
     ap.add_argument("--solver", choices=("casadi", "casadi-map", "ipopt"))
-    ap.add_argument("--sharing", default="expression", choices=("expression", "variable"))
     args = ap.parse_args()
     mission = load_mission(args.mission)
     refine = tuple(int(n) for n in args.refine.split(","))
@@ -31,8 +30,7 @@ def main():
         rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
         print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
 
-    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine, solver=args.solver), progress=progress,
-                       sharing=args.sharing)
+    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine, solver=args.solver), progress=progress)
     stages = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
     print("\n| N | status | T (s) | iterations | " + " | ".join(stages) + " |")
     print("|---" * (4 + len(stages)) + "|")

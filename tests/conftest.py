@@ -1,9 +1,22 @@
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+@pytest.fixture(scope="session")
+def paper_nlp100():
+    """The paper mission's NLP on N = 100 (default starts), solved once per session:
+    (mission, NlpResult). Reference T = 12.4552 s (docs/model.md section 5)."""
+    from auvplan.config import load_mission, with_overrides
+    from auvplan.nlp.method import solve_nlp
+
+    mission = load_mission()
+    return mission, solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))
 
 
 def pickled_large_copy(result, factor, path):

@@ -24,9 +24,8 @@ SURVEY = CONFIGS / "survey_dive_turn.yaml"
 
 
 @pytest.fixture(scope="module")
-def paper100():
-    mission = load_mission()
-    return mission, solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))
+def paper100(paper_nlp100):
+    return paper_nlp100
 
 
 @pytest.fixture(scope="module")
@@ -191,25 +190,6 @@ def test_not_converged_is_reported_and_marked(tmp_path):
         assert fh.attrs["status"] == "not_converged" and not fh.attrs["converged"]
         assert np.isnan(fh.attrs["final_time"])
         assert "trajectory" not in fh and "last_iterate" in fh
-
-
-def test_auxiliary_variable_sharing_is_the_same_nlp():
-    """k1 as auxiliary variables (with their definitions satisfied) gives the same defects
-    and, solved, the same optimum as k1 as named expressions."""
-    mission = load_mission(SURVEY)
-    problem = Problem.from_mission(mission)
-    N = 20
-    T, chi, tau = random_point(problem, N, np.random.default_rng(13))
-    m = tr.build_model(problem, N, sharing="variable")
-    tr.initialise(m, T, chi, tau)
-    assert max(abs(pe.value(c.body)) for c in m.k1def.values()) < 1e-12
-    res = np.array([[pe.value(m.defect[k, i].body) for i in range(12)] for k in range(N)])
-    np.testing.assert_allclose(res, tr.heun_defects(problem, T, chi, tau), atol=1e-10)
-    settings = with_overrides(mission.nlp, refine=(40,), solver="casadi")  # NL path
-    a = solve_nlp(mission, settings, sharing="expression")
-    b = solve_nlp(mission, settings, sharing="variable")
-    assert a.converged and b.converged
-    assert b.final_time == pytest.approx(a.final_time, abs=1e-6)
 
 
 def test_cli_nlp_from_a_plan(tmp_path, monkeypatch):

@@ -118,6 +118,39 @@ def test_plot_writes_png_with_18_axes(results, tmp_path):
     assert res.exit_code == 0 and (tmp_path / "c.svg").stat().st_size > 10_000
 
 
+def test_results_open_in_xarray_with_named_dimensions(results, tmp_path):
+    """Issue: xarray.open_dataset(..., group="trajectory", engine="h5netcdf") failed
+    with "mixing of labeled and unlabeled dimensions"; now every axis is labelled."""
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    from auvplan.config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
+
+    _, nlp, stpp = results
+    for res in (nlp, stpp):
+        path = write_result(tmp_path / f"{res.method}.h5", res)
+        back = read_result(path)
+        with xr.open_dataset(path, group="trajectory", engine="h5netcdf") as ds:
+            assert ds["state"].dims == ("time", "state_component")
+            assert list(ds["state_component"].values) == list(STATE_NAMES)
+            assert list(ds["thrust_component"].values) == list(CONTROL_NAMES)
+            assert list(ds["state"].attrs["units"]) == list(STATE_UNITS)
+            assert list(ds["control"].attrs["units"]) == list(CONTROL_UNITS)
+            assert ds["time"].attrs["units"] == "s"
+            np.testing.assert_array_equal(ds["time"].values, back.time)
+            np.testing.assert_array_equal(ds["state"].values, back.state)
+            np.testing.assert_array_equal(ds["control"].values, back.control)
+            # a component by its label, as a user would ask for it
+            np.testing.assert_array_equal(ds["state"].sel(state_component="z").values,
+                                          back.state[:, STATE_NAMES.index("z")])
+            if res.method == "nlp":   # one thrust per interval, on its start time
+                assert ds["control"].dims == ("control_time", "thrust_component")
+                np.testing.assert_array_equal(ds["control_time"].values, back.time[:-1])
+            else:                      # sampled on the dense trajectory
+                assert ds["control"].dims == ("time", "thrust_component")
+        with h5py.File(path) as fh:   # plain h5py keeps working
+            np.testing.assert_array_equal(fh["trajectory/state"][()], back.state)
+
+
 WRITER = """
 import pickle, sys
 from auvplan.io import write_result

@@ -155,6 +155,16 @@ def test_pontryagin_check_of_an_stpp_plan(stpp_plan, tmp_path):
     assert report.hamiltonian_spread < 1e-6
     assert report.consistency["X"] > 0.9               # surge: mostly at its bound
     assert min(report.consistency.values()) < 1.0
+    # pieces are the arcs cut in 20: the report is at their ends, and a singular arc
+    # runs from the start of its first piece to the end of its last one
+    d = np.repeat(np.asarray(stpp_plan.durations) / 20, 20)
+    ends = np.cumsum(d)
+    np.testing.assert_allclose(report.time, ends, rtol=1e-12)
+    bounds = np.concatenate([[0.0], ends])
+    for arcs in report.singular_arcs.values():
+        for a, b in arcs:
+            assert 0.0 <= a < b <= ends[-1] * (1 + 1e-12)
+            assert np.min(np.abs(bounds - a)) < 1e-9 and np.min(np.abs(bounds - b)) < 1e-9
     path = write_result(tmp_path / "s.h5", stpp_plan)
     res = CliRunner().invoke(cli, ["check", str(path), "--json"])
     assert res.exit_code == 0, res.stderr

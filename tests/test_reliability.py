@@ -35,7 +35,21 @@ def test_corpus_is_large_enough():
 
 
 @pytest.fixture
-def corpus(tmp_path, monkeypatch):
+def no_solve(monkeypatch):
+    """Bad input must be refused before any solve: a solve that starts fails the test
+    (instead of a wall-clock limit on the command)."""
+    from auvplan.nlp import method as nlp_method
+    from auvplan.stpp import method as stpp_method
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a solve started on input that should have been refused")
+
+    monkeypatch.setattr(nlp_method, "solve_problem", refuse)
+    monkeypatch.setattr(stpp_method, "solve_shooting", refuse)
+
+
+@pytest.fixture
+def corpus(tmp_path, monkeypatch, no_solve):
     work = tmp_path / "bad"
     shutil.copytree(BAD, work)
     monkeypatch.chdir(work)
@@ -45,22 +59,17 @@ def corpus(tmp_path, monkeypatch):
 @pytest.mark.parametrize("case,message", EXPECTED, ids=[c for c, _ in EXPECTED])
 def test_malformed_input(corpus, case, message):
     before = sorted(p.name for p in corpus.iterdir())
-    t0 = time.perf_counter()
     res = CliRunner().invoke(cli, ["nlp", case])
-    elapsed = time.perf_counter() - t0
     assert res.exit_code == 2
     assert res.stderr.splitlines() == [message]
     assert "Traceback" not in res.output
-    assert elapsed < 1.0
     assert sorted(p.name for p in corpus.iterdir()) == before
 
 
-def test_ten_megabyte_file_is_refused(tmp_path, monkeypatch):
+def test_ten_megabyte_file_is_refused(tmp_path, monkeypatch, no_solve):
     monkeypatch.chdir(tmp_path)
     Path("big.yaml").write_text("vehicle: paper-auv\nfinal_state: {x: 5}\n" + "#" * 10_000_000)
-    t0 = time.perf_counter()
     res = CliRunner().invoke(cli, ["stpp", "big.yaml", "-p", "2"])
-    assert time.perf_counter() - t0 < 1.0
     assert res.exit_code == 2
     assert res.stderr.splitlines() == [
         f"auvplan: big.yaml: file is {Path('big.yaml').stat().st_size} bytes, larger than the "
@@ -78,11 +87,9 @@ def test_ten_megabyte_file_is_refused(tmp_path, monkeypatch):
     (["stpp", "-p", "2", "--ramp", "-1"], "must not be negative"),
     (["sweep", "--switches", "3-1"], "must be like 1-6"),
 ])
-def test_bad_options(tmp_path, monkeypatch, args, fragment):
+def test_bad_options(tmp_path, monkeypatch, no_solve, args, fragment):
     monkeypatch.chdir(tmp_path)
-    t0 = time.perf_counter()
     res = CliRunner().invoke(cli, args)
-    assert time.perf_counter() - t0 < 1.0
     assert res.exit_code == 2
     lines = res.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("auvplan: ") and fragment in lines[0]

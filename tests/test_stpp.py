@@ -9,7 +9,6 @@ from click.testing import CliRunner
 
 from auvplan.cli import cli
 from auvplan.config import StppSettings, load_mission, with_overrides
-from auvplan.nlp.method import solve_nlp
 from auvplan.problem import Problem
 from auvplan.stpp.method import auv_system, solve_shooting, solve_stpp
 from auvplan.stpp.shooting import ArcSystem, InvalidPoint, Shooting
@@ -85,9 +84,8 @@ def test_segmentation_recovers_a_piecewise_constant_control():
 
 
 @pytest.fixture(scope="module")
-def paper_sweep():
-    mission = load_mission()
-    nlp = solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))
+def paper_sweep(paper_nlp100):
+    mission, nlp = paper_nlp100
     out, prev = {}, None
     for p in (1, 2, 3):
         prev = solve_stpp(mission, with_overrides(mission.stpp, switches=p, starts=3),

@@ -174,8 +174,6 @@ class MapBackend(Backend):
         for attr in ("N", "chi", "tau", "T", "defect"):
             if not hasattr(model, attr):
                 raise SolverError("the map backend needs a model from build_model")
-        if getattr(model, "sharing", "expression") != "expression":
-            raise SolverError("the map backend needs k1 as named expressions")
         if (model.nx, model.nu) != (12, 6):
             raise SolverError("the map backend is written for the 12-state vehicle")
         N = model.N

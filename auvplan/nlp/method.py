@@ -72,7 +72,7 @@ def ipopt_options(settings: NlpSettings) -> dict:
 
 
 def solve_nlp(mission: Mission, settings: NlpSettings | None = None, progress=None,
-              sharing: str = "expression", plan=None, default_starts_too: bool = True,
+              plan=None, default_starts_too: bool = True,
               first_level_only: bool = False) -> NlpResult:
     """Solve the discretised time-optimal problem of a mission.
 
@@ -83,8 +83,6 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None, progress=No
         Defaults to ``mission.nlp``.
     progress : callable, optional
         Called as ``progress(message)`` at each stage.
-    sharing : {"expression", "variable"}
-        How k1 is shared (:func:`~auvplan.nlp.transcription.build_model`).
     plan : NlpResult or StppResult, optional
         A plan of the same mission to start from (the ``plan`` candidate).
     default_starts_too : bool
@@ -100,8 +98,8 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None, progress=No
         that does not converge; its (unconverged) point is what the result holds.
     """
     settings = settings or mission.nlp
-    result = solve_problem(Problem.from_mission(mission), settings, progress, sharing,
-                           plan=plan, default_starts_too=default_starts_too,
+    result = solve_problem(Problem.from_mission(mission), settings, progress, plan=plan,
+                           default_starts_too=default_starts_too,
                            first_level_only=first_level_only)
     result.mission_yaml, result.mission_name = mission.to_yaml(), mission.name
     result.inputs = mission.inputs
@@ -147,8 +145,8 @@ def _stability_warning(stiff, T, N, margin, what):
             f"{stiff.min_nodes(T, margin)} or the automatic grid")
 
 
-def solve_problem(problem, settings: NlpSettings, progress=None,
-                  sharing: str = "expression", plan=None, default_starts_too: bool = True,
+def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
+                  default_starts_too: bool = True,
                   first_level_only: bool = False) -> NlpResult:
     """:func:`solve_nlp` for a :class:`~auvplan.problem.Problem` (or any object with
     ``rhs``, ``chi0``, ``chiT``, ``tau_min``, ``tau_max`` and ``model.rhs_array``; the
@@ -192,7 +190,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None,
         N = schedule[len(levels)]
         t_level = time.perf_counter()
         t0 = time.perf_counter()
-        model = tr.build_model(problem, N, sharing)
+        model = tr.build_model(problem, N)
         build = time.perf_counter() - t0
         if previous is None:
             cold = dict(COLD_OPTIONS, **options)

@@ -30,11 +30,7 @@ from ..problem import Problem
 T_MIN = 1e-3
 
 
-#: Ways to share k1 and the predictor between the constraints that use them.
-SHARING = ("expression", "variable")
-
-
-def build_model(problem: Problem, N: int, sharing: str = "expression") -> pe.ConcreteModel:
+def build_model(problem: Problem, N: int) -> pe.ConcreteModel:
     """Build the Heun NLP on N intervals.
 
     Parameters
@@ -42,11 +38,6 @@ def build_model(problem: Problem, N: int, sharing: str = "expression") -> pe.Con
     problem : Problem
     N : int
         Number of grid intervals (N + 1 grid points).
-    sharing : {"expression", "variable"}
-        ``expression``: k1 and the predictor are named Expressions (defined variables
-        in the NL file). ``variable``: k1 is an auxiliary variable with its own
-        equality constraint ``k1def[k, i]`` (12 N more unknowns and constraints), the
-        predictor is written out. Both are the same NLP in chi, tau and T.
 
     Returns
     -------
@@ -77,32 +68,22 @@ def build_model(problem: Problem, N: int, sharing: str = "expression") -> pe.Con
         m.chi[N, i].setlb(float(problem.chiT[i]))
         m.chi[N, i].setub(float(problem.chiT[i]))
 
-    if sharing not in SHARING:
-        raise ValueError(f"sharing must be one of {SHARING}")
-    m.sharing = sharing
     # h = T / N with 1/N a mutable parameter: the step is then the same expression on
     # every grid (the casadi-map backend compiles it once for all N)
     m.inv_N = pe.Param(initialize=1.0 / N, mutable=True)
     h = m.T * m.inv_N
-    if sharing == "expression":
-        m.k1 = pe.Expression(m.Kint, m.I)
-        m.pred = pe.Expression(m.Kint, m.I)
-    else:
-        m.k1 = pe.Var(m.Kint, m.I, initialize=0.0)
-        m.k1def = pe.Constraint(m.Kint, m.I)
+    # k1 and the predictor chi_k + h k1 are named expressions: defined variables of the
+    # NL file, and one node each in the expression tree the mapped backend reads
+    m.k1 = pe.Expression(m.Kint, m.I)
+    m.pred = pe.Expression(m.Kint, m.I)
     m.defect = pe.Constraint(m.Kint, m.I)
     for k in range(N):
         tau_k = [m.tau[k, j] for j in range(nu)]
         k1 = problem.rhs([m.chi[k, i] for i in range(nx)], tau_k)
         for i in range(nx):
-            if sharing == "expression":
-                m.k1[k, i] = k1[i]
-                m.pred[k, i] = m.chi[k, i] + h * m.k1[k, i]          # chi_k + h k1
-            else:
-                m.k1def[k, i] = m.k1[k, i] - k1[i] == 0
-        pred = ([m.pred[k, i] for i in range(nx)] if sharing == "expression" else
-                [m.chi[k, i] + h * m.k1[k, i] for i in range(nx)])
-        k2 = problem.rhs(pred, tau_k)
+            m.k1[k, i] = k1[i]
+            m.pred[k, i] = m.chi[k, i] + h * m.k1[k, i]          # chi_k + h k1
+        k2 = problem.rhs([m.pred[k, i] for i in range(nx)], tau_k)
         for i in range(nx):
             m.defect[k, i] = (m.chi[k + 1, i] - m.chi[k, i]
                               - (h / 2) * (m.k1[k, i] + k2[i]) == 0)
@@ -134,11 +115,6 @@ def initialise(m: pe.ConcreteModel, T: float, chi: np.ndarray, tau: np.ndarray,
     for k in range(N):
         for j in range(nu):
             m.tau[k, j].set_value(float(tau[k, j]), skip_validation=True)
-    if m.sharing == "variable":  # k1 consistent with the states and controls
-        k1 = m.problem.model.rhs_array(chi[:-1].T, tau.T).T
-        for k in range(N):
-            for i in range(nx):
-                m.k1[k, i].set_value(float(k1[k, i]))
     if costate is not None:
         for k in range(N):
             for i in range(nx):

@@ -9,6 +9,7 @@ solution is kept.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 
@@ -19,7 +20,7 @@ from ..config import Mission, StppSettings
 from ..problem import Problem
 from ..ipopt import EvaluationError, minimize, violation
 from ..parallel import map_forked
-from ..result import CONVERGED, StppResult
+from ..result import CONVERGED, StppResult, StppStartOutcome
 from .shooting import ArcSystem, InvalidPoint, Shooting, pitch_domain
 from . import warmstart as ws
 
@@ -212,9 +213,8 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     except InvalidPoint:
         tt, xx, uu = np.zeros(1), problem.chi0[None], np.zeros((1, 6))
         err = float("inf")
-    starts = [{k: r[k] for k in ("name", "status", "ipopt_status", "final_time",
-                                 "iterations", "constraint_violation", "wall_time")}
-              for r in records]
+    starts = [StppStartOutcome(**{f.name: r[f.name] for f in dataclasses.fields(
+        StppStartOutcome)}) for r in records]
     return StppResult(
         status=best["status"], final_time=best["final_time"], switches=p,
         durations=np.asarray(best["durations"]), thrusts=np.asarray(best["thrusts"]),
