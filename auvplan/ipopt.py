@@ -189,12 +189,14 @@ class SolveReport:
 
 
 class Compiled:
-    """A model compiled for a backend; :meth:`solve` solves it from the current values.
+    """The NLP of a problem on one grid, compiled for a backend.
 
-    Subclass contract: :meth:`solve` reads the start (and, for a warm start, the
-    multipliers ``model.dual`` and ``model.bound_dual``) from the model, solves, loads
-    the point and the multipliers back into the model and returns a
-    :class:`SolveReport`. ``monitor``, if set, is called as ``monitor(label,
+    Subclass contract: :meth:`initialise` sets the start (T, states (N + 1, 12),
+    thrusts (N, 6)) and, for a warm start, the defect multipliers (N, 12) and the
+    thrust-bound multipliers z_U - z_L (N, 6); :meth:`solve` solves from it and
+    returns a :class:`SolveReport`, after which :meth:`extract` gives the point and
+    the multipliers (an :class:`auvplan.nlp.transcription.Iterate`) and the next
+    :meth:`solve` starts from them. ``monitor``, if set, is called as ``monitor(label,
     iteration, objective, infeasibility)`` by backends that see Ipopt's iterations.
     ``setup_times`` holds the wall times of the compilation (s, by stage), which a
     report's ``times`` do not repeat.
@@ -203,7 +205,13 @@ class Compiled:
     monitor = None
     setup_times: dict = {}
 
+    def initialise(self, T, chi, tau, costate=None, bound_dual=None):  # pragma: no cover
+        raise NotImplementedError
+
     def solve(self, warm_start: bool = False) -> SolveReport:  # pragma: no cover
+        raise NotImplementedError
+
+    def extract(self):  # pragma: no cover
         raise NotImplementedError
 
 
@@ -212,7 +220,9 @@ class Backend:
 
     name = "?"
 
-    def compile(self, model, options: dict) -> Compiled:  # pragma: no cover
+    def compile(self, problem, N: int, options: dict) -> Compiled:  # pragma: no cover
+        """The NLP of ``problem`` on N intervals, compiled (``setup_times`` says what it
+        took: ``build``, ``nl_write``, ``import``, ``setup``)."""
         raise NotImplementedError
 
     @staticmethod

@@ -1,5 +1,6 @@
 """Every backend sees the same NLP: constraints, Jacobian and Hessian of the Lagrangian
-of the fast (mapped-step) path against the NL path, at a random point (N = 50)."""
+of the mapped-step path (built from a two-interval model) against the NL path of the
+full N-interval model, at a random point (N = 50)."""
 import casadi as ca
 import numpy as np
 import pytest
@@ -7,6 +8,7 @@ import pytest
 from auvplan.config import load_mission, with_overrides
 from auvplan.nlp import transcription as tr
 from auvplan.nlp.backends import get_backend
+from auvplan.nlp.mapped import pyomo_order
 from auvplan.nlp.method import solve_nlp, straight_line
 from auvplan.problem import Problem
 from conftest import CONFIGS
@@ -30,13 +32,19 @@ def test_map_backend_evaluates_the_nl_model(mission_file):
     chi = straight_line(problem, N) + rng.normal(scale=0.2, size=(N + 1, 12))
     chi[0], chi[-1] = problem.chi0, problem.chiT
     tr.initialise(m, 11.0, chi, rng.uniform(problem.tau_min, problem.tau_max, (N, 6)))
-    nl = get_backend("casadi").compile(m, {})
-    fast = get_backend("casadi-map").compile(m, {})
+    nl = get_backend("casadi").compile_model(m, {})
+    fast = get_backend("casadi-map").compile(problem, N, {})
     # permutations between the two variable and constraint orders, by Pyomo identity
+    variables, constraints = pyomo_order(m)
     pos = {id(v): i for i, v in enumerate(nl.info.variables)}
-    perm_x = np.array([pos[id(v)] for v in fast.pyomo_vars])
+    perm_x = np.array([pos[id(v)] for v in variables])
     cpos = {id(c): i for i, c in enumerate(nl.info.constraints)}
-    perm_g = np.array([cpos[id(c)] for c in fast.pyomo_cons])
+    perm_g = np.array([cpos[id(c)] for c in constraints])
+    # the bounds of the unknowns, read from the two-interval model, are the full model's
+    np.testing.assert_array_equal(fast.lb, [-np.inf if v.lb is None else v.lb
+                                            for v in variables])
+    np.testing.assert_array_equal(fast.ub, [np.inf if v.ub is None else v.ub
+                                            for v in variables])
     x_nl = np.array([v.value for v in nl.info.variables])
     x_fast = x_nl[perm_x]
     lam_fast = rng.normal(size=len(perm_g))
@@ -59,3 +67,19 @@ def test_map_backend_solves_like_the_nl_backend():
     b = solve_nlp(mission, with_overrides(settings, solver="casadi-map"))
     assert a.converged and b.converged
     assert b.final_time == pytest.approx(a.final_time, abs=1e-7)
+
+
+def test_map_backend_round_trip_of_point_and_multipliers():
+    """initialise -> extract gives back what was set (the arrays Ipopt starts from)."""
+    problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
+    N = 7
+    fast = get_backend("casadi-map").compile(problem, N, {})
+    rng = np.random.default_rng(5)
+    chi, tau = rng.normal(size=(N + 1, 12)), rng.normal(size=(N, 6))
+    lam, z = rng.normal(size=(N, 12)), rng.normal(size=(N, 6))
+    fast.initialise(9.5, chi, tau, lam, z)
+    back = fast.extract()
+    assert back.final_time == 9.5
+    for a, b in ((back.state, chi), (back.control, tau), (back.costate, lam),
+                 (back.bound_dual, z)):
+        np.testing.assert_array_equal(a, b)

@@ -72,7 +72,7 @@ def test_nl_file_read_by_casadi_equals_pyomo_model():
     m = tr.build_model(problem, N)
     T, chi, tau = random_point(problem, N, np.random.default_rng(12))
     tr.initialise(m, T, chi, tau)
-    compiled = get_backend("casadi").compile(m, {})
+    compiled = get_backend("casadi").compile_model(m, {})
     x = np.array([v.value for v in compiled.info.variables])
     pyomo_res = np.array([pe.value(c.body) - pe.value(c.upper)
                           for c in compiled.info.constraints])
@@ -96,7 +96,7 @@ def test_solution_loaded_back_is_what_ipopt_returned():
     N = 30
     m = tr.build_model(problem, N)
     tr.initialise(m, 12.0, straight_line(problem, N), np.zeros((N, 6)))
-    compiled = get_backend("casadi").compile(m, {})
+    compiled = get_backend("casadi").compile_model(m, {})
     report = compiled.solve()
     assert report.converged
     loaded = np.array([v.value for v in compiled.info.variables])

@@ -1,11 +1,14 @@
 """Ipopt backends for a Pyomo model, behind one interface.
 
-A backend *compiles* a Pyomo model once (:meth:`Backend.compile`) and then solves it
-from the model's current values as often as asked (:meth:`Compiled.solve`): the
-multi-start of the first grid level reuses one compilation. Every backend reads the
-problem from the Pyomo model and loads the primal solution, the constraint multipliers
+A backend *compiles* the NLP of a problem on N intervals once (:meth:`Backend.compile`)
+and then solves it from the start set with :meth:`Compiled.initialise` as often as
+asked (:meth:`Compiled.solve`; :meth:`Compiled.extract` gives the point and the
+multipliers back): the multi-start of the first grid level reuses one compilation.
+The Pyomo model is the single source of the NLP: the NL and executable backends build
+the full model and load the primal solution, the constraint multipliers
 (``model.dual``, Ipopt's sign convention: L = f + lambda^T g) and the bound multipliers
-(``model.bound_dual`` = z_U - z_L) back into it. The model is the single source of truth.
+(``model.bound_dual`` = z_U - z_L) back into it; the mapped backend builds it on two
+intervals and reads the step from it.
 
 - ``casadi-map`` (default, :mod:`.mapped`): one Heun step read from the model,
   compiled and mapped over the grid, Ipopt from ``cyipopt-wheels``.
@@ -34,7 +37,36 @@ import pyomo.environ as pe
 from .. import interrupt
 from ..errors import SolverError
 from ..ipopt import MESSAGES, Backend, Compiled, SolveReport, merge_options, status_of, violation
+from . import transcription as tr
 from .mapped import MapBackend
+
+
+class _PyomoBackend(Backend):
+    """A backend that solves the full Pyomo model: :meth:`compile` builds it, and
+    :meth:`compile_model` compiles a given one."""
+
+    def compile(self, problem, N, options):
+        t0 = time.perf_counter()
+        model = tr.build_model(problem, N)
+        build = time.perf_counter() - t0
+        compiled = self.compile_model(model, options)
+        compiled.setup_times = dict(compiled.setup_times, build=build)
+        return compiled
+
+    def compile_model(self, model, options) -> Compiled:  # pragma: no cover
+        raise NotImplementedError
+
+
+class _PyomoCompiled(Compiled):
+    """The start and the solution are the values and suffixes of ``self.model``."""
+
+    model = None
+
+    def initialise(self, T, chi, tau, costate=None, bound_dual=None):
+        tr.initialise(self.model, T, chi, tau, costate=costate, bound_dual=bound_dual)
+
+    def extract(self) -> tr.Iterate:
+        return tr.extract(self.model)
 
 
 def _model_violation(model) -> float:
@@ -50,12 +82,12 @@ def _model_violation(model) -> float:
 
 
 # ----------------------------------------------------------------------------- casadi
-class CasadiBackend(Backend):
+class CasadiBackend(_PyomoBackend):
     """Pyomo NL writer -> CasADi ``import_nl`` -> Ipopt bundled with CasADi."""
 
     name = "casadi"
 
-    def compile(self, model, options):
+    def compile_model(self, model, options):
         import casadi
         from pyomo.repn.plugins.nl_writer import NLWriter
 
@@ -99,7 +131,7 @@ class CasadiBackend(Backend):
         return _CasadiCompiled(model, info, nl, nlp, solver, times)
 
 
-class _CasadiCompiled(Compiled):
+class _CasadiCompiled(_PyomoCompiled):
     def __init__(self, model, info, nl, nlp, solver, times):
         self.model, self.info, self.solver, self.setup_times = model, info, solver, times
         self._x, self._g = nlp["x"], nlp["g"]  # the imported NLP (tests evaluate it)
@@ -155,7 +187,7 @@ class _CasadiCompiled(Compiled):
 
 
 # ----------------------------------------------------------------------------- ipopt
-class IpoptExecutableBackend(Backend):
+class IpoptExecutableBackend(_PyomoBackend):
     """Pyomo's ``SolverFactory('ipopt')``: an ``ipopt`` executable on PATH."""
 
     name = "ipopt"
@@ -164,7 +196,7 @@ class IpoptExecutableBackend(Backend):
     def available() -> bool:
         return shutil.which("ipopt") is not None
 
-    def compile(self, model, options):
+    def compile_model(self, model, options):
         if not self.available():
             raise SolverError("no 'ipopt' executable on PATH (use --solver casadi)")
         for name in ("ipopt_zL_out", "ipopt_zU_out"):
@@ -176,7 +208,7 @@ class IpoptExecutableBackend(Backend):
         return _ExecutableCompiled(model, dict(options))
 
 
-class _ExecutableCompiled(Compiled):
+class _ExecutableCompiled(_PyomoCompiled):
     def __init__(self, model, options):
         self.model, self.options = model, options
 

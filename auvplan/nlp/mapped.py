@@ -5,15 +5,19 @@ The NLP of :func:`~auvplan.nlp.transcription.build_model` is N copies of one blo
 ``T``. Writing and importing all N copies as an NL file and expanding them to CasADi SX
 costs minutes at N = 4000 (measured: README, "Performance"); this backend instead
 
-1. reads the defect expressions of one interval *from the Pyomo model* and converts
-   them into a CasADi SX function ``step(chi_k, tau_k, chi_k1, T)`` (a walk over the
-   Pyomo expression tree: the model stays the source of truth, and the physics is
-   not re-derived);
-2. checks that every interval's defects have the same variables pattern;
-3. evaluates ``step.map(N)`` over the whole grid inside one MX graph, so CasADi
-   differentiates one step (Jacobian and Hessian blocks) instead of N;
-4. takes bounds and starting values from the Pyomo variables, and loads the solution
-   and the multipliers back into the model, as the other backends do.
+1. builds the problem's Pyomo model on *two* intervals (the step does not depend on N:
+   h = T * (1/N) with 1/N a parameter) and reads the defect expressions of one
+   interval from it into a CasADi SX function ``step(chi_k, tau_k, chi_k1, T, 1/N)``
+   (a walk over the Pyomo expression tree: the model stays the source of truth, and
+   the physics is not re-derived);
+2. checks that the other interval's defects are the same function (a repeated block);
+3. differentiates that one step (Jacobian and lower-triangle Hessian blocks) and
+   compiles them to C with a loop over the grid (:func:`auvplan.kernels.grid_function`);
+4. takes the bounds of the unknowns from the two-interval model's variables (first,
+   interior and last node; T; thrust), and keeps the point and the multipliers in
+   arrays (:meth:`_MapCompiled.initialise`, :meth:`_MapCompiled.extract`);
+   :func:`pyomo_order` maps them onto a full model's variables for anyone who builds
+   one.
 
 A test compares its constraints, Jacobian and Hessian of the Lagrangian with the NL
 path at a random point.
@@ -22,6 +26,8 @@ from __future__ import annotations
 
 import time
 
+from typing import NamedTuple
+
 import numpy as np
 import pyomo.environ as pe
 from pyomo.core.expr.numvalue import native_numeric_types
@@ -29,6 +35,7 @@ from pyomo.core.expr.numvalue import native_numeric_types
 from .. import interrupt
 from ..errors import SolverError
 from ..ipopt import Backend, Compiled, SolveReport, merge_options, minimize, violation
+from . import transcription as tr
 
 _FUNCTIONS = {"sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan",
               "sinh", "cosh", "tanh"}
@@ -160,41 +167,88 @@ def _step_derivatives(step):
     }
 
 
+#: The step model: a two-interval Pyomo model of the problem (interval 1 is the step,
+#: interval 0 the check that it is a repeated block), its compiled kernels and bounds,
+#: per problem object (the same for every grid: 1/N is a parameter of the step).
+_STEPS: dict = {}
+
+
+class _Step(NamedTuple):
+    """What the mapped backend reads from the two-interval Pyomo model."""
+
+    kernels: dict
+    T_bounds: tuple
+    tau_bounds: np.ndarray      # (6, 2)
+    chi0_bounds: np.ndarray     # (12, 2), the first node's
+    chi_bounds: np.ndarray      # (12, 2), an interior node's
+    chiN_bounds: np.ndarray     # (12, 2), the last node's
+
+
+def _bounds(var) -> tuple:
+    return (-np.inf if var.lb is None else float(var.lb),
+            np.inf if var.ub is None else float(var.ub))
+
+
+def step_model(problem) -> _Step:
+    """Build the problem's Pyomo model on two intervals (cached per problem) and read
+    the step, its derivative kernels and the variables' bounds from it."""
+    key = id(problem)
+    cached = _STEPS.get(key)
+    if cached is not None and cached[0] is problem:
+        return cached[1]
+    model = tr.build_model(problem, 2)
+    if (model.nx, model.nu) != (12, 6):
+        raise SolverError("the map backend is written for the 12-state vehicle")
+    step = _step_function(model, 1)
+    # the repeated block: interval 0, read from the model with its own variables, must
+    # be the same function (checked at random arguments)
+    probe = _step_function(model, 0)
+    rng = np.random.default_rng(0)
+    args = [rng.normal(size=12), rng.normal(size=6), rng.normal(size=12), 7.3, 0.01]
+    if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
+                       atol=1e-14):
+        raise SolverError("interval 0 of the model is not the same block as interval 1")
+    out = _Step(kernels=_step_derivatives(step), T_bounds=_bounds(model.T),
+                tau_bounds=np.array([_bounds(model.tau[0, j]) for j in range(6)]),
+                chi0_bounds=np.array([_bounds(model.chi[0, i]) for i in range(12)]),
+                chi_bounds=np.array([_bounds(model.chi[1, i]) for i in range(12)]),
+                chiN_bounds=np.array([_bounds(model.chi[2, i]) for i in range(12)]))
+    _STEPS.clear()  # one problem at a time is enough (levels of one solve)
+    _STEPS[key] = (problem, out)
+    return out
+
+
+def pyomo_order(model) -> tuple:
+    """The Pyomo variables and defect constraints of a full model in the order of the
+    mapped backend's unknowns (T, chi_0..chi_N, tau_0..tau_N-1, row by row) and
+    constraints (defect k, component i), for loading its point into the model."""
+    N = model.N
+    variables = [model.T] + [model.chi[k, i] for k in range(N + 1) for i in range(12)] \
+        + [model.tau[k, j] for k in range(N) for j in range(6)]
+    return variables, [model.defect[k, i] for k in range(N) for i in range(12)]
+
+
 class MapBackend(Backend):
     """One Heun step read from the Pyomo model; its derivatives mapped over the grid.
 
-    Ipopt (:func:`auvplan.ipopt.minimize`) gets the constraints, the sparse Jacobian and the sparse
-    Hessian of the Lagrangian as triplets assembled from N evaluations of one compiled
-    step (``Function.map``), instead of a symbolic graph of the whole grid.
+    The full N-interval Pyomo model is never built: the step, its kernels and the
+    bounds come from the two-interval model of :func:`step_model`, built once per
+    problem (measured at N = 4000: the full model took 5.4 s to build and 1.4 s to
+    load the solution back into). Ipopt (:func:`auvplan.ipopt.minimize`) gets the
+    constraints, the sparse Jacobian and the sparse Hessian of the Lagrangian as
+    triplets assembled from N evaluations of the compiled step.
     """
 
     name = "casadi-map"
 
-    def compile(self, model, options):
-        for attr in ("N", "chi", "tau", "T", "defect"):
-            if not hasattr(model, attr):
-                raise SolverError("the map backend needs a model from build_model")
-        if (model.nx, model.nu) != (12, 6):
-            raise SolverError("the map backend is written for the 12-state vehicle")
-        N = model.N
-        times = {"nl_write": 0.0}
+    def compile(self, problem, N, options):
+        if N < 2:
+            raise ValueError("N must be at least 2")
         t0 = time.perf_counter()
-        k_ref = 1 if N > 2 else 0
-        step = _step_function(model, k_ref)
-        # the repeated block: other intervals, read from the model with their own
-        # variables, must be the same function (checked at random arguments)
-        for k in sorted({0, N // 2, N - 1} - {k_ref}):
-            probe = _step_function(model, k)
-            rng = np.random.default_rng(k)
-            args = [rng.normal(size=12), rng.normal(size=6), rng.normal(size=12), 7.3,
-                    1.0 / N]
-            if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
-                               atol=1e-14):
-                raise SolverError(f"interval {k} is not the same block as interval {k_ref}")
-        times["import"] = time.perf_counter() - t0
+        step = step_model(problem)
+        times = {"build": time.perf_counter() - t0}
         t0 = time.perf_counter()
-        kernels = _step_derivatives(step)
-        compiled = _MapCompiled(model, kernels, options)
+        compiled = _MapCompiled(problem, N, step, options)
         times["setup"] = time.perf_counter() - t0
         compiled.setup_times = times
         return compiled
@@ -203,20 +257,19 @@ class MapBackend(Backend):
 class _MapCompiled(Compiled):
     """Triplet assembly of the grid's NLP from step kernels evaluated over the grid
     (:func:`~auvplan.kernels.grid_function`: one compiled C loop per evaluation, into
-    preallocated arrays), for :func:`auvplan.ipopt.minimize`."""
+    preallocated arrays), for :func:`auvplan.ipopt.minimize`. The point and the
+    multipliers live in arrays (:meth:`initialise`, :meth:`extract`)."""
 
-    def __init__(self, model, kernels, options):
+    def __init__(self, problem, N, step: _Step, options):
         from ..kernels import grid_function
 
-        N = model.N
-        self.model, self.options, self.N = model, options, N
-        self.pyomo_vars = [model.T] + [model.chi[k, i] for k in range(N + 1)
-                                      for i in range(12)] \
-            + [model.tau[k, j] for k in range(N) for j in range(6)]
-        self.pyomo_cons = [model.defect[k, i] for k in range(N) for i in range(12)]
+        kernels = step.kernels
+        self.options, self.N = options, N
         n_chi = 12 * (N + 1)
         k = np.arange(N)
         n = 1 + n_chi + 6 * N
+        self.n, self.m = n, 12 * N
+        self._tau = slice(1 + n_chi, n)
         # global index of each local entry z = (chi_k, tau_k, chi_k1, T, 1/N): (N, 32);
         # 1/N is read from one entry past the unknowns
         self.idx = np.vstack([1 + 12 * k + i for i in range(12)]
@@ -241,12 +294,36 @@ class _MapCompiled(Compiled):
         self._g = np.empty((N, 12))
         self._jac = np.empty((N, len(Jr)))
         self._hess = np.empty((N, len(Hr)))
-        lb = [v.lb if v.lb is not None else -np.inf for v in self.pyomo_vars]
-        ub = [v.ub if v.ub is not None else np.inf for v in self.pyomo_vars]
-        self.lb, self.ub = np.array(lb, float), np.array(ub, float)
+        chi_b = np.vstack([step.chi0_bounds] + [step.chi_bounds] * (N - 1)
+                          + [step.chiN_bounds])
+        bounds = np.vstack([np.array([step.T_bounds]), chi_b,
+                            np.tile(step.tau_bounds, (N, 1))])
+        self.lb, self.ub = bounds[:, 0].copy(), bounds[:, 1].copy()
+        self.x = np.zeros(n)
+        self.mult_g = np.zeros(self.m)
+        self.bound_dual = np.zeros(n)   # z_U - z_L
         self.last_x = None
         self.iterations = 0
         self.monitor = None  # monitor(label, iteration, objective, infeasibility)
+
+    # -- the point and the multipliers ----------------------------------------------------
+    def initialise(self, T, chi, tau, costate=None, bound_dual=None):
+        """Set the start (and the multipliers of a warm start), as
+        :func:`~auvplan.nlp.transcription.initialise` does for a Pyomo model."""
+        self.x = np.concatenate([[float(T)], np.ravel(chi), np.ravel(tau)])
+        if costate is not None:
+            self.mult_g = np.nan_to_num(np.ravel(np.asarray(costate, float)), nan=0.0)
+        if bound_dual is not None:
+            self.bound_dual = np.zeros(self.n)
+            self.bound_dual[self._tau] = np.ravel(bound_dual)
+
+    def extract(self) -> tr.Iterate:
+        """The current point and multipliers as an :class:`~auvplan.nlp.transcription.Iterate`."""
+        N, x = self.N, self.x
+        return tr.Iterate(float(x[0]), x[1:1 + 12 * (N + 1)].reshape(N + 1, 12).copy(),
+                          x[self._tau].reshape(N, 6).copy(),
+                          self.mult_g.reshape(N, 12).copy(),
+                          self.bound_dual[self._tau].reshape(N, 6).copy())
 
     # -- evaluation (also used by the tests) ------------------------------------------
     def _Z(self, x):
@@ -266,7 +343,7 @@ class _MapCompiled(Compiled):
     def evaluate(self, x, lam):
         """g (m,), Jacobian (m, n) and the full Hessian of lam . g (n, n) as dense
         arrays, assembled exactly as Ipopt receives them (for tests)."""
-        n, mm = len(self.pyomo_vars), len(self.pyomo_cons)
+        n, mm = self.n, self.m
         J = np.zeros((mm, n))
         np.add.at(J, (self.jac_rows, self.jac_cols), self.jacobian_values(x))
         Hl = np.zeros((n, n))
@@ -305,34 +382,24 @@ class _MapCompiled(Compiled):
         return not interrupt.pending()  # False stops Ipopt
 
     def solve(self, warm_start=False):
-        m = self.model
         times = {}
-        x0 = np.array([v.value if v.value is not None else 0.0 for v in self.pyomo_vars])
-        mm = len(self.pyomo_cons)
-        zeros = np.zeros(mm)
+        zeros = np.zeros(self.m)
         warm = {}
         if warm_start:
-            z = np.array([m.bound_dual.get(v, 0.0) for v in self.pyomo_vars])
-            warm = {"mult_g": np.array([m.dual.get(c, 0.0) for c in self.pyomo_cons]),
-                    "mult_x_L": np.maximum(-z, 0.0), "mult_x_U": np.maximum(z, 0.0)}
+            z = self.bound_dual
+            warm = {"mult_g": self.mult_g, "mult_x_L": np.maximum(-z, 0.0),
+                    "mult_x_U": np.maximum(z, 0.0)}
         self.iterations = 0
         t0 = time.perf_counter()
-        out = minimize(self, x0, self.lb, self.ub, zeros, zeros,
+        out = minimize(self, self.x, self.lb, self.ub, zeros, zeros,
                        merge_options(self.options, warm_start), **warm)
         interrupt.check()
         times["ipopt"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        x = out.x
-        self.last_x = x
-        lam_x = out.mult_x_U - out.mult_x_L
-        for v, val, zz in zip(self.pyomo_vars, x, lam_x):
-            v.set_value(float(val), skip_validation=True)
-            m.bound_dual[v] = float(zz)
-        for c, lam in zip(self.pyomo_cons, out.mult_g):
-            m.dual[c] = float(lam)
-        times["load"] = time.perf_counter() - t0
+        self.x = self.last_x = out.x
+        self.mult_g = out.mult_g
+        self.bound_dual = out.mult_x_U - out.mult_x_L
         return SolveReport(
             status=out.status, ipopt_status=out.ipopt_status, iterations=self.iterations,
-            objective=float(x[0]),
-            constraint_violation=violation(out.g, zeros, zeros, x, self.lb, self.ub),
+            objective=float(out.x[0]),
+            constraint_violation=violation(out.g, zeros, zeros, out.x, self.lb, self.ub),
             times=times)

@@ -189,31 +189,27 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
     while True:
         N = schedule[len(levels)]
         t_level = time.perf_counter()
-        t0 = time.perf_counter()
-        model = tr.build_model(problem, N)
-        build = time.perf_counter() - t0
         if previous is None:
             cold = dict(COLD_OPTIONS, **options)
             cold["max_iter"] = min(settings.max_iter, settings.start_max_iter)
-            compiled = backend.compile(model, cold)
+            compiled = backend.compile(problem, N, cold)
             compiled.monitor = getattr(progress, "iteration", None)
             starts = _candidates(problem, N, settings, T_est, plan, default_starts_too)
-            stats, previous = _cold_level(model, compiled, N, starts, say, settings.jobs)
+            stats, previous = _cold_level(compiled, N, starts, say, settings.jobs)
         else:
-            compiled = backend.compile(model, options)
+            compiled = backend.compile(problem, N, options)
             compiled.monitor = getattr(progress, "iteration", None)
             chi_n, tau_n, lam_n, z_n = tr.interpolate(previous, N)
-            tr.initialise(model, previous.final_time, chi_n, tau_n, lam_n, z_n)
+            compiled.initialise(previous.final_time, chi_n, tau_n, lam_n, z_n)
             say(f"N = {N}: warm start from T = {previous.final_time:.6f}")
             report = compiled.solve(warm_start=True)
-            previous = tr.extract(model)
+            previous = compiled.extract()
             stats = LevelStats(nodes=N, status=report.status,
                                ipopt_status=report.ipopt_status,
                                iterations=report.iterations, final_time=previous.final_time,
                                constraint_violation=report.constraint_violation,
                                times=dict(report.times), iterations_total=report.iterations,
                                warm_start=True)
-        stats.times["build"] = build
         for key, value in compiled.setup_times.items():
             stats.times[key] = stats.times.get(key, 0.0) + value
         levels.append(stats)
@@ -343,19 +339,19 @@ class _ColdRun(NamedTuple):
     wall_time: float
 
 
-def _solve_cold(model, compiled, start) -> _ColdRun:
-    tr.initialise(model, start.final_time, start.state, start.control)
+def _solve_cold(compiled, start) -> _ColdRun:
+    compiled.initialise(start.final_time, start.state, start.control)
     t0 = time.perf_counter()
     report = compiled.solve(warm_start=False)
-    return _ColdRun(report, tr.extract(model), time.perf_counter() - t0)
+    return _ColdRun(report, compiled.extract(), time.perf_counter() - t0)
 
 
-def _solve_cold_quietly(model, compiled, start) -> _ColdRun:
+def _solve_cold_quietly(compiled, start) -> _ColdRun:
     compiled.monitor = None  # a worker process: no live iteration line
-    return _solve_cold(model, compiled, start)
+    return _solve_cold(compiled, start)
 
 
-def _cold_level(model, compiled, N, starts, say, jobs=1):
+def _cold_level(compiled, N, starts, say, jobs=1):
     """Solve from every candidate start; the converged one with the smallest T wins.
 
     The starts are independent and deterministic: with ``jobs`` != 1 they are solved
@@ -367,16 +363,15 @@ def _cold_level(model, compiled, N, starts, say, jobs=1):
     stats : LevelStats
         With one :class:`~auvplan.result.StartOutcome` per start and the winner's name.
     best : transcription.Iterate
-        The winner's solution (also loaded into ``model``); with no converged start,
-        the first start's.
+        The winner's solution (also loaded into ``compiled``); with no converged
+        start, the first start's.
     """
     for start in starts:
         say(f"N = {N}: cold start '{start.name}' from T = {start.final_time:.4g} s")
     if workers(jobs, len(starts)) > 1:
-        runs = map_forked(functools.partial(_solve_cold_quietly, model, compiled), starts,
-                          jobs)
+        runs = map_forked(functools.partial(_solve_cold_quietly, compiled), starts, jobs)
     else:
-        runs = [_solve_cold(model, compiled, start) for start in starts]
+        runs = [_solve_cold(compiled, start) for start in starts]
     best, best_outcome, best_report = None, None, None
     outcomes = []
     times = {}
@@ -404,6 +399,6 @@ def _cold_level(model, compiled, N, starts, say, jobs=1):
                        constraint_violation=best_report.constraint_violation, times=times,
                        iterations_total=total_iters, starts=outcomes,
                        winner=best_outcome.name)
-    tr.initialise(model, best.final_time, best.state, best.control, costate=best.costate,
-                  bound_dual=best.bound_dual)  # the model holds the winner
+    compiled.initialise(best.final_time, best.state, best.control, costate=best.costate,
+                        bound_dual=best.bound_dual)  # the compiled NLP holds the winner
     return stats, best
