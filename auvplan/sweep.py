@@ -57,8 +57,13 @@ def _row(mission, p, result, wall, path, nlp_T, message=""):
             "time_s": round(wall, 3), "file": str(path), "message": message}
 
 
-def mission_cases(mission: Mission, switches, outdir, resume=False, progress=None):
-    """Run one mission's NLP and STPP_p cases; returns their summary rows."""
+def mission_cases(mission: Mission, switches, outdir, resume=False, progress=None,
+                  inner_jobs=None):
+    """Run one mission's NLP and STPP_p cases; returns their summary rows.
+
+    ``inner_jobs`` (processes for the starts of each solve) replaces the mission's
+    ``nlp.jobs`` and ``stpp.jobs`` when given: 1 where missions already run in
+    parallel."""
     from .nlp.method import solve_nlp
     from .stpp.method import solve_stpp
 
@@ -72,7 +77,7 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
     reused = nlp is not None
     try:
         if nlp is None:
-            nlp = solve_nlp(mission)
+            nlp = solve_nlp(mission, with_overrides(mission.nlp, jobs=inner_jobs))
             write_result(path, nlp, {"input_hash": digest})
         message = "reused" if reused else ""
     except Exception as exc:  # record and go on, unless it is a signal in disguise
@@ -95,7 +100,7 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
         message = "reused" if result is not None else ""
         try:
             if result is None:
-                settings = with_overrides(mission.stpp, switches=p, jobs=1)
+                settings = with_overrides(mission.stpp, switches=p, jobs=inner_jobs)
                 result = solve_stpp(mission, settings, nlp=nlp, previous=previous)
                 write_result(path, result, {"input_hash": digest})
         except Exception as exc:
@@ -163,7 +168,7 @@ def _resolve_from_plan(mission, nlp, plan, rows, outdir, say):
 
 
 def _worker(args):
-    return mission_cases(*args)
+    return mission_cases(*args, inner_jobs=1)  # missions in parallel: one process each
 
 
 def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
