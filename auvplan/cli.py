@@ -505,6 +505,15 @@ def validate(mission):
     click.echo(load_mission(mission).to_yaml(), nl=False)
 
 
+@cli.command()
+@click.argument("kind", type=click.Choice(["vehicle", "mission"]))
+def schema(kind):
+    """Print the JSON Schema of a vehicle or mission file (for editors)."""
+    from .schema import schema_text
+
+    click.echo(schema_text(kind), nl=False)
+
+
 def main(argv=None):
     """Console entry point."""
     return cli.main(args=argv, prog_name="auvplan")

@@ -461,12 +461,15 @@ def _state(chk: _Checker, data, key) -> np.ndarray:
     return state
 
 
+_NLP_KEYS = ("nodes", "refine", "solver", "initial_times", "tol", "max_iter", "time_limit",
+             "ipopt", "margin", "accuracy", "flight_tolerance", "max_nodes",
+             "start_max_iter", "jobs")
+
+
 def _nlp_settings(chk: _Checker, data) -> NlpSettings:
     if data is None:
         data = {}
-    chk.mapping(data, ("nodes", "refine", "solver", "initial_times", "tol", "max_iter",
-                       "time_limit", "ipopt", "margin", "accuracy", "flight_tolerance",
-                       "max_nodes", "start_max_iter", "jobs"))
+    chk.mapping(data, _NLP_KEYS)
     kw = {}
     if "nodes" in data and "refine" in data:
         raise chk.error("nodes", "give either 'nodes' or 'refine', not both")

@@ -86,7 +86,7 @@ def _library(key, fn, extra: str = "") -> Path | None:
     return _LIBS[key]
 
 
-class _Compiled:
+class _CompiledFunction:
     """ctypes caller of a CasADi-generated function with dense vector inputs/outputs."""
 
     def __init__(self, fn, lib_path):
@@ -142,7 +142,7 @@ def fast_function(fn):
     lib = _library(fn.serialize() if hasattr(fn, "serialize") else id(fn), fn)
     if lib is not None:
         try:
-            return _Compiled(fn, lib)
+            return _CompiledFunction(fn, lib)
         except (OSError, ValueError):
             pass
     return _Fallback(fn)

@@ -114,8 +114,51 @@ class LevelStats:
 
 
 @dataclass
-class NlpResult:
-    """The result of the discretised NLP.
+class Result:
+    """What both methods return: a status, a final time and a trajectory.
+
+    Attributes
+    ----------
+    status : str
+        ``optimal``, ``acceptable``, ``not_converged``, ``infeasible`` or ``error``.
+    final_time : float
+        s; meaningful only when :attr:`converged`.
+    time, state, control : ndarray
+        (K,) s, (K, 12), and the thrust (its length is the method's: see the
+        subclasses).
+    mission_yaml : str
+        The resolved mission (YAML text).
+    mission_name : str
+    wall_time : float
+        s.
+    options : dict
+        The solver options used.
+    inputs : tuple
+        The input files (path, SHA-256) of the mission.
+
+    The fields after ``control`` are keyword-only, so that each method's own
+    required fields follow ``control``.
+    """
+
+    status: str
+    final_time: float
+    time: np.ndarray
+    state: np.ndarray
+    control: np.ndarray
+    mission_yaml: str = field(default="", kw_only=True)
+    mission_name: str = field(default="", kw_only=True)
+    wall_time: float = field(default=0.0, kw_only=True)
+    options: dict = field(default_factory=dict, kw_only=True)
+    inputs: tuple = field(default=(), kw_only=True)
+
+    @property
+    def converged(self) -> bool:
+        return self.status in CONVERGED
+
+
+@dataclass
+class NlpResult(Result):
+    """The result of the discretised NLP (the common fields: :class:`Result`).
 
     Attributes
     ----------
@@ -145,30 +188,16 @@ class NlpResult:
         |lambda_max| of the vehicle, 1/s (:mod:`auvplan.grid`).
     """
 
-    status: str
-    final_time: float
-    time: np.ndarray
-    state: np.ndarray
-    control: np.ndarray
     costate: np.ndarray
     levels: list
     solver: str
-    mission_yaml: str = ""
-    mission_name: str = ""
-    wall_time: float = 0.0
     structure: dict = field(default_factory=dict)
-    options: dict = field(default_factory=dict)
-    inputs: tuple = ()
     diagnosis: str = ""
     level_costates: dict = field(default_factory=dict)  # N -> (T, costate), in memory
     warnings: list = field(default_factory=list)
     start: str = ""
     stiffness: float = float("nan")
     method: str = "nlp"
-
-    @property
-    def converged(self) -> bool:
-        return self.status in CONVERGED
 
     @property
     def nodes(self) -> int:
@@ -188,8 +217,8 @@ class NlpResult:
 
 
 @dataclass
-class StppResult:
-    """The result of STPP_p.
+class StppResult(Result):
+    """The result of STPP_p (the common fields: :class:`Result`).
 
     Attributes
     ----------
@@ -219,31 +248,17 @@ class StppResult:
         T of the NLP whose structure seeded the starts (the bound), NaN if none.
     """
 
-    status: str
-    final_time: float
     switches: int
     durations: np.ndarray
     thrusts: np.ndarray
     ramp: float
     terminal_error: float
-    time: np.ndarray
-    state: np.ndarray
-    control: np.ndarray
     starts: list
     initial_guess: dict
     iterations: int = 0
     terminal_multipliers: np.ndarray = None  # Ipopt's y of x(t_f) = chi_T, shape (12,)
     nlp_final_time: float = float("nan")
-    mission_yaml: str = ""
-    mission_name: str = ""
-    wall_time: float = 0.0
-    options: dict = field(default_factory=dict)
-    inputs: tuple = ()
     method: str = "stpp"
-
-    @property
-    def converged(self) -> bool:
-        return self.status in CONVERGED
 
     @property
     def starts_converged(self) -> int:

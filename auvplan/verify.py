@@ -8,6 +8,7 @@ Heun's scheme on that grid.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -55,11 +56,70 @@ def merge_segments(segments):
     return out
 
 
-def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
-    """Integrate chi' = f + G tau with DOP853 over (duration, tau_start, tau_end) segments.
+class Flight(NamedTuple):
+    """A re-flight sampled along its segments (:func:`fly_segments` with samples)."""
 
-    The thrust moves linearly from tau_start to tau_end over each segment (constant
-    when they are equal).
+    time: np.ndarray      # (K,), s
+    state: np.ndarray     # (K, n)
+    control: np.ndarray   # (K, m)
+
+
+def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0):
+    """The one re-flight: integrate y' = rhs(y, tau) with DOP853 over (duration,
+    tau_start, tau_end) segments, the thrust moving linearly over each (constant when
+    the ends are equal).
+
+    Parameters
+    ----------
+    rhs : callable
+        ``rhs(y, tau) -> y'`` on arrays.
+    segments : sequence of (float, array, array)
+    y0 : ndarray
+    samples : int
+        0: return the final state only. Otherwise also ``samples + 1`` points per
+        segment from the dense output; a junction time appears twice, with the control
+        before and after it, so that jumps plot as jumps.
+
+    Returns
+    -------
+    ndarray or Flight
+        The final state (NaN if the integration failed), or with ``samples`` a
+        :class:`Flight`, whose last state is that final state; None if it failed.
+    """
+    y = np.asarray(y0, float).copy()
+    ts, xs, us = [], [], []
+    t_start = 0.0
+    for dur, ua, ub in merge_segments(segments):
+        ua, ub = np.asarray(ua, float), np.asarray(ub, float)
+        if np.array_equal(ua, ub):
+            def fun(t, yy, u=ua):
+                return rhs(yy, u)
+        else:
+            def fun(t, yy, ua=ua, ub=ub, d=dur):
+                return rhs(yy, ua + (t / d) * (ub - ua))
+        sol = solve_ivp(fun, (0.0, dur), y, method="DOP853", rtol=rtol, atol=atol,
+                        dense_output=bool(samples))
+        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+            return None if samples else np.full_like(y, np.nan)
+        if samples:
+            tt = np.linspace(0.0, dur, samples + 1)
+            ts.extend(t_start + tt)
+            xs.extend(sol.sol(tt).T)
+            xs[-len(tt)] = y                       # exactly the state handed over
+            us.extend(ua + (tt[:, None] / dur) * (ub - ua))
+        y = sol.y[:, -1]
+        if samples:
+            xs[-1] = y
+        t_start += dur
+    if not samples:
+        return y
+    if not ts:
+        return Flight(np.zeros(1), y[None, :].copy(), np.zeros((1, 0)))
+    return Flight(np.array(ts), np.array(xs), np.array(us))
+
+
+def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
+    """The final state of a plan flown on a vehicle model (:func:`fly_segments`).
 
     Parameters
     ----------
@@ -77,20 +137,12 @@ def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
     shape = (12,) if K is None else (12, K)
     y = np.asarray(chi0, float)
     y = (y if K is None else np.repeat(y[:, None], K, axis=1)).ravel()
-    rhs = model.rhs_array
-    for dur, ua, ub in merge_segments(segments):
-        if np.array_equal(ua, ub):
-            def fun(t, yy, u=ua):
-                return rhs(yy.reshape(shape), u).ravel()
-        else:
-            def fun(t, yy, ua=ua, ub=ub, d=dur):
-                return rhs(yy.reshape(shape), ua + (t / d) * (ub - ua)).ravel()
-        sol = solve_ivp(fun, (0.0, dur), y, method="DOP853", rtol=rtol, atol=atol)
-        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-            y = np.full_like(y, np.nan)
-            break
-        y = sol.y[:, -1]
-    return y if K is None else y.reshape(shape).T
+
+    def rhs(yy, u):
+        return model.rhs_array(yy.reshape(shape), u).ravel()
+
+    out = fly_segments(rhs, segments, y, rtol, atol)
+    return out if K is None else out.reshape(shape).T
 
 
 def plan_segments(result):

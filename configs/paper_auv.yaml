@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/vehicle.schema.json
 # The AUV of Chyba & Haberkorn, "Optimization techniques for autonomous underwater
 # vehicles: a practical point of view" (Univ. of Hawaii, c. 2006). SI units, radians.
 name: paper-auv

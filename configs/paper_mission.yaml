@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/mission.schema.json
 # The reference mission of Chyba & Haberkorn: 5 m in x and 3 m in y, from rest to rest,
 # level. NLP optimum T = 12.441 s (N = 4000, the paper).
 name: paper

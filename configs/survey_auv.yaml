@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/vehicle.schema.json
 # A second, made-up vehicle that exercises every term of the model: off-centre gravity,
 # a product of inertia, rotational added mass, linear and quadratic damping, slightly
 # negative buoyancy and asymmetric thrust bounds. Not from the paper.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=schema/mission.schema.json
 # Dive 1.5 m while moving 4 m ahead and turning 0.5 rad, rest to rest (survey-auv).
 name: survey-dive-turn
 vehicle: survey_auv.yaml

@@ -172,7 +172,7 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
     reference = system._arc(y, u).full().ravel()
     if kernels._compiler() is not None:  # where a compiler exists, the C kernel runs
-        assert isinstance(system._arc_call, kernels._Compiled)
+        assert isinstance(system._arc_call, kernels._CompiledFunction)
     np.testing.assert_array_equal(system._arc_call(y, u), reference)
     monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")
     monkeypatch.setattr(kernels, "_LIBS", {})

@@ -30,7 +30,7 @@ def auv_system(problem: Problem) -> ArcSystem:
                      domain=pitch_domain())
 
 
-class _Nlp:
+class _StppProblem:
     """The problem object (:func:`auvplan.ipopt.minimize`'s protocol) of one STPP_p."""
 
     def __init__(self, shooting: Shooting):
@@ -94,7 +94,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     z0 = sh.join(np.maximum(start[0], 0.0), np.clip(start[1], lo, hi))
     lb = np.concatenate([np.zeros(n), np.tile(lo, n)])
     ub = np.concatenate([np.full(n, np.inf), np.tile(hi, n)])
-    obj = _Nlp(sh)
+    obj = _StppProblem(sh)
     xT = np.asarray(xT, float)
     options = {"hessian_approximation": "limited-memory", "tol": settings.tol,
                "constr_viol_tol": max(settings.tol, 1e-10), "mu_strategy": "adaptive",
@@ -121,33 +121,33 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
 
 def _solve_start(task, start):
     system, problem, p, settings, ramp = task
-    name, d, t = start
+    name, durations, thrusts = start
     t0 = time.perf_counter()
     rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
-                         problem.tau_max, p, (d, t), settings, ramp)
-    rec.update(name=name, wall_time=time.perf_counter() - t0, initial_durations=d,
-               initial_thrusts=t)
+                         problem.tau_max, p, (durations, thrusts), settings, ramp)
+    rec.update(name=name, wall_time=time.perf_counter() - t0,
+               initial_durations=durations, initial_thrusts=thrusts)
     return rec
 
 
 def _starts(nlp, problem, p, settings, previous, ramp):
     lo, hi = problem.tau_min, problem.tau_max
-    d, t, _ = ws.segment(nlp.time, nlp.control, lo, hi, p + 1)
-    base = [("nlp-structure", d, t)]
+    durations, thrusts, _ = ws.segment(nlp.time, nlp.control, lo, hi, p + 1)
+    base = [("nlp-structure", durations, thrusts)]
     if previous is not None and previous.switches == p - 1 and previous.converged:
-        d2, t2 = ws.insert_switch(previous.durations, previous.thrusts, nlp.time,
-                                  nlp.control, lo, hi)
-        base.append(("from-p-1", d2, t2))
-    out = base + ws.variants(d, t, lo, hi, max(settings.starts - len(base), 0),
-                             settings.seed)
+        d_prev, thrusts_prev = ws.insert_switch(previous.durations, previous.thrusts,
+                                                nlp.time, nlp.control, lo, hi)
+        base.append(("from-p-1", d_prev, thrusts_prev))
+    out = base + ws.variants(durations, thrusts, lo, hi,
+                             max(settings.starts - len(base), 0), settings.seed)
     out = out[: max(settings.starts, 1)]
     if ramp > 0.0:  # make room for the ramps: each junction takes S from its arcs
         fixed = []
-        for name, dd, tt in out:
+        for name, dd, thr in out:
             dd = dd.copy()
             dd[:-1] -= ramp / 2
             dd[1:] -= ramp / 2
-            fixed.append((name, np.maximum(dd, 0.0), tt))
+            fixed.append((name, np.maximum(dd, 0.0), thr))
         out = fixed
     return out
 

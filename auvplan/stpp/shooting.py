@@ -258,33 +258,16 @@ class Shooting:
             The control at each sample time. A junction time appears twice, with the
             control before and after it, so that jumps plot as jumps.
         """
-        rhs = self.system.rhs
-        ts, xs, us = [], [], []
-        x = self.x0.copy()
-        for t0, dur, ua, ub in self.segments(z):
-            if dur <= 0.0:
-                continue
-            ua, ub = np.asarray(ua), np.asarray(ub)
+        from ..verify import fly_segments
 
-            def fun(t, y, ua=ua, ub=ub, dur=dur):
-                return rhs(y, ua + (t / dur) * (ub - ua))
-
-            sol = solve_ivp(fun, (0.0, dur), x, method="DOP853", rtol=self.rtol,
-                            atol=self.atol, dense_output=True)
-            if sol.status != 0:
-                raise InvalidPoint(f"re-integration failed: {sol.message}")
-            # the segment's start is repeated at a junction, with the new control
-            tt = np.linspace(0.0, dur, points_per_segment + 1)
-            ts.extend(t0 + tt)
-            xs.extend(sol.sol(tt).T)
-            xs[-len(tt)] = x                       # exactly the state handed over
-            us.extend(ua + (tt[:, None] / dur) * (ub - ua))
-            x = sol.y[:, -1]
-            xs[-1] = x
-        if not ts:
-            return np.zeros(1), self.x0[None, :].copy(), np.zeros((1, self.system.nu))
-        u = np.array(us)
-        return np.array(ts), np.array(xs), u
+        segments = [(dur, ua, ub) for _, dur, ua, ub in self.segments(z)]
+        flight = fly_segments(self.system.rhs, segments, self.x0, self.rtol, self.atol,
+                              samples=points_per_segment)
+        if flight is None:
+            raise InvalidPoint("re-integration failed")
+        if flight.control.shape[1] == 0:  # no segment of positive duration
+            return flight.time, flight.state, np.zeros((1, self.system.nu))
+        return flight.time, flight.state, flight.control
 
 
 def pitch_domain(margin: float = 1e-2):

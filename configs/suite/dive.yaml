@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/mission.schema.json
 # Dive 8 m while moving 10 m ahead.
 name: suite-dive
 vehicle: paper-auv

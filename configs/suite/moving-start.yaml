@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/mission.schema.json
 # Start at 0.3 m/s surge; end 8 m ahead, 4 m to port, heading -1 rad, at rest.
 name: suite-moving-start
 vehicle: paper-auv

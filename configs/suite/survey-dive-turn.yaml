@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/mission.schema.json
 # survey-auv: dive 1.5 m while moving 4 m ahead and turning 0.5 rad.
 name: suite-survey-dive-turn
 vehicle: ../survey_auv.yaml

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/mission.schema.json
 # survey-auv: from 6 m depth at 0.4 m/s surge to 0.5 m depth, 6 m ahead, at rest.
 name: suite-survey-surface-moving
 vehicle: ../survey_auv.yaml

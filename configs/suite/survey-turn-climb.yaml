@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../schema/mission.schema.json
 # survey-auv: turn by -2.5 rad while climbing 2 m.
 name: suite-survey-turn-climb
 vehicle: ../survey_auv.yaml
