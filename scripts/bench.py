@@ -7,10 +7,11 @@ with the same Heun NLP, the same refinement schedule and the same Ipopt toleranc
 (tol 1e-8, mu_strategy adaptive):
 
 - auvplan: ``solve_nlp`` from the built-in mission to the HDF5 file (YAML to HDF5);
-- peer: the same transcription written directly in CasADi ``Opti`` (``expand=True``,
-  ``mu_strategy adaptive``), each level warm-started by interpolating the previous
-  one (primal only, which is what Opti's ``set_initial`` offers), from the cold start
-  T0 = 15.3 s (the one of auvplan's three cold starts that wins on this mission).
+- peers: the same transcription written directly in CasADi ``Opti`` (``expand=True``,
+  ``mu_strategy adaptive``) from the cold start T0 = 15.3 s, each level warm-started
+  by interpolating the previous one, twice: primal and dual like auvplan (the fair
+  peer: ``opti.set_initial(opti.lam_g, ...)`` and auvplan's warm-start options), and
+  primal only (what ``set_initial`` on the variables alone gives).
 
 Then STPP_p for p = 1..5 from auvplan's NLP result. ``--quick`` uses the schedule
 50,100,200 and p = 1..2. A baseline level that exceeds ``--peer-limit`` seconds of
@@ -49,7 +50,18 @@ def run_auvplan(refine, solver, out):
                         "T": lv.final_time, "times": lv.times} for lv in result.levels]}
 
 
-def run_opti(refine, limit):
+#: auvplan's warm-start options (auvplan.ipopt.WARM_START_OPTIONS), for the fair peer.
+def _warm_options():
+    from auvplan.ipopt import WARM_START_OPTIONS
+
+    return dict(WARM_START_OPTIONS)
+
+
+def run_opti(refine, limit, dual=False):
+    """The Opti peer. ``dual``: warm-start every level primal *and* dual like auvplan
+    (defect multipliers sampled at the new midpoints, thrust-bound multipliers scaled by
+    N_old / N_new, the boundary and T multipliers carried over, and auvplan's
+    ``warm_start_init_point`` options); otherwise primal only."""
     import casadi as ca
 
     from auvplan.config import load_mission
@@ -66,6 +78,8 @@ def run_opti(refine, limit):
         U = opti.variable(6, N)
         T = opti.variable()
         h = T / N
+        # constraint groups in lam_g order: defects (12 per interval), chi_0, chi_N,
+        # thrust bounds (N per component), T >= T_min
         for k in range(N):
             k1 = F(X[:, k], U[:, k])
             k2 = F(X[:, k] + h * k1, U[:, k])
@@ -82,17 +96,27 @@ def run_opti(refine, limit):
             chi = problem.chi0[:, None] + s[None, :] * (problem.chiT - problem.chi0)[:, None]
             tau = np.zeros((6, N))
         else:
-            T0, chi_p, tau_p = prev
+            T0, chi_p, tau_p, lam_p = prev
+            N_old = tau_p.shape[1]
             s_old = np.linspace(0, 1, chi_p.shape[1])
             chi = np.vstack([np.interp(s, s_old, chi_p[i]) for i in range(12)])
             mid = (np.arange(N) + 0.5) / N
-            tau = tau_p[:, np.minimum((mid * tau_p.shape[1]).astype(int), tau_p.shape[1] - 1)]
+            idx = np.minimum((mid * N_old).astype(int), N_old - 1)
+            tau = tau_p[:, idx]
         opti.set_initial(X, chi)
         opti.set_initial(U, tau)
         opti.set_initial(T, T0)
-        opti.solver("ipopt", {"expand": True, "print_time": False},
-                    {"tol": 1e-8, "mu_strategy": "adaptive", "print_level": 0, "sb": "yes",
-                     "max_wall_time": float(limit)})
+        options = {"tol": 1e-8, "mu_strategy": "adaptive", "print_level": 0, "sb": "yes",
+                   "max_wall_time": float(limit)}
+        if dual and prev is not None:
+            defect = lam_p[: 12 * N_old].reshape(N_old, 12)[idx].ravel()
+            ends = lam_p[12 * N_old: 12 * N_old + 24]
+            bounds = lam_p[12 * N_old + 24: 12 * N_old + 24 + 6 * N_old].reshape(6, N_old)
+            bounds = (bounds[:, idx] * (N_old / N)).ravel()
+            opti.set_initial(opti.lam_g, np.concatenate([defect, ends, bounds,
+                                                         lam_p[-1:]]))
+            options.update(_warm_options())
+        opti.solver("ipopt", {"expand": True, "print_time": False}, options)
         build = time.perf_counter() - t0
         t1 = time.perf_counter()
         try:
@@ -104,7 +128,8 @@ def run_opti(refine, limit):
             val = opti.debug.value
         total = time.perf_counter() - t1
         ipopt = float(stats.get("t_wall_total", total))  # inside Ipopt; the rest is set-up
-        prev = (float(val(T)), np.array(val(X)), np.array(val(U)))
+        prev = (float(val(T)), np.array(val(X)), np.array(val(U)),
+                np.array(val(opti.lam_g)).ravel())
         levels.append({"N": N, "iterations": int(stats.get("iter_count", -1)),
                        "status": stats.get("return_status", "?"), "T": prev[0],
                        "times": {"build": build, "setup": total - ipopt, "ipopt": ipopt,
@@ -141,6 +166,8 @@ def child(args):
         out = run_auvplan(refine, args.solver, args.out)
     elif args.child == "opti":
         out = run_opti(refine, args.peer_limit)
+    elif args.child == "opti-dual":
+        out = run_opti(refine, args.peer_limit, dual=True)
     else:
         out = run_stpp(args.out, args.max_p)
     print(json.dumps(out))
@@ -174,6 +201,7 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "nlp.h5")
         ours = spawn("auvplan", args, out)
+        fair = spawn("opti-dual", args, out)
         peer = spawn("opti", args, out)
         stpp = spawn("stpp", args, out)
     stages = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
@@ -181,7 +209,8 @@ def main():
              f"{args.solver}", "",
              "| side | N | status | T (s) | iterations | " + " | ".join(stages) + " |",
              "|---" * (5 + len(stages)) + "|"]
-    for name, side in (("auvplan", ours), ("CasADi Opti", peer)):
+    for name, side in (("auvplan", ours), ("CasADi Opti, primal-dual warm start", fair),
+                       ("CasADi Opti, primal warm start", peer)):
         for lv in side["levels"]:
             lines.append(f"| {name} | {lv['N']} | {lv['status']} | {lv['T']:.6f} | "
                          f"{lv['iterations']} | " + " | ".join(
@@ -189,9 +218,12 @@ def main():
     lines += ["", "| side | total wall (s) | peak RSS (MB) | final T (s) |", "|---|---|---|---|",
               f"| auvplan (YAML to HDF5) | {ours['wall']:.1f} | {ours['peak_rss_mb']:.0f} | "
               f"{ours['T']:.6f} |",
-              f"| CasADi Opti | {peer['wall']:.1f} | {peer['peak_rss_mb']:.0f} | "
-              f"{peer['T']:.6f} |",
-              "", f"Speed-up: {peer['wall'] / ours['wall']:.1f}x", "",
+              f"| CasADi Opti, primal-dual warm start | {fair['wall']:.1f} | "
+              f"{fair['peak_rss_mb']:.0f} | {fair['T']:.6f} |",
+              f"| CasADi Opti, primal warm start | {peer['wall']:.1f} | "
+              f"{peer['peak_rss_mb']:.0f} | {peer['T']:.6f} |",
+              "", f"Speed-up: {fair['wall'] / ours['wall']:.1f}x against the fair peer, "
+              f"{peer['wall'] / ours['wall']:.1f}x against the primal-only one", "",
               "| p | T (s) | status | time per solve (s) | starts converged | terminal error |",
               "|---|---|---|---|---|---|"]
     for r in stpp["rows"]:
@@ -200,7 +232,8 @@ def main():
     print("\n".join(lines))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"auvplan": ours, "opti": peer, "stpp": stpp,
+            json.dump({"auvplan": ours, "opti_dual": fair, "opti": peer, "stpp": stpp,
+                       "speedup_fair": fair["wall"] / ours["wall"],
                        "speedup": peer["wall"] / ours["wall"]}, fh, indent=1)
 
 
