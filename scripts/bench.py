@@ -13,8 +13,11 @@ with the same Heun NLP, the same refinement schedule and the same Ipopt toleranc
   peer: ``opti.set_initial(opti.lam_g, ...)`` and auvplan's warm-start options), and
   primal only (what ``set_initial`` on the variables alone gives).
 
-Then STPP_p for p = 1..5 from auvplan's NLP result. ``--quick`` uses the schedule
-50,100,200 and p = 1..2. A baseline level that exceeds ``--peer-limit`` seconds of
+Then, in the same run: auvplan's chain extended to 4 N (N = 16 000), Ipopt's own timing
+statistics (per iteration, per Hessian and Jacobian call, linear algebra, function
+evaluations) of chains ending at the last two N and at 4 N, ``auvplan sweep`` of the
+paper mission over p = 1..6 as a user runs it, and STPP_p for p = 1..5 from auvplan's
+NLP result. ``--quick`` uses the schedule 50,100,200 and p = 1..2. A baseline level that exceeds ``--peer-limit`` seconds of
 Ipopt is stopped by Ipopt's ``max_wall_time`` and reported as such.
 """
 import argparse
@@ -33,14 +36,17 @@ def rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_auvplan(refine, solver, out):
+def run_auvplan(refine, solver, out, ipopt=None):
     from auvplan.config import load_mission, with_overrides
     from auvplan.io import write_nlp
     from auvplan.nlp.method import solve_nlp
 
     t0 = time.perf_counter()
     mission = load_mission()
-    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine, solver=solver))
+    settings = with_overrides(mission.nlp, refine=refine, solver=solver)
+    if ipopt:
+        settings = with_overrides(settings, ipopt=dict(settings.ipopt, **ipopt))
+    result = solve_nlp(mission, settings)
     write_nlp(out, result)
     wall = time.perf_counter() - t0
     return {"wall": wall, "T": result.final_time, "status": result.status,
@@ -140,6 +146,47 @@ def run_opti(refine, limit, dual=False):
             "status": levels[-1]["status"], "levels": levels}
 
 
+_STATS = {"iterations": r"Number of Iterations\.+:\s*(\d+)",
+          "jacobian_calls": r"Number of equality constraint Jacobian evaluations\s*=\s*(\d+)",
+          "hessian_calls": r"Number of Lagrangian Hessian evaluations\s*=\s*(\d+)",
+          "ipopt_wall": r"OverallAlgorithm\.+:.*wall:\s*([\d.]+)",
+          "linear_algebra": r"PDSystemSolverSolveOnce\.+:.*wall:\s*([\d.]+)",
+          "function_evaluations": r"Function Evaluations\.+:.*wall:\s*([\d.]+)",
+          "jacobian": r"Equality constraint Jacobian\.+:.*wall:\s*([\d.]+)",
+          "hessian": r"Lagrangian Hessian\.+:.*wall:\s*([\d.]+)"}
+
+
+def run_ipopt_stats(schedule, solver):
+    """Ipopt's own timing statistics of the last level of a chain ending at N."""
+    import re
+
+    with tempfile.TemporaryDirectory() as tmp:
+        log = os.path.join(tmp, "ipopt.out")
+        run_auvplan(schedule, solver, os.path.join(tmp, "r.h5"),
+                    ipopt={"print_timing_statistics": "yes", "output_file": log,
+                           "file_print_level": 3})
+        text = open(log).read()  # the last solve writes it last
+    out = {"N": schedule[-1]}
+    for key, pattern in _STATS.items():
+        found = re.findall(pattern, text)
+        out[key] = float(found[-1]) if found else float("nan")
+    return out
+
+
+def run_sweep(max_p):
+    """``auvplan sweep`` of the paper mission over p = 1..max_p, as a user runs it."""
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        res = subprocess.run([sys.executable, "-m", "auvplan", "sweep", "--switches",
+                              f"1-{max_p}", "-o", tmp, "--json", "-q"],
+                             capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    rows = [json.loads(line) for line in res.stdout.splitlines() if line.startswith("{")]
+    return {"wall": wall, "exit_code": res.returncode,
+            "rows": [{"p": r["p"], "T": r["final_time"], "status": r["status"],
+                      "time": r["time_s"]} for r in rows]}
+
+
 def run_stpp(nlp_file, max_p):
     from auvplan.config import load_mission, with_overrides
     from auvplan.io import read_nlp
@@ -164,6 +211,13 @@ def child(args):
     refine = tuple(int(n) for n in args.refine.split(","))
     if args.child == "auvplan":
         out = run_auvplan(refine, args.solver, args.out)
+    elif args.child == "chain-long":
+        out = run_auvplan(refine + (4 * refine[-1],), args.solver, args.out)
+    elif args.child == "stats":
+        out = [run_ipopt_stats(tuple(n for n in refine if n < N) + (N,), args.solver)
+               for N in (refine[-2], refine[-1], 4 * refine[-1])]
+    elif args.child == "sweep":
+        out = run_sweep(args.max_p + 1)
     elif args.child == "opti":
         out = run_opti(refine, args.peer_limit)
     elif args.child == "opti-dual":
@@ -201,6 +255,9 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "nlp.h5")
         ours = spawn("auvplan", args, out)
+        long_chain = spawn("chain-long", args, os.path.join(tmp, "long.h5"))
+        stats = spawn("stats", args, out)
+        sweep = spawn("sweep", args, out)
         fair = spawn("opti-dual", args, out)
         peer = spawn("opti", args, out)
         stpp = spawn("stpp", args, out)
@@ -229,10 +286,28 @@ def main():
     for r in stpp["rows"]:
         lines.append(f"| {r['p']} | {r['T']:.6f} | {r['status']} | {r['time']:.1f} | "
                      f"{r['converged']}/{r['starts']} | {r['terminal_error']:.1e} |")
+    lines += ["", f"auvplan, the chain extended to N = {long_chain['levels'][-1]['N']}: "
+              f"{long_chain['wall']:.1f} s, {long_chain['peak_rss_mb']:.0f} MB peak, "
+              f"T = {long_chain['T']:.6f} ({long_chain['status']})", "",
+              "| N | iterations | Ipopt wall (s) | per iteration (ms) | Hessian per call (ms) "
+              "| Jacobian per call (ms) | linear algebra (s) | function evaluations |",
+              "|---|---|---|---|---|---|---|---|"]
+    for st in stats:
+        lines.append(
+            f"| {st['N']} | {st['iterations']:.0f} | {st['ipopt_wall']:.2f} | "
+            f"{1e3 * st['ipopt_wall'] / st['iterations']:.0f} | "
+            f"{1e3 * st['hessian'] / st['hessian_calls']:.1f} | "
+            f"{1e3 * st['jacobian'] / st['jacobian_calls']:.1f} | "
+            f"{st['linear_algebra']:.2f} | {st['function_evaluations']:.2f} s, "
+            f"{100 * st['function_evaluations'] / st['ipopt_wall']:.0f} % |")
+    lines += ["", f"`auvplan sweep` of the paper mission, p = 1..{args.max_p + 1}: "
+              f"{sweep['wall']:.1f} s (exit {sweep['exit_code']}); per case: " + ", ".join(
+                  f"{r['p']} {r['time']:.1f} s" for r in sweep["rows"])]
     print("\n".join(lines))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"auvplan": ours, "opti_dual": fair, "opti": peer, "stpp": stpp,
+            json.dump({"auvplan": ours, "chain_long": long_chain, "ipopt_stats": stats,
+                       "sweep": sweep, "opti_dual": fair, "opti": peer, "stpp": stpp,
                        "speedup_fair": fair["wall"] / ours["wall"],
                        "speedup": peer["wall"] / ours["wall"]}, fh, indent=1)
 
