@@ -74,6 +74,11 @@ def test_map_backend_round_trip_of_point_and_multipliers():
     problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
     N = 7
     fast = get_backend("casadi-map").compile(problem, N, {})
+    from auvplan import kernels
+
+    if kernels._compiler() is not None:  # where a compiler exists, the C loops run
+        for grid in (fast.g_grid, fast.jac_grid, fast.hess_grid):
+            assert isinstance(grid, kernels._GridCompiled)
     rng = np.random.default_rng(5)
     chi, tau = rng.normal(size=(N + 1, 12)), rng.normal(size=(N, 6))
     lam, z = rng.normal(size=(N, 12)), rng.normal(size=(N, 6))
