@@ -282,7 +282,10 @@ def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=N
         obj_factor)`` and ``hessianstructure()`` (lower triangle) and
         ``intermediate(alg_mod, iter_count, obj_value, inf_pr, ...) -> bool``
         (False stops Ipopt). A callback raises :class:`EvaluationError` where the
-        functions are undefined.
+        functions are undefined. SIGINT and SIGTERM are deferred during the solve
+        (:func:`auvplan.interrupt.deferred`): a pending signal stops Ipopt at its next
+        iteration, and :class:`~auvplan.interrupt.Interrupted` is raised when it has
+        stopped.
     x0 : ndarray, shape (n,)
     lb, ub : ndarray, shape (n,)
         Bounds (inf for none).
@@ -317,7 +320,11 @@ def _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mu
                     return fn(*args)
                 except EvaluationError as exc:
                     raise cyipopt.CyIpoptEvaluationError(str(exc)) from None
-            return call
+
+            def intermediate(*args):  # as in the C path: a pending signal stops Ipopt
+                out = fn(*args)
+                return not interrupt.pending() and (True if out is None else bool(out))
+            return intermediate if name == "intermediate" else call
 
     nlp = cyipopt.Problem(n=len(x0), m=len(cl), problem_obj=_Adapter(), lb=lb, ub=ub,
                           cl=cl, cu=cu)

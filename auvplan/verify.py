@@ -114,7 +114,8 @@ def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0):
     if not samples:
         return y
     if not ts:
-        return Flight(np.zeros(1), y[None, :].copy(), np.zeros((1, 0)))
+        width = len(segments[0][1]) if len(segments) else 0
+        return Flight(np.zeros(1), y[None, :].copy(), np.zeros((1, width)))
     return Flight(np.array(ts), np.array(xs), np.array(us))
 
 

@@ -32,7 +32,6 @@ import numpy as np
 import pyomo.environ as pe
 from pyomo.core.expr.numvalue import native_numeric_types
 
-from .. import interrupt
 from ..errors import SolverError
 from ..ipopt import Backend, Compiled, SolveReport, merge_options, minimize, violation
 from . import transcription as tr
@@ -379,7 +378,7 @@ class _MapCompiled(Compiled):
         self.iterations = iter_count
         if self.monitor is not None:
             self.monitor(f"N = {self.N}", iter_count, obj_value, inf_pr)
-        return not interrupt.pending()  # False stops Ipopt
+        return True
 
     def solve(self, warm_start=False):
         times = {}
@@ -393,7 +392,6 @@ class _MapCompiled(Compiled):
         t0 = time.perf_counter()
         out = minimize(self, self.x, self.lb, self.ub, zeros, zeros,
                        merge_options(self.options, warm_start), **warm)
-        interrupt.check()
         times["ipopt"] = time.perf_counter() - t0
         self.x = self.last_x = out.x
         self.mult_g = out.mult_g

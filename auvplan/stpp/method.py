@@ -15,7 +15,6 @@ import time
 
 import numpy as np
 
-from .. import interrupt
 from ..config import Mission, StppSettings
 from ..problem import Problem
 from ..ipopt import EvaluationError, minimize, violation
@@ -63,7 +62,7 @@ class _StppProblem:
 
     def intermediate(self, alg_mod, iter_count, *args):
         self.iterations = iter_count
-        return not interrupt.pending()  # False stops Ipopt
+        return True
 
 
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
@@ -101,7 +100,6 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
     try:
         out = minimize(obj, z0, lb, ub, xT, xT, options)
-        interrupt.check()
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "final_time": float("nan"), "durations": start[0], "thrusts": start[1],

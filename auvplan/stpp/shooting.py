@@ -265,8 +265,6 @@ class Shooting:
                               samples=points_per_segment)
         if flight is None:
             raise InvalidPoint("re-integration failed")
-        if flight.control.shape[1] == 0:  # no segment of positive duration
-            return flight.time, flight.state, np.zeros((1, self.system.nu))
         return flight.time, flight.state, flight.control
 
 
