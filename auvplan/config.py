@@ -140,6 +140,10 @@ class NlpSettings:
     jobs : int
         Processes solving the cold starts of the first grid in parallel (0: one per
         CPU core). The result does not depend on it.
+    smoothing : float
+        Weight of the control-variation term on every warm-started level, relative to
+        the previous level's T: rho = smoothing * T (docs/model.md section 5; 0: the
+        objective is T alone). The cold level is solved without it.
     """
 
     refine: tuple | None = None
@@ -155,6 +159,7 @@ class NlpSettings:
     max_nodes: int = 16000
     start_max_iter: int = 300
     jobs: int = 0
+    smoothing: float = 5e-6
 
 
 @dataclass(frozen=True)
@@ -463,7 +468,7 @@ def _state(chk: _Checker, data, key) -> np.ndarray:
 
 _NLP_KEYS = ("nodes", "refine", "solver", "initial_times", "tol", "max_iter", "time_limit",
              "ipopt", "margin", "accuracy", "flight_tolerance", "max_nodes",
-             "start_max_iter", "jobs")
+             "start_max_iter", "jobs", "smoothing")
 
 
 def _nlp_settings(chk: _Checker, data) -> NlpSettings:
@@ -485,6 +490,8 @@ def _nlp_settings(chk: _Checker, data) -> NlpSettings:
     for key in ("accuracy", "flight_tolerance"):
         if key in data:
             kw[key] = chk.number(data, key, positive=True)
+    if "smoothing" in data:
+        kw["smoothing"] = chk.number(data, "smoothing", nonnegative=True)
     if "max_nodes" in data:
         kw["max_nodes"] = chk.integer(data, "max_nodes", minimum=2, maximum=1_000_000)
     if "start_max_iter" in data:

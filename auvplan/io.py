@@ -16,7 +16,7 @@ Layout of an NLP result (units as attributes of each dataset):
 - ``/config/mission``: the resolved mission and vehicle as YAML text;
 - ``/nlp/levels``: one row per grid level (nodes, status, iterations, T, wall time
   per stage, the winning cold start, h |lambda| / 2, the estimated error in T, the
-  DOP853 flight error); ``/nlp/starts``: every cold start of the first grid (name,
+  DOP853 flight error, the smoothing weight rho and its cost, s); ``/nlp/starts``: every cold start of the first grid (name,
   T0, status, T, iterations, wall time); root attributes ``start`` (the start that
   won), ``warnings``, ``stiffness`` (|lambda_max|, 1/s); ``/nlp/costate`` (N, 12): the
   defect multipliers;
@@ -218,12 +218,14 @@ def write_nlp(path, result, attrs=None) -> Path:
                        ("iterations", "i8"), ("iterations_total", "i8"),
                        ("final_time", "f8"), ("constraint_violation", "f8"),
                        ("warm_start", "?"), ("winner", "S24"), ("step_ratio", "f8"),
-                       ("time_error", "f8"), ("flight_error", "f8")]
+                       ("time_error", "f8"), ("flight_error", "f8"),
+                       ("smoothing", "f8"), ("smoothing_cost", "f8")]
                       + [(f"time_{s}", "f8") for s in _STAGES])
         rows = np.array([(lv.nodes, lv.status, lv.ipopt_status, lv.iterations,
                           lv.iterations_total, lv.final_time, lv.constraint_violation,
                           lv.warm_start, lv.winner, lv.step_ratio, lv.time_error,
-                          lv.flight_error) + tuple(lv.times.get(s, 0.0) for s in _STAGES)
+                          lv.flight_error, lv.smoothing, lv.smoothing_cost)
+                         + tuple(lv.times.get(s, 0.0) for s in _STAGES)
                          for lv in result.levels], dtype=dt)
         levels = fh.create_dataset("nlp/levels", data=rows)
         levels.attrs["time_units"] = "s"
@@ -322,7 +324,9 @@ def read_nlp(path):
                              warm_start=bool(r["warm_start"]),
                              winner=r["winner"].decode(), step_ratio=float(r["step_ratio"]),
                              time_error=float(r["time_error"]),
-                             flight_error=float(r["flight_error"]))
+                             flight_error=float(r["flight_error"]),
+                             **{k: float(r[k]) for k in ("smoothing", "smoothing_cost")
+                                if k in r.dtype.names})
                   for r in fh["nlp/levels"][()]]
         if levels and "nlp/starts" in fh:
             levels[0].starts = _read_records(fh["nlp/starts"], StartOutcome)

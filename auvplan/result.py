@@ -95,6 +95,11 @@ class LevelStats:
         N_prev)^2 - 1) / T_N (NaN on the first level).
     flight_error : float
         max |chi(T) - chi_T| of the control flown with DOP853 (NaN if not measured).
+    smoothing : float
+        rho, s: the weight of the objective's control-variation term on this level
+        (docs/model.md section 5; 0 on the cold level).
+    smoothing_cost : float
+        Its value at the solution, s (the objective is T plus this).
     """
 
     nodes: int
@@ -111,6 +116,8 @@ class LevelStats:
     step_ratio: float = float("nan")
     time_error: float = float("nan")
     flight_error: float = float("nan")
+    smoothing: float = 0.0
+    smoothing_cost: float = 0.0
 
 
 @dataclass

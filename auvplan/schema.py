@@ -95,6 +95,8 @@ _NLP_PROPERTIES = {
     "max_nodes": _integer("automatic grids: the largest N", 2, 1_000_000),
     "start_max_iter": _integer("Ipopt iterations per cold start", 1),
     "jobs": _integer("processes for the cold starts (0: one per core)", 0),
+    "smoothing": _number("weight of the control-variation term on warm levels, "
+                         "relative to T (0: none)", minimum=0),
 }
 
 _STPP_PROPERTIES = {

@@ -1,6 +1,7 @@
-"""Every backend sees the same NLP: constraints, Jacobian and Hessian of the Lagrangian
-of the mapped-step path (built from a two-interval model) against the NL path of the
-full N-interval model, at a random point (N = 50)."""
+"""Every backend sees the same NLP: objective, gradient, constraints, Jacobian and
+Hessian of the Lagrangian of the mapped-step path (built from a two-interval model)
+against the NL path of the full N-interval model, at a random point (N = 50), with and
+without the objective's smoothing term."""
 import casadi as ca
 import numpy as np
 import pytest
@@ -15,25 +16,27 @@ from conftest import CONFIGS
 
 
 def nl_functions(compiled):
-    x, g = compiled._x, compiled._g
+    x, f, g = compiled._x, compiled._f, compiled._g
     lam = ca.MX.sym("lam", g.shape[0])
-    L = ca.dot(lam, g) + x[[i for i, v in enumerate(compiled.info.variables)
-                             if v.name == "T"][0]]
-    return (ca.Function("g", [x], [g]), ca.Function("J", [x], [ca.jacobian(g, x)]),
+    L = ca.dot(lam, g) + f
+    return (ca.Function("f", [x], [f, ca.gradient(f, x)]),
+            ca.Function("g", [x], [g]), ca.Function("J", [x], [ca.jacobian(g, x)]),
             ca.Function("H", [x, lam], [ca.hessian(L, x)[0]]))
 
 
-@pytest.mark.parametrize("mission_file", ["paper_mission.yaml", "survey_dive_turn.yaml"])
-def test_map_backend_evaluates_the_nl_model(mission_file):
+@pytest.mark.parametrize("mission_file,smoothing", [("paper_mission.yaml", 0.0),
+                                                    ("survey_dive_turn.yaml", 0.0),
+                                                    ("paper_mission.yaml", 0.37)])
+def test_map_backend_evaluates_the_nl_model(mission_file, smoothing):
     problem = Problem.from_mission(load_mission(CONFIGS / mission_file))
     N = 50
-    m = tr.build_model(problem, N)
+    m = tr.build_model(problem, N, smoothing)
     rng = np.random.default_rng(31)
     chi = straight_line(problem, N) + rng.normal(scale=0.2, size=(N + 1, 12))
     chi[0], chi[-1] = problem.chi0, problem.chiT
     tr.initialise(m, 11.0, chi, rng.uniform(problem.tau_min, problem.tau_max, (N, 6)))
     nl = get_backend("casadi").compile_model(m, {})
-    fast = get_backend("casadi-map").compile(problem, N, {})
+    fast = get_backend("casadi-map").compile(problem, N, {}, smoothing=smoothing)
     # permutations between the two variable and constraint orders, by Pyomo identity
     variables, constraints = pyomo_order(m)
     pos = {id(v): i for i, v in enumerate(nl.info.variables)}
@@ -50,8 +53,16 @@ def test_map_backend_evaluates_the_nl_model(mission_file):
     lam_fast = rng.normal(size=len(perm_g))
     lam_nl = np.empty_like(lam_fast)
     lam_nl[perm_g] = lam_fast
-    g1, J1, H1 = nl_functions(nl)
-    gf, Jf, Hf = fast.evaluate(x_fast, lam_fast)   # the triplets Ipopt receives
+    f1, g1, J1, H1 = nl_functions(nl)
+    ff, dff, gf, Jf, Hf = fast.evaluate(x_fast, lam_fast)  # the triplets Ipopt receives
+    f_nl, df_nl = (np.array(a).ravel() for a in f1(x_nl))
+    assert ff == pytest.approx(float(f_nl[0]), rel=1e-13)
+    np.testing.assert_allclose(dff, df_nl[perm_x], rtol=0, atol=1e-12)
+    if smoothing:  # the term is there, and is rho times the variation of the thrust
+        tau = x_fast[fast._tau].reshape(N, 6)
+        assert ff - x_fast[0] == pytest.approx(
+            smoothing * tr.control_variation(tau, tr.variation_scales(problem)), rel=1e-12)
+        assert ff - x_fast[0] > 1e-3
     np.testing.assert_allclose(gf, np.array(g1(x_nl)).ravel()[perm_g], rtol=0, atol=1e-10)
     Jn = np.array(ca.densify(J1(x_nl)))[np.ix_(perm_g, perm_x)]
     np.testing.assert_allclose(Jf, Jn, rtol=0, atol=1e-10 * max(1.0, np.abs(Jn).max()))

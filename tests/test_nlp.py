@@ -32,7 +32,9 @@ def paper100(paper_nlp100):
 def survey():
     mission = load_mission(SURVEY)
     direct = solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))
-    refined = solve_nlp(mission, with_overrides(mission.nlp, refine=(50, 100)))
+    # the same NLP on the last level: without the smoothing term
+    refined = solve_nlp(mission, with_overrides(mission.nlp, refine=(50, 100),
+                                                smoothing=0.0))
     return mission, direct, refined
 
 
@@ -114,6 +116,25 @@ def test_refinement_matches_direct_solve_in_fewer_iterations(survey):
     # initialisation (all of its cold starts)
     assert refined.levels[-1].iterations < direct.levels[0].iterations_total
     assert refined.levels[-1].warm_start
+
+
+def test_smoothing_term_trades_little_time_for_a_smooth_control(survey):
+    """docs/model.md section 5. Both are optima of one basin: the smoothed T lies above
+    the plain one (which minimises T alone) by at most the term's saving,
+    rho (V(tau_plain) - V(tau_smooth)), and the smoothed control varies less."""
+    mission, _, plain = survey
+    problem = Problem.from_mission(mission)
+    smooth = solve_nlp(mission, with_overrides(mission.nlp, refine=(50, 100)))
+    assert smooth.converged
+    last = smooth.levels[-1]
+    assert last.smoothing == pytest.approx(mission.nlp.smoothing * smooth.levels[0].final_time,
+                                           rel=1e-12) and last.smoothing > 0
+    w = tr.variation_scales(problem)
+    V_plain, V_smooth = (tr.control_variation(r.control, w) for r in (plain, smooth))
+    assert last.smoothing_cost == pytest.approx(last.smoothing * V_smooth, rel=1e-12)
+    assert V_smooth < 0.5 * V_plain
+    assert plain.final_time - 1e-7 <= smooth.final_time
+    assert smooth.final_time <= plain.final_time + last.smoothing * (V_plain - V_smooth)
 
 
 def test_default_initialisation_on_the_second_mission(survey):

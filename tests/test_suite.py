@@ -22,8 +22,9 @@ from conftest import CONFIGS
 
 SUITE = sorted((CONFIGS / "suite").glob("*.yaml"))
 VEHICLES = {load_mission(f).vehicle.name for f in SUITE}
-#: The three longest solves (40-110 s each, scripts/suite.py): run with ``-m slow``.
-LONG = {"dive", "transit-40m", "survey-transit"}
+#: The longest solve (35 s for the NLP, 25 s for STPP_2..4, scripts/suite.py): run
+#: with ``-m slow``.
+LONG = {"transit-40m"}
 CASES = [pytest.param(p, id=p.stem, marks=[pytest.mark.slow] if p.stem in LONG else [])
          for p in SUITE]
 

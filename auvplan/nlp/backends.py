@@ -45,9 +45,9 @@ class _PyomoBackend(Backend):
     """A backend that solves the full Pyomo model: :meth:`compile` builds it, and
     :meth:`compile_model` compiles a given one."""
 
-    def compile(self, problem, N, options):
+    def compile(self, problem, N, options, smoothing=0.0):
         t0 = time.perf_counter()
-        model = tr.build_model(problem, N)
+        model = tr.build_model(problem, N, smoothing)
         build = time.perf_counter() - t0
         compiled = self.compile_model(model, options)
         compiled.setup_times = dict(compiled.setup_times, build=build)
@@ -134,7 +134,8 @@ class CasadiBackend(_PyomoBackend):
 class _CasadiCompiled(_PyomoCompiled):
     def __init__(self, model, info, nl, nlp, solver, times):
         self.model, self.info, self.solver, self.setup_times = model, info, solver, times
-        self._x, self._g = nlp["x"], nlp["g"]  # the imported NLP (tests evaluate it)
+        # the imported NLP (tests evaluate it)
+        self._x, self._f, self._g = nlp["x"], nlp["f"], nlp["g"]
         self.bounds = {"lbx": np.array(nl.x_lb), "ubx": np.array(nl.x_ub),
                        "lbg": np.array(nl.g_lb), "ubg": np.array(nl.g_ub)}
         self.last_x = None

@@ -14,13 +14,15 @@ costs minutes at N = 4000 (measured: README, "Performance"); this backend instea
 3. differentiates that one step (Jacobian and lower-triangle Hessian blocks) and
    compiles them to C with a loop over the grid (:func:`auvplan.kernels.grid_function`);
 4. takes the bounds of the unknowns from the two-interval model's variables (first,
-   interior and last node; T; thrust), and keeps the point and the multipliers in
-   arrays (:meth:`_MapCompiled.initialise`, :meth:`_MapCompiled.extract`);
+   interior and last node; T; thrust), and the objective's smoothing term (a function
+   of the thrust of neighbouring intervals, docs/model.md section 5) from
+   :func:`~auvplan.nlp.transcription.variation_terms`; it keeps the point and the
+   multipliers in arrays (:meth:`_MapCompiled.initialise`, :meth:`_MapCompiled.extract`);
    :func:`pyomo_order` maps them onto a full model's variables for anyone who builds
    one.
 
-A test compares its constraints, Jacobian and Hessian of the Lagrangian with the NL
-path at a random point.
+A test compares its objective, gradient, constraints, Jacobian and Hessian of the
+Lagrangian with the NL path at a random point.
 """
 from __future__ import annotations
 
@@ -240,14 +242,14 @@ class MapBackend(Backend):
 
     name = "casadi-map"
 
-    def compile(self, problem, N, options):
+    def compile(self, problem, N, options, smoothing=0.0):
         if N < 2:
             raise ValueError("N must be at least 2")
         t0 = time.perf_counter()
         step = step_model(problem)
         times = {"build": time.perf_counter() - t0}
         t0 = time.perf_counter()
-        compiled = _MapCompiled(problem, N, step, options)
+        compiled = _MapCompiled(problem, N, step, options, smoothing)
         times["setup"] = time.perf_counter() - t0
         compiled.setup_times = times
         return compiled
@@ -259,7 +261,7 @@ class _MapCompiled(Compiled):
     preallocated arrays), for :func:`auvplan.ipopt.minimize`. The point and the
     multipliers live in arrays (:meth:`initialise`, :meth:`extract`)."""
 
-    def __init__(self, problem, N, step: _Step, options):
+    def __init__(self, problem, N, step: _Step, options, smoothing=0.0):
         from ..kernels import grid_function
 
         kernels = step.kernels
@@ -288,6 +290,19 @@ class _MapCompiled(Compiled):
         self.hess_cols = self.idx[:, Hc].ravel()
         if np.any(self.hess_rows < self.hess_cols):  # _LOCAL_RANK is the global order
             raise SolverError("the step Hessian is not in the lower triangle")
+        self._n_step_hess = len(self.hess_rows)
+        # the smoothing term rho sum_k sum_j phi((tau_k+1,j - tau_k,j) / r_j) of the
+        # objective (docs/model.md section 5; tr.variation_terms): its Hessian couples
+        # neighbouring intervals only (diagonal, and (k + 1, k)); Ipopt adds triplets
+        # at one position
+        self.smoothing = float(smoothing)
+        self._scales = tr.variation_scales(problem)
+        if self.smoothing > 0:
+            tau_idx = (1 + n_chi + 6 * k[:, None] + np.arange(6)[None, :])
+            self.hess_rows = np.concatenate([self.hess_rows, tau_idx.ravel(),
+                                             tau_idx[1:].ravel()])
+            self.hess_cols = np.concatenate([self.hess_cols, tau_idx.ravel(),
+                                             tau_idx[:-1].ravel()])
         # preallocated buffers: gathered unknowns, multipliers, outputs
         self._Zbuf = np.empty((N, 32))
         self._g = np.empty((N, 12))
@@ -335,28 +350,49 @@ class _MapCompiled(Compiled):
     def jacobian_values(self, x):
         return self.jac_grid(self._jac, self._Z(x)).ravel().copy()
 
-    def hessian_values(self, x, lam):
+    def hessian_values(self, x, lam, obj_factor=1.0):
         L = np.ascontiguousarray(lam, float).reshape(self.N, 12)
-        return self.hess_grid(self._hess, self._Z(x), L).ravel().copy()
+        values = self.hess_grid(self._hess, self._Z(x), L).ravel()
+        if self.smoothing > 0:
+            tau = x[self._tau].reshape(self.N, 6)
+            c = (obj_factor * self.smoothing / self._scales ** 2
+                 * tr.variation_terms(tau, self._scales)[2])          # (N - 1, 6)
+            diag = np.zeros((self.N, 6))
+            diag[:-1] += c
+            diag[1:] += c
+            return np.concatenate([values, diag.ravel(), -c.ravel()])
+        return values.copy()
 
     def evaluate(self, x, lam):
-        """g (m,), Jacobian (m, n) and the full Hessian of lam . g (n, n) as dense
-        arrays, assembled exactly as Ipopt receives them (for tests)."""
+        """J(x), its gradient (n,), g (m,), the Jacobian (m, n) and the full Hessian of
+        the Lagrangian J + lam . g (n, n) as dense arrays, assembled exactly as Ipopt
+        receives them (for tests)."""
         n, mm = self.n, self.m
-        J = np.zeros((mm, n))
-        np.add.at(J, (self.jac_rows, self.jac_cols), self.jacobian_values(x))
+        Jg = np.zeros((mm, n))
+        np.add.at(Jg, (self.jac_rows, self.jac_cols), self.jacobian_values(x))
         Hl = np.zeros((n, n))
         np.add.at(Hl, (self.hess_rows, self.hess_cols), self.hessian_values(x, lam))
         H = Hl + Hl.T - np.diag(np.diag(Hl))
-        return self.constraints_at(x), J, H
+        return self.objective(x), self.gradient(x), self.constraints_at(x), Jg, H
 
     # -- the problem protocol of auvplan.ipopt.minimize ----------------------------
     def objective(self, x):
-        return float(x[0])
+        J = float(x[0])
+        if self.smoothing > 0:
+            J += self.smoothing * tr.control_variation(x[self._tau].reshape(self.N, 6),
+                                                       self._scales)
+        return J
 
     def gradient(self, x):
         g = np.zeros(len(x))
         g[0] = 1.0
+        if self.smoothing > 0:  # d/dtau of rho sum phi((tau_k+1 - tau_k) / r)
+            tau = x[self._tau].reshape(self.N, 6)
+            d = self.smoothing / self._scales * tr.variation_terms(tau, self._scales)[1]
+            grad = np.zeros((self.N, 6))
+            grad[:-1] -= d
+            grad[1:] += d
+            g[self._tau] = grad.ravel()
         return g
 
     def constraints(self, x):
@@ -369,7 +405,7 @@ class _MapCompiled(Compiled):
         return self.jac_rows, self.jac_cols
 
     def hessian(self, x, lam, obj_factor):
-        return self.hessian_values(x, lam)
+        return self.hessian_values(x, lam, obj_factor)
 
     def hessianstructure(self):
         return self.hess_rows, self.hess_cols
@@ -398,6 +434,6 @@ class _MapCompiled(Compiled):
         self.bound_dual = out.mult_x_U - out.mult_x_L
         return SolveReport(
             status=out.status, ipopt_status=out.ipopt_status, iterations=self.iterations,
-            objective=float(out.x[0]),
+            objective=self.objective(out.x),
             constraint_violation=violation(out.g, zeros, zeros, out.x, self.lb, self.ub),
             times=times)

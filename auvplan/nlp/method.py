@@ -14,6 +14,15 @@ at most ``accuracy`` times T, and the control flown with DOP853 ends within
 given, with a warning (on the progress channel and in the result) for every level that
 breaks the stability bound.
 
+Smoothing: every warm-started level minimises T plus a small control-variation term,
+rho = ``smoothing`` * T_prev (docs/model.md section 5). On singular arcs the Heun NLP
+has many near-equivalent controls, and without the term Ipopt returns thrust that
+chatters between its bounds at the grid's own frequency, whose flight error falls only
+as h^2 everywhere (40 m transit: 2.1e-2 at N = 2200, 157 iterations); with it the same
+level ends smooth in 22 iterations, flies to 4.8e-4, and T moves by 1e-5 relative.
+The cold level is solved without it (on the cold grid it steered the same mission into
+a local optimum 0.8 % slower).
+
 Cold starts (:mod:`auvplan.nlp.starts`): the first level is solved from every
 candidate start on one compiled model, each capped at ``start_max_iter`` Ipopt
 iterations; the converged candidate with the smallest T wins (the first in order on a
@@ -114,9 +123,14 @@ DEFAULT_TIME_SLACK = 1e-3
 def time_slack(result: NlpResult) -> float:
     """How far above the continuous optimum the NLP's T may lie, relative: twice the
     Richardson estimate of its last level (:data:`DEFAULT_TIME_SLACK` without one),
-    and at least 1e-4."""
-    est = result.levels[-1].time_error if result.levels else float("nan")
-    return max(2 * est, 1e-4) if est == est else DEFAULT_TIME_SLACK
+    and at least 1e-4, plus the cost of the smoothing term over T (what the term may
+    have traded T for: measured below it, docs/model.md section 5)."""
+    if not result.levels:
+        return DEFAULT_TIME_SLACK
+    last = result.levels[-1]
+    est = last.time_error
+    slack = max(2 * est, 1e-4) if est == est else DEFAULT_TIME_SLACK
+    return slack + last.smoothing_cost / result.final_time
 
 
 def flight_error(problem, T: float, control: np.ndarray) -> float:
@@ -197,7 +211,8 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
             starts = _candidates(problem, N, settings, T_est, plan, default_starts_too)
             stats, previous = _cold_level(compiled, N, starts, say, settings.jobs)
         else:
-            compiled = backend.compile(problem, N, options)
+            rho = settings.smoothing * previous.final_time   # docs/model.md section 5
+            compiled = backend.compile(problem, N, options, smoothing=rho)
             compiled.monitor = getattr(progress, "iteration", None)
             chi_n, tau_n, lam_n, z_n = tr.interpolate(previous, N)
             compiled.initialise(previous.final_time, chi_n, tau_n, lam_n, z_n)
@@ -209,7 +224,9 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
                                iterations=report.iterations, final_time=previous.final_time,
                                constraint_violation=report.constraint_violation,
                                times=dict(report.times), iterations_total=report.iterations,
-                               warm_start=True)
+                               warm_start=True, smoothing=rho,
+                               smoothing_cost=rho * tr.control_variation(
+                                   previous.control, tr.variation_scales(problem)))
         for key, value in compiled.setup_times.items():
             stats.times[key] = stats.times.get(key, 0.0) + value
         levels.append(stats)

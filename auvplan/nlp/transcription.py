@@ -8,7 +8,17 @@ interval k (k = 0..N-1) and T. The defects of the explicit trapezoid rule
     k_1 = F(\chi_k, \tau_k), \quad k_2 = F(\chi_k + h k_1, \tau_k), \quad
     \chi_{k+1} - \chi_k - \tfrac{h}{2}(k_1 + k_2) = 0,
 
-with F = f + G tau from :mod:`auvplan.model`. ``k1`` and the predictor state are named
+with F = f + G tau from :mod:`auvplan.model`. The objective is T, plus, when
+``smoothing`` (rho, s) is positive, the control-variation term of docs/model.md
+section 5,
+
+.. math::
+
+    J = T + \rho \sum_{k=0}^{N-2} \sum_j \big((\tau_{k+1,j} - \tau_{k,j}) / r_j\big)^2,
+    \quad r_j = \tau_{\max,j} - \tau_{\min,j},
+
+which selects the smooth control among the near-equivalent chattering ones on singular
+arcs (:func:`control_variation`). ``k1`` and the predictor state are named
 ``Expression`` components, so the NL writer emits each once as a defined variable
 instead of copying it into every constraint that uses it.
 
@@ -30,7 +40,39 @@ from ..problem import Problem
 T_MIN = 1e-3
 
 
-def build_model(problem: Problem, N: int) -> pe.ConcreteModel:
+def variation_scales(problem) -> np.ndarray:
+    """r_j = tau_max_j - tau_min_j, shape (n_u,): the thrust range the variation of
+    component j is measured in (a full-range jump of any component costs rho)."""
+    r = np.asarray(problem.tau_max, float) - np.asarray(problem.tau_min, float)
+    return np.where(r > 0, r, 1.0)
+
+
+def variation_terms(tau, scales):
+    """phi(d) = d^2 and its first two derivatives at d = (tau_{k+1,j} - tau_{k,j}) / r_j.
+
+    Parameters
+    ----------
+    tau : ndarray, shape (N, n_u)
+    scales : ndarray, shape (n_u,)
+        :func:`variation_scales`.
+
+    Returns
+    -------
+    tuple of ndarray, each (N - 1, n_u)
+        phi, dphi/dd, d2phi/dd2.
+    """
+    d = np.diff(np.asarray(tau, float), axis=0) / scales
+    return d * d, 2 * d, np.full_like(d, 2.0)
+
+
+def control_variation(tau, scales) -> float:
+    """V = sum_k sum_j ((tau_{k+1,j} - tau_{k,j}) / r_j)^2 of a control (N, n_u), its
+    squared variation in thrust ranges; the smoothing term costs rho V (docs/model.md
+    section 5)."""
+    return float(np.sum(variation_terms(tau, scales)[0]))
+
+
+def build_model(problem: Problem, N: int, smoothing: float = 0.0) -> pe.ConcreteModel:
     """Build the Heun NLP on N intervals.
 
     Parameters
@@ -38,12 +80,15 @@ def build_model(problem: Problem, N: int) -> pe.ConcreteModel:
     problem : Problem
     N : int
         Number of grid intervals (N + 1 grid points).
+    smoothing : float
+        rho, s: weight of the control-variation term of the objective (0: J = T).
 
     Returns
     -------
     pyomo.environ.ConcreteModel
         Components ``T``, ``chi[k, i]``, ``tau[k, j]``, ``k1[k, i]``, ``pred[k, i]``,
-        ``defect[k, i]`` and the objective ``final_time``; ``m.N`` holds N. Values
+        ``defect[k, i]`` and the objective ``final_time``; ``m.N`` holds N,
+        ``m.smoothing`` rho. Values
         are unset; see :func:`initialise`.
     """
     if N < 2:
@@ -87,7 +132,14 @@ def build_model(problem: Problem, N: int) -> pe.ConcreteModel:
         for i in range(nx):
             m.defect[k, i] = (m.chi[k + 1, i] - m.chi[k, i]
                               - (h / 2) * (m.k1[k, i] + k2[i]) == 0)
-    m.final_time = pe.Objective(expr=m.T, sense=pe.minimize)
+    m.smoothing = float(smoothing)
+    objective = m.T
+    if smoothing > 0:  # J = T + rho V(tau) (docs/model.md section 5)
+        r = variation_scales(problem)
+        objective = objective + float(smoothing) * sum(
+            ((m.tau[k + 1, j] - m.tau[k, j]) / float(r[j])) ** 2
+            for k in range(N - 1) for j in range(nu))
+    m.final_time = pe.Objective(expr=objective, sense=pe.minimize)
     m.dual = pe.Suffix(direction=pe.Suffix.IMPORT_EXPORT)
     m.bound_dual = pe.Suffix(direction=pe.Suffix.LOCAL)  # ipopt z_U - z_L per variable
     return m
