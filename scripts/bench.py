@@ -43,7 +43,8 @@ def run_auvplan(refine, solver, out, ipopt=None):
 
     t0 = time.perf_counter()
     mission = load_mission()
-    settings = with_overrides(mission.nlp, refine=refine, solver=solver)
+    # the plain Heun NLP (objective T, no smoothing term): the problem the peers solve
+    settings = with_overrides(mission.nlp, refine=refine, solver=solver, smoothing=0.0)
     if ipopt:
         settings = with_overrides(settings, ipopt=dict(settings.ipopt, **ipopt))
     result = solve_nlp(mission, settings)
