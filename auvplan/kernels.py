@@ -122,6 +122,25 @@ class _CompiledFunction:
             raise ArithmeticError("evaluation failed")
         return self._out[0].copy()
 
+    def bind(self, *fixed):
+        """``fun(t, y)`` = ``self(y, *fixed)``, an ODE right-hand side: the fixed inputs
+        are copied once into buffers of its own (two bound callers never share them)."""
+        args = (ctypes.c_void_p * len(self._args))()
+        y_buf = np.zeros_like(self._in[0])
+        own = [y_buf] + [np.array(a, float).ravel() for a in fixed]
+        for i, buf in enumerate(own):
+            args[i] = buf.ctypes.data
+        f, res, iw, w, out = self._f, self._res, self._iw_p, self._w_p, self._out[0]
+
+        def fun(t, y):
+            y_buf[:] = y
+            if f(args, res, iw, w, 0):
+                raise ArithmeticError("evaluation failed")
+            return out.copy()
+
+        fun.buffers = own  # keeps them alive with the caller
+        return fun
+
 
 class _Fallback:
     def __init__(self, fn):
@@ -129,6 +148,10 @@ class _Fallback:
 
     def __call__(self, *args):
         return self.fn(*args).full().ravel()
+
+    def bind(self, *fixed):
+        """``fun(t, y)`` = ``self(y, *fixed)`` (see :meth:`_CompiledFunction.bind`)."""
+        return lambda t, y: self(y, *fixed)
 
 
 def fast_function(fn):

@@ -72,6 +72,21 @@ def test_invalid_domain_stops_the_arc():
         sh.evaluate(z)
 
 
+def test_bound_right_hand_sides_keep_their_own_inputs():
+    """kernels.bind: two arcs' fun(t, y), called interleaved, each give the CasADi
+    function's value with its own thrust (no shared input buffers)."""
+    problem = Problem.from_mission(load_mission())
+    system = auv_system(problem)
+    rng = np.random.default_rng(2)
+    ua, ub = rng.uniform(-5, 5, 6), rng.uniform(-5, 5, 6)
+    fa, fb = system.arc_rhs(ua), system.arc_rhs(ub)
+    for _ in range(3):
+        y = rng.normal(scale=0.3, size=12 + 144 + 72)
+        for f, u in ((fa, ua), (fb, ub)):
+            np.testing.assert_allclose(f(0.0, y), np.array(system._arc(y, u)).ravel(),
+                                       rtol=1e-14, atol=1e-14)
+
+
 def test_segmentation_recovers_a_piecewise_constant_control():
     t = np.linspace(0, 10, 101)
     tau = np.zeros((100, 6))

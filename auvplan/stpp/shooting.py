@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import DOP853
 
 
 #: atol of the sensitivity components, relative to the state's atol.
@@ -92,27 +92,13 @@ class ArcSystem:
 
     def arc_rhs(self, u):
         """fun(t, y) of a constant arc: y = (x, vec Phi, vec Psi)."""
-        u = np.asarray(u, float)
-        call = self._arc_call
-        return lambda t, y: call(y, u)
+        return self._arc_call.bind(np.asarray(u, float))
 
     def ramp_rhs(self, ua, ub, S):
         """fun(t, y) of a ramp of duration S: y = (x, vec Phi, vec Psi_a, vec Psi_b)."""
         ua, ub = np.asarray(ua, float), np.asarray(ub, float)
         call = self._ramp_call
         return lambda t, y: call(y, ua, ub, np.array([t / S]))
-
-
-def _events(system):
-    if system.domain is None:
-        return None
-    domain = system.domain
-
-    def leave(t, y):
-        return domain(y)
-
-    leave.terminal = True
-    return [leave]
 
 
 class Shooting:
@@ -163,13 +149,22 @@ class Shooting:
         # still within 3e-12 of an rtol 1e-13 run)
         atol = np.full(y0.size, self.atol * SENSITIVITY_ATOL_FACTOR)
         atol[: self.system.nx] = self.atol
-        sol = solve_ivp(fun, (0.0, duration), y0, method="DOP853", rtol=self.rtol,
-                        atol=atol, events=_events(self.system))
-        if sol.status == 1:
-            raise InvalidPoint("the state left the model's valid domain")
-        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-            raise InvalidPoint(f"integration failed: {sol.message}")
-        return sol.y[:, -1]
+        # SciPy's DOP853 stepped directly (what solve_ivp does without its event,
+        # dense-output and bookkeeping layers): the domain is checked after every step,
+        # and an arc that leaves it makes the point invalid (where it left does not
+        # matter)
+        solver = DOP853(fun, 0.0, y0, duration, rtol=self.rtol, atol=atol)
+        domain = self.system.domain
+        while solver.status == "running":
+            message = solver.step()
+            if solver.status == "failed":
+                raise InvalidPoint(f"integration failed: {message}")
+            if domain is not None and domain(solver.y) <= 0.0:
+                raise InvalidPoint("the state left the model's valid domain")
+        y = solver.y
+        if not np.all(np.isfinite(y)):
+            raise InvalidPoint("integration failed: a non-finite state")
+        return y
 
     def evaluate(self, z):
         """Final state and its Jacobian at z (cached).
