@@ -326,24 +326,37 @@ def show(result, as_json):
 @click.argument("result", type=click.Path(dir_okay=False))
 @click.option("--tol", type=float, help="Accepted terminal error (default: 1e-6 for STPP, "
                                         "1e-2 for NLP).")
+@click.option("--state-tol", type=float, help="Accepted violation of the mission's state "
+                                              "limits on the dense re-flight (default: "
+                                              "1e-3 for STPP, 1e-2 for NLP).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
-def verify(result, tol, as_json):
+def verify(result, tol, state_tol, as_json):
     """Re-fly the stored control with DOP853 and report the terminal error."""
     from .io import read_result
-    from .verify import DEFAULT_TOLERANCE, verify as _verify
+    from .verify import DEFAULT_TOLERANCE, STATE_TOLERANCE, verify as _verify
 
     res = read_result(result)
     if not res.converged:
         raise ConfigError(f"holds no solution to verify (status {res.status})", file=result)
     tol = DEFAULT_TOLERANCE[res.method] if tol is None else tol
+    state_tol = STATE_TOLERANCE[res.method] if state_tol is None else state_tol
     v = _verify(res)
-    ok = v.terminal_error <= tol
+    ok_terminal = v.terminal_error <= tol
+    ok_limits = v.state_violation <= state_tol
+    ok = ok_terminal and ok_limits
     payload = {"file": result, "terminal_error": v.terminal_error,
                "position_error": v.position_error, "attitude_error": v.attitude_error,
-               "tolerance": tol, "ok": ok}
-    _emit(payload, as_json, f"{result}: terminal error {v.terminal_error:.2e} (position "
-                            f"{v.position_error:.2e} m, attitude {v.attitude_error:.2e} rad): "
-                            f"{'within' if ok else 'NOT within'} {tol:g}")
+               "tolerance": tol, "state_violation": v.state_violation,
+               "state_violation_component": v.state_violation_component,
+               "state_tolerance": state_tol, "ok": ok}
+    line = (f"{result}: terminal error {v.terminal_error:.2e} (position "
+            f"{v.position_error:.2e} m, attitude {v.attitude_error:.2e} rad): "
+            f"{'within' if ok_terminal else 'NOT within'} {tol:g}")
+    if v.state_violation > 0 or not ok_limits:
+        line += (f"; state limits broken by {v.state_violation:.2e} "
+                 f"({v.state_violation_component}): "
+                 f"{'within' if ok_limits else 'NOT within'} {state_tol:g}")
+    _emit(payload, as_json, line)
     return EXIT_OK if ok else EXIT_NOT_CONVERGED
 
 

@@ -190,6 +190,10 @@ class StppSettings:
     jobs : int
         Processes solving the starts in parallel (0: one per CPU core). The result does
         not depend on it.
+    path_samples : int
+        M: points inside every constant arc where the mission's state limits are
+        enforced (docs/methods.md, "State limits"); doubled, at most twice, when the
+        dense re-flight breaks a limit by more than 1e-3 between them.
     """
 
     switches: int = 3
@@ -202,6 +206,7 @@ class StppSettings:
     seed: int = 0
     warm_nodes: int | None = None
     jobs: int = 0
+    path_samples: int = 16
 
 
 # --------------------------------------------------------------------------- mission
@@ -218,6 +223,9 @@ class Mission:
         chi_0 and chi_T = (eta, nu), SI units, radians.
     nlp : NlpSettings
     stpp : StppSettings
+    state_bounds : ndarray, shape (12, 2)
+        Lower and upper limit of each state component along the whole transfer
+        (mission key ``state_bounds``; -inf / inf where open).
     source : str
         Where the mission came from (a path, or ``builtin:<name>``).
     inputs : tuple of str
@@ -232,6 +240,7 @@ class Mission:
     stpp: StppSettings = StppSettings()
     source: str = ""
     inputs: tuple = ()
+    state_bounds: np.ndarray = field(default_factory=lambda: open_state_bounds())
 
     def to_dict(self) -> dict:
         """The resolved mission (vehicle inline) as plain data."""
@@ -242,6 +251,8 @@ class Mission:
             "final_state": dict(zip(STATE_NAMES, map(float, self.final_state))),
             "nlp": _settings_to_dict(self.nlp),
             "stpp": _settings_to_dict(self.stpp),
+            **({"state_bounds": bounds} if (bounds := state_bounds_to_dict(
+                self.state_bounds)) else {}),
         }
 
     def to_yaml(self) -> str:
@@ -254,9 +265,26 @@ class Mission:
         return (self.name == other.name and self.vehicle == other.vehicle
                 and np.array_equal(self.initial_state, other.initial_state)
                 and np.array_equal(self.final_state, other.final_state)
+                and np.array_equal(self.state_bounds, other.state_bounds)
                 and self.nlp == other.nlp and self.stpp == other.stpp)
 
     __hash__ = None
+
+
+def open_state_bounds() -> np.ndarray:
+    """(12, 2) limits with every side open: -inf and inf."""
+    return np.tile([-np.inf, np.inf], (12, 1))
+
+
+def state_bounds_to_dict(bounds) -> dict:
+    """The limited components of (12, 2) state bounds as ``{name: [lo, hi]}`` (None
+    for an open side), the form of the mission key ``state_bounds``."""
+    out = {}
+    for name, (lo, hi) in zip(STATE_NAMES, np.asarray(bounds, float)):
+        if np.isfinite(lo) or np.isfinite(hi):
+            out[name] = [float(lo) if np.isfinite(lo) else None,
+                         float(hi) if np.isfinite(hi) else None]
+    return out
 
 
 def _settings_to_dict(settings) -> dict:
@@ -550,10 +578,11 @@ def _stpp_settings(chk: _Checker, data) -> StppSettings:
         data = {}
     chk.mapping(data, [f.name for f in dataclasses.fields(StppSettings)])
     kw = {}
-    for key in ("switches", "starts", "max_iter", "seed", "warm_nodes", "jobs"):
+    for key in ("switches", "starts", "max_iter", "seed", "warm_nodes", "jobs",
+                "path_samples"):
         if key in data:
             minimum = {"switches": 1, "starts": 1, "max_iter": 0, "seed": 0,
-                       "warm_nodes": 2, "jobs": 0}[key]
+                       "warm_nodes": 2, "jobs": 0, "path_samples": 1}[key]
             maximum = MAX_SWITCHES if key == "switches" else None
             kw[key] = chk.integer(data, key, minimum=minimum, maximum=maximum)
     if "ramp" in data:
@@ -564,7 +593,8 @@ def _stpp_settings(chk: _Checker, data) -> StppSettings:
     return StppSettings(**kw)
 
 
-_MISSION_KEYS = ("name", "description", "vehicle", "initial_state", "final_state", "nlp",
+_MISSION_KEYS = ("name", "description", "vehicle", "initial_state", "final_state",
+                 "state_bounds", "nlp",
                  "stpp")
 
 
@@ -640,16 +670,50 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
     vehicle, vehicle_file = _mission_vehicle(chk, data["vehicle"], base)
     inputs = tuple(f for f in (None if doc.file.startswith(("builtin:", "<")) else doc.file,
                                vehicle_file) if f)
+    initial_state = _state(chk, data, "initial_state")
+    final_state = _state(chk, data, "final_state")
     return Mission(
         name=name,
         vehicle=vehicle,
-        initial_state=_state(chk, data, "initial_state"),
-        final_state=_state(chk, data, "final_state"),
+        initial_state=initial_state,
+        final_state=final_state,
+        state_bounds=_state_bounds(chk, data, initial_state, final_state),
         nlp=_nlp_settings(chk.sub("nlp"), data.get("nlp")),
         stpp=_stpp_settings(chk.sub("stpp"), data.get("stpp")),
         source=doc.file,
         inputs=inputs,
     )
+
+
+def _state_bounds(chk: _Checker, data, chi0, chiT) -> np.ndarray:
+    """The mission key ``state_bounds: {name: [lo, hi]}`` (null: an open side) as
+    (12, 2) limits, checked against the boundary states."""
+    bounds = open_state_bounds()
+    value = data.get("state_bounds")
+    if value is None:
+        return bounds
+    sub = chk.sub("state_bounds")
+    sub.mapping(value, STATE_NAMES)
+    for i, name in enumerate(STATE_NAMES):
+        if name not in value:
+            continue
+        pair = value[name]
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise sub.error(name, f"must be a list [lo, hi] (null for an open side), "
+                                  f"not {_kind(pair)}")
+        side = sub.sub(name)
+        for k in range(2):
+            if pair[k] is not None:
+                bounds[i, k] = side.number(pair, k)
+        lo, hi = bounds[i]
+        if not lo < hi:
+            raise sub.error(name, f"the lower limit {lo:g} must be below the upper "
+                                  f"limit {hi:g}")
+        for key, state in (("initial_state", chi0), ("final_state", chiT)):
+            if not lo <= state[i] <= hi:
+                raise sub.error(name, f"the {key.replace('_', ' ')} has {name} = "
+                                      f"{state[i]:g}, outside [{lo:g}, {hi:g}]")
+    return bounds
 
 
 def _mission_vehicle(chk: _Checker, value, base: Path | None) -> tuple:

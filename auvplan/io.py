@@ -154,6 +154,7 @@ def _common_attrs(fh, result, method, extra=None):
     fh.attrs["final_time"] = float(result.final_time) if result.converged else np.nan
     fh.attrs["final_time_units"] = "s"
     fh.attrs["mission"] = result.mission_name
+    fh.attrs["state_violation"] = float(result.state_violation)
     for key, value in provenance(result).items():
         fh.attrs[key] = value
     for key, value in (extra or {}).items():
@@ -343,6 +344,7 @@ def read_nlp(path):
             mission_yaml=_text(fh["config/mission"]),
             mission_name=str(fh.attrs.get("mission", "")),
             wall_time=float(fh.attrs.get("wall_time", 0.0)), structure=structure,
+            state_violation=float(fh.attrs.get("state_violation", 0.0)),
             options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {},
             inputs=tuple(fh.attrs.get("inputs", ())),
             diagnosis=str(fh.attrs.get("diagnosis", "")),
@@ -390,6 +392,7 @@ def read_stpp(path):
             mission_yaml=_text(fh["config/mission"]),
             mission_name=str(fh.attrs.get("mission", "")),
             wall_time=float(fh.attrs.get("wall_time", 0.0)),
+            state_violation=float(fh.attrs.get("state_violation", 0.0)),
             options=yaml.safe_load(_text(fh["stpp/options"])) or {},
             inputs=tuple(fh.attrs.get("inputs", ())),
             terminal_multipliers=(fh["stpp/terminal_multipliers"][()]

@@ -61,6 +61,9 @@ def plot_results(results, path, title=None):
         name = _GREEK.get(STATE_NAMES[i], STATE_NAMES[i])
         ax.set_ylabel(f"{name} ({STATE_UNITS[i]})")
         ax.grid(alpha=0.3)
+        for limit in mission.state_bounds[i]:     # the mission's state limits, dashed
+            if np.isfinite(limit):
+                ax.axhline(limit, color="k", ls="--", lw=0.8)
     for j, ax in enumerate(control_axes):
         ax.axhline(lo[j], color="k", ls="--", lw=0.8)
         ax.axhline(hi[j], color="k", ls="--", lw=0.8)
@@ -70,7 +73,7 @@ def plot_results(results, path, title=None):
         ax.set_xlabel("time (s)")
     axes[0, 0].legend(fontsize=8, loc="best")
     fig.suptitle(title or f"mission {mission.name}: states (rows 1-4) and thrust (rows 5-6, "
-                          "bounds dashed)")
+                          "bounds and state limits dashed)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return fig

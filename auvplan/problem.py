@@ -1,13 +1,13 @@
 """The time-optimal control problem of a mission, independent of any method.
 
     min T  subject to  chi' = f(chi) + G tau,  chi(0) = chi_0,  chi(T) = chi_T,
-                       tau_min <= tau(t) <= tau_max
+                       tau_min <= tau(t) <= tau_max,  chi_min <= chi(t) <= chi_max
 
 (docs/model.md sections 4-5). Both methods take a :class:`Problem`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +27,9 @@ class Problem:
         Initial and target state.
     tau_min, tau_max : ndarray, shape (6,)
         Thrust bounds, N and N m.
+    chi_min, chi_max : ndarray, shape (12,)
+        State limits along the transfer (the mission's ``state_bounds``; -inf / inf
+        where open, the default).
     """
 
     model: VehicleModel
@@ -34,13 +37,27 @@ class Problem:
     chiT: np.ndarray
     tau_min: np.ndarray
     tau_max: np.ndarray
+    chi_min: np.ndarray = field(default_factory=lambda: np.full(12, -np.inf))
+    chi_max: np.ndarray = field(default_factory=lambda: np.full(12, np.inf))
+
+    @property
+    def state_limited(self) -> np.ndarray:
+        """Indices of the state components with a finite limit."""
+        return np.flatnonzero(np.isfinite(self.chi_min) | np.isfinite(self.chi_max))
+
+    def state_violation(self, chi) -> np.ndarray:
+        """How far states (K, 12) lie outside the limits, per component: (K, 12) >= 0."""
+        chi = np.asarray(chi, float)
+        return np.maximum(np.maximum(self.chi_min - chi, chi - self.chi_max), 0.0)
 
     @classmethod
     def from_mission(cls, mission: Mission) -> "Problem":
         v = mission.vehicle
+        bounds = np.asarray(mission.state_bounds, float)
         return cls(VehicleModel(v), np.asarray(mission.initial_state, float),
                    np.asarray(mission.final_state, float),
-                   np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float))
+                   np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float),
+                   chi_min=bounds[:, 0].copy(), chi_max=bounds[:, 1].copy())
 
     def rhs(self, chi, tau):
         """chi' = f(chi) + G tau, on any argument type the model accepts."""

@@ -142,6 +142,9 @@ class Result:
         The solver options used.
     inputs : tuple
         The input files (path, SHA-256) of the mission.
+    state_violation : float
+        The largest violation of the mission's state limits on the method's own dense
+        re-flight (0 without limits; docs/methods.md, "State limits").
 
     The fields after ``control`` are keyword-only, so that each method's own
     required fields follow ``control``.
@@ -157,6 +160,7 @@ class Result:
     wall_time: float = field(default=0.0, kw_only=True)
     options: dict = field(default_factory=dict, kw_only=True)
     inputs: tuple = field(default=(), kw_only=True)
+    state_violation: float = field(default=0.0, kw_only=True)
 
     @property
     def converged(self) -> bool:
@@ -280,5 +284,8 @@ class StppResult(Result):
             return (f"T = {self.final_time:.6f} s ({self.status}, p = {self.switches}"
                     f"{gap}, {self.starts_converged}/{len(self.starts)} starts converged, "
                     f"terminal error {self.terminal_error:.1e})")
+        if any(s.status in CONVERGED for s in self.starts):
+            return (f"STPP_{self.switches} breaks the state limits between its path "
+                    f"samples by {self.state_violation:.2e} (raise stpp.path_samples)")
         return (f"STPP_{self.switches} did not converge from any of {len(self.starts)} "
                 f"starts: status {self.status}")

@@ -110,6 +110,7 @@ _STPP_PROPERTIES = {
     "seed": _integer("seed of the perturbed starts", 0),
     "warm_nodes": _integer("grid of the internal NLP", 2),
     "jobs": _integer("processes for the starts (0: one per core)", 0),
+    "path_samples": _integer("points per arc where the state limits are enforced", 1),
 }
 
 
@@ -146,6 +147,14 @@ def mission_schema() -> dict:
                         "oneOf": [{"type": "string", "minLength": 1}, vehicle]},
             "initial_state": state,
             "final_state": state,
+            "state_bounds": {
+                "type": "object", "additionalProperties": False,
+                "description": "limits of state components along the transfer: "
+                               "[lo, hi], null for an open side",
+                "properties": {k: {"type": "array", "minItems": 2, "maxItems": 2,
+                                   "items": {"type": ["number", "null"]},
+                                   "description": v}
+                               for k, v in _STATE_DESCRIPTIONS.items()}},
             "nlp": {"type": "object", "additionalProperties": False,
                     "properties": dict(_NLP_PROPERTIES),
                     "not": {"required": ["nodes", "refine"]}},

@@ -18,6 +18,14 @@ from .problem import Problem
 
 #: Default acceptance of ``auvplan verify``, max |chi(T) - chi_T| (m, rad, m/s, rad/s).
 DEFAULT_TOLERANCE = {"stpp": 1e-6, "nlp": 1e-2}
+#: Default acceptance of a state-limit violation on the dense re-flight (the state's
+#: units). STPP enforces the limits at sample points of each arc, so between them a
+#: plan may overshoot by a little (docs/methods.md, "State limits"); the NLP's nodes
+#: obey them exactly and its re-flight strays by up to its flight error.
+STATE_TOLERANCE = {"stpp": 1e-3, "nlp": 1e-2}
+#: Points of the dense re-flight on which the limits are checked (at least two per
+#: segment).
+CHECK_POINTS = 4000
 
 
 @dataclass
@@ -33,12 +41,19 @@ class Verification:
     attitude_error : float
         max |(phi, theta, psi)(T) - target|, rad.
     final_state : ndarray, shape (12,)
+    state_violation : float
+        The largest violation of the mission's state limits on the dense re-flight
+        (0 without limits), in the component's units.
+    state_violation_component : str
+        The state component where it occurs ("" if none).
     """
 
     terminal_error: float
     position_error: float
     attitude_error: float
     final_state: np.ndarray
+    state_violation: float = 0.0
+    state_violation_component: str = ""
 
 
 def merge_segments(segments):
@@ -160,13 +175,38 @@ def plan_segments(result):
     return segs
 
 
+def state_violation(problem, states) -> tuple:
+    """(largest violation of the problem's state limits over states (K, 12), the name
+    of its component); (0.0, "") without limits."""
+    from .config import STATE_NAMES
+
+    if not len(problem.state_limited) or not len(states):
+        return 0.0, ""
+    v = problem.state_violation(states).max(axis=0)
+    i = int(np.argmax(v))
+    return (float(v[i]), STATE_NAMES[i]) if v[i] > 0 else (0.0, "")
+
+
 def verify(result, problem: Problem | None = None) -> Verification:
-    """Re-integrate the stored control of ``result`` and measure the terminal error."""
+    """Re-integrate the stored control of ``result``: the terminal error, and with
+    state limits their largest violation on a dense re-flight (:data:`CHECK_POINTS`)."""
     if problem is None:
         problem = Problem.from_mission(load_mission_text(result.mission_yaml))
     chi0 = result.state[0] if len(result.state) else problem.chi0
-    xf = fly(problem.model, plan_segments(result), chi0)
+    segments = plan_segments(result)
+    violation, component = 0.0, ""
+    if len(problem.state_limited):
+        samples = max(2, -(-CHECK_POINTS // max(len(segments), 1)))
+        flight = fly_segments(problem.model.rhs_array, segments, chi0, samples=samples)
+        if flight is None:
+            xf = np.full(12, np.nan)
+        else:
+            xf = flight.state[-1]
+            violation, component = state_violation(problem, flight.state)
+    else:
+        xf = fly(problem.model, segments, chi0)
     err = np.abs(xf - problem.chiT)
     return Verification(terminal_error=float(np.max(err)),
                         position_error=float(np.linalg.norm(xf[:3] - problem.chiT[:3])),
-                        attitude_error=float(np.max(err[3:6])), final_state=xf)
+                        attitude_error=float(np.max(err[3:6])), final_state=xf,
+                        state_violation=violation, state_violation_component=component)

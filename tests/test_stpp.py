@@ -30,7 +30,7 @@ def central_differences(sh, z, step):
     for k in range(z.size):
         e = np.zeros_like(z)
         e[k] = step
-        cols.append((sh.evaluate(z + e)[0] - sh.evaluate(z - e)[0]) / (2 * step))
+        cols.append((sh.evaluate(z + e).final_state - sh.evaluate(z - e).final_state) / (2 * step))
     return np.column_stack(cols)
 
 
@@ -42,7 +42,7 @@ def test_sensitivity_jacobian_matches_finite_differences(ramp):
                   atol=1e-14)
     z = sh.join(rng.uniform(0.5, 2.0, 3),
                 rng.uniform(problem.tau_min, problem.tau_max, size=(3, 6)))
-    _, J = sh.evaluate(z)
+    J = sh.evaluate(z).jacobian
     J_fd = central_differences(sh, z, 1e-4)
     scale = np.abs(J).max(axis=0)            # per column: durations and thrusts differ
     np.testing.assert_allclose(J, J_fd, rtol=1e-6, atol=1e-6 * scale.max())

@@ -287,9 +287,29 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
     result.stiffness = stiff.rate if stiff is not None else float("nan")
     result.structure = switching_structure(result.time, final.control, problem.tau_min,
                                            problem.tau_max)
+    if result.converged and len(getattr(problem, "state_limited", ())):
+        _check_limits(problem, result, warn)
     if not result.converged:
         result.diagnosis = diagnose(problem, result)
     return result
+
+
+def _check_limits(problem, result, warn):
+    """The state limits on the dense DOP853 re-flight of the NLP control: recorded, and
+    above :data:`auvplan.verify.STATE_TOLERANCE` the result is not converged (the nodes
+    obey the limits; between them the flight strays by up to its flight error)."""
+    from ..verify import CHECK_POINTS, STATE_TOLERANCE, fly_segments, state_violation
+
+    segments = [(d, u, u) for d, u in zip(np.diff(result.time), result.control)]
+    flight = fly_segments(problem.model.rhs_array, segments, problem.chi0,
+                          samples=max(2, -(-CHECK_POINTS // len(segments))))
+    broken, name = (float("inf"), "?") if flight is None else state_violation(
+        problem, flight.state)
+    result.state_violation = broken
+    if broken > STATE_TOLERANCE["nlp"]:
+        warn(f"the flown control breaks the state limit on {name} by {broken:.2g} "
+             f"(tolerance {STATE_TOLERANCE['nlp']:g}): not converged")
+        result.status = "not_converged"
 
 
 def _level_note(stats) -> str:

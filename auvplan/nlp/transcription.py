@@ -107,6 +107,16 @@ def build_model(problem: Problem, N: int, smoothing: float = 0.0) -> pe.Concrete
     m.chi = pe.Var(m.K, m.I, initialize=0.0)
     m.tau = pe.Var(m.Kint, m.J, bounds=lambda m, k, j: (float(lo[j]), float(hi[j])),
                    initialize=0.0)
+    # state limits on every interior node (docs/model.md section 4)
+    lo_x = getattr(problem, "chi_min", None)
+    hi_x = getattr(problem, "chi_max", None)
+    for i in range(nx):
+        lo_i = None if lo_x is None or not np.isfinite(lo_x[i]) else float(lo_x[i])
+        hi_i = None if hi_x is None or not np.isfinite(hi_x[i]) else float(hi_x[i])
+        if lo_i is not None or hi_i is not None:
+            for k in range(1, N):
+                m.chi[k, i].setlb(lo_i)
+                m.chi[k, i].setub(hi_i)
     for i in range(nx):  # boundary conditions as lb = ub (see module docstring)
         m.chi[0, i].setlb(float(problem.chi0[i]))
         m.chi[0, i].setub(float(problem.chi0[i]))

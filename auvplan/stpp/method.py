@@ -20,7 +20,8 @@ from ..problem import Problem
 from ..ipopt import EvaluationError, minimize, violation
 from ..parallel import map_forked
 from ..result import CONVERGED, StppResult, StppStartOutcome
-from .shooting import ArcSystem, InvalidPoint, Shooting, pitch_domain
+from ..verify import STATE_TOLERANCE, state_violation
+from .shooting import ArcSystem, InvalidPoint, PathSamples, Shooting, pitch_domain
 from . import warmstart as ws
 
 def auv_system(problem: Problem) -> ArcSystem:
@@ -51,13 +52,15 @@ class _StppProblem:
             raise EvaluationError(str(exc)) from None
 
     def constraints(self, z):
-        return self._eval(z)[0]
+        value = self._eval(z)
+        return np.concatenate([value.final_state, value.path])
 
     def jacobian(self, z):
-        return self._eval(z)[1].ravel()
+        value = self._eval(z)
+        return np.vstack([value.jacobian, value.path_jacobian]).ravel()
 
     def jacobianstructure(self):
-        rows, cols = np.indices((self.sh.system.nx, self.sh.nz))
+        rows, cols = np.indices((self.sh.system.nx + self.sh.n_path, self.sh.nz))
         return rows.ravel(), cols.ravel()
 
     def intermediate(self, alg_mod, iter_count, *args):
@@ -66,7 +69,7 @@ class _StppProblem:
 
 
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
-                   settings: StppSettings, ramp: float = 0.0):
+                   settings: StppSettings, ramp: float = 0.0, limits=None):
     """Solve STPP_p from one start.
 
     Parameters
@@ -80,6 +83,9 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     settings : StppSettings
         Tolerances and iteration limit.
     ramp : float
+    limits : tuple of ndarray (chi_min, chi_max), optional
+        State limits, enforced at ``settings.path_samples`` points inside every
+        constant arc (docs/methods.md, "State limits").
 
     Returns
     -------
@@ -87,7 +93,8 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         ``status``, ``ipopt_status``, ``final_time``, ``durations``, ``thrusts``,
         ``iterations``, ``constraint_violation``, ``integrations``.
     """
-    sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol)
+    path = _path_samples(limits, settings.path_samples)
+    sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol, path=path)
     n = sh.n_arcs
     nu = system.nu
     z0 = sh.join(np.maximum(start[0], 0.0), np.clip(start[1], lo, hi))
@@ -95,11 +102,17 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     ub = np.concatenate([np.full(n, np.inf), np.tile(hi, n)])
     obj = _StppProblem(sh)
     xT = np.asarray(xT, float)
+    nx = len(xT)
+    cl, cu = xT, xT
+    if sh.path is not None:  # the sampled limits, arc by arc and sample by sample
+        reps = n * sh.path.samples
+        cl = np.concatenate([xT, np.tile(limits[0][sh.path.components], reps)])
+        cu = np.concatenate([xT, np.tile(limits[1][sh.path.components], reps)])
     options = {"hessian_approximation": "limited-memory", "tol": settings.tol,
                "constr_viol_tol": max(settings.tol, 1e-10), "mu_strategy": "adaptive",
                "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
     try:
-        out = minimize(obj, z0, lb, ub, xT, xT, options)
+        out = minimize(obj, z0, lb, ub, cl, cu, options)
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "final_time": float("nan"), "durations": start[0], "thrusts": start[1],
@@ -112,9 +125,37 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             "final_time": sh.final_time(z),
             "durations": durations, "thrusts": thrusts.reshape(n, nu),
             "iterations": obj.iterations,
-            "multipliers": out.mult_g,
-            "constraint_violation": violation(out.g, xT, xT),
+            "multipliers": out.mult_g[:nx],
+            "constraint_violation": violation(out.g, cl, cu),
             "integrations": sh.integrations}
+
+
+#: Re-solves with twice the path samples when the dense re-flight breaks a limit.
+PATH_REFINEMENTS = 2
+#: Points per arc of the dense re-flight that checks the limits.
+CHECK_POINTS_PER_ARC = 400
+
+
+def _dense_violation(sh, rec, problem) -> float:
+    """The largest violation of the state limits on a dense re-flight of a start's
+    plan (0 without limits, inf if the re-flight fails)."""
+    if not len(problem.state_limited):
+        return 0.0
+    try:
+        _, xx, _ = sh.simulate(sh.join(rec["durations"], rec["thrusts"]),
+                               points_per_segment=CHECK_POINTS_PER_ARC)
+    except InvalidPoint:
+        return float("inf")
+    return state_violation(problem, xx)[0]
+
+
+def _path_samples(limits, samples):
+    """The :class:`~.shooting.PathSamples` of state limits (None without any)."""
+    if limits is None:
+        return None
+    lo, hi = (np.asarray(a, float) for a in limits)
+    comps = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
+    return PathSamples(comps, int(samples)) if len(comps) else None
 
 
 def _solve_start(task, start):
@@ -122,7 +163,8 @@ def _solve_start(task, start):
     name, durations, thrusts = start
     t0 = time.perf_counter()
     rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
-                         problem.tau_max, p, (durations, thrusts), settings, ramp)
+                         problem.tau_max, p, (durations, thrusts), settings, ramp,
+                         limits=(problem.chi_min, problem.chi_max))
     rec.update(name=name, wall_time=time.perf_counter() - t0,
                initial_durations=durations, initial_thrusts=thrusts)
     return rec
@@ -204,6 +246,26 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     else:
         best = min(records, key=lambda r: r["constraint_violation"])
     sh = Shooting(system, problem.chi0, p, ramp, settings.rtol, settings.atol)
+    # state limits hold at the path samples; where the dense re-flight breaks them
+    # between samples, the best plan is solved again with twice the samples
+    samples = settings.path_samples
+    for _ in range(PATH_REFINEMENTS):
+        if best["status"] not in CONVERGED:
+            break
+        broken = _dense_violation(sh, best, problem)
+        if broken <= STATE_TOLERANCE["stpp"]:
+            break
+        samples *= 2
+        say(f"p = {p}: the limits are broken by {broken:.1e} between the path samples; "
+            f"again with {samples} samples per arc")
+        again = dataclasses.replace(settings, path_samples=samples)
+        rec = _solve_start((system, problem, p, again, ramp),
+                           (f"{best['name']}+samples{samples}", best["durations"],
+                            best["thrusts"]))
+        records.append(rec)
+        if rec["status"] not in CONVERGED:
+            break
+        best = rec
     z = sh.join(best["durations"], best["thrusts"])
     try:
         tt, xx, uu = sh.simulate(z)
@@ -211,10 +273,14 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     except InvalidPoint:
         tt, xx, uu = np.zeros(1), problem.chi0[None], np.zeros((1, 6))
         err = float("inf")
+    broken = _dense_violation(sh, best, problem) if np.isfinite(err) else 0.0
+    status = best["status"]
+    if status in CONVERGED and broken > STATE_TOLERANCE["stpp"]:
+        status = "not_converged"   # never passed off as a plan that obeys the limits
     starts = [StppStartOutcome(**{f.name: r[f.name] for f in dataclasses.fields(
         StppStartOutcome)}) for r in records]
     return StppResult(
-        status=best["status"], final_time=best["final_time"], switches=p,
+        status=status, final_time=best["final_time"], switches=p, state_violation=broken,
         durations=np.asarray(best["durations"]), thrusts=np.asarray(best["thrusts"]),
         ramp=ramp, terminal_error=err, time=tt, state=xx, control=uu, starts=starts,
         initial_guess={"name": best["name"], "durations": best["initial_durations"],

@@ -19,10 +19,20 @@ with A = dF/dx and B = dF/du from CasADi (one symbolic differentiation of the mo
 final state follows by the chain rule: J <- Phi J, then the arc's own columns get Psi
 (thrust) and F(x_end, tau^i) (duration). One integration gives the final state and
 its Jacobian; :class:`Shooting` caches it, since Ipopt asks for them separately.
+
+State limits (docs/methods.md, "State limits") are sampled: with ``path`` set, the
+limited components are also returned at M interior points t = s_m xi_i,
+s_m = m / (M + 1), of every constant arc, read from DOP853's dense output of the same
+integration, with exact derivatives
+
+    d x(s xi_i) / dz = Phi(s xi_i) J_i + [Psi(s xi_i) on tau^i] + [s F(x, tau^i) on xi_i],
+
+J_i the Jacobian of the arc's initial state.
 """
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from scipy.integrate import DOP853
@@ -30,6 +40,44 @@ from scipy.integrate import DOP853
 
 #: atol of the sensitivity components, relative to the state's atol.
 SENSITIVITY_ATOL_FACTOR = 1e4
+
+
+class ShootingValue(NamedTuple):
+    """What one integration of the arcs gives (:meth:`Shooting.evaluate`).
+
+    Attributes
+    ----------
+    final_state : ndarray, shape (nx,)
+    jacobian : ndarray, shape (nx, nz)
+    path : ndarray, shape (n_arcs * M * n_c,)
+        The limited components at the path samples (arc, sample, component order;
+        empty without ``path``).
+    path_jacobian : ndarray, shape (len(path), nz)
+    """
+
+    final_state: np.ndarray
+    jacobian: np.ndarray
+    path: np.ndarray
+    path_jacobian: np.ndarray
+
+
+class PathSamples(NamedTuple):
+    """State components sampled inside every constant arc.
+
+    Attributes
+    ----------
+    components : ndarray of int
+        Indices of the sampled state components.
+    samples : int
+        M, interior points per arc (at s_m = m / (M + 1) of its duration).
+    """
+
+    components: np.ndarray
+    samples: int
+
+    @property
+    def fractions(self) -> np.ndarray:
+        return np.arange(1, self.samples + 1) / (self.samples + 1)
 
 
 class InvalidPoint(Exception):
@@ -114,11 +162,14 @@ class Shooting:
         S, duration of each junction ramp, s (0: the thrust jumps).
     rtol, atol : float
         DOP853 tolerances.
+    path : PathSamples, optional
+        State components to sample inside every constant arc (state limits).
     """
 
     def __init__(self, system: ArcSystem, x0, switches: int, ramp: float = 0.0,
-                 rtol: float = 1e-11, atol: float = 1e-12):
+                 rtol: float = 1e-11, atol: float = 1e-12, path: PathSamples | None = None):
         self.system, self.x0 = system, np.asarray(x0, float)
+        self.path = path if path is not None and len(path.components) else None
         self.p, self.ramp, self.rtol, self.atol = int(switches), float(ramp), rtol, atol
         self.n_arcs = self.p + 1
         self.nz = self.n_arcs * (1 + system.nu)
@@ -140,9 +191,19 @@ class Shooting:
         return float(np.sum(self.split(z)[0]) + self.p * self.ramp)
 
     # -- integration -----------------------------------------------------------------
-    def _integrate(self, fun, y0, duration):
+    @property
+    def n_path(self) -> int:
+        """Number of path-sample values (0 without ``path``)."""
+        if self.path is None:
+            return 0
+        return self.n_arcs * self.path.samples * len(self.path.components)
+
+    def _integrate(self, fun, y0, duration, at=None):
+        """y(duration) of y' = fun(t, y), y(0) = y0; with ``at`` (increasing times in
+        (0, duration)) also y at those times from the dense output: (y_end, (len(at),
+        y.size))."""
         if duration <= 0.0:
-            return y0
+            return y0 if at is None else (y0, np.repeat(y0[None, :], len(at), axis=0))
         # step control led by the state: the sensitivities ride on the same steps with
         # an absolute tolerance SENSITIVITY_ATOL_FACTOR times looser (measured with the
         # defaults: 40 instead of 55 steps on a 5.5 s arc, state and sensitivities
@@ -155,24 +216,31 @@ class Shooting:
         # matter)
         solver = DOP853(fun, 0.0, y0, duration, rtol=self.rtol, atol=atol)
         domain = self.system.domain
+        samples, k = [], 0
         while solver.status == "running":
             message = solver.step()
             if solver.status == "failed":
                 raise InvalidPoint(f"integration failed: {message}")
             if domain is not None and domain(solver.y) <= 0.0:
                 raise InvalidPoint("the state left the model's valid domain")
+            if at is not None and k < len(at) and at[k] <= solver.t:
+                j = int(np.searchsorted(at, solver.t, side="right"))
+                samples.append(solver.dense_output()(at[k:j]).T)
+                k = j
         y = solver.y
         if not np.all(np.isfinite(y)):
             raise InvalidPoint("integration failed: a non-finite state")
-        return y
+        if at is None:
+            return y
+        return y, np.vstack(samples) if samples else np.zeros((0, y.size))
 
     def evaluate(self, z):
         """Final state and its Jacobian at z (cached).
 
         Returns
         -------
-        xf : ndarray, shape (nx,)
-        J : ndarray, shape (nx, nz)
+        ShootingValue
+            ``(final_state (nx,), jacobian (nx, nz), path, path_jacobian)``.
 
         Raises
         ------
@@ -201,10 +269,18 @@ class Shooting:
         x = self.x0.copy()
         J = np.zeros((nx, self.nz))
         eye = np.eye(nx).ravel(order="F")
+        path, path_J = [], []
         for i in range(n):
             # constant arc i
             y0 = np.concatenate([x, eye, np.zeros(nx * nu)])
-            y = self._integrate(sysm.arc_rhs(taus[i]), y0, xi[i])
+            if self.path is None:
+                y = self._integrate(sysm.arc_rhs(taus[i]), y0, xi[i])
+            else:
+                s = self.path.fractions
+                y, ys = self._integrate(sysm.arc_rhs(taus[i]), y0, xi[i], at=s * xi[i])
+                path_value, path_jac = self._path_rows(ys, s, J, i, taus[i])
+                path.append(path_value)
+                path_J.append(path_jac)
             x = y[:nx]
             Phi = y[nx:nx + nx * nx].reshape((nx, nx), order="F")
             Psi = y[nx + nx * nx:].reshape((nx, nu), order="F")
@@ -224,7 +300,27 @@ class Shooting:
                 J = Phi @ J
                 J[:, n + i * nu:n + (i + 1) * nu] += Psia
                 J[:, n + (i + 1) * nu:n + (i + 2) * nu] += Psib
-        return x, J
+        if self.path is None:
+            return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)))
+        return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J))
+
+    def _path_rows(self, ys, s, J_start, i, tau):
+        """Values and Jacobian rows of the path samples of constant arc i from the dense
+        states ys (M, 12 + 144 + 72) at t = s xi_i (module docstring)."""
+        sysm = self.system
+        nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
+        comps = self.path.components
+        values, rows = [], []
+        for m in range(len(s)):
+            x_m = ys[m, :nx]
+            Phi = ys[m, nx:nx + nx * nx].reshape((nx, nx), order="F")
+            Psi = ys[m, nx + nx * nx:].reshape((nx, nu), order="F")
+            Jm = Phi @ J_start
+            Jm[:, n + i * nu:n + (i + 1) * nu] += Psi
+            Jm[:, i] += s[m] * sysm.f(x_m, tau)
+            values.append(x_m[comps])
+            rows.append(Jm[comps])
+        return np.concatenate(values), np.vstack(rows)
 
     # -- re-integration ----------------------------------------------------------------
     def segments(self, z):
