@@ -3,7 +3,11 @@
 Each thrust component of an NLP control is cut into arcs on which it sits at its lower
 bound (``lower``), at its upper bound (``upper``) or strictly inside (``interior``: a
 transition or a singular arc). Arcs shorter than ``min_duration`` are merged into the
-previous arc (or the next one, at the start). STPP is warm-started from this.
+previous arc (or the next one, at the start), except where consecutive short arcs
+together last ``min_duration`` or more: such a stretch chatters between the bounds at
+the grid's frequency and is one ``interior`` (singular) arc. It is stored under
+``/structure`` in NLP result files and printed by ``auvplan show``; STPP's starts come
+from :func:`auvplan.stpp.warmstart.segment`.
 """
 from __future__ import annotations
 
@@ -72,6 +76,7 @@ def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None
                 arcs[-1][2] = k + 1
             else:
                 arcs.append([c, k, k + 1])
+        arcs = _chattering_as_interior(arcs, time, min_duration)
         merged = []
         for arc in arcs:
             short = time[arc[2]] - time[arc[1]] < min_duration
@@ -83,4 +88,27 @@ def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None
                 merged.append(list(arc))
         out[name] = [{"kind": names[c], "start": float(time[a]), "end": float(time[b]),
                       "mean": float(tau[a:b, j].mean())} for c, a, b in merged]
+    return out
+
+
+def _chattering_as_interior(arcs, time, min_duration):
+    """Replace each run of consecutive arcs shorter than ``min_duration`` that together
+    last at least ``min_duration`` by one interior arc ([code, first, end] lists)."""
+    out, group = [], []
+
+    def flush():
+        if group and time[group[-1][2]] - time[group[0][1]] >= min_duration \
+                and len({c for c, _, _ in group}) > 1:
+            out.append([0, group[0][1], group[-1][2]])
+        else:
+            out.extend(group)
+        group.clear()
+
+    for arc in arcs:
+        if time[arc[2]] - time[arc[1]] < min_duration:
+            group.append(arc)
+        else:
+            flush()
+            out.append(arc)
+    flush()
     return out

@@ -166,6 +166,23 @@ def test_switching_structure_of_paper_solution(paper100):
     assert s["X"][0]["kind"] == "upper"
 
 
+def test_chattering_is_a_singular_arc_not_a_bang_arc():
+    """A stretch that alternates between the bounds every interval (each piece shorter
+    than min_duration) is interior, between a true upper and a true lower arc."""
+    from auvplan.structure import switching_structure
+
+    N = 200                                 # h = 0.05 s, min_duration 1 % of T = 0.1 s
+    tau = np.zeros((N, 6))
+    tau[:60, 0] = 20.0
+    tau[60:140, 0] = np.where(np.arange(80) % 2, 20.0, -20.0)  # grid-frequency chatter
+    tau[140:, 0] = -20.0
+    lo, hi = np.full(6, -20.0), np.full(6, 20.0)
+    arcs = switching_structure(np.linspace(0.0, 10.0, N + 1), tau, lo, hi)["X"]
+    assert [a["kind"] for a in arcs] == ["upper", "interior", "lower"]
+    assert [a["start"] for a in arcs] == pytest.approx([0.0, 3.0, 7.0])
+    assert arcs[1]["mean"] == pytest.approx(0.0)
+
+
 @pytest.mark.skipif(not IpoptExecutableBackend.available(),
                     reason="no ipopt executable on PATH")
 def test_ipopt_executable_backend_agrees_with_casadi(paper100):
