@@ -111,8 +111,9 @@ def _step_function(model, k):
     """CasADi ``step(chi_k, tau_k, chi_k1, T) -> defect_k`` read from the model."""
     import casadi as ca
 
+    nu = model.nu
     chi_k = ca.SX.sym("chi_k", 12)
-    tau_k = ca.SX.sym("tau_k", 6)
+    tau_k = ca.SX.sym("tau_k", nu)
     chi_k1 = ca.SX.sym("chi_k1", 12)
     T = ca.SX.sym("T")
     inv_N = ca.SX.sym("inv_N")
@@ -120,7 +121,7 @@ def _step_function(model, k):
     for i in range(12):
         symbols[id(model.chi[k, i])] = chi_k[i]
         symbols[id(model.chi[k + 1, i])] = chi_k1[i]
-    for j in range(6):
+    for j in range(nu):
         symbols[id(model.tau[k, j])] = tau_k[j]
     cache = {}
     rows = []
@@ -130,35 +131,38 @@ def _step_function(model, k):
     return ca.Function("step", [chi_k, tau_k, chi_k1, T, inv_N], [ca.vertcat(*rows)])
 
 
-#: Rank of each local unknown z = (chi_k, tau_k, chi_k1, T) in the global ordering
-#: (T, chi_0..chi_N, tau_0..tau_N-1) of :class:`_MapCompiled`: the same for every k.
-_LOCAL_RANK = np.array(list(range(12)) + [100 + j for j in range(6)]
-                       + [12 + i for i in range(12)] + [-1])
+def _local_rank(nu: int) -> np.ndarray:
+    """Rank of each local unknown z = (chi_k, tau_k, chi_k1, T) in the global ordering
+    (T, chi_0..chi_N, tau_0..tau_N-1) of :class:`_MapCompiled`: the same for every k."""
+    return np.array(list(range(12)) + [100 + j for j in range(nu)]
+                    + [12 + i for i in range(12)] + [-1])
 
 
-def _step_derivatives(step):
+def _step_derivatives(step, nu: int):
     """Sparse Jacobian and Lagrangian-Hessian kernels of one step.
 
     Returns
     -------
     dict
         ``g(z) -> (12,)``, ``jac(z) -> nnz values`` and ``hess(z, lam) -> values`` of
-        the lower triangle (in the global ordering, :data:`_LOCAL_RANK`) of the
+        the lower triangle (in the global ordering, :func:`_local_rank`) of the
         Hessian of ``lam . g``, and their local (row, col) patterns, with
-        z = (chi_k, tau_k, chi_k1, T, 1/N) of length 32, differentiated in its first
-        31 entries (1/N is a parameter: one kernel serves every grid).
+        z = (chi_k, tau_k, chi_k1, T, 1/N) of length 26 + n_u, differentiated in all
+        but the last entry (1/N is a parameter: one kernel serves every grid).
     """
     import casadi as ca
 
-    z = ca.SX.sym("z", 32)
+    nz = 26 + nu
+    z = ca.SX.sym("z", nz)
     lam = ca.SX.sym("lam", 12)
-    g = step(z[0:12], z[12:18], z[18:30], z[30], z[31])
-    J = ca.jacobian(g, z[:31])
-    H = ca.hessian(ca.dot(lam, g), z[:31])[0]
+    g = step(z[0:12], z[12:12 + nu], z[12 + nu:24 + nu], z[24 + nu], z[25 + nu])
+    J = ca.jacobian(g, z[:nz - 1])
+    H = ca.hessian(ca.dot(lam, g), z[:nz - 1])[0]
     Jsp, Hsp = J.sparsity(), H.sparsity()
     Jr, Jc = Jsp.get_triplet()
     Hr, Hc = (np.array(a) for a in Hsp.get_triplet())
-    keep = np.flatnonzero(_LOCAL_RANK[Hr] >= _LOCAL_RANK[Hc])  # Ipopt takes one triangle
+    rank = _local_rank(nu)
+    keep = np.flatnonzero(rank[Hr] >= rank[Hc])  # Ipopt takes one triangle
     return {
         "g": ca.Function("g_step", [z], [g]),
         "jac": ca.Function("jac_step", [z], [J.nz[:]]),
@@ -179,7 +183,7 @@ class _Step(NamedTuple):
 
     kernels: dict
     T_bounds: tuple
-    tau_bounds: np.ndarray      # (6, 2)
+    tau_bounds: np.ndarray      # (n_u, 2)
     chi0_bounds: np.ndarray     # (12, 2), the first node's
     chi_bounds: np.ndarray      # (12, 2), an interior node's
     chiN_bounds: np.ndarray     # (12, 2), the last node's
@@ -198,19 +202,20 @@ def step_model(problem) -> _Step:
     if cached is not None and cached[0] is problem:
         return cached[1]
     model = tr.build_model(problem, 2)
-    if (model.nx, model.nu) != (12, 6):
+    if model.nx != 12:
         raise SolverError("the map backend is written for the 12-state vehicle")
+    nu = model.nu
     step = _step_function(model, 1)
     # the repeated block: interval 0, read from the model with its own variables, must
     # be the same function (checked at random arguments)
     probe = _step_function(model, 0)
     rng = np.random.default_rng(0)
-    args = [rng.normal(size=12), rng.normal(size=6), rng.normal(size=12), 7.3, 0.01]
+    args = [rng.normal(size=12), rng.normal(size=nu), rng.normal(size=12), 7.3, 0.01]
     if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
                        atol=1e-14):
         raise SolverError("interval 0 of the model is not the same block as interval 1")
-    out = _Step(kernels=_step_derivatives(step), T_bounds=_bounds(model.T),
-                tau_bounds=np.array([_bounds(model.tau[0, j]) for j in range(6)]),
+    out = _Step(kernels=_step_derivatives(step, nu), T_bounds=_bounds(model.T),
+                tau_bounds=np.array([_bounds(model.tau[0, j]) for j in range(nu)]),
                 chi0_bounds=np.array([_bounds(model.chi[0, i]) for i in range(12)]),
                 chi_bounds=np.array([_bounds(model.chi[1, i]) for i in range(12)]),
                 chiN_bounds=np.array([_bounds(model.chi[2, i]) for i in range(12)]))
@@ -225,7 +230,7 @@ def pyomo_order(model) -> tuple:
     constraints (defect k, component i), for loading its point into the model."""
     N = model.N
     variables = [model.T] + [model.chi[k, i] for k in range(N + 1) for i in range(12)] \
-        + [model.tau[k, j] for k in range(N) for j in range(6)]
+        + [model.tau[k, j] for k in range(N) for j in range(model.nu)]
     return variables, [model.defect[k, i] for k in range(N) for i in range(12)]
 
 
@@ -266,15 +271,17 @@ class _MapCompiled(Compiled):
 
         kernels = step.kernels
         self.options, self.N = options, N
+        nu = len(step.tau_bounds)
+        self.nu = nu
         n_chi = 12 * (N + 1)
         k = np.arange(N)
-        n = 1 + n_chi + 6 * N
+        n = 1 + n_chi + nu * N
         self.n, self.m = n, 12 * N
         self._tau = slice(1 + n_chi, n)
-        # global index of each local entry z = (chi_k, tau_k, chi_k1, T, 1/N): (N, 32);
-        # 1/N is read from one entry past the unknowns
+        # global index of each local entry z = (chi_k, tau_k, chi_k1, T, 1/N):
+        # (N, 26 + n_u); 1/N is read from one entry past the unknowns
         self.idx = np.vstack([1 + 12 * k + i for i in range(12)]
-                             + [1 + n_chi + 6 * k + j for j in range(6)]
+                             + [1 + n_chi + nu * k + j for j in range(nu)]
                              + [1 + 12 * (k + 1) + i for i in range(12)]
                              + [np.zeros(N, dtype=int), np.full(N, n)]).T.copy()
         self._xbuf = np.empty(n + 1)
@@ -288,7 +295,7 @@ class _MapCompiled(Compiled):
         Hr, Hc = kernels["hess_pattern"]
         self.hess_rows = self.idx[:, Hr].ravel()
         self.hess_cols = self.idx[:, Hc].ravel()
-        if np.any(self.hess_rows < self.hess_cols):  # _LOCAL_RANK is the global order
+        if np.any(self.hess_rows < self.hess_cols):  # _local_rank is the global order
             raise SolverError("the step Hessian is not in the lower triangle")
         self._n_step_hess = len(self.hess_rows)
         # the smoothing term rho sum_k sum_j phi((tau_k+1,j - tau_k,j) / r_j) of the
@@ -298,13 +305,13 @@ class _MapCompiled(Compiled):
         self.smoothing = float(smoothing)
         self._scales = tr.variation_scales(problem)
         if self.smoothing > 0:
-            tau_idx = (1 + n_chi + 6 * k[:, None] + np.arange(6)[None, :])
+            tau_idx = (1 + n_chi + nu * k[:, None] + np.arange(nu)[None, :])
             self.hess_rows = np.concatenate([self.hess_rows, tau_idx.ravel(),
                                              tau_idx[1:].ravel()])
             self.hess_cols = np.concatenate([self.hess_cols, tau_idx.ravel(),
                                              tau_idx[:-1].ravel()])
         # preallocated buffers: gathered unknowns, multipliers, outputs
-        self._Zbuf = np.empty((N, 32))
+        self._Zbuf = np.empty((N, 26 + nu))
         self._g = np.empty((N, 12))
         self._jac = np.empty((N, len(Jr)))
         self._hess = np.empty((N, len(Hr)))
@@ -335,9 +342,9 @@ class _MapCompiled(Compiled):
         """The current point and multipliers as an :class:`~auvplan.nlp.transcription.Iterate`."""
         N, x = self.N, self.x
         return tr.Iterate(float(x[0]), x[1:1 + 12 * (N + 1)].reshape(N + 1, 12).copy(),
-                          x[self._tau].reshape(N, 6).copy(),
+                          x[self._tau].reshape(N, self.nu).copy(),
                           self.mult_g.reshape(N, 12).copy(),
-                          self.bound_dual[self._tau].reshape(N, 6).copy())
+                          self.bound_dual[self._tau].reshape(N, self.nu).copy())
 
     # -- evaluation (also used by the tests) ------------------------------------------
     def _Z(self, x):
@@ -354,10 +361,10 @@ class _MapCompiled(Compiled):
         L = np.ascontiguousarray(lam, float).reshape(self.N, 12)
         values = self.hess_grid(self._hess, self._Z(x), L).ravel()
         if self.smoothing > 0:
-            tau = x[self._tau].reshape(self.N, 6)
+            tau = x[self._tau].reshape(self.N, self.nu)
             c = (obj_factor * self.smoothing / self._scales ** 2
-                 * tr.variation_terms(tau, self._scales)[2])          # (N - 1, 6)
-            diag = np.zeros((self.N, 6))
+                 * tr.variation_terms(tau, self._scales)[2])          # (N - 1, n_u)
+            diag = np.zeros((self.N, self.nu))
             diag[:-1] += c
             diag[1:] += c
             return np.concatenate([values, diag.ravel(), -c.ravel()])
@@ -379,7 +386,7 @@ class _MapCompiled(Compiled):
     def objective(self, x):
         J = float(x[0])
         if self.smoothing > 0:
-            J += self.smoothing * tr.control_variation(x[self._tau].reshape(self.N, 6),
+            J += self.smoothing * tr.control_variation(x[self._tau].reshape(self.N, self.nu),
                                                        self._scales)
         return J
 
@@ -387,9 +394,9 @@ class _MapCompiled(Compiled):
         g = np.zeros(len(x))
         g[0] = 1.0
         if self.smoothing > 0:  # d/dtau of rho sum phi((tau_k+1 - tau_k) / r)
-            tau = x[self._tau].reshape(self.N, 6)
+            tau = x[self._tau].reshape(self.N, self.nu)
             d = self.smoothing / self._scales * tr.variation_terms(tau, self._scales)[1]
-            grad = np.zeros((self.N, 6))
+            grad = np.zeros((self.N, self.nu))
             grad[:-1] -= d
             grad[1:] += d
             g[self._tau] = grad.ravel()
