@@ -35,6 +35,53 @@ MAX_BOUNDARY_PITCH = math.pi / 2 - 1e-3
 
 # --------------------------------------------------------------------------- vehicle
 @dataclass(frozen=True)
+class Thruster:
+    """One actuator of a vehicle (vehicle key ``thrusters``; docs/model.md section 2).
+
+    Either a propeller at ``position`` pushing along ``direction`` (body frame), whose
+    force d u and moment (r x d) u enter tau, or, with ``axis``, an idealised pure
+    body force or moment (the paper's actuators).
+
+    Attributes
+    ----------
+    name : str
+    min, max : float
+        Bounds on its force u, N (N m for an axis K, M or N).
+    axis : str
+        One of X, Y, Z, K, M, N, or "" for a propeller.
+    position, direction : tuple of float
+        r (m) and the direction d (normalised where used) in the body frame; empty for
+        an axis.
+    """
+
+    name: str
+    min: float
+    max: float
+    axis: str = ""
+    position: tuple = ()
+    direction: tuple = ()
+
+    @property
+    def column(self) -> np.ndarray:
+        """Its column of the allocation B (tau = B u), shape (6,)."""
+        if self.axis:
+            return np.eye(6)[CONTROL_NAMES.index(self.axis)]
+        d = np.asarray(self.direction, float)
+        d = d / np.linalg.norm(d)
+        return np.concatenate([d, np.cross(np.asarray(self.position, float), d)])
+
+    def to_dict(self) -> dict:
+        out = {"name": self.name}
+        if self.axis:
+            out["axis"] = self.axis
+        else:
+            out["position"] = list(self.position)
+            out["direction"] = list(self.direction)
+        out.update(min=self.min, max=self.max)
+        return out
+
+
+@dataclass(frozen=True)
 class Vehicle:
     """Physical parameters of a 6-DOF AUV (Fossen's notation, SI units).
 
@@ -55,8 +102,11 @@ class Vehicle:
         (X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot); M_A = -diag(added_mass).
     damping_linear, damping_quadratic : ndarray, shape (6,)
         (X_u, ..., N_r) and (X_uu, ..., N_rr), negative for dissipation.
-    thrust_min, thrust_max : ndarray, shape (6,)
-        Bounds on tau, N and N m.
+    thrust_min, thrust_max : ndarray, shape (n_u,)
+        Bounds on the controls: tau itself (n_u = 6, N and N m), or, for a vehicle with
+        ``thrusters``, each thruster's force.
+    thrusters : tuple of Thruster
+        Empty: the controls are the six body forces and moments tau.
     """
 
     name: str
@@ -71,25 +121,49 @@ class Vehicle:
     damping_quadratic: np.ndarray
     thrust_min: np.ndarray
     thrust_max: np.ndarray
+    thrusters: tuple = ()
 
     @property
     def weight(self) -> float:
         """W = m g, in N."""
         return self.mass * self.gravity
 
+    @property
+    def allocation(self) -> np.ndarray:
+        """B, shape (6, n_u): tau = B u (the identity without thrusters)."""
+        if not self.thrusters:
+            return np.eye(6)
+        return np.column_stack([t.column for t in self.thrusters])
+
+    @property
+    def control_names(self) -> tuple:
+        """The names of the controls: X ... N, or the thrusters' names."""
+        return tuple(t.name for t in self.thrusters) or CONTROL_NAMES
+
+    @property
+    def control_units(self) -> tuple:
+        if not self.thrusters:
+            return CONTROL_UNITS
+        return tuple("N m" if t.axis in ("K", "M", "N") else "N" for t in self.thrusters)
+
     def to_dict(self) -> dict:
         """The vehicle as plain data, in the vehicle-file schema (``buoyancy`` form)."""
         out = {"name": self.name, "mass": self.mass, "gravity": self.gravity,
                "buoyancy": self.buoyancy}
         for f in dataclasses.fields(self)[4:]:
+            if f.name == "thrusters" or (self.thrusters and f.name.startswith("thrust_")):
+                continue
             out[f.name] = np.asarray(getattr(self, f.name)).tolist()
+        if self.thrusters:
+            out["thrusters"] = [t.to_dict() for t in self.thrusters]
         return out
 
     def __eq__(self, other):
         if not isinstance(other, Vehicle):
             return NotImplemented
-        return all(np.array_equal(getattr(self, f.name), getattr(other, f.name))
-                   for f in dataclasses.fields(self))
+        return self.thrusters == other.thrusters and all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name))
+            for f in dataclasses.fields(self) if f.name != "thrusters")
 
     __hash__ = None
 
@@ -425,10 +499,11 @@ def _is_spd(a: np.ndarray) -> bool:
 
 _VEHICLE_KEYS = ("name", "mass", "gravity", "net_buoyancy", "buoyancy", "inertia",
                  "center_of_gravity", "center_of_buoyancy", "added_mass", "damping_linear",
-                 "damping_quadratic", "thrust_min", "thrust_max", "description")
+                 "damping_quadratic", "thrust_min", "thrust_max", "thrusters",
+                 "description")
 _VEHICLE_REQUIRED = ("mass", "inertia", "center_of_gravity", "center_of_buoyancy",
-                     "added_mass", "damping_linear", "damping_quadratic", "thrust_min",
-                     "thrust_max")
+                     "added_mass", "damping_linear", "damping_quadratic")
+_THRUSTER_KEYS = ("name", "axis", "position", "direction", "min", "max")
 
 
 def _vehicle(chk: _Checker, data, default_name: str) -> Vehicle:
@@ -455,8 +530,20 @@ def _vehicle(chk: _Checker, data, default_name: str) -> Vehicle:
         raise chk.error("inertia", "must be symmetric positive definite")
     vec = {k: chk.vector(data, k, 3) for k in ("center_of_gravity", "center_of_buoyancy")}
     vec.update({k: chk.vector(data, k, 6) for k in ("added_mass", "damping_linear",
-                                                    "damping_quadratic", "thrust_min",
-                                                    "thrust_max")})
+                                                    "damping_quadratic")})
+    thrusters = ()
+    if "thrusters" in data:
+        if "thrust_min" in data or "thrust_max" in data:
+            raise chk.error("thrusters", "give either 'thrusters' or 'thrust_min' and "
+                                         "'thrust_max', not both")
+        thrusters = _thrusters(chk, data)
+        vec["thrust_min"] = np.array([t.min for t in thrusters])
+        vec["thrust_max"] = np.array([t.max for t in thrusters])
+    else:
+        for key in ("thrust_min", "thrust_max"):
+            if key not in data:
+                raise chk.error(None, f"missing key '{key}' (or give 'thrusters')")
+        vec.update({k: chk.vector(data, k, 6) for k in ("thrust_min", "thrust_max")})
     for key in ("damping_linear", "damping_quadratic"):
         if np.any(vec[key] > 0):
             i = int(np.argmax(vec[key] > 0))
@@ -469,13 +556,54 @@ def _vehicle(chk: _Checker, data, default_name: str) -> Vehicle:
             i, f"thrust_max ({vec['thrust_max'][i]:g}) must be larger than thrust_min "
                f"({vec['thrust_min'][i]:g}) for {CONTROL_NAMES[i]}")
     vehicle = Vehicle(name=name, mass=mass, gravity=gravity, buoyancy=buoyancy,
-                      inertia=inertia, **vec)
+                      inertia=inertia, thrusters=thrusters, **vec)
     from .model import VehicleModel  # the mass matrix is the model's business
 
     if not _is_spd(VehicleModel(vehicle).M):
         raise chk.error("added_mass", "the total mass matrix M = M_RB + M_A is not "
                                       "symmetric positive definite")
     return vehicle
+
+
+def _thrusters(chk: _Checker, data) -> tuple:
+    """The vehicle key ``thrusters``: a list of propellers ({name, position, direction,
+    min, max}) or idealised axes ({name, axis, min, max})."""
+    value = data["thrusters"]
+    if not isinstance(value, list) or not value:
+        raise chk.error("thrusters", f"must be a non-empty list of thrusters, not "
+                                     f"{_kind(value)}")
+    sub = chk.sub("thrusters")
+    out, names = [], set()
+    for k, item in enumerate(value):
+        one = sub.sub(k)
+        one.mapping(item, _THRUSTER_KEYS, ("name", "min", "max"))
+        name = one.string(item, "name")
+        if name in names:
+            raise one.error("name", f"thruster name {name!r} is used twice")
+        names.add(name)
+        lo, hi = one.number(item, "min"), one.number(item, "max")
+        if not lo < hi:
+            raise one.error("max", f"max ({hi:g}) must be larger than min ({lo:g})")
+        if ("axis" in item) == ("position" in item or "direction" in item):
+            raise one.error(None, "give either 'axis' (X, Y, Z, K, M or N) or "
+                                  "'position' and 'direction'")
+        if "axis" in item:
+            axis = one.string(item, "axis")
+            if axis not in CONTROL_NAMES:
+                raise one.error("axis", f"must be one of {', '.join(CONTROL_NAMES)}, "
+                                        f"not {axis!r}")
+            out.append(Thruster(name, lo, hi, axis=axis))
+            continue
+        for key in ("position", "direction"):
+            if key not in item:
+                raise one.error(None, f"missing key '{key}'")
+        r, d = one.vector(item, "position", 3), one.vector(item, "direction", 3)
+        norm = float(np.linalg.norm(d))
+        if norm == 0:
+            raise one.error("direction", "must not be the zero vector")
+        out.append(Thruster(name, lo, hi, position=tuple(map(float, r)),
+                            direction=tuple(map(float, d))))
+    return tuple(out)
 
 
 def _state(chk: _Checker, data, key) -> np.ndarray:

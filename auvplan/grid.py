@@ -32,6 +32,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import eigh
 
+from .problem import body_thrust_range
+
 #: Heun's stability interval on the negative real axis: h lambda <= 2.
 HEUN_BOUND = 2.0
 #: Default fraction of :data:`HEUN_BOUND` a grid may use (h lambda <= 1.5).
@@ -101,7 +103,8 @@ def steady_speeds(problem) -> np.ndarray:
         m/s for (u, v, w), rad/s for (p, q, r).
     """
     v = problem.model.vehicle
-    F = np.maximum(np.abs(problem.tau_max), np.abs(problem.tau_min))
+    lo, hi = body_thrust_range(problem)
+    F = np.maximum(np.abs(hi), np.abs(lo))
     return steady_speed(F, v.damping_linear, v.damping_quadratic)
 
 

@@ -162,6 +162,22 @@ def _common_attrs(fh, result, method, extra=None):
     fh.create_dataset("config/mission", data=result.mission_yaml)
 
 
+def _control_labels(result, width: int) -> tuple:
+    """(names, units) of the controls of a result: X ... N, or its vehicle's thrusters
+    (read from the stored mission)."""
+    try:
+        vehicle = (yaml.safe_load(result.mission_yaml) or {}).get("vehicle", {})
+    except yaml.YAMLError:
+        vehicle = {}
+    thrusters = vehicle.get("thrusters") if isinstance(vehicle, dict) else None
+    if thrusters and len(thrusters) == width:
+        return (tuple(t["name"] for t in thrusters),
+                tuple("N m" if t.get("axis") in ("K", "M", "N") else "N" for t in thrusters))
+    if width == len(CONTROL_NAMES):
+        return CONTROL_NAMES, CONTROL_UNITS
+    return tuple(f"u{j}" for j in range(width)), ("",) * width
+
+
 def _trajectory(fh, result):
     name = "trajectory" if result.converged else "last_iterate"
     g = fh.require_group(name)
@@ -174,8 +190,9 @@ def _trajectory(fh, result):
     # the component axes as labelled dimension scales: xarray (h5netcdf) then opens
     # the group with named dimensions and coordinates
     labels = {}
+    control_names, control_units = _control_labels(result, np.shape(result.control)[1])
     for axis, names, units in (("state_component", STATE_NAMES, STATE_UNITS),
-                               ("thrust_component", CONTROL_NAMES, CONTROL_UNITS)):
+                               ("thrust_component", control_names, control_units)):
         d = g.create_dataset(axis, data=np.array(names, dtype=h5py.string_dtype()))
         d.attrs["units_of_each"] = list(units)
         d.make_scale(axis)
@@ -186,8 +203,8 @@ def _trajectory(fh, result):
     s.dims[0].attach_scale(t)
     s.dims[1].attach_scale(labels["state_component"])
     c = g.create_dataset("control", data=result.control)
-    c.attrs["units"] = list(CONTROL_UNITS)
-    c.attrs["names"] = list(CONTROL_NAMES)
+    c.attrs["units"] = list(control_units)
+    c.attrs["names"] = list(control_names)
     c.dims[1].attach_scale(labels["thrust_component"])
     if c.shape[0] == t.shape[0]:
         c.attrs["piecewise"] = "sampled at time"
@@ -269,8 +286,9 @@ def write_stpp(path, result, attrs=None) -> Path:
         d = fh.create_dataset(f"{base}arcs/duration", data=result.durations)
         d.attrs["units"] = "s"
         t = fh.create_dataset(f"{base}arcs/thrust", data=result.thrusts)
-        t.attrs["units"] = list(CONTROL_UNITS)
-        t.attrs["names"] = list(CONTROL_NAMES)
+        names, units = _control_labels(result, np.shape(result.thrusts)[1])
+        t.attrs["units"] = list(units)
+        t.attrs["names"] = list(names)
         r = fh.create_dataset(f"{base}arcs/ramp", data=float(result.ramp))
         r.attrs["units"] = "s"
         _trajectory(fh, result)

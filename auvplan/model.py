@@ -179,8 +179,11 @@ class VehicleModel:
     M : ndarray, shape (6, 6)
         M = M_RB + M_A, kg and kg m^2.
     Minv : ndarray, shape (6, 6)
-    G : ndarray, shape (12, 6)
-        The constant control fields [0; M^-1].
+    B : ndarray, shape (6, n_u)
+        The thruster allocation tau = B u (the identity for a vehicle without
+        ``thrusters``: then u = tau).
+    G : ndarray, shape (12, n_u)
+        The constant control fields [0; M^-1 B].
     """
 
     def __init__(self, vehicle: Vehicle):
@@ -193,7 +196,11 @@ class VehicleModel:
         self.M = M_RB + M_A
         self.Minv = np.linalg.inv(self.M)
         self.Minv[np.abs(self.Minv) < 1e-15 * np.abs(self.Minv).max()] = 0.0
-        self.G = np.vstack([np.zeros((6, 6)), self.Minv])
+        self.B = vehicle.allocation
+        self.n_controls = self.B.shape[1]
+        # u enters through tau = B u; None: u is tau (no allocation to apply)
+        self._B = None if not vehicle.thrusters else self.B.tolist()
+        self.G = np.vstack([np.zeros((6, self.n_controls)), self.Minv @ self.B])
         W, B = vehicle.weight, vehicle.buoyancy
         self._WB = W - B
         # moments of weight about buoyancy: (x_G W - x_B B, y_G W - y_B B, z_G W - z_B B)
@@ -272,8 +279,9 @@ class VehicleModel:
         ----------
         chi : sequence of 12
             (eta, nu).
-        tau : sequence of 6
-            Thrust (X, Y, Z, K, M, N), N and N m.
+        tau : sequence of n_u
+            The controls u: the thrust (X, Y, Z, K, M, N), N and N m, or for a vehicle
+            with thrusters their forces (tau = B u).
         ops : namespace, optional
             Elementary functions; found from the argument types when omitted.
 
@@ -287,6 +295,8 @@ class VehicleModel:
         c = self.coriolis(nu, ops)
         d = self.damping(nu, ops)
         g = self.restoring(eta, ops)
+        if self._B is not None:                       # tau = B u (docs/model.md s. 2)
+            tau = [_lin(row, tau) for row in self._B]
         # M nu_dot = tau - C nu - D nu - g
         force = [tau[i] - c[i] - d[i] - g[i] for i in range(6)]
         return kinematics(eta, nu, ops) + [_lin(row, force) for row in self._Minv]
@@ -297,7 +307,7 @@ class VehicleModel:
         Parameters
         ----------
         chi : array_like, shape (12,) or (12, K)
-        tau : array_like, shape (6,) or (6, K)
+        tau : array_like, shape (n_u,) or (n_u, K)
 
         Returns
         -------
@@ -317,11 +327,12 @@ class VehicleModel:
         return 0.5 * np.einsum("i...,ij,j...->...", nu, self.M, nu)
 
     def casadi_rhs(self):
-        """The state equation as a CasADi function ``F(chi[12], tau[6]) -> chi_dot[12]``."""
+        """The state equation as a CasADi function ``F(chi[12], tau[n_u]) -> chi_dot[12]``."""
         import casadi
 
+        n = self.n_controls
         chi = casadi.SX.sym("chi", 12)
-        tau = casadi.SX.sym("tau", 6)
-        out = self.rhs([chi[i] for i in range(12)], [tau[i] for i in range(6)])
+        tau = casadi.SX.sym("tau", n)
+        out = self.rhs([chi[i] for i in range(12)], [tau[i] for i in range(n)])
         return casadi.Function("rhs", [chi, tau], [casadi.vertcat(*out)], ["chi", "tau"],
                                ["chi_dot"])

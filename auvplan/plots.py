@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS, load_mission_text
+from .config import STATE_NAMES, STATE_UNITS, load_mission_text
 
 _GREEK = {"phi": r"$\phi$", "theta": r"$\theta$", "psi": r"$\psi$"}
 
@@ -37,7 +37,7 @@ def plot_results(results, path, title=None):
     Returns
     -------
     matplotlib.figure.Figure
-        With 18 axes (12 state, 6 control).
+        With 12 state axes and one per control (6 for body forces and moments).
     """
     import matplotlib
 
@@ -45,11 +45,17 @@ def plot_results(results, path, title=None):
     import matplotlib.pyplot as plt
 
     mission = load_mission_text(results[0].mission_yaml)
-    lo, hi = mission.vehicle.thrust_min, mission.vehicle.thrust_max
-    fig, axes = plt.subplots(6, 3, figsize=(14, 16), sharex=True, constrained_layout=True)
-    # rows 0-1: eta, rows 2-3: nu, rows 4-5: tau
+    vehicle = mission.vehicle
+    lo, hi = vehicle.thrust_min, vehicle.thrust_max
+    names, units = vehicle.control_names, vehicle.control_units
+    rows = 4 + -(-len(names) // 3)
+    fig, axes = plt.subplots(rows, 3, figsize=(14, 16 * rows / 6), sharex=True,
+                             constrained_layout=True)
+    # rows 0-1: eta, rows 2-3: nu, then the controls (tau, or the thruster forces)
     state_axes = [axes[r, c] for r in range(4) for c in range(3)]
-    control_axes = [axes[r, c] for r in range(4, 6) for c in range(3)]
+    control_axes = [axes[r, c] for r in range(4, rows) for c in range(3)][:len(names)]
+    for ax in [axes[r, c] for r in range(4, rows) for c in range(3)][len(names):]:
+        ax.set_visible(False)
     for result in results:
         label = _label(result)
         for i, ax in enumerate(state_axes):
@@ -67,12 +73,13 @@ def plot_results(results, path, title=None):
     for j, ax in enumerate(control_axes):
         ax.axhline(lo[j], color="k", ls="--", lw=0.8)
         ax.axhline(hi[j], color="k", ls="--", lw=0.8)
-        ax.set_ylabel(f"$\\tau_{{{CONTROL_NAMES[j]}}}$ ({CONTROL_UNITS[j]})")
+        label = f"$\\tau_{{{names[j]}}}$" if not vehicle.thrusters else names[j]
+        ax.set_ylabel(f"{label} ({units[j]})")
         ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     axes[0, 0].legend(fontsize=8, loc="best")
-    fig.suptitle(title or f"mission {mission.name}: states (rows 1-4) and thrust (rows 5-6, "
+    fig.suptitle(title or f"mission {mission.name}: states (rows 1-4) and controls (below, "
                           "bounds and state limits dashed)")
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -76,7 +76,7 @@ class PmpReport:
                 "singular_arcs": self.singular_arcs}
 
 
-def check(result, problem=None, names=CONTROL_NAMES, bound_tol=1e-3) -> PmpReport:
+def check(result, problem=None, names=None, bound_tol=1e-3) -> PmpReport:
     """The Pontryagin diagnostics of an NLP result.
 
     Parameters
@@ -90,6 +90,7 @@ def check(result, problem=None, names=CONTROL_NAMES, bound_tol=1e-3) -> PmpRepor
     """
     if problem is None:
         problem = Problem.from_mission(load_mission_text(result.mission_yaml))
+    names = _names(problem, names)
     return _diagnose(problem, result.time[:-1], np.diff(result.time), result.time[:-1],
                      result.costate, result.state[:-1], result.control, names, bound_tol)
 
@@ -140,7 +141,14 @@ def _diagnose(problem, start, duration, at, costate, state, control, names,
                      singular_arcs=singular)
 
 
-def check_stpp(result, problem=None, sub: int = 40, names=CONTROL_NAMES,
+def _names(problem, names):
+    """The controls' names: given, the problem's (thrusters), or X ... N."""
+    if names is not None:
+        return tuple(names)
+    return tuple(getattr(problem, "control_names", CONTROL_NAMES))
+
+
+def check_stpp(result, problem=None, sub: int = 40, names=None,
                bound_tol=1e-3) -> PmpReport:
     """The same diagnostics for an STPP plan, from its terminal multipliers.
 
@@ -174,7 +182,8 @@ def check_stpp(result, problem=None, sub: int = 40, names=CONTROL_NAMES,
     lams = np.array(lams[::-1])
     xs = np.array([x for x, _ in sh.trace])                     # states at piece ends
     t_end = np.cumsum(d)
-    return _diagnose(problem, t_end - d, d, t_end, lams, xs, u, names, bound_tol)
+    return _diagnose(problem, t_end - d, d, t_end, lams, xs, u, _names(problem, names),
+                     bound_tol)
 
 
 def write(path, report: PmpReport):
@@ -207,20 +216,21 @@ def plot(result, report: PmpReport, path):
     import matplotlib.pyplot as plt
 
     n = report.switching.shape[1]
+    names = list(report.consistency) or list(CONTROL_NAMES[:n])
     fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n), sharex=True,
                              constrained_layout=True)
     for j, ax in enumerate(np.atleast_1d(axes)):
         ax.step(result.time[:-1], result.control[:, j], where="post", color="C0",
                 label="thrust")
-        ax.set_ylabel(f"$\\tau_{{{CONTROL_NAMES[j]}}}$", color="C0")
+        ax.set_ylabel(f"{names[j]} (control)", color="C0")
         ax2 = ax.twinx()
         ax2.plot(report.time, report.switching[:, j], color="C3", label="$\\varphi$")
         ax2.axhline(0, color="C3", lw=0.6, ls=":")
-        ax2.set_ylabel(f"$\\varphi_{{{CONTROL_NAMES[j]}}}$", color="C3")
-        for a, b in report.singular_arcs.get(CONTROL_NAMES[j], []):
+        ax2.set_ylabel(f"switching function of {names[j]}", color="C3")
+        for a, b in report.singular_arcs.get(names[j], []):
             ax.axvspan(a, b, color="0.85", zorder=0)
-        ax.set_title(f"{CONTROL_NAMES[j]}: consistency "
-                     f"{report.consistency.get(CONTROL_NAMES[j], float('nan')):.3f}",
+        ax.set_title(f"{names[j]}: consistency "
+                     f"{report.consistency.get(names[j], float('nan')):.3f}",
                      fontsize=9, loc="left")
     np.atleast_1d(axes)[-1].set_xlabel("time (s)")
     fig.suptitle(f"switching functions and thrust (H = {report.hamiltonian_mean:.4f}, "

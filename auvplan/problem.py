@@ -41,6 +41,22 @@ class Problem:
     chi_max: np.ndarray = field(default_factory=lambda: np.full(12, np.inf))
 
     @property
+    def control_names(self) -> tuple:
+        """X ... N, or the vehicle's thruster names."""
+        vehicle = getattr(self.model, "vehicle", None)
+        if vehicle is not None:
+            return vehicle.control_names
+        return tuple(f"u{j}" for j in range(len(self.tau_min)))
+
+    @property
+    def body_thrust_range(self) -> tuple:
+        """(lowest, highest) body force and moment per axis X ... N that the controls
+        can give on their own, shape (6,) each: tau = B u over the box of u."""
+        B = np.asarray(getattr(self.model, "B", np.eye(len(self.tau_min))), float)
+        a, b = B * np.asarray(self.tau_min, float), B * np.asarray(self.tau_max, float)
+        return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
+
+    @property
     def state_limited(self) -> np.ndarray:
         """Indices of the state components with a finite limit."""
         return np.flatnonzero(np.isfinite(self.chi_min) | np.isfinite(self.chi_max))
@@ -62,3 +78,12 @@ class Problem:
     def rhs(self, chi, tau):
         """chi' = f(chi) + G tau, on any argument type the model accepts."""
         return self.model.rhs(chi, tau)
+
+
+def body_thrust_range(problem) -> tuple:
+    """:attr:`Problem.body_thrust_range` of any problem-like object (its control bounds
+    taken as body forces when it has no allocation)."""
+    rng = getattr(problem, "body_thrust_range", None)
+    if rng is not None:
+        return rng
+    return np.asarray(problem.tau_min, float), np.asarray(problem.tau_max, float)

@@ -31,6 +31,8 @@ import math
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from .problem import body_thrust_range
+
 
 def restoring_bounds(model) -> np.ndarray:
     """Upper bounds of |g_i(eta)| over all attitudes, shape (6,) (N, N m)."""
@@ -44,7 +46,8 @@ def energy_bound(problem) -> float:
     (module docstring); ``inf`` when a degree of freedom has no damping."""
     model = problem.model
     v = model.vehicle
-    F = np.maximum(np.abs(problem.tau_max), np.abs(problem.tau_min)) + restoring_bounds(model)
+    lo, hi = body_thrust_range(problem)
+    F = np.maximum(np.abs(hi), np.abs(lo)) + restoring_bounds(model)
     c1 = np.abs(np.asarray(v.damping_linear, float))
     c2 = np.abs(np.asarray(v.damping_quadratic, float))
     a = np.abs(model.M).sum(axis=1)
@@ -81,14 +84,41 @@ def kinetic_energy(problem, chi) -> float:
     return float(0.5 * nu @ problem.model.M @ nu)
 
 
+def blind_axes(problem) -> str:
+    """Why thrusters that give no force or moment along some body axes cannot fly the
+    mission, or ``""``. Necessary conditions (docs/methods.md, "Missions that cannot be
+    flown"): a position change needs some force; an attitude change needs some moment;
+    a depth change needs heave force or a roll or pitch moment to tilt another force
+    into the vertical."""
+    lo, hi = body_thrust_range(problem)
+    none = np.abs(hi - lo) <= 1e-12 * max(float(np.max(hi - lo)), 1.0)
+    names = ("X", "Y", "Z", "K", "M", "N")
+    d = np.asarray(problem.chiT, float)[:6] - np.asarray(problem.chi0, float)[:6]
+    if none[:3].all() and np.any(d[:3] != 0):
+        return (f"the thrusters give no force along any body axis, but the mission moves "
+                f"the vehicle by ({d[0]:g}, {d[1]:g}, {d[2]:g}) m")
+    if none[3:].all() and np.any(d[3:] != 0):
+        return ("the thrusters give no moment about any body axis, but the mission "
+                "changes the attitude")
+    if none[2] and none[3] and none[4] and d[2] != 0:
+        return (f"the thrusters give no {names[2]} force and no {names[3]} or "
+                f"{names[4]} moment to tilt another force into the vertical, but the "
+                f"mission changes the depth by {d[2]:g} m")
+    return ""
+
+
 def unreachable(problem) -> str:
     """Why the mission cannot be flown, or ``""`` when the necessary conditions hold.
 
-    Checked: the final kinetic energy against :func:`energy_bound` (and the initial
-    kinetic energy, which may be higher).
+    Checked: the thrusters' blind axes (:func:`blind_axes`), and the final kinetic
+    energy against :func:`energy_bound` (and the initial kinetic energy, which may be
+    higher).
     """
     if getattr(problem.model, "vehicle", None) is None or len(problem.chiT) != 12:
         return ""
+    reason = blind_axes(problem)
+    if reason:
+        return reason
     K_T = kinetic_energy(problem, problem.chiT)
     if K_T == 0.0:
         return ""

@@ -65,6 +65,22 @@ _VEHICLE_PROPERTIES = {
     "thrust_min": _vector(6, "lower thrust bounds X, Y, Z (N), K, M, N (N m)"),
     "thrust_max": _vector(6, "upper thrust bounds X, Y, Z (N), K, M, N (N m), each "
                              "above thrust_min"),
+    "thrusters": {
+        "type": "array", "minItems": 1,
+        "description": "the actuators instead of thrust_min/thrust_max: tau = B u, the "
+                       "controls u are the thrusters' forces",
+        "items": {"type": "object", "additionalProperties": False,
+                  "required": ["name", "min", "max"],
+                  "properties": {
+                      "name": {"type": "string", "minLength": 1},
+                      "axis": {"enum": list(c.CONTROL_NAMES),
+                               "description": "an idealised pure body force or moment"},
+                      "position": _vector(3, "r, m, body frame"),
+                      "direction": _vector(3, "d, body frame (normalised)"),
+                      "min": _number("lower force bound, N (N m for K, M, N)"),
+                      "max": _number("upper force bound, above min")},
+                  "oneOf": [{"required": ["axis"]},
+                            {"required": ["position", "direction"]}]}},
 }
 
 _STATE_DESCRIPTIONS = dict(zip(c.STATE_NAMES, (
@@ -121,7 +137,9 @@ def vehicle_schema() -> dict:
         "description": "A 6-DOF AUV in Fossen's form (docs/model.md); SI units, radians.",
         "type": "object", "properties": dict(_VEHICLE_PROPERTIES),
         "required": list(c._VEHICLE_REQUIRED), "additionalProperties": False,
-        "oneOf": [{"required": ["net_buoyancy"]}, {"required": ["buoyancy"]}],
+        "allOf": [{"oneOf": [{"required": ["net_buoyancy"]}, {"required": ["buoyancy"]}]},
+                  {"oneOf": [{"required": ["thrust_min", "thrust_max"]},
+                             {"required": ["thrusters"]}]}],
     }
 
 

@@ -39,7 +39,8 @@ def classify(tau, tau_min, tau_max, tol=1e-3):
     return out
 
 
-def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None):
+def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None,
+                        control_names=None):
     """The arcs of each thrust component.
 
     Parameters
@@ -53,12 +54,14 @@ def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None
         See :func:`classify`.
     min_duration : float, optional
         Arcs shorter than this (s) are merged into a neighbour; default 1 % of T.
+    control_names : sequence of str, optional
+        The controls' names (default X ... N for six, else u0, u1, ...).
 
     Returns
     -------
     dict
         ``{name: [{"kind": "upper"|"lower"|"interior", "start": s, "end": s,
-        "mean": value}, ...]}`` for the six components X, Y, Z, K, M, N.
+        "mean": value}, ...]}`` for each control.
     """
     time = np.asarray(time, float)
     tau = np.asarray(tau, float)
@@ -67,8 +70,8 @@ def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None
     codes = classify(tau, np.asarray(tau_min), np.asarray(tau_max), tol)
     names = {v: k for k, v in KINDS.items()}
     out = {}
-    names_j = CONTROL_NAMES if tau.shape[1] == len(CONTROL_NAMES) else \
-        tuple(f"u{j}" for j in range(tau.shape[1]))
+    names_j = tuple(control_names) if control_names is not None else CONTROL_NAMES \
+        if tau.shape[1] == len(CONTROL_NAMES) else tuple(f"u{j}" for j in range(tau.shape[1]))
     for j, name in enumerate(names_j):
         arcs = []  # [code, first interval, last interval + 1]
         for k, c in enumerate(codes[:, j]):

@@ -67,17 +67,19 @@ def test_stpp_obeys_the_limit_on_the_dense_reflight(pair):
     assert plan.final_time > unlimited.final_time
 
 
-def test_path_sample_jacobian_matches_finite_differences():
+@pytest.mark.parametrize("ramp", [0.0, 0.4])
+def test_path_sample_jacobian_matches_finite_differences(ramp):
     """Dymos' check_partials: the path rows of the shooting Jacobian (dense output of
-    the sensitivities) against central differences."""
+    the sensitivities, on the arcs and on the ramps) against central differences."""
     problem = Problem.from_mission(load_mission_text(MISSION))
     path = PathSamples(np.array([2, 4, U]), 5)
-    sh = Shooting(auv_system(problem), problem.chi0, switches=2, rtol=1e-13, atol=1e-14,
-                  path=path)
+    sh = Shooting(auv_system(problem), problem.chi0, switches=2, ramp=ramp, rtol=1e-13,
+                  atol=1e-14, path=path)
     rng = np.random.default_rng(4)
     z = sh.join([2.0, 3.0, 1.5], rng.uniform(problem.tau_min, problem.tau_max, (3, 6)))
     value = sh.evaluate(z)
-    assert value.path.shape == (sh.n_path,) == (3 * 5 * 3,)
+    pieces = 3 + (2 if ramp else 0)
+    assert value.path.shape == (sh.n_path,) == (pieces * 5 * 3,)
     J_fd = np.empty_like(value.path_jacobian)
     for j in range(sh.nz):
         dz = np.zeros(sh.nz)

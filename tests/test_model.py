@@ -11,6 +11,7 @@ from conftest import CONFIGS
 VEHICLES = {
     "paper": builtin_vehicle("paper-auv"),
     "survey": load_vehicle(CONFIGS / "survey_auv.yaml"),
+    "octo": load_vehicle(CONFIGS / "octo_auv.yaml"),      # 8 thrusters: tau = B u
 }
 
 
@@ -125,18 +126,19 @@ def test_symbolic_and_numeric_agree(model):
     """numpy (scalar and vectorised), Pyomo and CasADi evaluations of chi_dot."""
     rng = np.random.default_rng(6)
     chis = random_states(rng, 20)
-    taus = rng.uniform(-10, 10, size=(20, 6))
+    n = model.n_controls
+    taus = rng.uniform(-10, 10, size=(20, n))
     pm = pe.ConcreteModel()
     pm.chi = pe.Var(range(12))
-    pm.tau = pe.Var(range(6))
-    expr = model.rhs([pm.chi[i] for i in range(12)], [pm.tau[i] for i in range(6)])
+    pm.tau = pe.Var(range(n))
+    expr = model.rhs([pm.chi[i] for i in range(12)], [pm.tau[i] for i in range(n)])
     F = model.casadi_rhs()
     vectorised = model.rhs_array(chis.T, taus.T)
     for k, (chi, tau) in enumerate(zip(chis, taus)):
         ref = model.rhs_array(chi, tau)
         for i in range(12):
             pm.chi[i].value = chi[i]
-        for j in range(6):
+        for j in range(n):
             pm.tau[j].value = tau[j]
         scale = np.abs(ref).max()
         np.testing.assert_allclose([pe.value(e) for e in expr], ref, rtol=0,
@@ -149,9 +151,10 @@ def test_symbolic_and_numeric_agree(model):
 def test_control_enters_through_G(model):
     rng = np.random.default_rng(7)
     chi = random_states(rng, 1)[0]
-    tau = rng.normal(size=6)
-    lhs = model.rhs_array(chi, tau) - model.rhs_array(chi, np.zeros(6))
+    tau = rng.normal(size=model.n_controls)
+    lhs = model.rhs_array(chi, tau) - model.rhs_array(chi, np.zeros(model.n_controls))
     np.testing.assert_allclose(lhs, model.G @ tau, atol=1e-12)
+    np.testing.assert_allclose(model.G[6:], model.Minv @ model.B, atol=1e-15)
 
 
 def test_restoring_at_rest_is_net_buoyancy():

@@ -286,7 +286,9 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
     result.start = levels[0].winner
     result.stiffness = stiff.rate if stiff is not None else float("nan")
     result.structure = switching_structure(result.time, final.control, problem.tau_min,
-                                           problem.tau_max)
+                                           problem.tau_max,
+                                           control_names=getattr(problem, "control_names",
+                                                                 None))
     if result.converged and len(getattr(problem, "state_limited", ())):
         _check_limits(problem, result, warn)
     if not result.converged:

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..grid import steady_speed
+from ..problem import body_thrust_range
 
 #: Amplitude of the attitude bumps of the tilted starts, rad.
 TILT = 0.5
@@ -107,13 +108,15 @@ def time_scale(problem) -> float:
     c2 = np.abs(np.asarray(vehicle.damping_quadratic, float))
     M = np.diag(model.M)
     times = [1.0]
+    lo, hi = body_thrust_range(problem)
     for i in range(3, 6):
-        F = problem.tau_max[i] if delta[i] > 0 else -problem.tau_min[i]
-        times.append(_axis_time(abs(delta[i]), F, c1[i], c2[i], M[i]))
+        F = hi[i] if delta[i] > 0 else -lo[i]
+        if F > 0:
+            times.append(_axis_time(abs(delta[i]), F, c1[i], c2[i], M[i]))
     d = float(np.linalg.norm(delta[:3]))
     if d > 0:
         b = _fibonacci_sphere(4000)
-        F = np.where(b > 0, problem.tau_max[:3], -problem.tau_min[:3])
+        F = np.where(b > 0, hi[:3], -lo[:3])
         # |d1_i| s |b_i| + |d2_i| s^2 b_i^2 = F_i: the steady speed of a scaled axis
         root = steady_speed(F, c1[:3] * np.abs(b), c2[:3] * b * b)
         root = np.where(np.abs(b) < 1e-12, np.inf, root)

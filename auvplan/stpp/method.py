@@ -105,7 +105,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     nx = len(xT)
     cl, cu = xT, xT
     if sh.path is not None:  # the sampled limits, arc by arc and sample by sample
-        reps = n * sh.path.samples
+        reps = sh.n_path // len(sh.path.components)
         cl = np.concatenate([xT, np.tile(limits[0][sh.path.components], reps)])
         cu = np.concatenate([xT, np.tile(limits[1][sh.path.components], reps)])
     options = {"hessian_approximation": "limited-memory", "tol": settings.tol,
@@ -271,7 +271,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         tt, xx, uu = sh.simulate(z)
         err = float(np.max(np.abs(xx[-1] - problem.chiT)))
     except InvalidPoint:
-        tt, xx, uu = np.zeros(1), problem.chi0[None], np.zeros((1, 6))
+        tt, xx, uu = np.zeros(1), problem.chi0[None], np.zeros((1, len(problem.tau_min)))
         err = float("inf")
     broken = _dense_violation(sh, best, problem) if np.isfinite(err) else 0.0
     status = best["status"]

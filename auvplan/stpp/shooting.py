@@ -49,9 +49,9 @@ class ShootingValue(NamedTuple):
     ----------
     final_state : ndarray, shape (nx,)
     jacobian : ndarray, shape (nx, nz)
-    path : ndarray, shape (n_arcs * M * n_c,)
-        The limited components at the path samples (arc, sample, component order;
-        empty without ``path``).
+    path : ndarray, shape (n_pieces * M * n_c,)
+        The limited components at the path samples (piece, sample, component order:
+        arc 0, ramp 0, arc 1, ...; empty without ``path``).
     path_jacobian : ndarray, shape (len(path), nz)
     """
 
@@ -196,7 +196,8 @@ class Shooting:
         """Number of path-sample values (0 without ``path``)."""
         if self.path is None:
             return 0
-        return self.n_arcs * self.path.samples * len(self.path.components)
+        pieces = self.n_arcs + (self.n_arcs - 1 if self.ramp > 0.0 else 0)
+        return pieces * self.path.samples * len(self.path.components)
 
     def _integrate(self, fun, y0, duration, at=None):
         """y(duration) of y' = fun(t, y), y(0) = y0; with ``at`` (increasing times in
@@ -290,8 +291,15 @@ class Shooting:
             self.trace.append((x.copy(), Phi))
             if self.ramp > 0.0 and i < n - 1:
                 y0 = np.concatenate([x, eye, np.zeros(2 * nx * nu)])
-                y = self._integrate(sysm.ramp_rhs(taus[i], taus[i + 1], self.ramp), y0,
-                                    self.ramp)
+                fun = sysm.ramp_rhs(taus[i], taus[i + 1], self.ramp)
+                if self.path is None:
+                    y = self._integrate(fun, y0, self.ramp)
+                else:  # the ramp's samples: its duration S is fixed
+                    s = self.path.fractions
+                    y, ys = self._integrate(fun, y0, self.ramp, at=s * self.ramp)
+                    path_value, path_jac = self._ramp_rows(ys, J, i)
+                    path.append(path_value)
+                    path_J.append(path_jac)
                 x = y[:nx]
                 k = nx + nx * nx
                 Phi = y[nx:k].reshape((nx, nx), order="F")
@@ -303,6 +311,26 @@ class Shooting:
         if self.path is None:
             return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)))
         return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J))
+
+    def _ramp_rows(self, ys, J_start, i):
+        """Values and Jacobian rows of the path samples of the ramp after arc i from the
+        dense states ys (M, 12 + 144 + 2 * 72): Phi J_i + Psi_a on tau^i + Psi_b on
+        tau^(i+1)."""
+        sysm = self.system
+        nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
+        comps = self.path.components
+        k = nx + nx * nx
+        values, rows = [], []
+        for m in range(ys.shape[0]):
+            Phi = ys[m, nx:k].reshape((nx, nx), order="F")
+            Psia = ys[m, k:k + nx * nu].reshape((nx, nu), order="F")
+            Psib = ys[m, k + nx * nu:].reshape((nx, nu), order="F")
+            Jm = Phi @ J_start
+            Jm[:, n + i * nu:n + (i + 1) * nu] += Psia
+            Jm[:, n + (i + 1) * nu:n + (i + 2) * nu] += Psib
+            values.append(ys[m, :nx][comps])
+            rows.append(Jm[comps])
+        return np.concatenate(values), np.vstack(rows)
 
     def _path_rows(self, ys, s, J_start, i, tau):
         """Values and Jacobian rows of the path samples of constant arc i from the dense
