@@ -791,6 +791,9 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
     chk = _Checker(doc)
     if doc.data is None:
         raise ConfigError("file is empty", file=doc.file)
+    if isinstance(doc.data, dict) and "vehicle" not in doc.data and "mass" in doc.data:
+        raise chk.error(None, "is a vehicle, not a mission (give the mission that names "
+                              "it under 'vehicle')")
     data = chk.mapping(doc.data, _MISSION_KEYS, ("vehicle", "final_state"))
     name = chk.string(data, "name") if "name" in data else default_name
     if "description" in data:
