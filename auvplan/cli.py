@@ -431,6 +431,34 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
     return EXIT_OK if ok else EXIT_NOT_CONVERGED
 
 
+@cli.command()
+@click.argument("mission", required=False)
+@click.option("--points", type=int, default=8, show_default=True,
+              callback=_positive_int(2), help="Points of the front (the first: minimum time).")
+@click.option("--max-factor", type=float, default=2.0, show_default=True,
+              help="The last point's final time over the minimum time.")
+@click.option("-o", "--output", "outdir", default="pareto", show_default=True,
+              type=click.Path(file_okay=False), help="Directory of the result files.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
+def pareto(mission, points, max_factor, outdir, quiet):
+    """The time-energy front: minimum time, then minimum energy at fixed final times
+    up to MAX_FACTOR times it; a file per point, summary.csv and pareto.png."""
+    from .config import load_mission
+    from .pareto import front
+
+    if not max_factor > 1.0:
+        raise click.BadParameter(f"must be above 1, not {max_factor:g}",
+                                 param_hint="'--max-factor'")
+    rows = front(load_mission(mission), points, max_factor, outdir,
+                 progress=_progress(quiet))
+    for r in rows:
+        click.echo(f"point {r['point']}: T = {r['final_time']:.4f} s, E = "
+                   f"{r['energy']:.2f} J ({r['status']}) -> {r['file']}")
+    click.echo(f"summary: {outdir}/summary.csv, {outdir}/pareto.png")
+    ok = all(r["status"] in CONVERGED for r in rows)
+    return EXIT_OK if ok else EXIT_NOT_CONVERGED
+
+
 @cli.command(name="check")
 @click.argument("result", type=click.Path(dir_okay=False))
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")

@@ -107,7 +107,15 @@ class Vehicle:
         ``thrusters``, each thruster's force.
     thrusters : tuple of Thruster
         Empty: the controls are the six body forces and moments tau.
+    power_coefficient : ndarray, shape (n_u,)
+        k_j of the power model P = sum_j k_j |u_j|^1.5, W / N^1.5 (docs/model.md
+        section 4; default :data:`DEFAULT_POWER_COEFFICIENT`).
     """
+
+    def __post_init__(self):
+        if self.power_coefficient is None:
+            object.__setattr__(self, "power_coefficient", np.full(
+                len(self.thrust_min), DEFAULT_POWER_COEFFICIENT))
 
     name: str
     mass: float
@@ -122,6 +130,7 @@ class Vehicle:
     thrust_min: np.ndarray
     thrust_max: np.ndarray
     thrusters: tuple = ()
+    power_coefficient: np.ndarray = None
 
     @property
     def weight(self) -> float:
@@ -284,6 +293,51 @@ class StppSettings:
 
 
 # --------------------------------------------------------------------------- mission
+#: Default power coefficient of a thruster, W / N^1.5: ideal momentum theory,
+#: P = |u|^1.5 / sqrt(2 rho A), for a 0.1 m propeller disc in sea water (rho = 1025).
+DEFAULT_POWER_COEFFICIENT = 0.249
+
+
+@dataclass(frozen=True)
+class Objective:
+    """What a mission minimises (mission keys ``objective`` and ``final_time``;
+    docs/model.md section 4): J = time_weight T + energy_weight E.
+
+    Attributes
+    ----------
+    time_weight, energy_weight : float
+        ``objective: time`` is (1, 0), ``energy`` is (0, 1), ``{time: a, energy: b}``
+        is (a, b) (E in J, T in s).
+    final_time : tuple of float
+        (lowest, highest) T, s (-inf/inf when open; equal for a fixed T). Pure energy
+        needs a finite upper end.
+    """
+
+    time_weight: float = 1.0
+    energy_weight: float = 0.0
+    final_time: tuple = (-math.inf, math.inf)
+
+    @property
+    def is_time(self) -> bool:
+        return self.energy_weight == 0.0
+
+    def to_dict(self) -> dict:
+        out = {}
+        if self.energy_weight == 0.0 and self.time_weight == 1.0:
+            out["objective"] = "time"
+        elif self.time_weight == 0.0 and self.energy_weight == 1.0:
+            out["objective"] = "energy"
+        else:
+            out["objective"] = {"time": self.time_weight, "energy": self.energy_weight}
+        lo, hi = self.final_time
+        if lo == hi:
+            out["final_time"] = float(lo)
+        elif math.isfinite(lo) or math.isfinite(hi):
+            out["final_time"] = [float(lo) if math.isfinite(lo) else None,
+                                 float(hi) if math.isfinite(hi) else None]
+        return out
+
+
 @dataclass(frozen=True)
 class Mission:
     """A minimum-time transfer of a vehicle between two states.
@@ -300,6 +354,8 @@ class Mission:
     state_bounds : ndarray, shape (12, 2)
         Lower and upper limit of each state component along the whole transfer
         (mission key ``state_bounds``; -inf / inf where open).
+    objective : Objective
+        What is minimised (time by default) and the final-time bounds.
     source : str
         Where the mission came from (a path, or ``builtin:<name>``).
     inputs : tuple of str
@@ -315,6 +371,7 @@ class Mission:
     source: str = ""
     inputs: tuple = ()
     state_bounds: np.ndarray = field(default_factory=lambda: open_state_bounds())
+    objective: Objective = Objective()
 
     def to_dict(self) -> dict:
         """The resolved mission (vehicle inline) as plain data."""
@@ -327,6 +384,7 @@ class Mission:
             "stpp": _settings_to_dict(self.stpp),
             **({"state_bounds": bounds} if (bounds := state_bounds_to_dict(
                 self.state_bounds)) else {}),
+            **({} if self.objective == Objective() else self.objective.to_dict()),
         }
 
     def to_yaml(self) -> str:
@@ -340,6 +398,7 @@ class Mission:
                 and np.array_equal(self.initial_state, other.initial_state)
                 and np.array_equal(self.final_state, other.final_state)
                 and np.array_equal(self.state_bounds, other.state_bounds)
+                and self.objective == other.objective
                 and self.nlp == other.nlp and self.stpp == other.stpp)
 
     __hash__ = None
@@ -500,7 +559,7 @@ def _is_spd(a: np.ndarray) -> bool:
 _VEHICLE_KEYS = ("name", "mass", "gravity", "net_buoyancy", "buoyancy", "inertia",
                  "center_of_gravity", "center_of_buoyancy", "added_mass", "damping_linear",
                  "damping_quadratic", "thrust_min", "thrust_max", "thrusters",
-                 "description")
+                 "power_coefficient", "description")
 _VEHICLE_REQUIRED = ("mass", "inertia", "center_of_gravity", "center_of_buoyancy",
                      "added_mass", "damping_linear", "damping_quadratic")
 _THRUSTER_KEYS = ("name", "axis", "position", "direction", "min", "max")
@@ -555,8 +614,19 @@ def _vehicle(chk: _Checker, data, default_name: str) -> Vehicle:
         raise chk.sub("thrust_max").error(
             i, f"thrust_max ({vec['thrust_max'][i]:g}) must be larger than thrust_min "
                f"({vec['thrust_min'][i]:g}) for {CONTROL_NAMES[i]}")
+    n_u = len(vec["thrust_min"])
+    if "power_coefficient" in data:
+        pc = data["power_coefficient"]
+        if isinstance(pc, list):
+            power = chk.vector(data, "power_coefficient", n_u)
+            if np.any(power < 0):
+                raise chk.error("power_coefficient", "must not be negative")
+        else:
+            power = np.full(n_u, chk.number(data, "power_coefficient", nonnegative=True))
+    else:
+        power = np.full(n_u, DEFAULT_POWER_COEFFICIENT)
     vehicle = Vehicle(name=name, mass=mass, gravity=gravity, buoyancy=buoyancy,
-                      inertia=inertia, thrusters=thrusters, **vec)
+                      inertia=inertia, thrusters=thrusters, power_coefficient=power, **vec)
     from .model import VehicleModel  # the mass matrix is the model's business
 
     if not _is_spd(VehicleModel(vehicle).M):
@@ -722,7 +792,7 @@ def _stpp_settings(chk: _Checker, data) -> StppSettings:
 
 
 _MISSION_KEYS = ("name", "description", "vehicle", "initial_state", "final_state",
-                 "state_bounds", "nlp",
+                 "state_bounds", "objective", "final_time", "nlp",
                  "stpp")
 
 
@@ -809,11 +879,50 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
         initial_state=initial_state,
         final_state=final_state,
         state_bounds=_state_bounds(chk, data, initial_state, final_state),
+        objective=_objective(chk, data),
         nlp=_nlp_settings(chk.sub("nlp"), data.get("nlp")),
         stpp=_stpp_settings(chk.sub("stpp"), data.get("stpp")),
         source=doc.file,
         inputs=inputs,
     )
+
+
+def _objective(chk: _Checker, data) -> Objective:
+    """The mission keys ``objective`` (time | energy | {time: a, energy: b}) and
+    ``final_time`` (T, or [lo, hi] with null for an open side)."""
+    value = data.get("objective", "time")
+    if value == "time":
+        a, b = 1.0, 0.0
+    elif value == "energy":
+        a, b = 0.0, 1.0
+    elif isinstance(value, dict):
+        sub = chk.sub("objective")
+        sub.mapping(value, ("time", "energy"), ("time", "energy"))
+        a = sub.number(value, "time", nonnegative=True)
+        b = sub.number(value, "energy", nonnegative=True)
+        if a == 0 and b == 0:
+            raise chk.error("objective", "the weights of time and energy are both 0")
+    else:
+        raise chk.error("objective", f"must be time, energy or {{time: a, energy: b}}, "
+                                     f"not {_kind(value)}")
+    lo, hi = -math.inf, math.inf
+    if "final_time" in data:
+        ft = data["final_time"]
+        if isinstance(ft, list):
+            if len(ft) != 2:
+                raise chk.error("final_time", "must be a time in s or a list [lo, hi]")
+            side = chk.sub("final_time")
+            lo = side.number(ft, 0, positive=True) if ft[0] is not None else -math.inf
+            hi = side.number(ft, 1, positive=True) if ft[1] is not None else math.inf
+            if not lo < hi:
+                raise chk.error("final_time", f"the lower end {lo:g} must be below the "
+                                              f"upper end {hi:g}")
+        else:
+            lo = hi = chk.number(data, "final_time", positive=True)
+    if a == 0 and not math.isfinite(hi):
+        raise chk.error("objective", "energy alone needs a final time: give "
+                                     "'final_time: T' or an upper bound [null, T]")
+    return Objective(float(a), float(b), (lo, hi))
 
 
 def _state_bounds(chk: _Checker, data, chi0, chiT) -> np.ndarray:

@@ -155,6 +155,8 @@ def _common_attrs(fh, result, method, extra=None):
     fh.attrs["final_time_units"] = "s"
     fh.attrs["mission"] = result.mission_name
     fh.attrs["state_violation"] = float(result.state_violation)
+    fh.attrs["energy"] = float(result.energy)
+    fh.attrs["energy_units"] = "J"
     for key, value in provenance(result).items():
         fh.attrs[key] = value
     for key, value in (extra or {}).items():
@@ -363,6 +365,7 @@ def read_nlp(path):
             mission_name=str(fh.attrs.get("mission", "")),
             wall_time=float(fh.attrs.get("wall_time", 0.0)), structure=structure,
             state_violation=float(fh.attrs.get("state_violation", 0.0)),
+            energy=float(fh.attrs.get("energy", float("nan"))),
             options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {},
             inputs=tuple(fh.attrs.get("inputs", ())),
             diagnosis=str(fh.attrs.get("diagnosis", "")),
@@ -411,6 +414,7 @@ def read_stpp(path):
             mission_name=str(fh.attrs.get("mission", "")),
             wall_time=float(fh.attrs.get("wall_time", 0.0)),
             state_violation=float(fh.attrs.get("state_violation", 0.0)),
+            energy=float(fh.attrs.get("energy", float("nan"))),
             options=yaml.safe_load(_text(fh["stpp/options"])) or {},
             inputs=tuple(fh.attrs.get("inputs", ())),
             terminal_multipliers=(fh["stpp/terminal_multipliers"][()]

@@ -39,6 +39,29 @@ class Problem:
     tau_max: np.ndarray
     chi_min: np.ndarray = field(default_factory=lambda: np.full(12, -np.inf))
     chi_max: np.ndarray = field(default_factory=lambda: np.full(12, np.inf))
+    time_weight: float = 1.0
+    energy_weight: float = 0.0
+    final_time_bounds: tuple = (-np.inf, np.inf)
+    power: np.ndarray = None
+
+    def __post_init__(self):
+        if self.power is None:
+            from .config import DEFAULT_POWER_COEFFICIENT
+
+            object.__setattr__(self, "power",
+                               np.full(len(self.tau_min), DEFAULT_POWER_COEFFICIENT))
+
+    @property
+    def is_time_optimal(self) -> bool:
+        return self.energy_weight == 0.0
+
+    def energy_rate(self, u) -> np.ndarray:
+        """P(u) = sum_j k_j phi(u_j), W, for controls (..., n_u) (docs/model.md s. 4)."""
+        return np.sum(self.power * power_terms(u, self.tau_max - self.tau_min)[0], axis=-1)
+
+    def energy(self, durations, controls) -> float:
+        """E = sum_i d_i P(u_i) of a piecewise-constant control, J."""
+        return float(np.dot(np.asarray(durations, float), self.energy_rate(controls)))
 
     @property
     def control_names(self) -> tuple:
@@ -70,10 +93,14 @@ class Problem:
     def from_mission(cls, mission: Mission) -> "Problem":
         v = mission.vehicle
         bounds = np.asarray(mission.state_bounds, float)
+        obj = mission.objective
         return cls(VehicleModel(v), np.asarray(mission.initial_state, float),
                    np.asarray(mission.final_state, float),
                    np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float),
-                   chi_min=bounds[:, 0].copy(), chi_max=bounds[:, 1].copy())
+                   chi_min=bounds[:, 0].copy(), chi_max=bounds[:, 1].copy(),
+                   time_weight=obj.time_weight, energy_weight=obj.energy_weight,
+                   final_time_bounds=tuple(obj.final_time),
+                   power=np.asarray(v.power_coefficient, float))
 
     def rhs(self, chi, tau):
         """chi' = f(chi) + G tau, on any argument type the model accepts."""
@@ -87,3 +114,23 @@ def body_thrust_range(problem) -> tuple:
     if rng is not None:
         return rng
     return np.asarray(problem.tau_min, float), np.asarray(problem.tau_max, float)
+
+
+#: Rounding of |u| at zero in the power model, relative to the control's range.
+POWER_EPS = 1e-3
+
+
+def power_terms(u, ranges, eps: float = POWER_EPS):
+    """phi(u) = (u^2 + e^2)^(3/4) - e^(3/2), e = eps * range: |u|^1.5 rounded at the
+    kink, and its first two derivatives (docs/model.md section 4). Shapes follow u.
+
+    Returns
+    -------
+    tuple of ndarray
+        phi, dphi/du, d2phi/du2.
+    """
+    u = np.asarray(u, float)
+    e = eps * np.asarray(ranges, float)
+    q = u * u + e * e
+    return (q ** 0.75 - e ** 1.5, 1.5 * u * q ** -0.25,
+            1.5 * q ** -0.25 - 0.75 * u * u * q ** -1.25)

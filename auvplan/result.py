@@ -142,6 +142,8 @@ class Result:
         The solver options used.
     inputs : tuple
         The input files (path, SHA-256) of the mission.
+    energy : float
+        E = integral of P(u) dt of the control, J (docs/model.md section 4).
     state_violation : float
         The largest violation of the mission's state limits on the method's own dense
         re-flight (0 without limits; docs/methods.md, "State limits").
@@ -161,6 +163,7 @@ class Result:
     options: dict = field(default_factory=dict, kw_only=True)
     inputs: tuple = field(default=(), kw_only=True)
     state_violation: float = field(default=0.0, kw_only=True)
+    energy: float = field(default=float("nan"), kw_only=True)
 
     @property
     def converged(self) -> bool:

@@ -65,6 +65,11 @@ _VEHICLE_PROPERTIES = {
     "thrust_min": _vector(6, "lower thrust bounds X, Y, Z (N), K, M, N (N m)"),
     "thrust_max": _vector(6, "upper thrust bounds X, Y, Z (N), K, M, N (N m), each "
                              "above thrust_min"),
+    "power_coefficient": {"description": "k of the power model P = k |u|^1.5, W/N^1.5: "
+                                         "one for all controls or one per control",
+                          "oneOf": [{"type": "number", "minimum": 0},
+                                    {"type": "array", "items": {"type": "number",
+                                                                "minimum": 0}}]},
     "thrusters": {
         "type": "array", "minItems": 1,
         "description": "the actuators instead of thrust_min/thrust_max: tau = B u, the "
@@ -165,6 +170,18 @@ def mission_schema() -> dict:
                         "oneOf": [{"type": "string", "minLength": 1}, vehicle]},
             "initial_state": state,
             "final_state": state,
+            "objective": {"description": "what is minimised: time (default), energy, "
+                                         "or weights {time: a, energy: b}",
+                          "oneOf": [{"enum": ["time", "energy"]},
+                                    {"type": "object", "additionalProperties": False,
+                                     "required": ["time", "energy"],
+                                     "properties": {"time": _number("weight of T", minimum=0),
+                                                    "energy": _number("weight of E (J)",
+                                                                      minimum=0)}}]},
+            "final_time": {"description": "T fixed (s), or [lo, hi] with null open",
+                           "oneOf": [{"type": "number", "exclusiveMinimum": 0},
+                                     {"type": "array", "minItems": 2, "maxItems": 2,
+                                      "items": {"type": ["number", "null"]}}]},
             "state_bounds": {
                 "type": "object", "additionalProperties": False,
                 "description": "limits of state components along the transfer: "

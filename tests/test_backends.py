@@ -24,17 +24,23 @@ def nl_functions(compiled):
             ca.Function("H", [x, lam], [ca.hessian(L, x)[0]]))
 
 
-@pytest.mark.parametrize("mission_file,smoothing", [("paper_mission.yaml", 0.0),
-                                                    ("survey_dive_turn.yaml", 0.0),
-                                                    ("paper_mission.yaml", 0.37)])
-def test_map_backend_evaluates_the_nl_model(mission_file, smoothing):
+@pytest.mark.parametrize("mission_file,smoothing,energy", [
+    ("paper_mission.yaml", 0.0, False), ("survey_dive_turn.yaml", 0.0, False),
+    ("paper_mission.yaml", 0.37, False), ("paper_mission.yaml", 0.37, True),
+    ("octo_survey_limited.yaml", 0.0, True)])
+def test_map_backend_evaluates_the_nl_model(mission_file, smoothing, energy):
+    import dataclasses
+
     problem = Problem.from_mission(load_mission(CONFIGS / mission_file))
+    if energy:  # J = 0.5 T + 2 E, T <= 20 s (docs/model.md section 4)
+        problem = dataclasses.replace(problem, time_weight=0.5, energy_weight=2.0,
+                                      final_time_bounds=(-np.inf, 20.0))
     N = 50
     m = tr.build_model(problem, N, smoothing)
     rng = np.random.default_rng(31)
     chi = straight_line(problem, N) + rng.normal(scale=0.2, size=(N + 1, 12))
     chi[0], chi[-1] = problem.chi0, problem.chiT
-    tr.initialise(m, 11.0, chi, rng.uniform(problem.tau_min, problem.tau_max, (N, 6)))
+    tr.initialise(m, 11.0, chi, rng.uniform(problem.tau_min, problem.tau_max, (N, len(problem.tau_min))))
     nl = get_backend("casadi").compile_model(m, {})
     fast = get_backend("casadi-map").compile(problem, N, {}, smoothing=smoothing)
     # permutations between the two variable and constraint orders, by Pyomo identity
@@ -58,11 +64,19 @@ def test_map_backend_evaluates_the_nl_model(mission_file, smoothing):
     f_nl, df_nl = (np.array(a).ravel() for a in f1(x_nl))
     assert ff == pytest.approx(float(f_nl[0]), rel=1e-13)
     np.testing.assert_allclose(dff, df_nl[perm_x], rtol=0, atol=1e-12)
+    tau = x_fast[fast._tau].reshape(N, len(problem.tau_min))
+    T = x_fast[0]
+    rest = ff - problem.time_weight * T
+    if energy:  # b E with E = sum_k h P(u_k), P from problem.energy_rate (numpy)
+        E = problem.energy(np.full(N, T / N), tau)
+        assert E > 1.0
+        rest -= problem.energy_weight * E
     if smoothing:  # the term is there, and is rho times the variation of the thrust
-        tau = x_fast[fast._tau].reshape(N, 6)
-        assert ff - x_fast[0] == pytest.approx(
-            smoothing * tr.control_variation(tau, tr.variation_scales(problem)), rel=1e-12)
-        assert ff - x_fast[0] > 1e-3
+        assert rest == pytest.approx(
+            smoothing * tr.control_variation(tau, tr.variation_scales(problem)), rel=1e-9)
+        assert rest > 1e-3
+    else:
+        assert rest == pytest.approx(0.0, abs=1e-9 * abs(ff))
     np.testing.assert_allclose(gf, np.array(g1(x_nl)).ravel()[perm_g], rtol=0, atol=1e-10)
     Jn = np.array(ca.densify(J1(x_nl)))[np.ix_(perm_g, perm_x)]
     np.testing.assert_allclose(Jf, Jn, rtol=0, atol=1e-10 * max(1.0, np.abs(Jn).max()))

@@ -310,6 +310,19 @@ class _MapCompiled(Compiled):
                                              tau_idx[1:].ravel()])
             self.hess_cols = np.concatenate([self.hess_cols, tau_idx.ravel(),
                                              tau_idx[:-1].ravel()])
+        # the energy term b E = b (T / N) sum_k sum_j k_j phi(u_kj) of the objective
+        # (docs/model.md section 4): Hessian on each u_kj and between u_kj and T
+        self._a = float(getattr(problem, "time_weight", 1.0))
+        self._b = float(getattr(problem, "energy_weight", 0.0))
+        if self._b > 0:
+            from ..problem import power_terms
+
+            self._power_terms = power_terms
+            self._k = np.asarray(problem.power, float)
+            self._ranges = np.asarray(step.tau_bounds[:, 1] - step.tau_bounds[:, 0])
+            u_idx = (1 + n_chi + nu * k[:, None] + np.arange(nu)[None, :]).ravel()
+            self.hess_rows = np.concatenate([self.hess_rows, u_idx, u_idx])
+            self.hess_cols = np.concatenate([self.hess_cols, u_idx, np.zeros_like(u_idx)])
         # preallocated buffers: gathered unknowns, multipliers, outputs
         self._Zbuf = np.empty((N, 26 + nu))
         self._g = np.empty((N, 12))
@@ -360,6 +373,7 @@ class _MapCompiled(Compiled):
     def hessian_values(self, x, lam, obj_factor=1.0):
         L = np.ascontiguousarray(lam, float).reshape(self.N, 12)
         values = self.hess_grid(self._hess, self._Z(x), L).ravel()
+        parts = [values]
         if self.smoothing > 0:
             tau = x[self._tau].reshape(self.N, self.nu)
             c = (obj_factor * self.smoothing / self._scales ** 2
@@ -367,8 +381,16 @@ class _MapCompiled(Compiled):
             diag = np.zeros((self.N, self.nu))
             diag[:-1] += c
             diag[1:] += c
-            return np.concatenate([values, diag.ravel(), -c.ravel()])
-        return values.copy()
+            parts += [diag.ravel(), -c.ravel()]
+        if self._b > 0:
+            _, d1, d2 = self._energy_terms(x)
+            w = obj_factor * self._b * self._k / self.N
+            parts += [(w * x[0] * d2).ravel(), (w * d1).ravel()]
+        return np.concatenate(parts) if len(parts) > 1 else values.copy()
+
+    def _energy_terms(self, x):
+        u = x[self._tau].reshape(self.N, self.nu)
+        return self._power_terms(u, self._ranges)
 
     def evaluate(self, x, lam):
         """J(x), its gradient (n,), g (m,), the Jacobian (m, n) and the full Hessian of
@@ -384,7 +406,9 @@ class _MapCompiled(Compiled):
 
     # -- the problem protocol of auvplan.ipopt.minimize ----------------------------
     def objective(self, x):
-        J = float(x[0])
+        J = self._a * float(x[0])
+        if self._b > 0:
+            J += self._b * float(x[0]) / self.N * float(np.sum(self._k * self._energy_terms(x)[0]))
         if self.smoothing > 0:
             J += self.smoothing * tr.control_variation(x[self._tau].reshape(self.N, self.nu),
                                                        self._scales)
@@ -392,14 +416,18 @@ class _MapCompiled(Compiled):
 
     def gradient(self, x):
         g = np.zeros(len(x))
-        g[0] = 1.0
+        g[0] = self._a
+        if self._b > 0:
+            phi, d1, _ = self._energy_terms(x)
+            g[0] += self._b / self.N * float(np.sum(self._k * phi))
+            g[self._tau] += (self._b * float(x[0]) / self.N * self._k * d1).ravel()
         if self.smoothing > 0:  # d/dtau of rho sum phi((tau_k+1 - tau_k) / r)
             tau = x[self._tau].reshape(self.N, self.nu)
             d = self.smoothing / self._scales * tr.variation_terms(tau, self._scales)[1]
             grad = np.zeros((self.N, self.nu))
             grad[:-1] -= d
             grad[1:] += d
-            g[self._tau] = grad.ravel()
+            g[self._tau] += grad.ravel()
         return g
 
     def constraints(self, x):

@@ -186,6 +186,9 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
                          stiff, warnings)
     T_est = (plan.final_time if plan is not None and not default_starts_too
              else time_scale(problem))
+    T_lo, T_hi = getattr(problem, "final_time_bounds", (-math.inf, math.inf))
+    T_est = min(max(T_est, T_lo), T_hi) if not getattr(problem, "energy_weight", 0.0) \
+        else (T_hi if math.isfinite(T_hi) else max(T_est, T_lo))
     auto = settings.refine is None
     if auto:
         cold_margin = min(margin, COLD_MARGIN)
@@ -198,6 +201,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
         if stiff is not None:
             warn(_stability_warning(stiff, T_est, schedule[0], margin, "estimated"))
     levels = []
+    level_controls = []
     level_costates = {}
     previous = None
     while True:
@@ -230,6 +234,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
         for key, value in compiled.setup_times.items():
             stats.times[key] = stats.times.get(key, 0.0) + value
         levels.append(stats)
+        level_controls.append(previous.control)
         level_costates[N] = (previous.final_time, previous.costate)
         if stats.status not in CONVERGED:
             stats.times["total"] = time.perf_counter() - t_level
@@ -242,6 +247,10 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
             T_prev, N_prev = levels[-2].final_time, levels[-2].nodes
             r2 = (N / N_prev) ** 2
             stats.time_error = abs(T - T_prev) / (r2 - 1) / T
+            if not getattr(problem, "is_time_optimal", True):  # Richardson on J instead
+                J, J_prev = (_plain_objective(problem, lv_T, c) for lv_T, c in
+                             ((T, previous.control), (T_prev, level_controls[-2])))
+                stats.time_error = abs(J - J_prev) / (r2 - 1) / max(abs(J), 1e-12)
         if auto and not first_level_only:
             stats.flight_error = flight_error(problem, T, previous.control)
         stats.times["total"] = time.perf_counter() - t_level
@@ -285,6 +294,9 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
     result.warnings = warnings
     result.start = levels[0].winner
     result.stiffness = stiff.rate if stiff is not None else float("nan")
+    if hasattr(problem, "energy") and final.control.size:
+        N_f = final.control.shape[0]
+        result.energy = problem.energy(np.full(N_f, final.final_time / N_f), final.control)
     result.structure = switching_structure(result.time, final.control, problem.tau_min,
                                            problem.tau_max,
                                            control_names=getattr(problem, "control_names",
@@ -294,6 +306,13 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
     if not result.converged:
         result.diagnosis = diagnose(problem, result)
     return result
+
+
+def _plain_objective(problem, T, control) -> float:
+    """J = a T + b E of a grid control (without the smoothing term)."""
+    N = control.shape[0]
+    return (problem.time_weight * T
+            + problem.energy_weight * problem.energy(np.full(N, T / N), control))
 
 
 def _check_limits(problem, result, warn):
@@ -427,7 +446,7 @@ def _cold_level(compiled, N, starts, say, jobs=1):
         say(f"N = {N}: start '{start.name}': {report.status}, T = {sol.final_time:.6f} s, "
             f"{report.iterations} iterations")
         better = best is None or (report.converged and (
-            not best_report.converged or sol.final_time < best.final_time - 1e-9))
+            not best_report.converged or report.objective < best_report.objective - 1e-9))
         if better:
             best, best_outcome, best_report = sol, outcome, report
     status = best_report.status

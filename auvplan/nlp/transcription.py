@@ -103,7 +103,10 @@ def build_model(problem: Problem, N: int, smoothing: float = 0.0) -> pe.Concrete
     m.I = pe.RangeSet(0, nx - 1)
     m.J = pe.RangeSet(0, nu - 1)
     lo, hi = problem.tau_min, problem.tau_max
-    m.T = pe.Var(bounds=(T_MIN, None), initialize=1.0)
+    T_lo, T_hi = getattr(problem, "final_time_bounds", (-np.inf, np.inf))
+    T_lb = max(T_MIN, float(T_lo)) if np.isfinite(T_lo) else T_MIN
+    T_ub = float(T_hi) if np.isfinite(T_hi) else None
+    m.T = pe.Var(bounds=(T_lb, T_ub), initialize=min(max(1.0, T_lb), T_ub or np.inf))
     m.chi = pe.Var(m.K, m.I, initialize=0.0)
     m.tau = pe.Var(m.Kint, m.J, bounds=lambda m, k, j: (float(lo[j]), float(hi[j])),
                    initialize=0.0)
@@ -143,7 +146,17 @@ def build_model(problem: Problem, N: int, smoothing: float = 0.0) -> pe.Concrete
             m.defect[k, i] = (m.chi[k + 1, i] - m.chi[k, i]
                               - (h / 2) * (m.k1[k, i] + k2[i]) == 0)
     m.smoothing = float(smoothing)
-    objective = m.T
+    a = float(getattr(problem, "time_weight", 1.0))
+    b = float(getattr(problem, "energy_weight", 0.0))
+    objective = a * m.T if a != 1.0 else m.T
+    if b > 0:  # + b E, E = h sum_k sum_j k_j phi(u_kj) (docs/model.md section 4)
+        from ..problem import POWER_EPS
+
+        k_j, e = problem.power, POWER_EPS * (np.asarray(hi) - np.asarray(lo))
+        objective = objective + b * h * sum(
+            float(k_j[j]) * ((m.tau[k, j] ** 2 + float(e[j]) ** 2) ** 0.75
+                             - float(e[j]) ** 1.5)
+            for k in range(N) for j in range(nu) if k_j[j] > 0)
     if smoothing > 0:  # J = T + rho V(tau) (docs/model.md section 5)
         r = variation_scales(problem)
         objective = objective + float(smoothing) * sum(

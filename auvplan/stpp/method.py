@@ -33,17 +33,39 @@ def auv_system(problem: Problem) -> ArcSystem:
 class _StppProblem:
     """The problem object (:func:`auvplan.ipopt.minimize`'s protocol) of one STPP_p."""
 
-    def __init__(self, shooting: Shooting):
+    def __init__(self, shooting: Shooting, problem=None, time_row: bool = False):
         self.sh = shooting
         n = shooting.n_arcs
         self.grad = np.concatenate([np.ones(n), np.zeros(shooting.nz - n)])
         self.iterations = 0
+        # J = a t_f + b E, E = sum_i xi_i P(tau^i) (docs/model.md section 4)
+        self.a = float(getattr(problem, "time_weight", 1.0))
+        self.b = float(getattr(problem, "energy_weight", 0.0))
+        self.problem = problem
+        self.time_row = time_row      # the final-time bounds as one more constraint row
 
     def objective(self, z):
-        return self.sh.final_time(z)
+        J = self.a * self.sh.final_time(z)
+        if self.b > 0:
+            xi, taus = self.sh.split(z)
+            J += self.b * self.problem.energy(xi, taus)
+        return J
 
     def gradient(self, z):
-        return self.grad
+        if self.b == 0 and self.a == 1.0:
+            return self.grad
+        g = self.a * self.grad
+        if self.b > 0:
+            from ..problem import power_terms
+
+            xi, taus = self.sh.split(z)
+            p = self.problem
+            n = self.sh.n_arcs
+            g = g.copy()
+            g[:n] += self.b * p.energy_rate(taus)
+            dphi = power_terms(taus, p.tau_max - p.tau_min)[1]
+            g[n:] += (self.b * xi[:, None] * p.power * dphi).ravel()
+        return g
 
     def _eval(self, z):
         try:
@@ -53,14 +75,17 @@ class _StppProblem:
 
     def constraints(self, z):
         value = self._eval(z)
-        return np.concatenate([value.final_state, value.path])
+        extra = [[self.sh.final_time(z)]] if self.time_row else []
+        return np.concatenate([value.final_state, value.path, *extra])
 
     def jacobian(self, z):
         value = self._eval(z)
-        return np.vstack([value.jacobian, value.path_jacobian]).ravel()
+        extra = [self.grad[None, :]] if self.time_row else []
+        return np.vstack([value.jacobian, value.path_jacobian, *extra]).ravel()
 
     def jacobianstructure(self):
-        rows, cols = np.indices((self.sh.system.nx + self.sh.n_path, self.sh.nz))
+        rows, cols = np.indices((self.sh.system.nx + self.sh.n_path + int(self.time_row),
+                                 self.sh.nz))
         return rows.ravel(), cols.ravel()
 
     def intermediate(self, alg_mod, iter_count, *args):
@@ -69,7 +94,7 @@ class _StppProblem:
 
 
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
-                   settings: StppSettings, ramp: float = 0.0, limits=None):
+                   settings: StppSettings, ramp: float = 0.0, limits=None, problem=None):
     """Solve STPP_p from one start.
 
     Parameters
@@ -86,6 +111,9 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     limits : tuple of ndarray (chi_min, chi_max), optional
         State limits, enforced at ``settings.path_samples`` points inside every
         constant arc (docs/methods.md, "State limits").
+    problem : Problem, optional
+        Its objective weights, power model and final-time bounds (default: minimum
+        time, T free).
 
     Returns
     -------
@@ -100,7 +128,9 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     z0 = sh.join(np.maximum(start[0], 0.0), np.clip(start[1], lo, hi))
     lb = np.concatenate([np.zeros(n), np.tile(lo, n)])
     ub = np.concatenate([np.full(n, np.inf), np.tile(hi, n)])
-    obj = _StppProblem(sh)
+    T_lo, T_hi = getattr(problem, "final_time_bounds", (-np.inf, np.inf))
+    time_row = bool(np.isfinite(T_lo) or np.isfinite(T_hi))
+    obj = _StppProblem(sh, problem, time_row)
     xT = np.asarray(xT, float)
     nx = len(xT)
     cl, cu = xT, xT
@@ -108,6 +138,8 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         reps = sh.n_path // len(sh.path.components)
         cl = np.concatenate([xT, np.tile(limits[0][sh.path.components], reps)])
         cu = np.concatenate([xT, np.tile(limits[1][sh.path.components], reps)])
+    if time_row:  # T_lo <= sum(xi) + p S <= T_hi
+        cl, cu = np.append(cl, T_lo), np.append(cu, T_hi)
     options = {"hessian_approximation": "limited-memory", "tol": settings.tol,
                "constr_viol_tol": max(settings.tol, 1e-10), "mu_strategy": "adaptive",
                "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
@@ -115,14 +147,14 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         out = minimize(obj, z0, lb, ub, cl, cu, options)
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
-                "final_time": float("nan"), "durations": start[0], "thrusts": start[1],
+                "final_time": float("nan"), "objective": float("inf"), "durations": start[0], "thrusts": start[1],
                 "iterations": 0, "constraint_violation": float("inf"),
                 "multipliers": np.full(len(x0), np.nan),
                 "integrations": sh.integrations}
     z = out.x
     durations, thrusts = sh.split(z)
     return {"status": out.status, "ipopt_status": out.ipopt_status,
-            "final_time": sh.final_time(z),
+            "final_time": sh.final_time(z), "objective": obj.objective(z),
             "durations": durations, "thrusts": thrusts.reshape(n, nu),
             "iterations": obj.iterations,
             "multipliers": out.mult_g[:nx],
@@ -164,7 +196,7 @@ def _solve_start(task, start):
     t0 = time.perf_counter()
     rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
                          problem.tau_max, p, (durations, thrusts), settings, ramp,
-                         limits=(problem.chi_min, problem.chi_max))
+                         limits=(problem.chi_min, problem.chi_max), problem=problem)
     rec.update(name=name, wall_time=time.perf_counter() - t0,
                initial_durations=durations, initial_thrusts=thrusts)
     return rec
@@ -220,6 +252,11 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     say = progress or (lambda msg: None)
     t_start = time.perf_counter()
     problem = Problem.from_mission(mission)
+    if settings.ramp > 0 and not problem.is_time_optimal:
+        from ..errors import ConfigError
+
+        raise ConfigError("the energy objective is not implemented with ramps (use "
+                          "ramp 0)", file=mission.source or None, key="stpp.ramp")
     if nlp is None:
         if settings.warm_nodes is None:  # the first stable grid of the automatic NLP
             say("solving the NLP on its first stable grid for the switching structure")
@@ -242,7 +279,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
             f"{rec['wall_time']:.1f} s")
     converged = [r for r in records if r["status"] in CONVERGED]
     if converged:
-        best = min(converged, key=lambda r: r["final_time"])
+        best = min(converged, key=lambda r: r["objective"])
     else:
         best = min(records, key=lambda r: r["constraint_violation"])
     sh = Shooting(system, problem.chi0, p, ramp, settings.rtol, settings.atol)
@@ -279,8 +316,11 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         status = "not_converged"   # never passed off as a plan that obeys the limits
     starts = [StppStartOutcome(**{f.name: r[f.name] for f in dataclasses.fields(
         StppStartOutcome)}) for r in records]
+    energy = (problem.energy(best["durations"], best["thrusts"]) if ramp == 0
+              else float("nan"))
     return StppResult(
         status=status, final_time=best["final_time"], switches=p, state_violation=broken,
+        energy=energy,
         durations=np.asarray(best["durations"]), thrusts=np.asarray(best["thrusts"]),
         ramp=ramp, terminal_error=err, time=tt, state=xx, control=uu, starts=starts,
         initial_guess={"name": best["name"], "durations": best["initial_durations"],
