@@ -220,6 +220,18 @@ def _trajectory(fh, result):
         c.dims[0].attach_scale(ct)
 
 
+def write_csv(path, rows, columns) -> Path:
+    """A table of dict rows as CSV, one column per name in ``columns``."""
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns)
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+    return Path(path)
+
+
 def write_nlp(path, result, attrs=None) -> Path:
     """Write an :class:`~auvplan.result.NlpResult` to ``path`` (atomically)."""
     with atomic_h5(path) as fh:

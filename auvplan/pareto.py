@@ -12,7 +12,6 @@ with the bound every point is on the front (more time allowed, no more energy). 
 """
 from __future__ import annotations
 
-import csv
 import dataclasses
 from pathlib import Path
 
@@ -71,19 +70,13 @@ def front(mission: Mission, points: int, factor: float, outdir, progress=None) -
 
 def write_summary(rows, outdir, name: str):
     """``summary.csv`` and ``pareto.png`` (energy against final time)."""
+    from .io import write_csv
+    from .plots import summary_axes
+
     outdir = Path(outdir)
-    with open(outdir / "summary.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow(r)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    write_csv(outdir / "summary.csv", rows, COLUMNS)
     ok = [r for r in rows if r["status"] in CONVERGED]
-    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    plt, fig, ax = summary_axes()
     ax.plot([r["final_time"] for r in ok], [r["energy"] for r in ok], "o-")
     ax.set_xlabel("final time T (s)")
     ax.set_ylabel("energy E (J)")

@@ -24,6 +24,17 @@ def _control_steps(result):
     return result.time, result.control
 
 
+def summary_axes(figsize=(7, 4.5)):
+    """(pyplot, figure, axes) of one summary panel (non-interactive backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=figsize, constrained_layout=True)
+    return plt, fig, ax
+
+
 def plot_results(results, path, title=None):
     """Draw states and controls of one or more results and save to ``path``.
 

@@ -13,7 +13,6 @@ file as ``input_hash``) is read instead of solved.
 """
 from __future__ import annotations
 
-import csv
 import hashlib
 import multiprocessing as mp
 import time
@@ -217,18 +216,12 @@ def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
 
 def write_summary(rows, outdir):
     """``summary.csv`` and ``summary.png`` (T against p, the NLP bound dashed)."""
+    from .io import write_csv
+    from .plots import summary_axes
+
     outdir = Path(outdir)
-    with open(outdir / "summary.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow(r)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    write_csv(outdir / "summary.csv", rows, COLUMNS)
+    plt, fig, ax = summary_axes()
     for name in dict.fromkeys(r["mission"] for r in rows):
         mine = [r for r in rows if r["mission"] == name]
         pts = [(r["p"], r["final_time"]) for r in mine if r["p"] != "nlp"
