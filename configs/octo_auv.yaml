@@ -2,11 +2,12 @@
 # An 8-thruster vehicle: the paper's hull (configs/paper_auv.yaml) driven by four
 # horizontal thrusters at the corners, vectored at 45 degrees, and four vertical ones.
 # The thruster layout and ranges are made up but plausible (tau = B u, docs/model.md
-# section 2); reversed thrust is weaker than forward thrust.
+# section 2); reversed thrust is weaker than forward thrust. Unlike the paper's vehicle
+# (38 N), it is trimmed nearly neutral, 2 N positive, as survey vehicles usually are.
 name: octo-auv
 mass: 120.9091
 gravity: 9.81
-net_buoyancy: 38.0
+net_buoyancy: 2.0
 inertia: [[6.8, 0, 0], [0, 7.2, 0], [0, 0, 9.1]]
 center_of_gravity: [0, 0, 5.64e-4]
 center_of_buoyancy: [0, 0, 8.1e-4]

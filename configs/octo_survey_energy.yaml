@@ -1,6 +1,7 @@
 # yaml-language-server: $schema=schema/mission.schema.json
-# The survey leg of configs/octo_survey_limited.yaml flown for the least energy in at
-# most 20 s (docs/model.md section 4): objective energy, final time bounded.
+# The survey leg of configs/octo_survey_limited.yaml on half the energy of its
+# time-optimal plan (docs/model.md section 4): the least energy with the final time
+# fixed at 17.8 s, 10.6 % above the minimum time (README, "Vehicle and mission files").
 name: octo-survey-energy
 vehicle: octo_auv.yaml
 initial_state: {z: 2}
@@ -10,4 +11,4 @@ state_bounds:
   phi: [-0.3, 0.3]
   theta: [-0.3, 0.3]
 objective: energy
-final_time: [null, 20]
+final_time: 17.8
