@@ -18,11 +18,17 @@ from concurrent.futures import ProcessPoolExecutor
 _TASK = None  # (fn, items) of the map being run, inherited by the forked workers
 
 
+#: Signals blocked while the workers are forked (:func:`map_forked`).
+_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
 def _worker_signals():
     """Workers leave SIGINT to the parent (which terminates them) and die quietly on
-    SIGTERM, instead of inheriting the parent's handlers (:mod:`auvplan.interrupt`)."""
+    SIGTERM, instead of inheriting the parent's handlers (:mod:`auvplan.interrupt`);
+    then the signals blocked over the fork are let through."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
 
 
 def _call(i):
@@ -69,7 +75,15 @@ def map_forked(fn, items, jobs: int = 0) -> list:
     pool = ProcessPoolExecutor(n, mp_context=mp.get_context("fork"),
                                initializer=_worker_signals)
     try:
-        return list(pool.map(_call, range(len(items))))
+        # a signal that arrives while a worker is forked would run the parent's handler
+        # in the child before _worker_signals (a traceback from the child's fork hooks):
+        # blocked over the submissions, which fork the workers, and delivered after
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        try:
+            results = pool.map(_call, range(len(items)))
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        return list(results)
     except BaseException:
         for proc in list(getattr(pool, "_processes", {}).values()):
             proc.terminate()
