@@ -165,16 +165,18 @@ def _common_attrs(fh, result, method, extra=None):
 
 
 def _control_labels(result, width: int) -> tuple:
-    """(names, units) of the controls of a result: X ... N, or its vehicle's thrusters
-    (read from the stored mission)."""
+    """(names, units) of the controls of a result: its vehicle's
+    (:attr:`~auvplan.config.Vehicle.control_names`, read from the stored mission), or
+    when that cannot be read, X ... N for six controls and u0, u1, ... otherwise."""
+    from .config import load_mission_text
+    from .errors import ConfigError
+
     try:
-        vehicle = (yaml.safe_load(result.mission_yaml) or {}).get("vehicle", {})
-    except yaml.YAMLError:
-        vehicle = {}
-    thrusters = vehicle.get("thrusters") if isinstance(vehicle, dict) else None
-    if thrusters and len(thrusters) == width:
-        return (tuple(t["name"] for t in thrusters),
-                tuple("N m" if t.get("axis") in ("K", "M", "N") else "N" for t in thrusters))
+        vehicle = load_mission_text(result.mission_yaml).vehicle
+    except ConfigError:
+        vehicle = None
+    if vehicle is not None and len(vehicle.control_names) == width:
+        return vehicle.control_names, vehicle.control_units
     if width == len(CONTROL_NAMES):
         return CONTROL_NAMES, CONTROL_UNITS
     return tuple(f"u{j}" for j in range(width)), ("",) * width

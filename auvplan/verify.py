@@ -187,6 +187,25 @@ def state_violation(problem, states) -> tuple:
     return (float(v[i]), STATE_NAMES[i]) if v[i] > 0 else (0.0, "")
 
 
+def dense_violation(problem, segments, chi0, points: int = CHECK_POINTS,
+                    rtol=1e-11, atol=1e-12) -> tuple:
+    """The state limits on a dense re-flight of ``segments`` (:func:`fly_segments`,
+    at least ``points`` samples, two per segment at least).
+
+    Returns
+    -------
+    tuple
+        (largest violation, its component's name, the final state); (inf, "?", NaN)
+        if the re-flight fails.
+    """
+    samples = max(2, -(-points // max(len(segments), 1)))
+    flight = fly_segments(problem.model.rhs_array, segments, chi0, rtol, atol,
+                          samples=samples)
+    if flight is None:
+        return float("inf"), "?", np.full(len(chi0), np.nan)
+    return (*state_violation(problem, flight.state), flight.state[-1])
+
+
 def verify(result, problem: Problem | None = None) -> Verification:
     """Re-integrate the stored control of ``result``: the terminal error, and with
     state limits their largest violation on a dense re-flight (:data:`CHECK_POINTS`)."""
@@ -196,13 +215,9 @@ def verify(result, problem: Problem | None = None) -> Verification:
     segments = plan_segments(result)
     violation, component = 0.0, ""
     if len(problem.state_limited):
-        samples = max(2, -(-CHECK_POINTS // max(len(segments), 1)))
-        flight = fly_segments(problem.model.rhs_array, segments, chi0, samples=samples)
-        if flight is None:
-            xf = np.full(12, np.nan)
-        else:
-            xf = flight.state[-1]
-            violation, component = state_violation(problem, flight.state)
+        violation, component, xf = dense_violation(problem, segments, chi0)
+        if not np.all(np.isfinite(xf)):
+            violation, component = 0.0, ""  # the terminal error reports the failure
     else:
         xf = fly(problem.model, segments, chi0)
     err = np.abs(xf - problem.chiT)

@@ -297,7 +297,6 @@ class _MapCompiled(Compiled):
         self.hess_cols = self.idx[:, Hc].ravel()
         if np.any(self.hess_rows < self.hess_cols):  # _local_rank is the global order
             raise SolverError("the step Hessian is not in the lower triangle")
-        self._n_step_hess = len(self.hess_rows)
         # the smoothing term rho sum_k sum_j phi((tau_k+1,j - tau_k,j) / r_j) of the
         # objective (docs/model.md section 5; tr.variation_terms): its Hessian couples
         # neighbouring intervals only (diagonal, and (k + 1, k)); Ipopt adds triplets

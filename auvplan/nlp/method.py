@@ -319,13 +319,9 @@ def _check_limits(problem, result, warn):
     """The state limits on the dense DOP853 re-flight of the NLP control: recorded, and
     above :data:`auvplan.verify.STATE_TOLERANCE` the result is not converged (the nodes
     obey the limits; between them the flight strays by up to its flight error)."""
-    from ..verify import CHECK_POINTS, STATE_TOLERANCE, fly_segments, state_violation
+    from ..verify import STATE_TOLERANCE, dense_violation, plan_segments
 
-    segments = [(d, u, u) for d, u in zip(np.diff(result.time), result.control)]
-    flight = fly_segments(problem.model.rhs_array, segments, problem.chi0,
-                          samples=max(2, -(-CHECK_POINTS // len(segments))))
-    broken, name = (float("inf"), "?") if flight is None else state_violation(
-        problem, flight.state)
+    broken, name, _ = dense_violation(problem, plan_segments(result), problem.chi0)
     result.state_violation = broken
     if broken > STATE_TOLERANCE["nlp"]:
         warn(f"the flown control breaks the state limit on {name} by {broken:.2g} "

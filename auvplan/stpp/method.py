@@ -20,7 +20,7 @@ from ..problem import Problem
 from ..ipopt import EvaluationError, minimize, violation
 from ..parallel import map_forked
 from ..result import CONVERGED, StppResult, StppStartOutcome
-from ..verify import STATE_TOLERANCE, state_violation
+from ..verify import STATE_TOLERANCE, dense_violation
 from .shooting import ArcSystem, InvalidPoint, PathSamples, Shooting, pitch_domain
 from . import warmstart as ws
 
@@ -170,15 +170,14 @@ CHECK_POINTS_PER_ARC = 400
 
 def _dense_violation(sh, rec, problem) -> float:
     """The largest violation of the state limits on a dense re-flight of a start's
-    plan (0 without limits, inf if the re-flight fails)."""
+    plan (:func:`auvplan.verify.dense_violation`, :data:`CHECK_POINTS_PER_ARC` per
+    segment; 0 without limits, inf if the re-flight fails)."""
     if not len(problem.state_limited):
         return 0.0
-    try:
-        _, xx, _ = sh.simulate(sh.join(rec["durations"], rec["thrusts"]),
-                               points_per_segment=CHECK_POINTS_PER_ARC)
-    except InvalidPoint:
-        return float("inf")
-    return state_violation(problem, xx)[0]
+    segments = [(d, ua, ub) for _, d, ua, ub in
+                sh.segments(sh.join(rec["durations"], rec["thrusts"]))]
+    return dense_violation(problem, segments, sh.x0, CHECK_POINTS_PER_ARC * len(segments),
+                           sh.rtol, sh.atol)[0]
 
 
 def _path_samples(limits, samples):
@@ -286,11 +285,9 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     # state limits hold at the path samples; where the dense re-flight breaks them
     # between samples, the best plan is solved again with twice the samples
     samples = settings.path_samples
+    broken = _dense_violation(sh, best, problem)
     for _ in range(PATH_REFINEMENTS):
-        if best["status"] not in CONVERGED:
-            break
-        broken = _dense_violation(sh, best, problem)
-        if broken <= STATE_TOLERANCE["stpp"]:
+        if best["status"] not in CONVERGED or broken <= STATE_TOLERANCE["stpp"]:
             break
         samples *= 2
         say(f"p = {p}: the limits are broken by {broken:.1e} between the path samples; "
@@ -303,6 +300,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         if rec["status"] not in CONVERGED:
             break
         best = rec
+        broken = _dense_violation(sh, best, problem)
     z = sh.join(best["durations"], best["thrusts"])
     try:
         tt, xx, uu = sh.simulate(z)
@@ -310,7 +308,8 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     except InvalidPoint:
         tt, xx, uu = np.zeros(1), problem.chi0[None], np.zeros((1, len(problem.tau_min)))
         err = float("inf")
-    broken = _dense_violation(sh, best, problem) if np.isfinite(err) else 0.0
+    if not np.isfinite(err):
+        broken = 0.0  # the terminal error reports the failed re-flight
     status = best["status"]
     if status in CONVERGED and broken > STATE_TOLERANCE["stpp"]:
         status = "not_converged"   # never passed off as a plan that obeys the limits
