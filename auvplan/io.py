@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import functools
 import os
 import sys
 from contextlib import contextmanager
@@ -168,11 +169,18 @@ def _control_labels(result, width: int) -> tuple:
     """(names, units) of the controls of a result: its vehicle's
     (:attr:`~auvplan.config.Vehicle.control_names`, read from the stored mission), or
     when that cannot be read, X ... N for six controls and u0, u1, ... otherwise."""
+    return _labels_of(result.mission_yaml, width)
+
+
+@functools.lru_cache(maxsize=16)
+def _labels_of(mission_yaml: str, width: int) -> tuple:
+    """:func:`_control_labels` of a stored mission text (parsed once per text: a sweep
+    writes many results of one mission)."""
     from .config import load_mission_text
     from .errors import ConfigError
 
     try:
-        vehicle = load_mission_text(result.mission_yaml).vehicle
+        vehicle = load_mission_text(mission_yaml).vehicle
     except ConfigError:
         vehicle = None
     if vehicle is not None and len(vehicle.control_names) == width:

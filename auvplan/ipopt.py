@@ -27,6 +27,7 @@ import ctypes
 import glob
 import importlib.util
 import os
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -273,7 +274,7 @@ class IpoptOutcome:
 
 
 def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=None,
-             mult_x_U=None) -> IpoptOutcome:
+             mult_x_U=None, x_scale=None) -> IpoptOutcome:
     """Solve ``min f(x)  s.t.  cl <= g(x) <= cu,  lb <= x <= ub`` with Ipopt.
 
     Parameters
@@ -297,11 +298,19 @@ def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=N
         Ipopt options, applied as given (see :func:`merge_options`).
     mult_g, mult_x_L, mult_x_U : ndarray, optional
         Multipliers of a warm start (read by Ipopt with ``warm_start_init_point``).
+    x_scale : ndarray, shape (n,), optional
+        Positive units of the variables: Ipopt iterates on w = x / x_scale
+        (:class:`ScaledProblem`), so that variables of different units (seconds,
+        newtons) are of order one for its steps, its bound handling and a
+        quasi-Newton Hessian. Everything given and returned stays in x.
 
     Returns
     -------
     IpoptOutcome
     """
+    if x_scale is not None:
+        return _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L,
+                                mult_x_U, np.asarray(x_scale, float))
     lib = _library()
     with interrupt.deferred():  # raises Interrupted after Ipopt stopped, if signalled
         if lib is None:
@@ -309,6 +318,58 @@ def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=N
                                      mult_x_L, mult_x_U)
         return _CProblem(lib, problem, x0, lb, ub, cl, cu).solve(options, mult_g,
                                                                  mult_x_L, mult_x_U)
+
+
+class ScaledProblem:
+    """A problem of :func:`minimize`'s protocol in the variables w = x / s.
+
+    With S = diag(s): f_w(w) = f(S w), grad_w = S grad_x, the Jacobian's column j times
+    s_j and the Hessian's entry (i, j) times s_i s_j (same structures). ``hessian``,
+    ``hessianstructure`` and ``intermediate`` exist where the wrapped problem has them.
+    """
+
+    def __init__(self, problem, scale):
+        self.problem, self.s = problem, np.asarray(scale, float)
+        rows, cols = problem.jacobianstructure()
+        self._structure = (rows, cols)
+        self._jac_scale = self.s[np.asarray(cols)]
+        if hasattr(problem, "hessianstructure"):
+            h_rows, h_cols = problem.hessianstructure()
+            self._h_structure = (h_rows, h_cols)
+            self._h_scale = self.s[np.asarray(h_rows)] * self.s[np.asarray(h_cols)]
+            self.hessianstructure = lambda: self._h_structure
+            self.hessian = lambda w, lam, obj_factor: np.asarray(
+                problem.hessian(w * self.s, lam, obj_factor), float) * self._h_scale
+        if hasattr(problem, "intermediate"):
+            self.intermediate = problem.intermediate
+
+    def objective(self, w):
+        return self.problem.objective(w * self.s)
+
+    def gradient(self, w):
+        return np.asarray(self.problem.gradient(w * self.s), float) * self.s
+
+    def constraints(self, w):
+        return self.problem.constraints(w * self.s)
+
+    def jacobianstructure(self):
+        return self._structure
+
+    def jacobian(self, w):
+        return np.asarray(self.problem.jacobian(w * self.s), float) * self._jac_scale
+
+
+def _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mult_x_U, s):
+    """:func:`minimize` on :class:`ScaledProblem`; x and the bound multipliers mapped
+    back (a bound multiplier of w is s times the one of x)."""
+    if s.shape != np.shape(x0) or not np.all(np.isfinite(s) & (s > 0)):
+        raise ValueError("x_scale must be positive and finite, one per variable")
+    scaled = lambda v: None if v is None else np.asarray(v, float) * s
+    out = minimize(ScaledProblem(problem, s), np.asarray(x0, float) / s,
+                   np.asarray(lb, float) / s, np.asarray(ub, float) / s, cl, cu, options,
+                   mult_g, scaled(mult_x_L), scaled(mult_x_U))
+    return dataclasses.replace(out, x=out.x * s, mult_x_L=out.mult_x_L / s,
+                               mult_x_U=out.mult_x_U / s)
 
 
 def _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mult_x_U):

@@ -104,6 +104,52 @@ def test_an_evaluation_error_shortens_the_step_and_a_bug_is_raised():
         ipopt.minimize(Broken(), options=OPTS, **ARGS)
 
 
+class Stretched(HS071):
+    """HS071 in the variables y = x * u (units of very different size): the same
+    problem, with the optimum at y* = x* u and the bound multipliers of y those of x
+    divided by u."""
+
+    def __init__(self, u):
+        super().__init__()
+        self.u = np.asarray(u, float)
+
+    def objective(self, y):
+        return super().objective(y / self.u)
+
+    def gradient(self, y):
+        return super().gradient(y / self.u) / self.u
+
+    def constraints(self, y):
+        return super().constraints(y / self.u)
+
+    def jacobian(self, y):
+        return super().jacobian(y / self.u) / np.tile(self.u, 2)
+
+    def hessian(self, y, lam, f):
+        rows, cols = np.tril_indices(4)
+        return super().hessian(y / self.u, lam, f) / (self.u[rows] * self.u[cols])
+
+
+@pytest.mark.parametrize("hessian", ["exact", "limited-memory"])
+def test_x_scale_solves_in_the_given_units_and_answers_in_the_original_ones(hessian):
+    u = np.array([1e3, 1.0, 1e-2, 10.0])
+    opts = dict(OPTS, hessian_approximation=hessian)
+    ref = ipopt.minimize(HS071(), options=opts, **ARGS)
+    args = dict(x0=ARGS["x0"] * u, lb=ARGS["lb"] * u, ub=ARGS["ub"] * u, cl=ARGS["cl"],
+                cu=ARGS["cu"])
+    out = ipopt.minimize(Stretched(u), options=opts, x_scale=u, **args)
+    assert ref.status == out.status == "optimal"
+    # in w = y / u Ipopt sees HS071 itself: the same iterates up to rounding
+    np.testing.assert_allclose(out.x / u, ref.x, rtol=1e-8)
+    np.testing.assert_allclose(out.mult_g, ref.mult_g, rtol=1e-6)
+    np.testing.assert_allclose(out.mult_x_L * u, ref.mult_x_L, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(out.mult_x_U * u, ref.mult_x_U, rtol=1e-6, atol=1e-12)
+    assert out.objective == pytest.approx(17.0140173, abs=1e-6)
+    with pytest.raises(ValueError, match="x_scale"):
+        ipopt.minimize(HS071(), options=opts, x_scale=np.array([1.0, 0.0, 1.0, 1.0]),
+                       **ARGS)
+
+
 def test_option_merge_order_and_bad_options():
     opts = ipopt.merge_options({"tol": 1e-3, "mu_init": 0.5}, warm_start=True, drop=("sb",))
     assert opts["tol"] == 1e-3 and opts["mu_init"] == 0.5      # the user's last

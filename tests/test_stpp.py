@@ -120,6 +120,13 @@ def test_paper_mission_stpp_times(paper_sweep):
     for p in res:
         assert res[p].terminal_error < 1e-6
         assert res[p].durations.shape == (p + 1,) and res[p].thrusts.shape == (p + 1, 6)
+        # an acceptable start meets the terminal constraints as tightly as an optimal
+        # one (Ipopt's own acceptable level allows 1e-2): constr_viol_tol of the solve
+        tol = res[p].options["constr_viol_tol"]
+        assert tol <= 1e-9
+        for s in res[p].starts:
+            if s.status in ("optimal", "acceptable"):
+                assert s.constraint_violation <= tol, (p, s.name, s.status)
 
 
 def test_ramp_zero_equals_unsmoothed_and_ramp_costs_time(paper_sweep):

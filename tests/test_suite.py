@@ -56,8 +56,11 @@ def test_mission_of_the_suite(path: Path):
 def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     """Turning 180 degrees from the straight-line start alone, the NLP ends in the
     local optimum of the first report (T = 37.0 s; measured 36.996), and STPP from that
-    structure stays there too (STPP_4: 36.989, within the NLP's discretisation error); a plan from a good NLP flies 28.5 s. Given that plan, the sweep must
-    notice, solve the NLP again from it and record what happened."""
+    structure stays there too (STPP_4: 36.989, within the NLP's discretisation error); a
+    plan from a good NLP flies 28.5 s. Given that plan, the sweep must notice, solve the
+    NLP again from it and record what happened. (STPP_5's plan: the NLP re-solve from
+    today's STPP_4 plan, T = 28.511092, stops at its iteration cap, measured; the sweep
+    then keeps the first NLP, the other branch of the same code.)"""
     import auvplan.nlp.method as method
     import auvplan.stpp.method as stpp_method
     from auvplan.nlp.starts import default_starts
@@ -65,21 +68,21 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
 
     mission = load_mission(CONFIGS / "suite" / "turn-180.yaml")
     good = solve_nlp(mission, first_level_only=True)
-    plan = solve_stpp(mission, with_overrides(mission.stpp, switches=4), nlp=good)
+    plan = solve_stpp(mission, with_overrides(mission.stpp, switches=5), nlp=good)
     assert plan.converged and plan.final_time < 29.0
     monkeypatch.setattr(method, "default_starts",
                         lambda problem, N, T0: default_starts(problem, N, T0)[:1])
     monkeypatch.setattr(stpp_method, "solve_stpp", lambda *args, **kw: plan)
-    rows = mission_cases(mission, [4], tmp_path)
+    rows = mission_cases(mission, [5], tmp_path)
     nlp_row, stpp_row = rows
-    assert nlp_row["p"] == "nlp" and stpp_row["p"] == 4
-    words = nlp_row["message"].split()   # "re-solved from the STPP_4 plan: T a -> b"
-    assert " ".join(words[:5]) == "re-solved from the STPP_4 plan:"
+    assert nlp_row["p"] == "nlp" and stpp_row["p"] == 5
+    words = nlp_row["message"].split()   # "re-solved from the STPP_5 plan: T a -> b"
+    assert " ".join(words[:5]) == "re-solved from the STPP_5 plan:"
     assert float(words[6]) > 36.5
     assert float(words[8]) == pytest.approx(nlp_row["final_time"], abs=1e-6)
     assert nlp_row["final_time"] <= plan.final_time * (1 + 1e-3)
     assert stpp_row["ratio_to_nlp"] == pytest.approx(plan.final_time / nlp_row["final_time"])
     with h5py.File(tmp_path / f"{mission.name}-nlp.h5") as fh:
-        assert fh.attrs["resolved_from_plan"] == "stpp4"
+        assert fh.attrs["resolved_from_plan"] == "stpp5"
         assert fh.attrs["start"] == "plan"
         assert fh.attrs["final_time"] == pytest.approx(nlp_row["final_time"])

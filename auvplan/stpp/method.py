@@ -93,6 +93,55 @@ class _StppProblem:
         return True
 
 
+#: Ipopt's unit of the arc durations, as a fraction of the start's final time.
+#: Measured over the mission suite, p = 1..6, 4 starts (docs/methods.md, "STPP_p"):
+#: 1/20 and 1/10 converge every case; 1 s leaves long missions' p = 6 without a
+#: converged start, the mean arc duration and T/5 let short arcs collapse (the paper
+#: mission's STPP_4..6 stop at STPP_3's T).
+DURATION_UNIT = 1 / 20
+
+
+def variable_scale(durations, lo, hi) -> np.ndarray:
+    """Units of z in which Ipopt iterates on a minimum-time STPP
+    (:func:`auvplan.ipopt.minimize`'s ``x_scale``): the durations in
+    :data:`DURATION_UNIT` of the start's final time, each thrust in half its range
+    (docs/methods.md, "STPP_p").
+
+    Parameters
+    ----------
+    durations : ndarray, shape (p + 1,)
+        The start's durations, s.
+    lo, hi : ndarray, shape (nu,)
+        Control bounds.
+
+    Returns
+    -------
+    ndarray, shape ((p + 1) (1 + nu),)
+    """
+    durations = np.maximum(np.asarray(durations, float), 0.0)
+    total = float(np.sum(durations))
+    unit_time = DURATION_UNIT * total if total > 0 else 1.0
+    half = np.where(hi > lo, (hi - lo) / 2, 1.0)
+    return np.concatenate([np.full(len(durations), unit_time), np.tile(half, len(durations))])
+
+
+def ipopt_options(settings: StppSettings) -> dict:
+    """Ipopt's options of one STPP start.
+
+    An acceptable point (Ipopt stops after ``acceptable_iter`` successive ones) must
+    meet the terminal constraints as tightly as an optimal one (Ipopt's default allows
+    a violation of 1e-2) and have complementarity within 1e-6: near degenerate optima
+    (arcs of nearly zero duration, the case of p above what the mission needs) the
+    quasi-Newton iterates reach that and then creep towards ``tol``.
+    """
+    viol = max(settings.tol, 1e-10)
+    return {"hessian_approximation": "limited-memory", "tol": settings.tol,
+            "constr_viol_tol": viol, "mu_strategy": "adaptive",
+            "acceptable_iter": 3, "acceptable_constr_viol_tol": viol,
+            "acceptable_compl_inf_tol": 1e-6,
+            "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
+
+
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                    settings: StppSettings, ramp: float = 0.0, limits=None, problem=None):
     """Solve STPP_p from one start.
@@ -140,11 +189,12 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         cu = np.concatenate([xT, np.tile(limits[1][sh.path.components], reps)])
     if time_row:  # T_lo <= sum(xi) + p S <= T_hi
         cl, cu = np.append(cl, T_lo), np.append(cu, T_hi)
-    options = {"hessian_approximation": "limited-memory", "tol": settings.tol,
-               "constr_viol_tol": max(settings.tol, 1e-10), "mu_strategy": "adaptive",
-               "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
     try:
-        out = minimize(obj, z0, lb, ub, cl, cu, options)
+        # minimum time in scaled units; with an energy term in z's own units
+        # (measured: the paper mission at 1.3 T_min, fixed T, STPP_3 converges from 4
+        # of 4 starts unscaled and from none with the thrusts in half ranges)
+        scale = variable_scale(start[0], lo, hi) if obj.b == 0 else None
+        out = minimize(obj, z0, lb, ub, cl, cu, ipopt_options(settings), x_scale=scale)
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "final_time": float("nan"), "objective": float("inf"), "durations": start[0], "thrusts": start[1],
@@ -328,6 +378,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         nlp_final_time=nlp.final_time if nlp.converged else float("nan"),
         mission_yaml=mission.to_yaml(), mission_name=mission.name,
         wall_time=time.perf_counter() - t_start, inputs=mission.inputs,
-        options={"tol": settings.tol, "rtol": settings.rtol, "atol": settings.atol,
-                 "max_iter": settings.max_iter, "starts": settings.starts,
-                 "seed": settings.seed, "hessian_approximation": "limited-memory"})
+        options={**{k: v for k, v in ipopt_options(settings).items()
+                    if k not in ("print_level", "sb")},
+                 "rtol": settings.rtol, "atol": settings.atol, "starts": settings.starts,
+                 "seed": settings.seed})

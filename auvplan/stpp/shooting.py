@@ -216,6 +216,10 @@ class Shooting:
         # and an arc that leaves it makes the point invalid (where it left does not
         # matter)
         solver = DOP853(fun, 0.0, y0, duration, rtol=self.rtol, atol=atol)
+        # the steps call ``fun`` itself, without OdeSolver's two wrapping layers (an
+        # evaluation counter and a dtype conversion: ``fun`` returns a new float array
+        # of y's size already); measured ~9 % of a solve
+        solver.fun = fun
         domain = self.system.domain
         samples, k = [], 0
         while solver.status == "running":
