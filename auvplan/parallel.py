@@ -13,7 +13,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 
 _TASK = None  # (fn, items) of the map being run, inherited by the forked workers
 
@@ -92,3 +92,75 @@ def map_forked(fn, items, jobs: int = 0) -> list:
     finally:
         pool.shutdown(wait=True)
         _TASK = None
+
+
+def _call_item(item):
+    return _TASK[0](item)
+
+
+class ForkedPool:
+    """Tasks submitted one at a time to forked workers, for a scheduler that decides
+    what runs next (the STPP starts of a sweep over p, :func:`auvplan.stpp.method.
+    solve_series`).
+
+    ``fn`` is inherited by the workers through ``fork`` as in :func:`map_forked`; each
+    item is pickled to a worker, so items must be small and picklable. With one
+    worker (:func:`workers`), :meth:`submit` runs the task at once in this process and
+    returns a finished future. Signal handling and teardown are those of
+    :func:`map_forked`.
+
+    Parameters
+    ----------
+    fn : callable
+        ``fn(item) -> result``; the result must be picklable.
+    jobs : int
+        Processes (0: one per core; 1: in this process).
+    n_items : int
+        How many tasks there will be at most (no more workers than that).
+    """
+
+    def __init__(self, fn, jobs: int, n_items: int):
+        self.fn = fn
+        self.size = workers(jobs, n_items)
+        self._pool = None
+
+    def __enter__(self):
+        global _TASK
+        if self.size > 1:
+            if _TASK is not None:
+                raise RuntimeError("one forked pool or map at a time")
+            _TASK = (self.fn, None)
+            self._pool = ProcessPoolExecutor(self.size, mp_context=mp.get_context("fork"),
+                                             initializer=_worker_signals)
+        return self
+
+    def submit(self, item) -> Future:
+        """Run ``fn(item)`` (in a worker when there are several)."""
+        if self._pool is None:
+            future = Future()
+            try:
+                future.set_result(self.fn(item))
+            except Exception as exc:  # as a worker's would: raised by result()
+                future.set_exception(exc)
+            return future
+        # a submission may fork a worker: the signals are blocked over it (map_forked)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        try:
+            return self._pool.submit(_call_item, item)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+    def __exit__(self, kind, value, tb):
+        global _TASK
+        if self._pool is None:
+            return False
+        try:
+            if kind is not None:  # an interrupt or an error: the workers stop at once
+                for proc in list(getattr(self._pool, "_processes", {}).values()):
+                    proc.terminate()
+                self._pool.shutdown(wait=False, cancel_futures=True)
+        finally:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+            _TASK = None
+        return False

@@ -1,7 +1,8 @@
 """Batch sweeps: for each mission one NLP, then STPP_p for each p, a result file per case.
 
-Each mission's cases run in order (STPP_p warm-starts from the mission's NLP and from
-STPP_{p-1}). The two methods check each other: when an STPP plan is faster than the
+Each mission's STPP cases are one series (STPP_p warm-starts from the mission's NLP
+and from STPP_{p-1}; the starts of every p share the workers,
+:func:`auvplan.stpp.method.solve_series`), the results written in order of p. The two methods check each other: when an STPP plan is faster than the
 NLP beyond its discretisation error, the NLP is solved again from that plan and the
 summary and the NLP file say so (``resolved_from_plan``). Missions are independent
 and run in parallel with ``jobs`` > 1 (forked processes) or on a Dask cluster
@@ -64,7 +65,6 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
     ``nlp.jobs`` and ``stpp.jobs`` when given: 1 where missions already run in
     parallel."""
     from .nlp.method import solve_nlp
-    from .stpp.method import solve_stpp
 
     say = progress or (lambda msg: None)
     outdir = Path(outdir)
@@ -85,34 +85,59 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
     nlp_T = nlp.final_time if nlp is not None and nlp.converged else float("nan")
     rows.append(_row(mission, None, nlp, time.perf_counter() - t0, path, nlp_T, message))
     say(f"{mission.name}: NLP {rows[-1]['status']}")
-    previous = None
     plans = []
-    for p in switches:
-        path = outdir / f"{mission.name}-stpp{p}.h5"
-        t0 = time.perf_counter()
-        if nlp is None or not nlp.converged:
+    if nlp is None or not nlp.converged:
+        for p in switches:
             rows.append(_row(mission, p, None, 0.0, "", nlp_T,
                              "skipped: the mission's NLP did not converge"))
-            continue
-        digest = case_hash(mission, p)
-        result = _reusable(path, digest) if resume else None
-        message = "reused" if result is not None else ""
-        try:
-            if result is None:
-                settings = with_overrides(mission.stpp, switches=p, jobs=inner_jobs)
-                result = solve_stpp(mission, settings, nlp=nlp, previous=previous)
-                write_result(path, result, {"input_hash": digest})
-        except Exception as exc:
-            interrupt.check()
-            result, message = None, f"{type(exc).__name__}: {exc}"
-        rows.append(_row(mission, p, result, time.perf_counter() - t0, path, nlp_T, message))
-        say(f"{mission.name}: STPP_{p} {rows[-1]['status']}")
-        previous = result if result is not None and result.converged else None
-        if previous is not None:
-            plans.append(previous)
+    else:
+        rows += _stpp_cases(mission, switches, nlp, nlp_T, outdir, resume, inner_jobs,
+                            plans, say)
     beaten = plan_beating(nlp, plans) if nlp is not None and nlp.converged else None
     if beaten is not None:
         rows = _resolve_from_plan(mission, nlp, beaten, rows, outdir, say)
+    return rows
+
+
+def _stpp_cases(mission, switches, nlp, nlp_T, outdir, resume, inner_jobs, plans, say):
+    """The STPP_p rows of a mission, solved as one series (the starts of every p share
+    the workers, :func:`auvplan.stpp.method.solve_series`); each result is written as
+    it comes. A case that fails is recorded and the rest are solved as a new series
+    (without that p's result as a start). Converged plans are appended to ``plans``."""
+    from .stpp.method import solve_series
+
+    known, paths, digests = {}, {}, {}
+    for p in switches:
+        paths[p] = outdir / f"{mission.name}-stpp{p}.h5"
+        digests[p] = case_hash(mission, p)
+        result = _reusable(paths[p], digests[p]) if resume else None
+        if result is not None:
+            known[p] = result
+    settings = with_overrides(mission.stpp, jobs=inner_jobs)
+    rows, remaining, previous = [], list(switches), None
+    while remaining:
+        t0 = time.perf_counter()
+        try:
+            for result in solve_series(mission, remaining, settings, nlp=nlp,
+                                       previous=previous, known=known):
+                p = remaining[0]
+                if p not in known:
+                    write_result(paths[p], result, {"input_hash": digests[p]})
+                remaining.pop(0)
+                rows.append(_row(mission, p, result, time.perf_counter() - t0, paths[p],
+                                 nlp_T, "reused" if p in known else ""))
+                say(f"{mission.name}: STPP_{p} {rows[-1]['status']}")
+                t0 = time.perf_counter()
+                previous = result if result.converged else None
+                if previous is not None:
+                    plans.append(previous)
+        except Exception as exc:  # record and go on, unless it is a signal in disguise
+            interrupt.check()
+            p = remaining.pop(0)
+            rows.append(_row(mission, p, None, time.perf_counter() - t0, paths[p], nlp_T,
+                             f"{type(exc).__name__}: {exc}"))
+            say(f"{mission.name}: STPP_{p} error")
+            previous = None
     return rows
 
 

@@ -129,6 +129,34 @@ def test_paper_mission_stpp_times(paper_sweep):
                 assert s.constraint_violation <= tol, (p, s.name, s.status)
 
 
+def _outcome(result):
+    return (result.status, result.final_time, result.durations.tolist(),
+            result.thrusts.tolist(),
+            [(s.name, s.status, s.iterations, s.final_time) for s in result.starts])
+
+
+def test_series_shares_the_workers_and_gives_what_one_solve_after_another_gives(
+        paper_sweep, paper_nlp100):
+    """solve_series over p = 1..3 on two workers (the starts of every p queued
+    together) against solve_stpp called for each p with the previous result (the
+    fixture): the same starts, iterations and plans, to the bit. Given the results of
+    p = 1, 2 as known, only p = 3 is solved, from the known p = 2."""
+    from auvplan.stpp.method import solve_series
+
+    mission, nlp = paper_nlp100
+    _, res = paper_sweep
+    settings = with_overrides(mission.stpp, starts=3, jobs=2)
+    series = list(solve_series(mission, [1, 2, 3], settings, nlp=nlp))
+    assert [r.switches for r in series] == [1, 2, 3]
+    for r in series:
+        assert _outcome(r) == _outcome(res[r.switches])
+    assert "from-p-1" in [s.name for s in series[2].starts]
+    again = list(solve_series(mission, [1, 2, 3], settings, nlp=nlp,
+                              known={1: res[1], 2: res[2]}))
+    assert again[0] is res[1] and again[1] is res[2]
+    assert _outcome(again[2]) == _outcome(res[3])
+
+
 def test_ramp_zero_equals_unsmoothed_and_ramp_costs_time(paper_sweep):
     nlp, res = paper_sweep
     mission = load_mission()

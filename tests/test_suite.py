@@ -72,7 +72,7 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     assert plan.converged and plan.final_time < 29.0
     monkeypatch.setattr(method, "default_starts",
                         lambda problem, N, T0: default_starts(problem, N, T0)[:1])
-    monkeypatch.setattr(stpp_method, "solve_stpp", lambda *args, **kw: plan)
+    monkeypatch.setattr(stpp_method, "solve_series", lambda *args, **kw: iter([plan]))
     rows = mission_cases(mission, [5], tmp_path)
     nlp_row, stpp_row = rows
     assert nlp_row["p"] == "nlp" and stpp_row["p"] == 5

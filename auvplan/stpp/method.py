@@ -12,13 +12,14 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
+from concurrent.futures import FIRST_COMPLETED, wait
 
 import numpy as np
 
 from ..config import Mission, StppSettings
 from ..problem import Problem
 from ..ipopt import EvaluationError, minimize, violation
-from ..parallel import map_forked
+from ..parallel import ForkedPool
 from ..result import CONVERGED, StppResult, StppStartOutcome
 from ..verify import STATE_TOLERANCE, dense_violation
 from .shooting import ArcSystem, InvalidPoint, PathSamples, Shooting, pitch_domain
@@ -273,6 +274,31 @@ def _starts(nlp, problem, p, settings, previous, ramp):
     return out
 
 
+def _setup(mission: Mission, settings: StppSettings, nlp, say):
+    """The problem of a mission and the NLP that seeds the starts (solved here when
+    not given; see :func:`solve_stpp`)."""
+    from ..config import with_overrides
+    from ..nlp.method import solve_nlp
+
+    problem = Problem.from_mission(mission)
+    if settings.ramp > 0 and not problem.is_time_optimal:
+        from ..errors import ConfigError
+
+        raise ConfigError("the energy objective is not implemented with ramps (use "
+                          "ramp 0)", file=mission.source or None, key="stpp.ramp")
+    if nlp is None:
+        if settings.warm_nodes is None:  # the first stable grid of the automatic NLP
+            say("solving the NLP on its first stable grid for the switching structure")
+            nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
+        else:
+            say(f"solving the NLP on N = {settings.warm_nodes} for the switching structure")
+            nlp = solve_nlp(mission, with_overrides(mission.nlp,
+                                                    refine=(settings.warm_nodes,)))
+        if not nlp.converged:
+            say(f"warning: the warm-start NLP did not converge ({nlp.status})")
+    return problem, nlp
+
+
 def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
                previous: StppResult | None = None, progress=None) -> StppResult:
     """Solve STPP_p for a mission.
@@ -294,38 +320,153 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     -------
     StppResult
     """
-    from ..config import with_overrides
-    from ..nlp.method import solve_nlp
+    settings = settings or mission.stpp
+    return list(solve_series(mission, [settings.switches], settings, nlp, previous,
+                             progress))[0]
 
+
+class _Case:
+    """One STPP_p of a series: its settings, the starts submitted so far and their
+    records."""
+
+    def __init__(self, p, settings):
+        self.p, self.settings = p, settings
+        self.submitted = {}     # start name -> (name, durations, thrusts)
+        self.records = {}       # start name -> record
+        self.order = None       # the start names in their final order, once known
+
+    def complete(self) -> bool:
+        return self.order is not None and all(n in self.records for n in self.order)
+
+
+def _run_start(tasks, item):
+    p, start = item
+    return _solve_start(tasks[p], start)
+
+
+def solve_series(mission: Mission, switches, settings: StppSettings | None = None,
+                 nlp=None, previous: StppResult | None = None, progress=None,
+                 known: dict | None = None):
+    """Solve STPP_p for several p, as :func:`solve_stpp` would one after the other,
+    with the starts of every p sharing the workers.
+
+    The starts that do not depend on STPP_{p-1} (all but ``from-p-1``, see
+    :func:`solve_stpp`) are queued from the beginning; ``from-p-1`` is queued when
+    STPP_{p-1} is done, ahead of the starts of larger p. Each start is deterministic,
+    so every result is the one :func:`solve_stpp` gives with ``previous`` the
+    converged result for p - 1 (tested); the workers are just kept busy while the last
+    starts of one p run.
+
+    Parameters
+    ----------
+    mission : Mission
+    switches : sequence of int
+        The p, in the order the results are wanted (each p - 1 before p).
+    settings : StppSettings, optional
+        Defaults to ``mission.stpp``; ``switches`` replaces its ``switches``.
+    nlp : NlpResult, optional
+        As for :func:`solve_stpp`.
+    previous : StppResult, optional
+        A solution for the first p - 1.
+    progress : callable, optional
+    known : dict, optional
+        p -> StppResult already available (e.g. read from a file): not solved, given
+        back in its place, and the ``previous`` of p + 1 if it converged.
+
+    Yields
+    ------
+    StppResult
+        One per p, in order. ``wall_time`` is the time since the previous result (or
+        the start): the times of a series add up to its wall time.
+    """
     settings = settings or mission.stpp
     say = progress or (lambda msg: None)
-    t_start = time.perf_counter()
-    problem = Problem.from_mission(mission)
-    if settings.ramp > 0 and not problem.is_time_optimal:
-        from ..errors import ConfigError
-
-        raise ConfigError("the energy objective is not implemented with ramps (use "
-                          "ramp 0)", file=mission.source or None, key="stpp.ramp")
-    if nlp is None:
-        if settings.warm_nodes is None:  # the first stable grid of the automatic NLP
-            say("solving the NLP on its first stable grid for the switching structure")
-            nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
-        else:
-            say(f"solving the NLP on N = {settings.warm_nodes} for the switching structure")
-            nlp = solve_nlp(mission, with_overrides(mission.nlp,
-                                                    refine=(settings.warm_nodes,)))
-        if not nlp.converged:
-            say(f"warning: the warm-start NLP did not converge ({nlp.status})")
-    p, ramp = settings.switches, settings.ramp
+    known = dict(known or {})
+    t_last = time.perf_counter()
+    switches = [int(p) for p in switches]
+    todo = [p for p in switches if p not in known]
+    if not todo:
+        for p in switches:
+            yield known[p]
+        return
+    problem, nlp = _setup(mission, settings, nlp, say)
     system = auv_system(problem)
-    starts = _starts(nlp, problem, p, settings, previous, ramp)
-    task = (system, problem, p, settings, ramp)
-    records = []
-    for rec in map_forked(functools.partial(_solve_start, task), starts, settings.jobs):
-        records.append(rec)
-        say(f"p = {p}, start {rec['name']}: {rec['status']}, T = "
-            f"{rec['final_time']:.6f} s, {rec['iterations']} iterations, "
-            f"{rec['wall_time']:.1f} s")
+    ramp = settings.ramp
+    cases = {p: _Case(p, dataclasses.replace(settings, switches=p)) for p in todo}
+    tasks = {p: (system, problem, p, c.settings, ramp) for p, c in cases.items()}
+    queue = []   # (p, rank, name) -> start; rank 0 for from-p-1, then the list order
+
+    def push(case, starts):
+        for rank, start in enumerate(starts):
+            name = start[0]
+            if name in case.submitted and _same_start(case.submitted[name], start):
+                continue
+            case.submitted[name] = start
+            case.records.pop(name, None)
+            queue.append(((case.p, 0 if name == "from-p-1" else rank + 1, name),
+                          case, start))
+        queue.sort(key=lambda q: q[0])
+
+    def release(case, prev):
+        """The final start list of a case, once its previous result is known."""
+        final = _starts(nlp, problem, case.p, case.settings, prev, ramp)
+        case.order = [s[0] for s in final]
+        push(case, final)
+
+    # the starts of every p that do not depend on p - 1: the list without a previous
+    # result, less its last entry (replaced by from-p-1 when p - 1 converges)
+    for c in cases.values():
+        alone = _starts(nlp, problem, c.p, c.settings, None, ramp)
+        push(c, alone[:-1] if len(alone) > 1 else alone)
+    n_starts = max(settings.starts, 1) * len(cases)
+    prev = previous
+    index = 0  # switches[index] is the next result to give
+    with ForkedPool(functools.partial(_run_start, tasks), settings.jobs, n_starts) as pool:
+        running = {}
+        while index < len(switches):
+            p = switches[index]
+            if p in known:
+                prev = known[p] if known[p].converged else None
+                t_last = time.perf_counter()
+                index += 1
+                yield known[p]
+                continue
+            case = cases[p]
+            if case.order is None:
+                release(case, prev)
+            if case.complete():
+                records = [case.records[n] for n in case.order]
+                result = _finish(mission, problem, nlp, system, case.settings, records,
+                                 t_last, say)
+                prev = result if result.converged else None
+                t_last = time.perf_counter()
+                index += 1
+                yield result
+                continue
+            while queue and len(running) < pool.size:
+                key, c, start = queue.pop(0)
+                future = pool.submit((c.p, start))
+                running[future] = (c, start)
+            done, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for future in done:
+                c, start = running.pop(future)
+                rec = future.result()
+                if c.submitted.get(start[0]) is start:
+                    c.records[start[0]] = rec
+                    say(f"p = {c.p}, start {rec['name']}: {rec['status']}, T = "
+                        f"{rec['final_time']:.6f} s, {rec['iterations']} iterations, "
+                        f"{rec['wall_time']:.1f} s")
+
+
+def _same_start(a, b) -> bool:
+    return a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+
+
+def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> StppResult:
+    """STPP_p's result from its starts' records: the best, its limits checked on a
+    dense re-flight (solved again with more path samples where they are broken), the
+    plan re-flown."""
+    p, ramp = settings.switches, settings.ramp
     converged = [r for r in records if r["status"] in CONVERGED]
     if converged:
         best = min(converged, key=lambda r: r["objective"])
