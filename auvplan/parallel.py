@@ -1,5 +1,6 @@
 """Independent, deterministic tasks in forked worker processes (the starts of a
-multi-start: NLP cold starts, STPP starts).
+multi-start: NLP cold starts, STPP starts): all at once (:func:`map_forked`) or one at
+a time as a scheduler releases them (:class:`ForkedPool`).
 
 The task function and its items are inherited by the workers through ``fork`` (they
 may hold compiled models, ctypes libraries and other objects that cannot be pickled);
@@ -100,8 +101,8 @@ def _call_item(item):
 
 class ForkedPool:
     """Tasks submitted one at a time to forked workers, for a scheduler that decides
-    what runs next (the STPP starts of a sweep over p, :func:`auvplan.stpp.method.
-    solve_series`).
+    what runs next (the STPP starts of a sweep over p,
+    :func:`auvplan.stpp.method.solve_series`).
 
     ``fn`` is inherited by the workers through ``fork`` as in :func:`map_forked`; each
     item is pickled to a worker, so items must be small and picklable. With one
