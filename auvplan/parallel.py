@@ -15,6 +15,7 @@ import multiprocessing as mp
 import os
 import signal
 from concurrent.futures import Future, ProcessPoolExecutor
+from contextlib import contextmanager
 
 _TASK = None  # (fn, items) of the map being run, inherited by the forked workers
 
@@ -30,6 +31,31 @@ def _worker_signals():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
+
+
+@contextmanager
+def _forking():
+    """The block in which the pool forks its workers.
+
+    SIGINT and SIGTERM are blocked in this thread, so a forked child starts with them
+    blocked and takes them only after :func:`_worker_signals` (the parent's handler
+    run in a child printed a traceback from its fork hooks). Blocking one thread is
+    not enough for the parent: the kernel may hand the signal to another thread
+    (OpenBLAS's, say), and Python then runs the handler in the main thread all the
+    same, where :class:`~auvplan.interrupt.Interrupted` raised between a fork and the
+    pool's record of the child left that worker running after the parent had exited
+    (seen in CI: a SIGINT test whose worker kept the test's stderr pipe open). So the
+    handler only records the signal here (:func:`auvplan.interrupt.deferred`), and it is
+    raised at the end of the block, when every forked worker is known to the pool.
+    """
+    from . import interrupt
+
+    with interrupt.deferred():
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
 def _call(i):
@@ -76,14 +102,8 @@ def map_forked(fn, items, jobs: int = 0) -> list:
     pool = ProcessPoolExecutor(n, mp_context=mp.get_context("fork"),
                                initializer=_worker_signals)
     try:
-        # a signal that arrives while a worker is forked would run the parent's handler
-        # in the child before _worker_signals (a traceback from the child's fork hooks):
-        # blocked over the submissions, which fork the workers, and delivered after
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
-        try:
+        with _forking():
             results = pool.map(_call, range(len(items)))
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         return list(results)
     except BaseException:
         for proc in list(getattr(pool, "_processes", {}).values()):
@@ -144,12 +164,8 @@ class ForkedPool:
             except Exception as exc:  # as a worker's would: raised by result()
                 future.set_exception(exc)
             return future
-        # a submission may fork a worker: the signals are blocked over it (map_forked)
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, _SIGNALS)
-        try:
+        with _forking():  # a submission may fork the workers
             return self._pool.submit(_call_item, item)
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
     def __exit__(self, kind, value, tb):
         global _TASK
