@@ -3,6 +3,7 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -203,9 +204,15 @@ def test_signal_during_solve_leaves_nothing(tmp_path, sig, ready):
             proc.send_signal(sig)
             break
     assert any(ready in line for line in seen), "".join(seen)
-    rest = proc.stderr.read()
     proc.wait(timeout=60)
-    err = "".join(seen) + rest
+    # the rest of stderr: a worker that outlived the parent would hold the pipe open,
+    # so read it in a thread and fail instead of hanging
+    rest = []
+    reader = threading.Thread(target=lambda: rest.append(proc.stderr.read()), daemon=True)
+    reader.start()
+    reader.join(60)
+    assert not reader.is_alive(), "a worker outlived the interrupted parent"
+    err = "".join(seen) + rest[0]
     assert proc.returncode == 128 + sig, err
     assert f"interrupted ({signal.Signals(sig).name})" in err.strip().splitlines()[-1]
     assert "Traceback" not in err
