@@ -27,8 +27,7 @@ import ctypes
 import glob
 import importlib.util
 import os
-import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -368,8 +367,7 @@ def _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mul
     out = minimize(ScaledProblem(problem, s), np.asarray(x0, float) / s,
                    np.asarray(lb, float) / s, np.asarray(ub, float) / s, cl, cu, options,
                    mult_g, scaled(mult_x_L), scaled(mult_x_U))
-    return dataclasses.replace(out, x=out.x * s, mult_x_L=out.mult_x_L / s,
-                               mult_x_U=out.mult_x_U / s)
+    return replace(out, x=out.x * s, mult_x_L=out.mult_x_L / s, mult_x_U=out.mult_x_U / s)
 
 
 def _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mult_x_U):

@@ -17,10 +17,10 @@ import signal
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 
-_TASK = None  # (fn, items) of the map being run, inherited by the forked workers
+_TASK = None  # the task function of the pool being run, inherited by the forked workers
 
 
-#: Signals blocked while the workers are forked (:func:`map_forked`).
+#: Signals blocked while the workers are forked (:func:`_forking`).
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
@@ -58,11 +58,6 @@ def _forking():
             signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
 
-def _call(i):
-    fn, items = _TASK
-    return fn(items[i])
-
-
 def workers(jobs: int, n_items: int) -> int:
     """The number of processes for ``n_items`` tasks: ``jobs`` (0: one per core), at
     most one per task; 1 where ``fork`` is not available, in a daemonic process (a
@@ -78,13 +73,15 @@ def workers(jobs: int, n_items: int) -> int:
 
 
 def map_forked(fn, items, jobs: int = 0) -> list:
-    """``[fn(item) for item in items]``, in up to :func:`workers` forked processes.
+    """``[fn(item) for item in items]``, in up to :func:`workers` forked processes
+    (a :class:`ForkedPool` given every item at once).
 
     Parameters
     ----------
     fn : callable
         ``fn(item) -> result``; the result must be picklable.
     items : sequence
+        Inherited by the workers with ``fn`` (only their indices are pickled).
     jobs : int
         Processes (0: one per core; 1: in this process).
 
@@ -93,30 +90,14 @@ def map_forked(fn, items, jobs: int = 0) -> list:
     list
         The results in the order of ``items``.
     """
-    global _TASK
     items = list(items)
-    n = workers(jobs, len(items))
-    if n <= 1:
-        return [fn(item) for item in items]
-    _TASK = (fn, items)
-    pool = ProcessPoolExecutor(n, mp_context=mp.get_context("fork"),
-                               initializer=_worker_signals)
-    try:
-        with _forking():
-            results = pool.map(_call, range(len(items)))
-        return list(results)
-    except BaseException:
-        for proc in list(getattr(pool, "_processes", {}).values()):
-            proc.terminate()
-        pool.shutdown(wait=False, cancel_futures=True)
-        raise
-    finally:
-        pool.shutdown(wait=True)
-        _TASK = None
+    with ForkedPool(lambda i: fn(items[i]), jobs, len(items)) as pool:
+        futures = [pool.submit(i) for i in range(len(items))]
+        return [future.result() for future in futures]
 
 
 def _call_item(item):
-    return _TASK[0](item)
+    return _TASK(item)
 
 
 class ForkedPool:
@@ -124,11 +105,11 @@ class ForkedPool:
     what runs next (the STPP starts of a sweep over p,
     :func:`auvplan.stpp.method.solve_series`).
 
-    ``fn`` is inherited by the workers through ``fork`` as in :func:`map_forked`; each
-    item is pickled to a worker, so items must be small and picklable. With one
-    worker (:func:`workers`), :meth:`submit` runs the task at once in this process and
-    returns a finished future. Signal handling and teardown are those of
-    :func:`map_forked`.
+    ``fn`` is inherited by the workers through ``fork``; each item is pickled to a
+    worker, so items must be small and picklable. With one worker (:func:`workers`),
+    :meth:`submit` runs the task at once in this process and returns a finished
+    future. Leaving the block with an exception (an interrupt) terminates the workers
+    at once instead of waiting for their tasks.
 
     Parameters
     ----------
@@ -148,21 +129,16 @@ class ForkedPool:
     def __enter__(self):
         global _TASK
         if self.size > 1:
-            if _TASK is not None:
-                raise RuntimeError("one forked pool or map at a time")
-            _TASK = (self.fn, None)
+            _TASK = self.fn
             self._pool = ProcessPoolExecutor(self.size, mp_context=mp.get_context("fork"),
                                              initializer=_worker_signals)
         return self
 
     def submit(self, item) -> Future:
         """Run ``fn(item)`` (in a worker when there are several)."""
-        if self._pool is None:
+        if self._pool is None:  # an error is raised here, as by a serial loop
             future = Future()
-            try:
-                future.set_result(self.fn(item))
-            except Exception as exc:  # as a worker's would: raised by result()
-                future.set_exception(exc)
+            future.set_result(self.fn(item))
             return future
         with _forking():  # a submission may fork the workers
             return self._pool.submit(_call_item, item)

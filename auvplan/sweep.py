@@ -2,8 +2,9 @@
 
 Each mission's STPP cases are one series (STPP_p warm-starts from the mission's NLP
 and from STPP_{p-1}; the starts of every p share the workers,
-:func:`auvplan.stpp.method.solve_series`), the results written in order of p. The two methods check each other: when an STPP plan is faster than the
-NLP beyond its discretisation error, the NLP is solved again from that plan and the
+:func:`auvplan.stpp.method.solve_series`), the results written in order of p. The two
+methods check each other: when an STPP plan is faster than the NLP beyond its
+discretisation error, the NLP is solved again from that plan and the
 summary and the NLP file say so (``resolved_from_plan``). Missions are independent
 and run in parallel with ``jobs`` > 1 (forked processes) or on a Dask cluster
 (``scheduler``). Every case is deterministic, so the results do not depend on how they
