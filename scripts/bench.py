@@ -16,9 +16,10 @@ with the same Heun NLP, the same refinement schedule and the same Ipopt toleranc
 Then, in the same run: auvplan's chain extended to 4 N (N = 16 000), Ipopt's own timing
 statistics (per iteration, per Hessian and Jacobian call, linear algebra, function
 evaluations) of chains ending at the last two N and at 4 N, ``auvplan sweep`` of the
-paper mission over p = 1..6 as a user runs it, and STPP_p for p = 1..5 from auvplan's
-NLP result. ``--quick`` uses the schedule 50,100,200 and p = 1..2. A baseline level that exceeds ``--peer-limit`` seconds of
-Ipopt is stopped by Ipopt's ``max_wall_time`` and reported as such.
+paper mission over p = 1..6 as a user runs it, and STPP_p for p = 1..6 from auvplan's
+NLP result, one solve after another and each alone. ``--quick`` uses the schedule
+50,100,200 and p = 1..2. A baseline level that exceeds ``--peer-limit`` seconds of Ipopt
+is stopped by Ipopt's ``max_wall_time`` and reported as such.
 """
 import argparse
 import json
@@ -189,6 +190,9 @@ def run_sweep(max_p):
 
 
 def run_stpp(nlp_file, max_p):
+    """STPP_p, p = 1..max_p, from the N = 4000 result: one solve after another (STPP_{p-1}
+    one more start, as in a sweep without the shared queue) and each alone (what
+    ``auvplan stpp --from NLP.h5 --switches P`` does)."""
     from auvplan.config import load_mission, with_overrides
     from auvplan.io import read_nlp
     from auvplan.stpp.method import solve_stpp
@@ -197,13 +201,18 @@ def run_stpp(nlp_file, max_p):
     nlp = read_nlp(nlp_file)
     rows, prev = [], None
     for p in range(1, max_p + 1):
+        settings = with_overrides(mission.stpp, switches=p)
         t0 = time.perf_counter()
-        prev = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp,
-                          previous=prev)
-        rows.append({"p": p, "T": prev.final_time, "status": prev.status,
-                     "time": time.perf_counter() - t0, "starts": len(prev.starts),
-                     "converged": prev.starts_converged,
-                     "terminal_error": prev.terminal_error})
+        prev = solve_stpp(mission, settings, nlp=nlp, previous=prev)
+        row = {"p": p, "T": prev.final_time, "status": prev.status,
+               "time": time.perf_counter() - t0, "starts": len(prev.starts),
+               "converged": prev.starts_converged, "terminal_error": prev.terminal_error}
+        t0 = time.perf_counter()
+        alone = solve_stpp(mission, settings, nlp=nlp)
+        row.update(T_alone=alone.final_time, status_alone=alone.status,
+                   time_alone=time.perf_counter() - t0,
+                   slowest_start=max(s.wall_time for s in alone.starts))
+        rows.append(row)
     return {"rows": rows}
 
 
@@ -218,7 +227,7 @@ def child(args):
         out = [run_ipopt_stats(tuple(n for n in refine if n < N) + (N,), args.solver)
                for N in (refine[-2], refine[-1], 4 * refine[-1])]
     elif args.child == "sweep":
-        out = run_sweep(args.max_p + 1)
+        out = run_sweep(args.max_p)
     elif args.child == "opti":
         out = run_opti(refine, args.peer_limit)
     elif args.child == "opti-dual":
@@ -250,7 +259,7 @@ def main():
     if args.refine is None:
         args.refine = "50,100,200" if args.quick else "100,400,1000,4000"
     if args.max_p is None:
-        args.max_p = 2 if args.quick else 5
+        args.max_p = 2 if args.quick else 6
     if args.child:
         return child(args)
     with tempfile.TemporaryDirectory() as tmp:
@@ -282,11 +291,14 @@ def main():
               f"{peer['peak_rss_mb']:.0f} | {peer['T']:.6f} |",
               "", f"Speed-up: {fair['wall'] / ours['wall']:.1f}x against the fair peer, "
               f"{peer['wall'] / ours['wall']:.1f}x against the primal-only one", "",
-              "| p | T (s) | status | time per solve (s) | starts converged | terminal error |",
-              "|---|---|---|---|---|---|"]
+              "| p | T (s) | status | time per solve (s) | starts converged | terminal error "
+              "| alone: T (s) | alone: time (s) | alone: slowest start (s) |",
+              "|---|---|---|---|---|---|---|---|---|"]
     for r in stpp["rows"]:
         lines.append(f"| {r['p']} | {r['T']:.6f} | {r['status']} | {r['time']:.1f} | "
-                     f"{r['converged']}/{r['starts']} | {r['terminal_error']:.1e} |")
+                     f"{r['converged']}/{r['starts']} | {r['terminal_error']:.1e} | "
+                     f"{r['T_alone']:.6f} | {r['time_alone']:.1f} | "
+                     f"{r['slowest_start']:.1f} |")
     lines += ["", f"auvplan, the chain extended to N = {long_chain['levels'][-1]['N']}: "
               f"{long_chain['wall']:.1f} s, {long_chain['peak_rss_mb']:.0f} MB peak, "
               f"T = {long_chain['T']:.6f} ({long_chain['status']})", "",
@@ -301,7 +313,7 @@ def main():
             f"{1e3 * st['jacobian'] / st['jacobian_calls']:.1f} | "
             f"{st['linear_algebra']:.2f} | {st['function_evaluations']:.2f} s, "
             f"{100 * st['function_evaluations'] / st['ipopt_wall']:.0f} % |")
-    lines += ["", f"`auvplan sweep` of the paper mission, p = 1..{args.max_p + 1}: "
+    lines += ["", f"`auvplan sweep` of the paper mission, p = 1..{args.max_p}: "
               f"{sweep['wall']:.1f} s (exit {sweep['exit_code']}); per case: " + ", ".join(
                   f"{r['p']} {r['time']:.1f} s" for r in sweep["rows"])]
     print("\n".join(lines))

@@ -98,6 +98,49 @@ def test_segmentation_recovers_a_piecewise_constant_control():
     assert cost == pytest.approx(0.0, abs=1e-9)
 
 
+@pytest.mark.parametrize("pieces", [1, 2, 3, 4])
+def test_segmentation_is_the_best_of_every_choice_of_cuts(pieces):
+    """The dynamic programme against enumeration: on a random grid and control, no set
+    of cuts has a smaller cost (time-weighted squared error of the bound-scaled
+    control), and its cost is the one reported."""
+    import itertools
+
+    rng = np.random.default_rng(3)
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.1, 1.0, 9))])
+    tau = rng.uniform(-1, 1, (9, 2))
+    lo, hi = -np.ones(2), np.ones(2)
+    d, _, cost = ws.segment(t, tau, lo, hi, pieces)
+
+    def cost_of(cuts):
+        total = 0.0
+        for a, b in zip(cuts[:-1], cuts[1:]):
+            w = np.diff(t)[a:b]
+            mean = np.average(tau[a:b], axis=0, weights=w)
+            total += float(np.sum(w[:, None] * (tau[a:b] - mean) ** 2))
+        return total
+
+    best = min(cost_of((0, *inner, 9))
+               for inner in itertools.combinations(range(1, 9), pieces - 1))
+    assert cost == pytest.approx(best, rel=1e-12, abs=1e-12)
+    assert d.sum() == pytest.approx(t[-1], rel=1e-14) and np.all(d > 0)
+
+
+def test_long_grids_are_averaged_into_blocks_exactly_as_numpy_averages():
+    """A grid above MAX_DP_INTERVALS is averaged down before the DP; each block is the
+    time-weighted mean np.average gives, to the last bit (the starts do not depend on
+    how the averaging is coded)."""
+    rng = np.random.default_rng(5)
+    n = 3 * ws.MAX_DP_INTERVALS + 7
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 0.02, n))])
+    tau = rng.uniform(-50, 50, (n, 6))
+    bt, btau = ws._blocks(t, tau)
+    assert len(btau) == ws.MAX_DP_INTERVALS
+    edges = np.searchsorted(t, bt)
+    expected = [np.average(tau[a:b], axis=0, weights=np.diff(t)[a:b])
+                for a, b in zip(edges[:-1], edges[1:])]
+    np.testing.assert_array_equal(btau, expected)
+
+
 @pytest.fixture(scope="module")
 def paper_sweep(paper_nlp100):
     mission, nlp = paper_nlp100

@@ -19,15 +19,19 @@ def _scaled(tau, lo, hi):
 
 
 def _blocks(time, tau, limit=MAX_DP_INTERVALS):
-    """Average a piecewise-constant control into at most ``limit`` blocks."""
+    """Average a piecewise-constant control into at most ``limit`` blocks (the
+    time-weighted mean of each block)."""
     N = tau.shape[0]
     if N <= limit:
         return time, tau
     edges = np.unique(np.linspace(0, N, limit + 1).round().astype(int))
     dt = np.diff(time)
-    out = np.array([np.average(tau[a:b], axis=0, weights=dt[a:b])
-                    for a, b in zip(edges[:-1], edges[1:])])
-    return time[edges], out
+    # np.average's arithmetic, block by block without its argument checks (the same
+    # numbers: a sum over the rows of each block, not np.add.reduceat's order)
+    spans = list(zip(edges[:-1], edges[1:]))
+    num = np.array([np.sum(dt[a:b, None] * tau[a:b], axis=0) for a, b in spans])
+    den = np.array([np.sum(dt[a:b]) for a, b in spans])
+    return time[edges], num / den[:, None]
 
 
 def segment(time, tau, lo, hi, pieces: int):
@@ -60,22 +64,21 @@ def segment(time, tau, lo, hi, pieces: int):
     S1 = np.vstack([np.zeros(s.shape[1]), np.cumsum(w[:, None] * s, axis=0)])
     S2 = np.concatenate([[0.0], np.cumsum(w * np.sum(s * s, axis=1))])
 
-    def cost(a, b):  # cost of pieces [a, b) for all a in the array, one b
-        ww = W[b] - W[a]
-        d1 = S1[b] - S1[a]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            c = S2[b] - S2[a] - np.sum(d1 * d1, axis=-1) / ww
-        return np.where(ww > 0, c, np.inf)
-
+    # C[a, b]: the cost of one piece over the intervals [a, b) (inf unless a < b and
+    # the piece has a positive duration), all pairs at once
+    ww = W[None, :] - W[:, None]
+    d1 = S1[None, :, :] - S1[:, None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        C = S2[None, :] - S2[:, None] - np.sum(d1 * d1, axis=-1) / ww
+    C = np.where(ww > 0, C, np.inf)
     D = np.full((pieces + 1, N + 1), np.inf)
     arg = np.zeros((pieces + 1, N + 1), dtype=int)
     D[0, 0] = 0.0
-    for j in range(1, pieces + 1):
-        for b in range(j, N + 1):
-            a = np.arange(j - 1, b)
-            c = D[j - 1, a] + cost(a, b)
-            k = int(np.argmin(c))
-            D[j, b], arg[j, b] = c[k], a[k]
+    for j in range(1, pieces + 1):   # D[j, b] = min_a D[j-1, a] + C[a, b]
+        total = D[j - 1][:, None] + C
+        best = np.argmin(total, axis=0)
+        D[j, j:] = total[best, np.arange(N + 1)][j:]
+        arg[j, j:] = np.where(np.isfinite(D[j, j:]), best[j:], j - 1)
     cuts = [N]
     for j in range(pieces, 0, -1):
         cuts.append(arg[j, cuts[-1]])
