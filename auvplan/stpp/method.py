@@ -18,7 +18,7 @@ import numpy as np
 
 from ..config import Mission, StppSettings
 from ..problem import Problem
-from ..ipopt import EvaluationError, minimize, violation
+from ..ipopt import EvaluationError, load, minimize, violation
 from ..parallel import ForkedPool
 from ..result import CONVERGED, StppResult, StppStartOutcome
 from ..verify import STATE_TOLERANCE, dense_violation
@@ -421,6 +421,7 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
     n_starts = max(settings.starts, 1) * len(cases)
     prev = previous
     index = 0  # switches[index] is the next result to give
+    load()  # before the workers fork: each inherits Ipopt instead of loading it
     with ForkedPool(functools.partial(_run_start, tasks), settings.jobs, n_starts) as pool:
         running = {}
         while index < len(switches):
