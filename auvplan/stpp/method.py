@@ -252,9 +252,12 @@ def _solve_start(task, start):
     return rec
 
 
-def _starts(nlp, problem, p, settings, previous, ramp):
+def _starts(nlp, problem, p, settings, previous, ramp, structure):
+    """The starts of STPP_p, in order: (name, durations, thrusts). ``structure`` is the
+    NLP control's segmentation into p + 1 pieces (:func:`.warmstart.segment`'s
+    durations and thrusts), computed once per p of a series."""
     lo, hi = problem.tau_min, problem.tau_max
-    durations, thrusts, _ = ws.segment(nlp.time, nlp.control, lo, hi, p + 1)
+    durations, thrusts = structure
     base = [("nlp-structure", durations, thrusts)]
     if previous is not None and previous.switches == p - 1 and previous.converged:
         d_prev, thrusts_prev = ws.insert_switch(previous.durations, previous.thrusts,
@@ -409,14 +412,17 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
 
     def release(case, prev):
         """The final start list of a case, once its previous result is known."""
-        final = _starts(nlp, problem, case.p, case.settings, prev, ramp)
+        final = _starts(nlp, problem, case.p, case.settings, prev, ramp,
+                        structures[case.p])
         case.order = [s[0] for s in final]
         push(case, final)
 
+    structures = {p: ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max,
+                                p + 1)[:2] for p in todo}
     # the starts of every p that do not depend on p - 1: the list without a previous
     # result, less its last entry (replaced by from-p-1 when p - 1 converges)
     for c in cases.values():
-        alone = _starts(nlp, problem, c.p, c.settings, None, ramp)
+        alone = _starts(nlp, problem, c.p, c.settings, None, ramp, structures[c.p])
         push(c, alone[:-1] if len(alone) > 1 else alone)
     n_starts = max(settings.starts, 1) * len(cases)
     prev = previous
