@@ -17,7 +17,8 @@ Then, in the same run: auvplan's chain extended to 4 N (N = 16 000), Ipopt's own
 statistics (per iteration, per Hessian and Jacobian call, linear algebra, function
 evaluations) of chains ending at the last two N and at 4 N, ``auvplan sweep`` of the
 paper mission over p = 1..6 as a user runs it, and STPP_p for p = 1..6 from auvplan's
-NLP result, one solve after another and each alone. ``--quick`` uses the schedule
+NLP result, one solve after another and each alone, and each alone from the NLP that
+``auvplan stpp`` solves without ``--from``. ``--quick`` uses the schedule
 50,100,200 and p = 1..2. A baseline level that exceeds ``--peer-limit`` seconds of Ipopt
 is stopped by Ipopt's ``max_wall_time`` and reported as such.
 """
@@ -216,6 +217,28 @@ def run_stpp(nlp_file, max_p):
     return {"rows": rows}
 
 
+def run_stpp_default(max_p):
+    """STPP_p, p = 1..max_p, each alone from the NLP that ``auvplan stpp MISSION -p P``
+    solves without ``--from`` (the automatic NLP's first stable grid), solved once."""
+    from auvplan.config import load_mission, with_overrides
+    from auvplan.nlp.method import solve_nlp
+    from auvplan.stpp.method import solve_stpp
+
+    mission = load_mission()
+    t0 = time.perf_counter()
+    nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
+    out = {"nlp_time": time.perf_counter() - t0, "nlp_nodes": len(nlp.time) - 1,
+           "nlp_T": nlp.final_time, "rows": []}
+    for p in range(1, max_p + 1):
+        t0 = time.perf_counter()
+        res = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp)
+        out["rows"].append({"p": p, "T": res.final_time, "status": res.status,
+                            "time": time.perf_counter() - t0,
+                            "converged": res.starts_converged, "starts": len(res.starts),
+                            "slowest_start": max(s.wall_time for s in res.starts)})
+    return out
+
+
 def child(args):
     """Run one side and print its JSON (used through subprocesses)."""
     refine = tuple(int(n) for n in args.refine.split(","))
@@ -232,6 +255,8 @@ def child(args):
         out = run_opti(refine, args.peer_limit)
     elif args.child == "opti-dual":
         out = run_opti(refine, args.peer_limit, dual=True)
+    elif args.child == "stpp-default":
+        out = run_stpp_default(args.max_p)
     else:
         out = run_stpp(args.out, args.max_p)
     print(json.dumps(out))
@@ -271,6 +296,7 @@ def main():
         fair = spawn("opti-dual", args, out)
         peer = spawn("opti", args, out)
         stpp = spawn("stpp", args, out)
+        stpp_default = spawn("stpp-default", args, out)
     stages = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
     lines = [f"Machine: {os.cpu_count()} cores; schedule {args.refine}; auvplan solver "
              f"{args.solver}", "",
@@ -299,6 +325,15 @@ def main():
                      f"{r['converged']}/{r['starts']} | {r['terminal_error']:.1e} | "
                      f"{r['T_alone']:.6f} | {r['time_alone']:.1f} | "
                      f"{r['slowest_start']:.1f} |")
+    lines += ["", "STPP_p as `auvplan stpp MISSION -p P` solves it without `--from`: the NLP "
+              f"on its first stable grid (N = {stpp_default['nlp_nodes']}, T = "
+              f"{stpp_default['nlp_T']:.6f} s, {stpp_default['nlp_time']:.1f} s, solved "
+              "once), then each p alone", "",
+              "| p | T (s) | status | time per solve (s) | starts converged | slowest start (s) |",
+              "|---|---|---|---|---|---|"]
+    for r in stpp_default["rows"]:
+        lines.append(f"| {r['p']} | {r['T']:.6f} | {r['status']} | {r['time']:.1f} | "
+                     f"{r['converged']}/{r['starts']} | {r['slowest_start']:.1f} |")
     lines += ["", f"auvplan, the chain extended to N = {long_chain['levels'][-1]['N']}: "
               f"{long_chain['wall']:.1f} s, {long_chain['peak_rss_mb']:.0f} MB peak, "
               f"T = {long_chain['T']:.6f} ({long_chain['status']})", "",
@@ -321,6 +356,7 @@ def main():
         with open(args.json, "w") as fh:
             json.dump({"auvplan": ours, "chain_long": long_chain, "ipopt_stats": stats,
                        "sweep": sweep, "opti_dual": fair, "opti": peer, "stpp": stpp,
+                       "stpp_default": stpp_default,
                        "speedup_fair": fair["wall"] / ours["wall"],
                        "speedup": peer["wall"] / ours["wall"]}, fh, indent=1)
 
