@@ -190,29 +190,35 @@ def run_sweep(max_p):
                       "time": r["time_s"]} for r in rows]}
 
 
+def _timed_stpp(mission, p, nlp, previous=None):
+    """One ``solve_stpp`` of STPP_p, timed: (result, its row of the tables)."""
+    from auvplan.config import with_overrides
+    from auvplan.stpp.method import solve_stpp
+
+    t0 = time.perf_counter()
+    res = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp,
+                     previous=previous)
+    return res, {"p": p, "T": res.final_time, "status": res.status,
+                 "time": time.perf_counter() - t0, "starts": len(res.starts),
+                 "converged": res.starts_converged, "terminal_error": res.terminal_error,
+                 "slowest_start": max(s.wall_time for s in res.starts)}
+
+
 def run_stpp(nlp_file, max_p):
     """STPP_p, p = 1..max_p, from the N = 4000 result: one solve after another (STPP_{p-1}
     one more start, as in a sweep without the shared queue) and each alone (what
     ``auvplan stpp --from NLP.h5 --switches P`` does)."""
-    from auvplan.config import load_mission, with_overrides
+    from auvplan.config import load_mission
     from auvplan.io import read_nlp
-    from auvplan.stpp.method import solve_stpp
 
     mission = load_mission()
     nlp = read_nlp(nlp_file)
     rows, prev = [], None
     for p in range(1, max_p + 1):
-        settings = with_overrides(mission.stpp, switches=p)
-        t0 = time.perf_counter()
-        prev = solve_stpp(mission, settings, nlp=nlp, previous=prev)
-        row = {"p": p, "T": prev.final_time, "status": prev.status,
-               "time": time.perf_counter() - t0, "starts": len(prev.starts),
-               "converged": prev.starts_converged, "terminal_error": prev.terminal_error}
-        t0 = time.perf_counter()
-        alone = solve_stpp(mission, settings, nlp=nlp)
-        row.update(T_alone=alone.final_time, status_alone=alone.status,
-                   time_alone=time.perf_counter() - t0,
-                   slowest_start=max(s.wall_time for s in alone.starts))
+        prev, row = _timed_stpp(mission, p, nlp, previous=prev)
+        _, alone = _timed_stpp(mission, p, nlp)
+        row.update(T_alone=alone["T"], status_alone=alone["status"],
+                   time_alone=alone["time"], slowest_start=alone["slowest_start"])
         rows.append(row)
     return {"rows": rows}
 
@@ -220,23 +226,15 @@ def run_stpp(nlp_file, max_p):
 def run_stpp_default(max_p):
     """STPP_p, p = 1..max_p, each alone from the NLP that ``auvplan stpp MISSION -p P``
     solves without ``--from`` (the automatic NLP's first stable grid), solved once."""
-    from auvplan.config import load_mission, with_overrides
+    from auvplan.config import load_mission
     from auvplan.nlp.method import solve_nlp
-    from auvplan.stpp.method import solve_stpp
 
     mission = load_mission()
     t0 = time.perf_counter()
     nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
-    out = {"nlp_time": time.perf_counter() - t0, "nlp_nodes": len(nlp.time) - 1,
-           "nlp_T": nlp.final_time, "rows": []}
-    for p in range(1, max_p + 1):
-        t0 = time.perf_counter()
-        res = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp)
-        out["rows"].append({"p": p, "T": res.final_time, "status": res.status,
-                            "time": time.perf_counter() - t0,
-                            "converged": res.starts_converged, "starts": len(res.starts),
-                            "slowest_start": max(s.wall_time for s in res.starts)})
-    return out
+    return {"nlp_time": time.perf_counter() - t0, "nlp_nodes": len(nlp.time) - 1,
+            "nlp_T": nlp.final_time,
+            "rows": [_timed_stpp(mission, p, nlp)[1] for p in range(1, max_p + 1)]}
 
 
 def child(args):
