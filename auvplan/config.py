@@ -262,8 +262,15 @@ class StppSettings:
         DOP853 tolerances of every arc.
     tol : float
         Ipopt's ``tol``.
+    search_rtol : float
+        DOP853 rtol of a start's search phase (atol scaled with it: ``atol
+        search_rtol / rtol``); the search's optimum is polished at ``rtol`` and
+        ``atol`` from its primal-dual point (docs/methods.md, "Search and polish").
+        Not above ``rtol``: one phase at ``rtol``.
+    search_tol : float
+        Ipopt's ``tol`` and ``constr_viol_tol`` of the search phase.
     max_iter : int
-        Ipopt's ``max_iter`` per start (converged starts took 13 to 75 iterations in
+        Ipopt's ``max_iter`` per start and phase (converged starts took 13 to 75 iterations in
         every measured run; a start that needs more is reported as not converged).
     seed : int
         Seed of the perturbed starts.
@@ -285,6 +292,8 @@ class StppSettings:
     rtol: float = 1e-11
     atol: float = 1e-12
     tol: float = 1e-9
+    search_rtol: float = 1e-8
+    search_tol: float = 1e-6
     max_iter: int = 100
     seed: int = 0
     warm_nodes: int | None = None
@@ -785,7 +794,7 @@ def _stpp_settings(chk: _Checker, data) -> StppSettings:
             kw[key] = chk.integer(data, key, minimum=minimum, maximum=maximum)
     if "ramp" in data:
         kw["ramp"] = chk.number(data, "ramp", nonnegative=True)
-    for key in ("rtol", "atol", "tol"):
+    for key in ("rtol", "atol", "tol", "search_rtol", "search_tol"):
         if key in data:
             kw[key] = chk.number(data, key, positive=True)
     return StppSettings(**kw)

@@ -127,7 +127,11 @@ _STPP_PROPERTIES = {
     "rtol": _number("DOP853 rtol", exclusive_minimum=0),
     "atol": _number("DOP853 atol", exclusive_minimum=0),
     "tol": _number("Ipopt's tol", exclusive_minimum=0),
-    "max_iter": _integer("Ipopt's max_iter per start", 0),
+    "search_rtol": _number("DOP853 rtol of the search phase (not above rtol: no search "
+                           "phase)", exclusive_minimum=0),
+    "search_tol": _number("Ipopt's tol and constr_viol_tol of the search phase",
+                          exclusive_minimum=0),
+    "max_iter": _integer("Ipopt's max_iter per start and phase", 0),
     "seed": _integer("seed of the perturbed starts", 0),
     "warm_nodes": _integer("grid of the internal NLP", 2),
     "jobs": _integer("processes for the starts (0: one per core)", 0),

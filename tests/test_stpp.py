@@ -172,6 +172,37 @@ def test_paper_mission_stpp_times(paper_sweep):
                 assert s.constraint_violation <= tol, (p, s.name, s.status)
 
 
+def test_search_then_polish_meets_the_terminal_state_as_one_phase_does(paper_sweep):
+    """docs/methods.md, "Search and polish": a start searched with its arcs integrated
+    to rtol 1e-6 and polished at the default rtol 1e-11 ends where the one-phase solve
+    ends: T to 1e-8 relative, the plan re-flown at rtol 1e-13 within 1e-8 of chi_T
+    (a one-phase solve at rtol 1e-6, the search's tolerance, misses it by more)."""
+    _, res = paper_sweep
+    problem = Problem.from_mission(load_mission())
+    system = auv_system(problem)
+    start = (res[2].durations * 1.05, res[2].thrusts)
+
+    def solve(**kw):
+        return solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
+                              problem.tau_max, 2, start, StppSettings(**kw))
+
+    def terminal_error(rec):
+        sh = Shooting(system, problem.chi0, 2, rtol=1e-13, atol=1e-14)
+        x = sh.evaluate(sh.join(rec["durations"], rec["thrusts"])).final_state
+        return float(np.abs(x - problem.chiT).max())
+
+    one = solve(search_rtol=StppSettings.rtol)          # not above rtol: one phase
+    two = solve(search_rtol=1e-6)
+    loose = solve(rtol=1e-6, atol=1e-7, search_rtol=1e-6)
+    assert one["search_iterations"] == 0 and loose["search_iterations"] == 0
+    assert one["status"] in ("optimal", "acceptable")
+    assert two["status"] in ("optimal", "acceptable")
+    assert 0 < two["search_iterations"] < two["iterations"]     # both phases ran
+    assert two["final_time"] == pytest.approx(one["final_time"], rel=1e-8)
+    assert terminal_error(one) < 1e-8 and terminal_error(two) < 1e-8
+    assert terminal_error(loose) > 1e-8
+
+
 def _outcome(result):
     return (result.status, result.final_time, result.durations.tolist(),
             result.thrusts.tolist(),

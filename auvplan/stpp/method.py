@@ -18,7 +18,7 @@ import numpy as np
 
 from ..config import Mission, StppSettings
 from ..problem import Problem
-from ..ipopt import EvaluationError, load, minimize, violation
+from ..ipopt import EvaluationError, load, merge_options, minimize, violation
 from ..parallel import ForkedPool
 from ..result import CONVERGED, StppResult, StppStartOutcome
 from ..verify import STATE_TOLERANCE, dense_violation
@@ -126,19 +126,26 @@ def variable_scale(durations, lo, hi) -> np.ndarray:
     return np.concatenate([np.full(len(durations), unit_time), np.tile(half, len(durations))])
 
 
-def ipopt_options(settings: StppSettings) -> dict:
-    """Ipopt's options of one STPP start.
+def ipopt_options(settings: StppSettings, search: bool = False) -> dict:
+    """Ipopt's options of one STPP start (of its search phase with ``search``).
 
     An acceptable point (Ipopt stops after ``acceptable_iter`` successive ones) must
     meet the terminal constraints as tightly as an optimal one (Ipopt's default allows
     a violation of 1e-2) and have complementarity within 1e-6: near degenerate optima
     (arcs of nearly zero duration, the case of p above what the mission needs) the
-    quasi-Newton iterates reach that and then creep towards ``tol``.
+    quasi-Newton iterates reach that and then creep towards ``tol``. The search phase
+    stops at ``settings.search_tol`` in both (its arcs are integrated to
+    ``search_rtol``; docs/methods.md, "Search and polish").
     """
-    viol = max(settings.tol, 1e-10)
-    return {"hessian_approximation": "limited-memory", "tol": settings.tol,
+    if search:
+        tol = viol = settings.search_tol
+        acceptable_viol = 10 * viol
+    else:
+        tol, viol = settings.tol, max(settings.tol, 1e-10)
+        acceptable_viol = viol
+    return {"hessian_approximation": "limited-memory", "tol": tol,
             "constr_viol_tol": viol, "mu_strategy": "adaptive",
-            "acceptable_iter": 3, "acceptable_constr_viol_tol": viol,
+            "acceptable_iter": 3, "acceptable_constr_viol_tol": acceptable_viol,
             "acceptable_compl_inf_tol": 1e-6,
             "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
 
@@ -146,6 +153,13 @@ def ipopt_options(settings: StppSettings) -> dict:
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                    settings: StppSettings, ramp: float = 0.0, limits=None, problem=None):
     """Solve STPP_p from one start.
+
+    Where ``settings.search_rtol`` is above ``settings.rtol`` the start is solved in
+    two phases (docs/methods.md, "Search and polish"): Ipopt searches with every arc
+    integrated to ``search_rtol`` and stops at ``search_tol``; from its primal-dual
+    point (:data:`auvplan.ipopt.WARM_START_OPTIONS`) Ipopt polishes the plan with the
+    arcs integrated to ``rtol``, to ``tol``. A search that does not converge is the
+    start's outcome.
 
     Parameters
     ----------
@@ -169,7 +183,8 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     -------
     dict
         ``status``, ``ipopt_status``, ``final_time``, ``durations``, ``thrusts``,
-        ``iterations``, ``constraint_violation``, ``integrations``.
+        ``iterations`` (of both phases), ``search_iterations`` (of the search phase,
+        0 without one), ``constraint_violation``, ``integrations``.
     """
     path = _path_samples(limits, settings.path_samples)
     sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol, path=path)
@@ -181,6 +196,13 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     T_lo, T_hi = getattr(problem, "final_time_bounds", (-np.inf, np.inf))
     time_row = bool(np.isfinite(T_lo) or np.isfinite(T_hi))
     obj = _StppProblem(sh, problem, time_row)
+    # the search phase: the same problem with its arcs integrated to search_rtol
+    search = None
+    if settings.search_rtol > settings.rtol:
+        search = _StppProblem(Shooting(system, x0, switches, ramp, settings.search_rtol,
+                                       settings.atol * settings.search_rtol / settings.rtol,
+                                       path=path), problem, time_row)
+    phases = [q for q in (search, obj) if q is not None]
     xT = np.asarray(xT, float)
     nx = len(xT)
     cl, cu = xT, xT
@@ -195,22 +217,35 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         # (measured: the paper mission at 1.3 T_min, fixed T, STPP_3 converges from 4
         # of 4 starts unscaled and from none with the thrusts in half ranges)
         scale = variable_scale(start[0], lo, hi) if obj.b == 0 else None
-        out = minimize(obj, z0, lb, ub, cl, cu, ipopt_options(settings), x_scale=scale)
+        if search is None:
+            out = minimize(obj, z0, lb, ub, cl, cu, ipopt_options(settings), x_scale=scale)
+        else:
+            out = minimize(search, z0, lb, ub, cl, cu, ipopt_options(settings, search=True),
+                           x_scale=scale)
+            if out.converged:  # polished at rtol from the search's primal-dual point
+                polish = merge_options({}, warm_start=True,
+                                       defaults=ipopt_options(settings))
+                out = minimize(obj, out.x, lb, ub, cl, cu, polish, out.mult_g,
+                               out.mult_x_L, out.mult_x_U, x_scale=scale)
+            else:
+                phases = [search]
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "final_time": float("nan"), "objective": float("inf"), "durations": start[0], "thrusts": start[1],
-                "iterations": 0, "constraint_violation": float("inf"),
+                "iterations": 0, "search_iterations": 0,
+                "constraint_violation": float("inf"),
                 "multipliers": np.full(len(x0), np.nan),
-                "integrations": sh.integrations}
+                "integrations": sum(q.sh.integrations for q in phases)}
     z = out.x
     durations, thrusts = sh.split(z)
     return {"status": out.status, "ipopt_status": out.ipopt_status,
             "final_time": sh.final_time(z), "objective": obj.objective(z),
             "durations": durations, "thrusts": thrusts.reshape(n, nu),
-            "iterations": obj.iterations,
+            "iterations": sum(q.iterations for q in phases),
+            "search_iterations": search.iterations if search is not None else 0,
             "multipliers": out.mult_g[:nx],
             "constraint_violation": violation(out.g, cl, cu),
-            "integrations": sh.integrations}
+            "integrations": sum(q.sh.integrations for q in phases)}
 
 
 #: Re-solves with twice the path samples when the dense re-flight breaks a limit.
@@ -528,5 +563,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         wall_time=time.perf_counter() - t_start, inputs=mission.inputs,
         options={**{k: v for k, v in ipopt_options(settings).items()
                     if k not in ("print_level", "sb")},
-                 "rtol": settings.rtol, "atol": settings.atol, "starts": settings.starts,
+                 "rtol": settings.rtol, "atol": settings.atol,
+                 "search_rtol": settings.search_rtol, "search_tol": settings.search_tol,
+                 "starts": settings.starts,
                  "seed": settings.seed})
