@@ -196,13 +196,14 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     T_lo, T_hi = getattr(problem, "final_time_bounds", (-np.inf, np.inf))
     time_row = bool(np.isfinite(T_lo) or np.isfinite(T_hi))
     obj = _StppProblem(sh, problem, time_row)
-    # the search phase: the same problem with its arcs integrated to search_rtol
+    # the search phase: the same problem with its arcs integrated to search_rtol (the
+    # counters of a phase that did not run stay 0)
     search = None
     if settings.search_rtol > settings.rtol:
         search = _StppProblem(Shooting(system, x0, switches, ramp, settings.search_rtol,
                                        settings.atol * settings.search_rtol / settings.rtol,
                                        path=path), problem, time_row)
-    phases = [q for q in (search, obj) if q is not None]
+    phases = [obj] if search is None else [search, obj]
     xT = np.asarray(xT, float)
     nx = len(xT)
     cl, cu = xT, xT
@@ -217,18 +218,12 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         # (measured: the paper mission at 1.3 T_min, fixed T, STPP_3 converges from 4
         # of 4 starts unscaled and from none with the thrusts in half ranges)
         scale = variable_scale(start[0], lo, hi) if obj.b == 0 else None
-        if search is None:
-            out = minimize(obj, z0, lb, ub, cl, cu, ipopt_options(settings), x_scale=scale)
-        else:
-            out = minimize(search, z0, lb, ub, cl, cu, ipopt_options(settings, search=True),
-                           x_scale=scale)
-            if out.converged:  # polished at rtol from the search's primal-dual point
-                polish = merge_options({}, warm_start=True,
-                                       defaults=ipopt_options(settings))
-                out = minimize(obj, out.x, lb, ub, cl, cu, polish, out.mult_g,
-                               out.mult_x_L, out.mult_x_U, x_scale=scale)
-            else:
-                phases = [search]
+        out = minimize(phases[0], z0, lb, ub, cl, cu,
+                       ipopt_options(settings, search=search is not None), x_scale=scale)
+        if search is not None and out.converged:  # polished at rtol from its point
+            polish = merge_options({}, warm_start=True, defaults=ipopt_options(settings))
+            out = minimize(obj, out.x, lb, ub, cl, cu, polish, out.mult_g, out.mult_x_L,
+                           out.mult_x_U, x_scale=scale)
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "final_time": float("nan"), "objective": float("inf"), "durations": start[0], "thrusts": start[1],
