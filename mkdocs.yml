@@ -5,9 +5,14 @@ site_dir: site
 strict: true
 nav:
   - Overview: index.md
+  - The command line: cli.md
+  - Vehicles and missions: missions.md
+  - Configuration reference: configuration.md
   - The model: model.md
   - The methods: methods.md
   - Result files: format.md
+  - Validation: validation.md
+  - Performance: performance.md
   - API: api.md
 plugins:
   - search

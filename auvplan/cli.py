@@ -1,7 +1,7 @@
 """The ``auvplan`` command line: a thin Click layer over the library.
 
 Commands parse their options, call the library and map its exceptions to exit codes
-(README, "Exit codes"): 0 success, 1 internal error, 2 bad input, 3 not converged,
+(docs/cli.md, "Exit codes and failure policy"): 0 success, 1 internal error, 2 bad input, 3 not converged,
 130/143 interrupted. Errors are one line on stderr; ``--debug`` shows the traceback.
 """
 from __future__ import annotations
@@ -14,7 +14,6 @@ import traceback
 import click
 
 from . import __version__, interrupt
-from .config import MAX_SWITCHES, SOLVERS
 from .result import CONVERGED
 from .errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
 
@@ -91,16 +90,46 @@ def _positive_int(minimum, maximum=None):
     return convert
 
 
-def _grid_list(ctx, param, value):
-    if value is None:
-        return None
+_UNSET = getattr(getattr(click, "_utils", None), "UNSET", None)  # click >= 8.3: not given
+
+
+class _Setting(click.Option):
+    """An option that sets a declared key (``setting="nlp.nodes"``): its value is checked
+    by the declaration in :mod:`auvplan.settings`, and its help shows the declared range.
+    The declaration is read only when the option is given or its help shown, so that
+    ``auvplan --help`` does not import pydantic."""
+
+    def __init__(self, *args, setting: str, parse=None, **kw):
+        self.setting, self.parse = tuple(setting.split(".")), parse
+        super().__init__(*args, **kw)
+
+    def process_value(self, ctx, value):
+        value = super().process_value(ctx, value)
+        if value is None or value is _UNSET:
+            return value
+        from .settings import check_value
+
+        try:
+            if self.parse is not None:
+                value = self.parse(value)
+            check_value(*self.setting, value)
+        except ValueError as exc:
+            raise click.BadParameter(str(exc), ctx=ctx, param=self) from None
+        return value
+
+    def get_help_record(self, ctx):
+        from .settings import range_text
+
+        record = super().get_help_record(ctx)
+        allowed = range_text(*self.setting)
+        return (record[0], f"{record[1]} [{allowed}]") if record and allowed else record
+
+
+def _grid_list(value: str) -> tuple:
     try:
-        grids = tuple(int(v) for v in value.split(","))
+        return tuple(int(v) for v in value.split(","))
     except ValueError:
-        raise click.BadParameter(f"must be grid sizes separated by commas, not {value!r}")
-    if any(n < 2 for n in grids) or any(b <= a for a, b in zip(grids, grids[1:])):
-        raise click.BadParameter("grid sizes must be at least 2 and increase")
-    return grids
+        raise ValueError(f"must be grid sizes separated by commas, not {value!r}") from None
 
 
 class _Progress:
@@ -141,12 +170,13 @@ def _emit(payload: dict, as_json: bool, line: str):
 
 @cli.command()
 @click.argument("mission", required=False)
-@click.option("--nodes", type=int, callback=_positive_int(2, 100_000),
+@click.option("--nodes", type=int, cls=_Setting, setting="nlp.nodes",
               help="Grid size N of a single solve.")
-@click.option("--refine", callback=_grid_list, metavar="N1,N2,...",
-              help="Refinement schedule, e.g. 100,400,1000,4000.")
-@click.option("--solver", type=click.Choice(SOLVERS), help="Ipopt backend.")
-@click.option("--time-limit", type=float, help="Wall-clock limit per Ipopt solve, s.")
+@click.option("--refine", cls=_Setting, setting="nlp.refine", parse=_grid_list,
+              metavar="N1,N2,...", help="Refinement schedule, e.g. 100,400,1000,4000.")
+@click.option("--solver", cls=_Setting, setting="nlp.solver", help="Ipopt backend.")
+@click.option("--time-limit", type=float, cls=_Setting, setting="nlp.time_limit",
+              help="Wall-clock limit per Ipopt solve, s.")
 @click.option("--from", "from_plan", type=click.Path(dir_okay=False),
               help="A plan of this mission (STPP or NLP result) to start from.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
@@ -186,13 +216,14 @@ def nlp(mission, nodes, refine, solver, time_limit, from_plan, output, as_json, 
 
 @cli.command()
 @click.argument("mission", required=False)
-@click.option("--switches", "-p", type=int, callback=_positive_int(1, MAX_SWITCHES),
-              help=f"Number p of switching times (p + 1 arcs), 1 to {MAX_SWITCHES}.")
+@click.option("--switches", "-p", type=int, cls=_Setting, setting="stpp.switches",
+              help="Number p of switching times (p + 1 arcs).")
 @click.option("--from", "from_nlp", type=click.Path(dir_okay=False),
               help="NLP result whose switching structure seeds the starts.")
-@click.option("--starts", type=int, callback=_positive_int(1),
+@click.option("--starts", type=int, cls=_Setting, setting="stpp.starts",
               help="Number of deterministic starts.")
-@click.option("--ramp", type=float, help="Duration of linear thrust ramps at junctions, s.")
+@click.option("--ramp", type=float, cls=_Setting, setting="stpp.ramp",
+              help="Duration of linear thrust ramps at junctions, s.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Result file (default: <mission>-stpp<P>.h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
@@ -204,8 +235,6 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     from .io import read_nlp, write_stpp
     from .stpp.method import solve_stpp
 
-    if ramp is not None and not ramp >= 0:
-        raise click.BadParameter("must not be negative", param_hint="'--ramp'")
     nlp_result = read_nlp(from_nlp) if from_nlp else None
     mission_ = _mission_and_source(mission, nlp_result, from_nlp)
     settings = with_overrides(mission_.stpp, switches=switches, starts=starts, ramp=ramp)
@@ -226,10 +255,10 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
 def _mission_and_source(mission, result, path):
     """The mission to solve: the MISSION argument, or with only ``--from`` the one stored
     in that result; a ``--from`` result must be of the same mission and converged."""
-    from .config import load_mission, load_mission_text
+    from .config import load_mission
 
     if result is not None and mission is None:
-        mission_ = load_mission_text(result.mission_yaml, f"{path}:/config/mission")
+        mission_ = result.mission
     else:
         mission_ = load_mission(mission)
     if result is None:
@@ -242,9 +271,8 @@ def _check_same_problem(mission, nlp_result, path):
     """A result file given with --from must be of this mission, and converged."""
     import numpy as np
 
-    from .config import load_mission_text
 
-    stored = load_mission_text(nlp_result.mission_yaml, f"{path}:/config/mission")
+    stored = nlp_result.mission
     same = (stored.vehicle == mission.vehicle
             and np.array_equal(stored.initial_state, mission.initial_state)
             and np.array_equal(stored.final_state, mission.final_state))
@@ -405,12 +433,13 @@ def plot(result, compare, output, pmp):
 def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
     """One NLP per mission, then STPP_p for each p; a file per case and a summary."""
     from .config import load_mission
+    from .settings import range_text
     from .sweep import format_table, parse_switches, run_sweep
 
     try:
         ps = parse_switches(switches)
     except ValueError:
-        raise click.BadParameter(f"must be like 1-6 or 1,3,5 (1 to {MAX_SWITCHES}), "
+        raise click.BadParameter(f"must be like 1-6 or 1,3,5 ({range_text('stpp', 'switches')}), "
                                  f"not {switches!r}",
                                  param_hint="'--switches'") from None
     loaded = [load_mission(m) for m in (missions or (None,))]  # all input checked first
@@ -547,12 +576,13 @@ def validate(mission):
 
 
 @cli.command()
-@click.argument("kind", type=click.Choice(["vehicle", "mission"]))
+@click.argument("kind", type=click.Choice(["vehicle", "mission", "reference"]))
 def schema(kind):
-    """Print the JSON Schema of a vehicle or mission file (for editors)."""
-    from .schema import schema_text
+    """Print the JSON Schema of a vehicle or mission file (for editors), or the
+    configuration reference page (Markdown, docs/configuration.md)."""
+    from .schema import reference_markdown, schema_text
 
-    click.echo(schema_text(kind), nl=False)
+    click.echo(reference_markdown() if kind == "reference" else schema_text(kind), nl=False)
 
 
 def main(argv=None):

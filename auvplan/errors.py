@@ -6,7 +6,7 @@ exit code the CLI returns for it; anything else escaping the library is a bug
 """
 from __future__ import annotations
 
-#: Exit codes shared by every command (README, "Exit codes").
+#: Exit codes shared by every command (docs/cli.md, "Exit codes and failure policy").
 EXIT_OK = 0
 EXIT_INTERNAL = 1
 EXIT_INPUT = 2
@@ -45,8 +45,8 @@ class ConfigError(AuvplanError):
         parts = []
         if file is not None:
             parts.append(f"{file}:{line}" if line is not None else str(file))
-        if key:
-            parts.append(str(key))
+        if key:  # a key with a line break or a control character is shown quoted
+            parts.append(str(key) if str(key).isprintable() else repr(str(key)))
         parts.append(problem)
         super().__init__(": ".join(parts))
 

@@ -1,38 +1,17 @@
-"""HDF5 result files.
+"""HDF5 result files: the one writer and reader of both methods' results.
 
-Layout of an NLP result (units as attributes of each dataset):
-
-- root attributes: ``method`` ("nlp"), ``status``, ``converged``, ``final_time`` (s;
-  NaN unless converged), ``auvplan_version``, ``mission``, ``solver``, ``created``
-  (UTC, ISO 8601), ``command``;
-- ``/trajectory/time`` (N+1), ``/trajectory/state`` (N+1, 12),
-  ``/trajectory/control`` (N, 6) on ``/trajectory/control_time`` (N) — for a converged
-  solve only; an unconverged one stores the last iterate under ``/last_iterate/``
-  instead, with the same datasets, so that nothing in the file can be mistaken for a
-  solution. ``time``, ``control_time``, ``state_component`` (x ... r) and
-  ``thrust_component`` (X ... N) are HDF5 dimension scales attached to the axes of
-  ``state`` and ``control``, so that ``xarray.open_dataset(path, group="trajectory",
-  engine="h5netcdf")`` gives named dimensions and coordinates;
-- ``/config/mission``: the resolved mission and vehicle as YAML text;
-- ``/nlp/levels``: one row per grid level (nodes, status, iterations, T, wall time
-  per stage, the winning cold start, h |lambda| / 2, the estimated error in T, the
-  DOP853 flight error, the smoothing weight rho and its cost, s); ``/nlp/starts``: every cold start of the first grid (name,
-  T0, status, T, iterations, wall time); root attributes ``start`` (the start that
-  won), ``warnings``, ``stiffness`` (|lambda_max|, 1/s); ``/nlp/costate`` (N, 12): the
-  defect multipliers;
-  ``/nlp/ipopt_options``: the options as YAML text;
-- ``/structure/<X|Y|Z|K|M|N>``: the arcs of each thrust component (kind, start, end,
-  mean), kind -1 lower bound, 0 interior, +1 upper bound.
-
-Files are written to a temporary file in the target directory and renamed over the
-target when complete, so an interrupted write never leaves a partial file under the
-final name.
+The layout (every group, dataset and attribute, with units) is written once, in
+docs/format.md. Reading a file gives the result object the solver returned, its
+:class:`~auvplan.config.Mission` parsed once from ``/config/mission``. Files are
+written to a temporary file in the target directory and renamed over the target when
+complete (:func:`atomic_h5`), so an interrupted write never leaves a partial file under
+the final name.
 """
 from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import functools
+import json
 import os
 import sys
 from contextlib import contextmanager
@@ -40,10 +19,11 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-import yaml
 
 from . import __version__, interrupt
-from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
+from . import yamlio
+from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS, load_mission_text
+from .errors import ResultFileError
 from .result import StartOutcome, StppStartOutcome
 from .structure import KINDS
 
@@ -83,8 +63,35 @@ def _remove_stale_temporaries(path: Path):
 
 
 @contextmanager
+def atomic_path(path):
+    """A temporary path beside ``path``, renamed over it when the block ends without an
+    error: readers see the old file or the complete new one, never a partial write.
+
+    The one atomic write of the package (HDF5 results through :func:`atomic_h5`, the
+    CSV summaries through :func:`write_csv`). SIGINT and SIGTERM that arrived during
+    the block are raised before the rename (:func:`auvplan.interrupt.check`); a
+    temporary left by a killed writer is removed by the next write of that path.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        interrupt.check()
+        yield tmp
+        # a signal that arrived inside C code or a destructor may have been swallowed
+        # there: ask before the file takes its final name
+        interrupt.check()
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+@contextmanager
 def atomic_h5(path, update: bool = False):
-    """Open ``path`` for writing through a temporary file renamed over it on success.
+    """Open ``path`` for writing through a temporary file renamed over it on success
+    (:func:`atomic_path`).
 
     With ``update``, the temporary starts as a copy of the existing file (to add or
     replace groups); the file keeps its old content until the new one is complete.
@@ -92,23 +99,11 @@ def atomic_h5(path, update: bool = False):
     """
     import shutil
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale_temporaries(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        interrupt.check()
+    with atomic_path(path) as tmp:
         if update:
             shutil.copyfile(path, tmp)
         with h5py.File(tmp, "r+" if update else "w") as fh:
             yield fh
-        # a signal that arrived inside h5py's C code or a destructor may have been
-        # swallowed there: ask before the file takes its final name
-        interrupt.check()
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def _sha256(path) -> str:
@@ -162,32 +157,43 @@ def _common_attrs(fh, result, method, extra=None):
         fh.attrs[key] = value
     for key, value in (extra or {}).items():
         fh.attrs[key] = value
-    fh.create_dataset("config/mission", data=result.mission_yaml)
+    fh.create_dataset("config/mission", data=result.mission.to_yaml())
 
 
 def _control_labels(result, width: int) -> tuple:
     """(names, units) of the controls of a result: its vehicle's
-    (:attr:`~auvplan.config.Vehicle.control_names`, read from the stored mission), or
-    when that cannot be read, X ... N for six controls and u0, u1, ... otherwise."""
-    return _labels_of(result.mission_yaml, width)
-
-
-@functools.lru_cache(maxsize=16)
-def _labels_of(mission_yaml: str, width: int) -> tuple:
-    """:func:`_control_labels` of a stored mission text (parsed once per text: a sweep
-    writes many results of one mission)."""
-    from .config import load_mission_text
-    from .errors import ConfigError
-
-    try:
-        vehicle = load_mission_text(mission_yaml).vehicle
-    except ConfigError:
-        vehicle = None
+    (:attr:`~auvplan.config.Vehicle.control_names`), X ... N for six controls without a
+    mission, and u0, u1, ... otherwise."""
+    vehicle = result.mission.vehicle if result.mission is not None else None
     if vehicle is not None and len(vehicle.control_names) == width:
         return vehicle.control_names, vehicle.control_units
     if width == len(CONTROL_NAMES):
         return CONTROL_NAMES, CONTROL_UNITS
     return tuple(f"u{j}" for j in range(width)), ("",) * width
+
+
+def _json(options: dict) -> str:
+    """Solver options as JSON text (numpy scalars as numbers)."""
+    return json.dumps(options, sort_keys=True,
+                      default=lambda v: v.item() if hasattr(v, "item") else str(v))
+
+
+def _options(ds) -> dict:
+    """Solver options stored as JSON text (files of auvplan 0.1 before it: YAML, read
+    through the one YAML reader)."""
+    text = _text(ds)
+    try:
+        return json.loads(text) or {}
+    except json.JSONDecodeError:
+        return yamlio.parse(text, ds.name).data or {}
+
+
+def _stored_mission(fh, path):
+    """The mission a result file stores (``/config/mission``), parsed once."""
+    try:
+        return load_mission_text(_text(fh["config/mission"]), f"{path}:/config/mission")
+    except KeyError:
+        raise ResultFileError(f"{path}: holds no mission (/config/mission)") from None
 
 
 def _trajectory(fh, result):
@@ -231,11 +237,12 @@ def _trajectory(fh, result):
 
 
 def write_csv(path, rows, columns) -> Path:
-    """A table of dict rows as CSV, one column per name in ``columns``."""
+    """A table of dict rows as CSV, one column per name in ``columns`` (a key a row
+    does not have is an empty cell), written atomically (:func:`atomic_path`)."""
     import csv
 
-    with open(path, "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=columns)
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=columns, restval="", extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow(r)
@@ -278,7 +285,7 @@ def write_nlp(path, result, attrs=None) -> Path:
         lam.attrs["description"] = ("multipliers of the Heun defects, Ipopt's convention "
                                     "L = f + lambda^T g: estimates of the costate")
         fh.create_dataset("nlp/ipopt_options",
-                          data=yaml.safe_dump({k: v for k, v in result.options.items()}))
+                          data=_json(result.options))
         sdt = np.dtype([("kind", "i1"), ("start", "f8"), ("end", "f8"), ("mean", "f8")])
         for name, arcs in result.structure.items():
             d = fh.create_dataset(f"structure/{name}", data=np.array(
@@ -323,7 +330,7 @@ def write_stpp(path, result, attrs=None) -> Path:
         g.create_dataset("duration", data=np.asarray(result.initial_guess["durations"]))
         g.create_dataset("thrust", data=np.asarray(result.initial_guess["thrusts"]))
         _write_records(fh, "stpp/starts", result.starts, StppStartOutcome)
-        fh.create_dataset("stpp/options", data=yaml.safe_dump(result.options))
+        fh.create_dataset("stpp/options", data=_json(result.options))
         if result.terminal_multipliers is not None:
             m = fh.create_dataset("stpp/terminal_multipliers",
                                   data=np.asarray(result.terminal_multipliers, float))
@@ -345,7 +352,6 @@ def read_nlp(path):
     ResultFileError
         If the file is missing, not HDF5 or not an auvplan NLP result.
     """
-    from .errors import ResultFileError
     from .result import LevelStats, NlpResult, StartOutcome
 
     path = Path(path)
@@ -383,12 +389,11 @@ def read_nlp(path):
             status=status, final_time=T, time=traj["time"][()], state=traj["state"][()],
             control=traj["control"][()], costate=fh["nlp/costate"][()], levels=levels,
             solver=str(fh.attrs.get("solver", "")),
-            mission_yaml=_text(fh["config/mission"]),
-            mission_name=str(fh.attrs.get("mission", "")),
+            mission=_stored_mission(fh, path),
             wall_time=float(fh.attrs.get("wall_time", 0.0)), structure=structure,
             state_violation=float(fh.attrs.get("state_violation", 0.0)),
             energy=float(fh.attrs.get("energy", float("nan"))),
-            options=yaml.safe_load(_text(fh["nlp/ipopt_options"])) or {},
+            options=_options(fh["nlp/ipopt_options"]),
             inputs=tuple(fh.attrs.get("inputs", ())),
             diagnosis=str(fh.attrs.get("diagnosis", "")),
             warnings=[str(w) for w in fh.attrs.get("warnings", ()) if str(w)],
@@ -397,7 +402,6 @@ def read_nlp(path):
 
 
 def _open(path):
-    from .errors import ResultFileError
 
     path = Path(path)
     try:
@@ -410,7 +414,6 @@ def _open(path):
 
 def read_stpp(path):
     """Read an STPP result file back into an :class:`~auvplan.result.StppResult`."""
-    from .errors import ResultFileError
     from .result import StppResult
 
     with _open(path) as fh:
@@ -432,12 +435,11 @@ def read_stpp(path):
                            "durations": guess["duration"][()],
                            "thrusts": guess["thrust"][()]},
             nlp_final_time=float(fh.attrs.get("nlp_final_time", np.nan)),
-            mission_yaml=_text(fh["config/mission"]),
-            mission_name=str(fh.attrs.get("mission", "")),
+            mission=_stored_mission(fh, path),
             wall_time=float(fh.attrs.get("wall_time", 0.0)),
             state_violation=float(fh.attrs.get("state_violation", 0.0)),
             energy=float(fh.attrs.get("energy", float("nan"))),
-            options=yaml.safe_load(_text(fh["stpp/options"])) or {},
+            options=_options(fh["stpp/options"]),
             inputs=tuple(fh.attrs.get("inputs", ())),
             terminal_multipliers=(fh["stpp/terminal_multipliers"][()]
                                   if "stpp/terminal_multipliers" in fh else None))
@@ -445,7 +447,6 @@ def read_stpp(path):
 
 def read_result(path):
     """Read any auvplan result file: an NlpResult or an StppResult."""
-    from .errors import ResultFileError
 
     with _open(path) as fh:
         method = fh.attrs.get("method")

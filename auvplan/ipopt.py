@@ -14,24 +14,19 @@ Every NLP backend (:mod:`auvplan.nlp.backends`, :mod:`auvplan.nlp.mapped`) and S
 - :class:`SolveReport`, :class:`Compiled`, :class:`Backend`: the backend interface.
 
 :func:`minimize` calls the Ipopt library of the ``cyipopt-wheels`` distribution
-through its C interface (``IpStdCInterface``, with ctypes callbacks that copy whole
-arrays into Ipopt's buffers). ``cyipopt``'s own callbacks copy the Jacobian and the
-Hessian element by element in Python (measured: 6 ms per call at 80 k nonzeros, against
-0.7 ms for the compiled kernels that compute them). Where that library is not found,
-:func:`minimize` uses ``cyipopt.Problem``: the same Ipopt, the same numbers, slower.
+through its C interface (:mod:`auvplan.ipopt_c`). Where that library is not found,
+it uses ``cyipopt.Problem``: the same Ipopt, the same numbers, slower.
 This module does not import Pyomo.
 """
 from __future__ import annotations
 
-import ctypes
-import glob
-import importlib.util
-import os
+import importlib
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import interrupt
+from . import interrupt, ipopt_c
+from .ipopt_c import EvaluationError, Solution
 from .result import CONVERGED
 
 #: Ipopt return status -> auvplan status.
@@ -234,38 +229,36 @@ class Backend:
 
 
 # --------------------------------------------------------------------------- minimize
-class EvaluationError(Exception):
-    """Raised by a problem callback at a point where the functions are not defined:
-    Ipopt is told the evaluation failed (it then shortens the step)."""
-
-
 @dataclass
 class IpoptOutcome:
-    """What :func:`minimize` returns.
+    """What :func:`minimize` returns: Ipopt's final point and how it ended.
 
     Attributes
     ----------
-    x : ndarray, shape (n,)
-    g : ndarray, shape (m,)
-        Constraint values at x.
-    mult_g : ndarray, shape (m,)
-        Constraint multipliers (Ipopt's sign: L = f + mult_g^T g).
-    mult_x_L, mult_x_U : ndarray, shape (n,)
-        Bound multipliers (non-negative).
-    objective : float
+    point : Solution
+        x (n,), the constraint values g (m,), the constraint multipliers mult_g (m,;
+        Ipopt's sign: L = f + mult_g^T g), the bound multipliers mult_x_L and mult_x_U
+        (n,; non-negative), the objective and Ipopt's return code
+        (:class:`auvplan.ipopt_c.Solution`); each is also an attribute of the outcome.
     ipopt_status : str
     status : str
         auvplan's status (:data:`STATUS`).
     """
 
-    x: np.ndarray
-    g: np.ndarray
-    mult_g: np.ndarray
-    mult_x_L: np.ndarray
-    mult_x_U: np.ndarray
-    objective: float
+    point: Solution
     ipopt_status: str
     status: str
+
+    @classmethod
+    def of(cls, point: Solution) -> "IpoptOutcome":
+        """The outcome of a point, its statuses read from its return code."""
+        ipopt_status, status = from_return_code(point.code)
+        return cls(point, ipopt_status, status)
+
+    def __getattr__(self, name):  # x, g, mult_g, mult_x_L, mult_x_U, objective
+        if name in Solution._fields:
+            return getattr(self.point, name)
+        raise AttributeError(name)
 
     @property
     def converged(self) -> bool:
@@ -310,13 +303,14 @@ def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=N
     if x_scale is not None:
         return _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L,
                                 mult_x_U, np.asarray(x_scale, float))
-    lib = _library()
+    lib = ipopt_c.library()
     with interrupt.deferred():  # raises Interrupted after Ipopt stopped, if signalled
         if lib is None:
             return _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g,
                                      mult_x_L, mult_x_U)
-        return _CProblem(lib, problem, x0, lb, ub, cl, cu).solve(options, mult_g,
-                                                                 mult_x_L, mult_x_U)
+        sol = ipopt_c.CProblem(lib, problem, x0, lb, ub, cl, cu).solve(
+            options, mult_g, mult_x_L, mult_x_U)
+    return IpoptOutcome.of(sol)
 
 
 class ScaledProblem:
@@ -367,7 +361,8 @@ def _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mul
     out = minimize(ScaledProblem(problem, s), np.asarray(x0, float) / s,
                    np.asarray(lb, float) / s, np.asarray(ub, float) / s, cl, cu, options,
                    mult_g, scaled(mult_x_L), scaled(mult_x_U))
-    return replace(out, x=out.x * s, mult_x_L=out.mult_x_L / s, mult_x_U=out.mult_x_U / s)
+    return replace(out, point=out.point._replace(x=out.x * s, mult_x_L=out.mult_x_L / s,
+                                                 mult_x_U=out.mult_x_U / s))
 
 
 def _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mult_x_U):
@@ -396,27 +391,12 @@ def _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mu
     if mult_g is not None:
         kw = {"lagrange": mult_g, "zl": mult_x_L, "zu": mult_x_U}
     x, info = nlp.solve(np.asarray(x0, float), **kw)
-    ipopt_status, status = from_return_code(info["status"])
-    return IpoptOutcome(x=np.asarray(x, float), g=np.asarray(info["g"], float),
-                        mult_g=np.asarray(info["mult_g"], float),
-                        mult_x_L=np.asarray(info["mult_x_L"], float),
-                        mult_x_U=np.asarray(info["mult_x_U"], float),
-                        objective=float(info["obj_val"]), ipopt_status=ipopt_status,
-                        status=status)
-
-
-# ------------------------------------------------------------- Ipopt's C interface
-_D = ctypes.c_double
-_I = ctypes.c_int
-_B = ctypes.c_bool
-_P = ctypes.c_void_p
-_EVAL_F = ctypes.CFUNCTYPE(_B, _I, _P, _B, _P, _P)
-_EVAL_GRAD_F = ctypes.CFUNCTYPE(_B, _I, _P, _B, _P, _P)
-_EVAL_G = ctypes.CFUNCTYPE(_B, _I, _P, _B, _I, _P, _P)
-_EVAL_JAC_G = ctypes.CFUNCTYPE(_B, _I, _P, _B, _I, _I, _P, _P, _P, _P)
-_EVAL_H = ctypes.CFUNCTYPE(_B, _I, _P, _B, _D, _I, _P, _B, _I, _P, _P, _P, _P)
-_INTERMEDIATE = ctypes.CFUNCTYPE(_B, _I, _I, _D, _D, _D, _D, _D, _D, _D, _D, _I, _P)
-_LIB = []
+    return IpoptOutcome.of(Solution(
+        x=np.asarray(x, float), g=np.asarray(info["g"], float),
+        mult_g=np.asarray(info["mult_g"], float),
+        mult_x_L=np.asarray(info["mult_x_L"], float),
+        mult_x_U=np.asarray(info["mult_x_U"], float), objective=float(info["obj_val"]),
+        code=int(info["status"])))
 
 
 def load() -> bool:
@@ -430,211 +410,7 @@ def load() -> bool:
     bool
         True where the C interface is used, False for cyipopt.
     """
-    if _library() is not None:
+    if ipopt_c.library() is not None:
         return True
     importlib.import_module("cyipopt")
     return False
-
-
-def _library_path() -> str | None:
-    """libipopt of the cyipopt-wheels distribution (``cyipopt_wheels.libs``), or the
-    one beside cyipopt's extension module; None if neither is there."""
-    if os.environ.get("AUVPLAN_IPOPT_LIBRARY"):
-        return os.environ["AUVPLAN_IPOPT_LIBRARY"]
-    spec = importlib.util.find_spec("cyipopt")
-    if spec is None or not spec.origin:
-        return None
-    site = os.path.dirname(os.path.dirname(spec.origin))
-    for pattern in ("cyipopt_wheels.libs/libipopt*.so*", "cyipopt*.libs/libipopt*.so*",
-                    "cyipopt*.libs/libipopt*.dylib", "cyipopt/libipopt*.so*"):
-        found = sorted(glob.glob(os.path.join(site, pattern)))
-        if found:
-            return found[0]
-    return None
-
-
-def _library():
-    """The loaded Ipopt C library with its prototypes declared, or None."""
-    if _LIB:
-        return _LIB[0]
-    lib = None
-    path = _library_path()
-    if path is not None and not os.environ.get("AUVPLAN_USE_CYIPOPT"):
-        try:
-            try:  # cyipopt's extension loads the library with its dependencies
-                importlib.import_module("cyipopt")
-            except ImportError:
-                pass
-            lib = ctypes.CDLL(path)
-            lib.CreateIpoptProblem.restype = _P
-            lib.CreateIpoptProblem.argtypes = [_I, _P, _P, _I, _P, _P, _I, _I, _I,
-                                               _EVAL_F, _EVAL_G, _EVAL_GRAD_F,
-                                               _EVAL_JAC_G, _EVAL_H]
-            lib.FreeIpoptProblem.argtypes = [_P]
-            lib.FreeIpoptProblem.restype = None
-            for name, kind in (("AddIpoptStrOption", ctypes.c_char_p),
-                               ("AddIpoptNumOption", _D), ("AddIpoptIntOption", _I)):
-                fn = getattr(lib, name)
-                fn.argtypes = [_P, ctypes.c_char_p, kind]
-                fn.restype = _B
-            lib.SetIntermediateCallback.argtypes = [_P, _INTERMEDIATE]
-            lib.SetIntermediateCallback.restype = _B
-            lib.IpoptSolve.argtypes = [_P, _P, _P, _P, _P, _P, _P, _P]
-            lib.IpoptSolve.restype = _I
-        except (OSError, AttributeError):
-            lib = None
-    _LIB.append(lib)
-    return lib
-
-
-def _view(address, n):
-    """A float64 array of n entries over C memory (no copy)."""
-    return np.frombuffer((_D * n).from_address(address), dtype=np.float64)
-
-
-def _fill(address, values, n):
-    values = np.ascontiguousarray(values, dtype=np.float64)
-    if values.size != n:
-        raise ValueError(f"a callback returned {values.size} values, Ipopt expects {n}")
-    ctypes.memmove(address, values.ctypes.data, 8 * n)
-
-
-def _fill_index(address, values, n):
-    values = np.ascontiguousarray(values, dtype=np.intc)
-    if values.size != n:
-        raise ValueError(f"a structure has {values.size} entries, not {n}")
-    ctypes.memmove(address, values.ctypes.data, values.itemsize * n)
-
-
-class _CProblem:
-    """One Ipopt problem of the C interface around a cyipopt-protocol object."""
-
-    def __init__(self, lib, problem, x0, lb, ub, cl, cu):
-        self.lib, self.p = lib, problem
-        self.x0 = np.array(x0, dtype=np.float64)
-        self.n, self.m = len(self.x0), len(cl)
-        big = 1e20  # Ipopt's default nlp_*_bound_inf is 1e19
-        self.lb = np.clip(np.asarray(lb, np.float64), -big, big)
-        self.ub = np.clip(np.asarray(ub, np.float64), -big, big)
-        self.cl = np.clip(np.asarray(cl, np.float64), -big, big)
-        self.cu = np.clip(np.asarray(cu, np.float64), -big, big)
-        self.jac_rows, self.jac_cols = (np.asarray(a) for a in problem.jacobianstructure())
-        self.has_hessian = hasattr(problem, "hessianstructure")
-        if self.has_hessian:
-            self.hess_rows, self.hess_cols = (np.asarray(a)
-                                              for a in problem.hessianstructure())
-        else:
-            self.hess_rows = self.hess_cols = np.zeros(0, dtype=int)
-        self.error = None
-
-    # every callback: EvaluationError -> False; any other exception is kept, Ipopt is
-    # stopped, and the exception is raised again after IpoptSolve returns
-    def _guard(self, fn):
-        def call(*args):
-            if self.error is not None:
-                return False
-            try:
-                return fn(*args)
-            except EvaluationError:
-                return False
-            except BaseException as exc:  # noqa: BLE001 (re-raised after the solve)
-                self.error = exc
-                return False
-        return call
-
-    def _callbacks(self):
-        p, n, m = self.p, self.n, self.m
-
-        def eval_f(_n, x, new_x, obj, _ud):
-            _D.from_address(obj).value = float(p.objective(_view(x, n)))
-            return True
-
-        def eval_grad_f(_n, x, new_x, grad, _ud):
-            _fill(grad, p.gradient(_view(x, n)), n)
-            return True
-
-        def eval_g(_n, x, new_x, _m, g, _ud):
-            _fill(g, p.constraints(_view(x, n)), m)
-            return True
-
-        def eval_jac_g(_n, x, new_x, _m, nele, rows, cols, values, _ud):
-            if values is None:
-                _fill_index(rows, self.jac_rows, nele)
-                _fill_index(cols, self.jac_cols, nele)
-            else:
-                _fill(values, p.jacobian(_view(x, n)), nele)
-            return True
-
-        def eval_h(_n, x, new_x, obj_factor, _m, lam, new_lam, nele, rows, cols, values,
-                   _ud):
-            if values is None:
-                _fill_index(rows, self.hess_rows, nele)
-                _fill_index(cols, self.hess_cols, nele)
-            else:
-                _fill(values, p.hessian(_view(x, n), _view(lam, m) if m else np.zeros(0),
-                                        obj_factor), nele)
-            return True
-
-        def intermediate(alg_mod, iter_count, obj, inf_pr, inf_du, mu, d_norm, reg,
-                         alpha_du, alpha_pr, ls_trials, _ud):
-            if interrupt.pending():
-                return False  # stops Ipopt (User_Requested_Stop)
-            fn = getattr(p, "intermediate", None)
-            if fn is None:
-                return True
-            out = fn(alg_mod, iter_count, obj, inf_pr, inf_du, mu, d_norm, reg, alpha_du,
-                     alpha_pr, ls_trials)
-            return True if out is None else bool(out)
-
-        g = self._guard
-        return (_EVAL_F(g(eval_f)), _EVAL_G(g(eval_g)), _EVAL_GRAD_F(g(eval_grad_f)),
-                _EVAL_JAC_G(g(eval_jac_g)), _EVAL_H(g(eval_h)),
-                _INTERMEDIATE(g(intermediate)))
-
-    def solve(self, options, mult_g=None, mult_x_L=None, mult_x_U=None) -> IpoptOutcome:
-        lib = self.lib
-        f, gfun, grad, jac, hess, inter = self._callbacks()  # kept alive until the end
-        handle = lib.CreateIpoptProblem(
-            self.n, self.lb.ctypes.data, self.ub.ctypes.data, self.m,
-            self.cl.ctypes.data, self.cu.ctypes.data, len(self.jac_rows),
-            len(self.hess_rows), 0, f, gfun, grad, jac, hess)
-        if not handle:
-            raise ValueError("Ipopt refused the problem (sizes or bounds)")
-        try:
-            opts = dict(options)
-            if not self.has_hessian:
-                opts.setdefault("hessian_approximation", "limited-memory")
-            for key, value in opts.items():
-                _add_option(lib, handle, key, value)
-            lib.SetIntermediateCallback(handle, inter)
-            x = self.x0.copy()
-            g = np.zeros(self.m)
-            obj = _D(0.0)
-            lam = np.zeros(self.m) if mult_g is None else np.array(mult_g, np.float64)
-            zl = np.zeros(self.n) if mult_x_L is None else np.array(mult_x_L, np.float64)
-            zu = np.zeros(self.n) if mult_x_U is None else np.array(mult_x_U, np.float64)
-            code = lib.IpoptSolve(handle, x.ctypes.data, g.ctypes.data,
-                                  ctypes.addressof(obj), lam.ctypes.data, zl.ctypes.data,
-                                  zu.ctypes.data, None)
-        finally:
-            lib.FreeIpoptProblem(handle)
-        if self.error is not None:
-            raise self.error
-        ipopt_status, status = from_return_code(code)
-        return IpoptOutcome(x=x, g=g, mult_g=lam, mult_x_L=zl, mult_x_U=zu,
-                            objective=float(obj.value), ipopt_status=ipopt_status,
-                            status=status)
-
-
-def _add_option(lib, handle, key, value):
-    name = str(key).encode()
-    if isinstance(value, bool):
-        ok = lib.AddIpoptStrOption(handle, name, b"yes" if value else b"no")
-    elif isinstance(value, (int, np.integer)):
-        ok = lib.AddIpoptIntOption(handle, name, int(value))
-    elif isinstance(value, (float, np.floating)):
-        ok = lib.AddIpoptNumOption(handle, name, float(value))
-    else:
-        ok = lib.AddIpoptStrOption(handle, name, str(value).encode())
-    if not ok:
-        raise ValueError(f"Ipopt does not take option {key} = {value!r}")

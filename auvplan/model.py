@@ -188,12 +188,9 @@ class VehicleModel:
 
     def __init__(self, vehicle: Vehicle):
         self.vehicle = vehicle
-        m = vehicle.mass
         rg = np.asarray(vehicle.center_of_gravity, float)
         rb = np.asarray(vehicle.center_of_buoyancy, float)
-        M_RB = np.block([[m * np.eye(3), -m * skew(rg)], [m * skew(rg), vehicle.inertia]])
-        M_A = -np.diag(vehicle.added_mass)
-        self.M = M_RB + M_A
+        self.M = vehicle.mass_matrix  # M_RB + M_A
         self.Minv = np.linalg.inv(self.M)
         self.Minv[np.abs(self.Minv) < 1e-15 * np.abs(self.Minv).max()] = 0.0
         self.B = vehicle.allocation

@@ -7,13 +7,23 @@ may hold compiled models, ctypes libraries and other objects that cannot be pick
 only the results travel back, pickled. Results come in item order, so a parallel run
 returns what a serial run returns. An exception in the parent (an interrupt) terminates
 the workers at once instead of waiting for their solves to end; workers ignore SIGINT
-and die quietly on SIGTERM, so the parent alone reports the interrupt.
+and die quietly on SIGTERM, so the parent alone reports the interrupt. A worker never
+outlives its parent, however the parent ends (``kill -9``, the OOM killer, a batch
+scheduler's time limit): on Linux the kernel kills it with the parent
+(``prctl(PR_SET_PDEATHSIG)``), elsewhere a watch thread ends it within a second
+(:func:`_die_with_parent`).
+
+Every process pool of the package is this one (NLP cold starts, STPP starts, sweep
+missions, robustness samples).
 """
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
 import signal
+import sys
+import threading
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 
@@ -24,10 +34,43 @@ _TASK = None  # the task function of the pool being run, inherited by the forked
 _SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
 
-def _worker_signals():
-    """Workers leave SIGINT to the parent (which terminates them) and die quietly on
-    SIGTERM, instead of inheriting the parent's handlers (:mod:`auvplan.interrupt`);
-    then the signals blocked over the fork are let through."""
+#: prctl(2) option: the signal the kernel sends this process when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent: int):
+    """End this worker when ``parent`` (the process that forked it) dies.
+
+    On Linux the kernel sends SIGKILL at the parent's death (``PR_SET_PDEATHSIG``; the
+    pool forks from the main thread, whose end is the process's). A parent that died
+    before the call is seen by the parent id having changed. Elsewhere a daemon thread
+    polls the parent id twice a second.
+    """
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) != 0:
+            _watch_parent(parent)
+    else:
+        _watch_parent(parent)
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _watch_parent(parent: int):
+    def watch():
+        while os.getppid() == parent:
+            threading.Event().wait(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="auvplan-parent-watch", daemon=True).start()
+
+
+def _worker_start(parent: int):
+    """A worker's first act: die with the parent (:func:`_die_with_parent`); leave
+    SIGINT to the parent (which terminates it) and die quietly on SIGTERM, instead of
+    inheriting the parent's handlers (:mod:`auvplan.interrupt`); then let through the
+    signals blocked over the fork."""
+    _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
@@ -38,7 +81,7 @@ def _forking():
     """The block in which the pool forks its workers.
 
     SIGINT and SIGTERM are blocked in this thread, so a forked child starts with them
-    blocked and takes them only after :func:`_worker_signals` (the parent's handler
+    blocked and takes them only after :func:`_worker_start` (the parent's handler
     run in a child printed a traceback from its fork hooks). Blocking one thread is
     not enough for the parent: the kernel may hand the signal to another thread
     (OpenBLAS's, say), and Python then runs the handler in the main thread all the
@@ -63,8 +106,6 @@ def workers(jobs: int, n_items: int) -> int:
     most one per task; 1 where ``fork`` is not available, in a daemonic process (a
     Dask or pool worker may not have children) and outside the main thread (forking a
     threaded process copies locks held by other threads)."""
-    import threading
-
     jobs = (os.cpu_count() or 1) if jobs == 0 else jobs
     if ("fork" not in mp.get_all_start_methods() or mp.current_process().daemon
             or threading.current_thread() is not threading.main_thread()):
@@ -131,7 +172,8 @@ class ForkedPool:
         if self.size > 1:
             _TASK = self.fn
             self._pool = ProcessPoolExecutor(self.size, mp_context=mp.get_context("fork"),
-                                             initializer=_worker_signals)
+                                             initializer=_worker_start,
+                                             initargs=(os.getpid(),))
         return self
 
     def submit(self, item) -> Future:

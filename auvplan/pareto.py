@@ -45,27 +45,31 @@ def front(mission: Mission, points: int, factor: float, outdir, progress=None) -
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     rows = []
-    fastest = dataclasses.replace(mission, objective=Objective())
-    say("point 0: the time-optimal NLP")
-    result = solve_nlp(fastest)
-    path = write_nlp(outdir / f"{mission.name}-point0.h5", result)
-    rows.append({"point": 0, "time_bound": result.final_time,
-                 "final_time": result.final_time, "energy": result.energy,
-                 "status": result.status, "file": str(path)})
-    if result.status not in CONVERGED:
+    try:  # summary.csv is written whatever happens: a point that failed is a row
+        fastest = dataclasses.replace(mission, objective=Objective())
+        say("point 0: the time-optimal NLP")
+        result = solve_nlp(fastest)
+        path = write_nlp(outdir / f"{mission.name}-point0.h5", result)
+        rows.append({"point": 0, "time_bound": result.final_time,
+                     "final_time": result.final_time, "energy": result.energy,
+                     "status": result.status, "file": str(path)})
+        if result.status not in CONVERGED:
+            say(f"point 0 did not converge ({result.status}): no front without T_min")
+            return rows
+        T_min = result.final_time
+        for k in range(1, points):
+            T = T_min * (1.0 + (factor - 1.0) * k / (points - 1))
+            say(f"point {k}: minimum energy with T <= {T:.4f} s")
+            at_T = dataclasses.replace(mission, objective=Objective(0.0, 1.0,
+                                                                    (-float("inf"), T)))
+            result = solve_nlp(at_T)
+            path = write_nlp(outdir / f"{mission.name}-point{k}.h5", result)
+            rows.append({"point": k, "time_bound": T, "final_time": result.final_time,
+                         "energy": result.energy, "status": result.status,
+                         "file": str(path)})
         return rows
-    T_min = result.final_time
-    for k in range(1, points):
-        T = T_min * (1.0 + (factor - 1.0) * k / (points - 1))
-        say(f"point {k}: minimum energy with T <= {T:.4f} s")
-        at_T = dataclasses.replace(mission, objective=Objective(0.0, 1.0,
-                                                                (-float("inf"), T)))
-        result = solve_nlp(at_T)
-        path = write_nlp(outdir / f"{mission.name}-point{k}.h5", result)
-        rows.append({"point": k, "time_bound": T, "final_time": result.final_time,
-                     "energy": result.energy, "status": result.status, "file": str(path)})
-    write_summary(rows, outdir, mission.name)
-    return rows
+    finally:
+        write_summary(rows, outdir, mission.name)
 
 
 def write_summary(rows, outdir, name: str):
@@ -76,11 +80,11 @@ def write_summary(rows, outdir, name: str):
     outdir = Path(outdir)
     write_csv(outdir / "summary.csv", rows, COLUMNS)
     ok = [r for r in rows if r["status"] in CONVERGED]
-    plt, fig, ax = summary_axes()
+    fig, ax = summary_axes()
     ax.plot([r["final_time"] for r in ok], [r["energy"] for r in ok], "o-")
     ax.set_xlabel("final time T (s)")
     ax.set_ylabel("energy E (J)")
     ax.set_title(f"{name}: time-energy front (point 0: minimum time)")
     ax.grid(alpha=0.3)
     fig.savefig(outdir / "pareto.png", dpi=110)
-    plt.close(fig)
+    return fig

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import STATE_NAMES, STATE_UNITS, load_mission_text
+from .config import STATE_NAMES, STATE_UNITS
 
 _GREEK = {"phi": r"$\phi$", "theta": r"$\theta$", "psi": r"$\psi$"}
 
@@ -24,15 +24,18 @@ def _control_steps(result):
     return result.time, result.control
 
 
+def figure(**kw):
+    """A :class:`matplotlib.figure.Figure` of its own: no pyplot, so the caller's backend
+    and open figures are not touched (``fig.savefig`` renders it)."""
+    from matplotlib.figure import Figure
+
+    return Figure(layout="constrained", **kw)
+
+
 def summary_axes(figsize=(7, 4.5)):
-    """(pyplot, figure, axes) of one summary panel (non-interactive backend)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=figsize, constrained_layout=True)
-    return plt, fig, ax
+    """(figure, axes) of one summary panel."""
+    fig = figure(figsize=figsize)
+    return fig, fig.subplots()
 
 
 def plot_results(results, path, title=None):
@@ -42,26 +45,21 @@ def plot_results(results, path, title=None):
     ----------
     results : list of NlpResult or StppResult
         The first one's vehicle gives the thrust bounds drawn.
-    path : str or Path
-        PNG, PDF or SVG, by extension.
+    path : str or Path or None
+        PNG, PDF or SVG, by extension (None: not saved).
 
     Returns
     -------
     matplotlib.figure.Figure
         With 12 state axes and one per control (6 for body forces and moments).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    mission = load_mission_text(results[0].mission_yaml)
+    mission = results[0].mission
     vehicle = mission.vehicle
     lo, hi = vehicle.thrust_min, vehicle.thrust_max
     names, units = vehicle.control_names, vehicle.control_units
     rows = 4 + -(-len(names) // 3)
-    fig, axes = plt.subplots(rows, 3, figsize=(14, 16 * rows / 6), sharex=True,
-                             constrained_layout=True)
+    fig = figure(figsize=(14, 16 * rows / 6))
+    axes = fig.subplots(rows, 3, sharex=True)
     # rows 0-1: eta, rows 2-3: nu, then the controls (tau, or the thruster forces)
     state_axes = [axes[r, c] for r in range(4) for c in range(3)]
     control_axes = [axes[r, c] for r in range(4, rows) for c in range(3)][:len(names)]
@@ -92,6 +90,6 @@ def plot_results(results, path, title=None):
     axes[0, 0].legend(fontsize=8, loc="best")
     fig.suptitle(title or f"mission {mission.name}: states (rows 1-4) and controls (below, "
                           "bounds and state limits dashed)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if path is not None:
+        fig.savefig(path, dpi=110)
     return fig

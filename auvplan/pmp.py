@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .config import CONTROL_NAMES, load_mission_text
+from .config import CONTROL_NAMES
 from .problem import Problem
 
 #: |phi_i| below this fraction of max |phi_i| does not prescribe a bound.
@@ -89,7 +89,7 @@ def check(result, problem=None, names=None, bound_tol=1e-3) -> PmpReport:
         A control within this fraction of its range from a bound is at the bound.
     """
     if problem is None:
-        problem = Problem.from_mission(load_mission_text(result.mission_yaml))
+        problem = Problem.from_mission(result.mission)
     names = _names(problem, names)
     return _diagnose(problem, result.time[:-1], np.diff(result.time), result.time[:-1],
                      result.costate, result.state[:-1], result.control, names, bound_tol)
@@ -167,7 +167,7 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
     if result.terminal_multipliers is None:
         raise ValueError("the result holds no terminal multipliers")
     if problem is None:
-        problem = Problem.from_mission(load_mission_text(result.mission_yaml))
+        problem = Problem.from_mission(result.mission)
     d = np.repeat(np.asarray(result.durations, float) / sub, sub)
     u = np.repeat(np.asarray(result.thrusts, float), sub, axis=0)
     sh = Shooting(auv_system(problem), problem.chi0, len(d) - 1,
@@ -210,15 +210,12 @@ def write(path, report: PmpReport):
 
 def plot(result, report: PmpReport, path):
     """Switching functions over the controls, one panel per thrust component."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import figure
 
     n = report.switching.shape[1]
     names = list(report.consistency) or list(CONTROL_NAMES[:n])
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.2 * n), sharex=True,
-                             constrained_layout=True)
+    fig = figure(figsize=(10, 2.2 * n))
+    axes = fig.subplots(n, 1, sharex=True)
     for j, ax in enumerate(np.atleast_1d(axes)):
         ax.step(result.time[:-1], result.control[:, j], where="post", color="C0",
                 label="thrust")
@@ -235,6 +232,6 @@ def plot(result, report: PmpReport, path):
     np.atleast_1d(axes)[-1].set_xlabel("time (s)")
     fig.suptitle(f"switching functions and thrust (H = {report.hamiltonian_mean:.4f}, "
                  f"spread {report.hamiltonian_spread:.1e}; grey: singular arcs)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if path is not None:
+        fig.savefig(path, dpi=110)
     return fig

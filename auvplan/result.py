@@ -2,8 +2,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .config import Mission
 
 #: Statuses that count as a solution.
 CONVERGED = ("optimal", "acceptable")
@@ -133,9 +137,9 @@ class Result:
     time, state, control : ndarray
         (K,) s, (K, 12), and the thrust (its length is the method's: see the
         subclasses).
-    mission_yaml : str
-        The resolved mission (YAML text).
-    mission_name : str
+    mission : Mission
+        The resolved mission the result is of (stored in the file as YAML text, read
+        back once by :mod:`auvplan.io`).
     wall_time : float
         s.
     options : dict
@@ -157,8 +161,7 @@ class Result:
     time: np.ndarray
     state: np.ndarray
     control: np.ndarray
-    mission_yaml: str = field(default="", kw_only=True)
-    mission_name: str = field(default="", kw_only=True)
+    mission: Mission | None = field(default=None, kw_only=True)
     wall_time: float = field(default=0.0, kw_only=True)
     options: dict = field(default_factory=dict, kw_only=True)
     inputs: tuple = field(default=(), kw_only=True)
@@ -168,6 +171,10 @@ class Result:
     @property
     def converged(self) -> bool:
         return self.status in CONVERGED
+
+    @property
+    def mission_name(self) -> str:
+        return self.mission.name if self.mission is not None else ""
 
 
 @dataclass
@@ -192,8 +199,6 @@ class NlpResult(Result):
     levels : list of LevelStats
     solver : str
         Backend name.
-    mission_yaml : str
-        The resolved mission.
     warnings : list of str
         E.g. a grid that breaks the stability bound; also in the result file.
     start : str

@@ -12,14 +12,13 @@ compared on identical vehicles (paired).
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
-from .config import load_mission_text
+
+from .flight import fly, plan_segments
 from .model import VehicleModel
+from .parallel import map_forked
 from .problem import Problem
-from .verify import fly, plan_segments
 
 #: DOP853 tolerances of the re-flights (errors of interest are >= 1e-6).
 RTOL, ATOL = 1e-10, 1e-11
@@ -43,22 +42,14 @@ def refly(segments, chi0, vehicles) -> np.ndarray:
     return fly(VehicleModel.batch(vehicles), segments, chi0, RTOL, ATOL)
 
 
-def _refly_chunk(args):
-    return refly(*args)
-
-
 def errors(result, vehicles, jobs: int = 1):
     """Terminal position error (m) and attitude error (max |angle|, rad) per sample."""
-    problem = Problem.from_mission(load_mission_text(result.mission_yaml))
+    problem = Problem.from_mission(result.mission)
     segs = plan_segments(result)
     chi0 = result.state[0]
-    if jobs > 1 and len(vehicles) > 1:
-        chunks = np.array_split(np.arange(len(vehicles)), jobs)
-        tasks = [(segs, chi0, [vehicles[i] for i in c]) for c in chunks if len(c)]
-        with ProcessPoolExecutor(len(tasks), mp_context=mp.get_context("fork")) as pool:
-            final = np.vstack(list(pool.map(_refly_chunk, tasks)))
-    else:
-        final = refly(segs, chi0, vehicles)
+    chunks = [c for c in np.array_split(np.arange(len(vehicles)), max(1, jobs)) if len(c)]
+    final = np.vstack(map_forked(lambda c: refly(segs, chi0, [vehicles[i] for i in c]),
+                                 chunks, jobs))
     d = final - problem.chiT
     return np.linalg.norm(d[:, :3], axis=1), np.max(np.abs(d[:, 3:6]), axis=1)
 
@@ -80,7 +71,7 @@ def robustness(results, samples: int, spread: float, seed: int = 0, jobs: int = 
         One row per plan: label, final time, and :func:`summarise` of its errors; the
         raw errors under ``position`` and ``attitude``.
     """
-    mission = load_mission_text(results[0].mission_yaml)
+    mission = results[0].mission
     vehicles = sample_vehicles(mission.vehicle, samples, spread, seed)
     rows = []
     for res in results:
@@ -92,12 +83,12 @@ def robustness(results, samples: int, spread: float, seed: int = 0, jobs: int = 
 
 
 def plot(rows, path, spread):
-    import matplotlib
+    """Box plots of the terminal errors of every plan; returns the Figure (saved to
+    ``path`` unless it is None)."""
+    from .plots import figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    fig = figure(figsize=(11, 4))
+    axes = fig.subplots(1, 2)
     labels = [r["plan"] for r in rows]
     axes[0].boxplot([r["position"] for r in rows], whis=(1, 99), showfliers=False)
     axes[1].boxplot([r["attitude"] for r in rows], whis=(1, 99), showfliers=False)
@@ -108,5 +99,6 @@ def plot(rows, path, spread):
         ax.grid(alpha=0.3)
     fig.suptitle(f"open-loop plans on vehicles with damping and added mass within "
                  f"±{100 * spread:g} % (whiskers: 1st-99th percentile)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig

@@ -16,19 +16,18 @@ file as ``input_hash``) is read instead of solved.
 from __future__ import annotations
 
 import hashlib
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import h5py
 
 from . import interrupt
-from .config import MAX_SWITCHES, Mission, with_overrides
+from .config import Mission, with_overrides
 from .io import read_result, write_result
+from .parallel import map_forked
 
 COLUMNS = ("mission", "p", "final_time", "ratio_to_nlp", "status", "time_s", "file",
-           "message")
+           "message", "resolved_from", "first_final_time")
 
 
 def case_hash(mission: Mission, p) -> str:
@@ -181,7 +180,9 @@ def _resolve_from_plan(mission, nlp, plan, rows, outdir, say):
         for r in rows:
             if r["p"] == "nlp":
                 r.update(final_time=nlp_T, time_s=round(r["time_s"] + wall, 3),
-                         message=note, ratio_to_nlp=1.0)
+                         message=note, ratio_to_nlp=1.0,
+                         resolved_from=f"stpp{plan.switches}",
+                         first_final_time=nlp.final_time)
             elif r["final_time"] == r["final_time"]:
                 r["ratio_to_nlp"] = r["final_time"] / nlp_T
     else:
@@ -226,9 +227,7 @@ def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
             futures = client.map(_worker, tasks, pure=False)
             results = client.gather(futures)
     elif jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(min(jobs, len(tasks)),
-                                 mp_context=mp.get_context("fork")) as pool:
-            results = list(pool.map(_worker, tasks))
+        results = map_forked(_worker, tasks, jobs)
     else:
         results = []
         for i, t in enumerate(tasks, 1):
@@ -247,7 +246,7 @@ def write_summary(rows, outdir):
 
     outdir = Path(outdir)
     write_csv(outdir / "summary.csv", rows, COLUMNS)
-    plt, fig, ax = summary_axes()
+    fig, ax = summary_axes()
     for name in dict.fromkeys(r["mission"] for r in rows):
         mine = [r for r in rows if r["mission"] == name]
         pts = [(r["p"], r["final_time"]) for r in mine if r["p"] != "nlp"
@@ -262,7 +261,7 @@ def write_summary(rows, outdir):
     ax.grid(alpha=0.3)
     ax.legend()
     fig.savefig(outdir / "summary.png", dpi=110)
-    plt.close(fig)
+    return fig
 
 
 def format_table(rows) -> str:
@@ -278,7 +277,10 @@ def format_table(rows) -> str:
 
 
 def parse_switches(text: str) -> list:
-    """'1-6' or '1,3,5' -> a sorted list of switch counts."""
+    """'1-6' or '1,3,5' -> a sorted list of switch counts, each checked by the
+    declaration of ``stpp.switches``; ``ValueError`` otherwise."""
+    from .settings import check_value
+
     out = set()
     for part in text.split(","):
         part = part.strip()
@@ -290,8 +292,10 @@ def parse_switches(text: str) -> list:
             out.update(range(lo, hi + 1))
         else:
             out.add(int(part))
-    if not out or min(out) < 1 or max(out) > MAX_SWITCHES:
+    if not out:
         raise ValueError(text)
+    for p in out:
+        check_value("stpp", "switches", p)
     return sorted(out)
 
 

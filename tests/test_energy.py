@@ -89,8 +89,36 @@ def test_pareto_front_is_monotone(tmp_path):
     assert all(b >= a - 1e-9 for a, b in zip(T, T[1:]))          # more time allowed
     assert all(b <= a * (1 + 1e-6) for a, b in zip(E, E[1:]))     # no more energy
     assert E[-1] < E[0]
-    assert (out / "pareto.png").stat().st_size > 5_000
     assert len(list(out.glob("*.h5"))) == 3
+    from auvplan.pareto import write_summary
+
+    done = [dict(r, final_time=t, energy=e) for r, t, e in zip(rows, T, E)]
+    line = write_summary(done, tmp_path / "again", "paper").axes[0].get_lines()[0]
+    np.testing.assert_array_equal(line.get_xdata(), T)   # the front drawn is the table's
+    np.testing.assert_array_equal(line.get_ydata(), E)
+
+
+def test_pareto_writes_its_summary_when_point_0_fails(tmp_path, monkeypatch):
+    """A front whose first point (minimum time) does not converge: summary.csv is still
+    written, with that point's row and status, and the command exits 3."""
+    import auvplan.pareto as pareto
+
+    real = pareto.solve_nlp
+
+    def capped(mission, *args, **kw):
+        from auvplan.config import with_overrides
+
+        capped_mission = dataclasses.replace(mission, nlp=with_overrides(
+            mission.nlp, refine=(40,), max_iter=2, start_max_iter=2))
+        return real(capped_mission, *args, **kw)
+
+    monkeypatch.setattr(pareto, "solve_nlp", capped)
+    out = tmp_path / "front"
+    res = CliRunner().invoke(cli, ["pareto", "--points", "3", "-o", str(out), "-q"])
+    assert res.exit_code == 3, res.output
+    with open(out / "summary.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["point"], r["status"]) for r in rows] == [("0", "not_converged")]
 
 
 def test_ramps_with_energy_are_refused_in_one_line(tmp_path):

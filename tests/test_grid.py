@@ -17,7 +17,7 @@ from auvplan.config import load_mission, load_mission_text
 from auvplan.grid import HEUN_BOUND, stiffness
 from auvplan.problem import Problem
 from auvplan.reach import energy_bound, kinetic_energy, unreachable
-from auvplan.verify import fly
+from auvplan.flight import fly
 
 #: The paper's optimum, N = 4000 (docs/model.md section 4); our own N = 4000 chain
 #: gives 12.441129.

@@ -3,7 +3,8 @@ problem, warm starts, evaluation errors, option merging; cold starts in parallel
 import numpy as np
 import pytest
 
-from auvplan import ipopt
+from auvplan import ipopt, ipopt_c
+from auvplan.errors import SolverError
 
 
 class HS071:
@@ -61,7 +62,7 @@ OPTS = {"tol": 1e-10, "print_level": 0, "sb": "yes"}
 
 
 def test_the_c_interface_is_found_and_matches_cyipopt():
-    assert ipopt._library() is not None, "libipopt of cyipopt-wheels not found"
+    assert ipopt_c.library() is not None, "libipopt of cyipopt-wheels not found"
     a = ipopt.minimize(HS071(), options=OPTS, **ARGS)
     b = ipopt._minimize_cyipopt(HS071(), options=OPTS, mult_g=None, mult_x_L=None,
                                 mult_x_U=None, **ARGS)
@@ -176,3 +177,27 @@ def test_cold_starts_in_parallel_end_as_in_one_process():
                 for r in runs)
     assert one == two and len(one) >= 4
     np.testing.assert_array_equal(runs[0].control, runs[1].control)
+
+
+@pytest.mark.parametrize("name,needs", [("libipopt.so.3.12.13", "3.12.13"),
+                                        ("libipopt-custom.so", None)])
+def test_a_library_of_another_ipopt_is_refused_in_one_line(monkeypatch, tmp_path, name,
+                                                           needs):
+    """The C binding's prototypes are Ipopt 3.14's: an older library (or one whose
+    version cannot be told) is refused before it is called with the wrong types."""
+    lib = tmp_path / name
+    lib.write_bytes(b"")
+    monkeypatch.setenv("AUVPLAN_IPOPT_LIBRARY", str(lib))
+    monkeypatch.setattr(ipopt_c, "_LIB", [])
+    with pytest.raises(SolverError) as info:
+        ipopt_c.library()
+    message = str(info.value)
+    assert "\n" not in message and "needs Ipopt >= 3.14" in message
+    assert (f"is Ipopt {needs}" in message) if needs else "cannot tell" in message
+
+
+def test_the_wheel_library_is_of_a_fitting_ipopt():
+    import cyipopt
+
+    assert tuple(cyipopt.IPOPT_VERSION)[:2] >= ipopt_c.MIN_VERSION
+    assert ipopt_c.library() is not None

@@ -1,6 +1,6 @@
-"""The package's layout: no import cycle, and STPP without Pyomo (docs: README,
-"Layout"). Module-level imports only: an import inside a function is a deliberate
-late binding and does not make a cycle at import time."""
+"""The package's layout: no import cycle, and STPP without Pyomo (docs/index.md,
+"Layout"). Imports inside functions count as well: a late import that closes a cycle
+is a cycle in the design, whenever it runs."""
 import ast
 import subprocess
 import sys
@@ -20,16 +20,17 @@ def _module_name(path: Path) -> str:
 
 
 def _imports(path: Path, name: str) -> set:
-    """auvplan modules imported at module level by the file (``if TYPE_CHECKING``
-    blocks excluded)."""
+    """auvplan modules imported anywhere in the file, inside functions included (``if
+    TYPE_CHECKING`` blocks excluded: type hints only)."""
     tree = ast.parse(path.read_text())
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     out = set()
     for node in tree.body:
         if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.dump(node.test):
             continue
-        for sub in ast.walk(node) if not isinstance(node, (ast.FunctionDef, ast.ClassDef)) \
-                else ():
+        for sub in ast.walk(node):
+            if isinstance(sub, ast.If) and "TYPE_CHECKING" in ast.dump(sub.test):
+                continue
             if isinstance(sub, ast.ImportFrom):
                 if sub.level:
                     base = package.split(".")
@@ -38,11 +39,12 @@ def _imports(path: Path, name: str) -> set:
                 else:
                     mod = sub.module or ""
                 if mod.startswith("auvplan"):
-                    out.add(mod)
                     for alias in sub.names:  # "from . import x" imports module x
                         cand = f"{mod}.{alias.name}"
                         if (PACKAGE.parent / (cand.replace(".", "/") + ".py")).exists():
                             out.add(cand)
+                        else:  # a name defined in module (or package) mod
+                            out.add(mod)
             elif isinstance(sub, ast.Import):
                 out.update(a.name for a in sub.names if a.name.startswith("auvplan"))
     return out
@@ -87,8 +89,8 @@ def test_no_import_cycle():
 
 def test_the_detector_finds_a_cycle(tmp_path):
     a = tmp_path / "a.py"
-    a.write_text("from .b import x\n")
-    assert _imports(a, "auvplan.a") == {"auvplan.b"}
+    a.write_text("from .b import x\n\ndef f():\n    from .c import y\n")
+    assert _imports(a, "auvplan.a") == {"auvplan.b", "auvplan.c"}
     graph = {"auvplan.a": {"auvplan.b"}, "auvplan.b": {"auvplan.c"},
              "auvplan.c": {"auvplan.a"}}
     assert _cycles(graph) == [["auvplan.a", "auvplan.b", "auvplan.c", "auvplan.a"]]

@@ -100,7 +100,7 @@ def test_verify_fails_a_plan_that_breaks_the_limit(pair, tmp_path):
     (_, free), (mission, limited) = pair
     import dataclasses
 
-    breaking = dataclasses.replace(free, mission_yaml=mission.to_yaml())
+    breaking = dataclasses.replace(free, mission=mission)
     bad = write_result(tmp_path / "bad.h5", breaking)
     good = write_result(tmp_path / "good.h5", limited)
     runner = CliRunner()

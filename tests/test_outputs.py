@@ -4,7 +4,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import h5py
@@ -45,7 +44,7 @@ def test_round_trip_both_kinds(results, tmp_path):
         assert back.final_time == res.final_time
         for name in ("time", "state", "control"):
             np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
-        assert back.mission_yaml == res.mission_yaml
+        assert back.mission == res.mission
     back = read_result(tmp_path / "nlp.h5")
     assert back.start == nlp.start and back.warnings == nlp.warnings
     assert back.levels[0].starts == nlp.levels[0].starts and len(nlp.levels[0].starts) == 4
@@ -105,18 +104,41 @@ def test_verify_good_and_tampered(results, tmp_path):
     assert json.loads(res.stdout)["terminal_error"] > 1e-3
 
 
-def test_plot_writes_png_with_18_axes(results, tmp_path):
+def test_plot_draws_the_stored_trajectories(results, tmp_path):
+    """Each state panel holds each result's stored trajectory, each control panel its
+    control (NLP intervals as steps) between dashed bounds; the file is a picture; and
+    pyplot is not touched (the caller's backend and figures are its own)."""
+    import matplotlib
+    import matplotlib.image
+    import matplotlib.pyplot as plt
+
     from auvplan.plots import plot_results
 
     _, nlp, stpp = results
+    backend, figures = matplotlib.get_backend(), plt.get_fignums()
     fig = plot_results([nlp, stpp], tmp_path / "f.png")
-    assert len(fig.axes) == 18
-    assert all(ax.get_ylabel() for ax in fig.axes)
-    assert (tmp_path / "f.png").stat().st_size > 10_000
+    assert matplotlib.get_backend() == backend and plt.get_fignums() == figures
+    assert len(fig.axes) == 18 and all(ax.get_ylabel() for ax in fig.axes)
+    for i, ax in enumerate(fig.axes[:12]):
+        drawn = ax.get_lines()
+        for line, res in zip(drawn[:2], (nlp, stpp)):
+            np.testing.assert_array_equal(line.get_xdata(), res.time)
+            np.testing.assert_array_equal(line.get_ydata(), res.state[:, i])
+    vehicle = nlp.mission.vehicle
+    for j, ax in enumerate(fig.axes[12:]):
+        drawn = ax.get_lines()
+        np.testing.assert_array_equal(drawn[0].get_xdata(), np.repeat(nlp.time, 2)[1:-1])
+        np.testing.assert_array_equal(drawn[0].get_ydata(), np.repeat(nlp.control[:, j], 2))
+        np.testing.assert_array_equal(drawn[1].get_ydata(), stpp.control[:, j])
+        assert [tuple(line.get_ydata()) for line in drawn[2:]] == [
+            (vehicle.thrust_min[j],) * 2, (vehicle.thrust_max[j],) * 2]
+    picture = matplotlib.image.imread(tmp_path / "f.png")
+    assert picture.ndim == 3 and picture.shape[0] > 500 and picture[..., :3].std() > 0.05
     a, b = write_result(tmp_path / "a.h5", nlp), write_result(tmp_path / "b.h5", stpp)
     res = CliRunner().invoke(cli, ["plot", str(a), "--compare", str(b), "-o",
                                    str(tmp_path / "c.svg")])
-    assert res.exit_code == 0 and (tmp_path / "c.svg").stat().st_size > 10_000
+    assert res.exit_code == 0
+    assert (tmp_path / "c.svg").read_text().lstrip().startswith("<?xml")
 
 
 def test_results_open_in_xarray_with_named_dimensions(results, tmp_path):
@@ -153,34 +175,41 @@ def test_results_open_in_xarray_with_named_dimensions(results, tmp_path):
 
 
 WRITER = """
-import pickle, sys
+import os, pickle, signal, sys
+import h5py
 from auvplan.io import write_result
 res = pickle.load(open(sys.argv[1], "rb"))
-print("ready", flush=True)
-while True:
-    write_result(sys.argv[2], res)
+at = int(sys.argv[3])
+write_result(sys.argv[2], res)       # a complete file
+calls = [0]
+create = h5py.Group.create_dataset
+def killing(self, *args, **kw):      # SIGKILL at the at-th dataset of the next write
+    calls[0] += 1
+    if calls[0] == at:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return create(self, *args, **kw)
+h5py.Group.create_dataset = killing
+write_result(sys.argv[2], res)
 """
 
 
-def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path):
+@pytest.mark.parametrize("at", [1, 6, 12])
+def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path, at):
+    """A writer killed (SIGKILL, nothing runs after it) inside a write, at its first and
+    later datasets: the target is still the complete earlier file, the one temporary
+    left is the killed writer's, and the next write removes it."""
     from conftest import pickled_large_copy
 
     pkl = tmp_path / "r.pkl"
-    big = pickled_large_copy(results[1], 200, pkl)       # a slower write
+    big = pickled_large_copy(results[1], 20, pkl)
     target = tmp_path / "out" / "r.h5"
-    rng = np.random.default_rng(7)
-    for trial in range(8):
-        proc = subprocess.Popen([sys.executable, "-c", WRITER, str(pkl), str(target)],
-                                stdout=subprocess.PIPE, text=True)
-        assert proc.stdout.readline().strip() == "ready"
-        time.sleep(rng.uniform(0.0, 0.4))
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        if target.exists():
-            back = read_result(target)                  # complete and readable
-            np.testing.assert_array_equal(back.state, big.state)
-        leftovers = [p for p in target.parent.iterdir() if p.name.startswith(".")]
-        assert len(leftovers) <= 1                       # at most the killed temporary
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(pkl), str(target), str(at)],
+                            stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == -signal.SIGKILL, err
+    np.testing.assert_array_equal(read_result(target).state, big.state)
+    leftovers = [p.name for p in target.parent.iterdir() if p.name.startswith(".")]
+    assert leftovers == [f".r.h5.tmp-{proc.pid}"]      # the killed write's temporary
     write_result(target, big)                            # a later run cleans it up
     assert [p.name for p in target.parent.iterdir()] == ["r.h5"]
 
@@ -268,7 +297,16 @@ def test_sweep_serial_and_parallel_are_identical(sweeps):
         np.testing.assert_array_equal(a[k][0], b[k][0])
         np.testing.assert_array_equal(a[k][1], b[k][1])
     assert (tmp / "a" / "summary.csv").read_text().count("\n") == 7
-    assert (tmp / "a" / "summary.png").stat().st_size > 5_000
+    from auvplan.sweep import write_summary
+
+    fig = write_summary(rows_a, tmp / "again")       # the summary figure: T against p
+    for line in fig.axes[0].get_lines():
+        mission = line.get_label()
+        if mission.startswith("_"):                  # the dashed NLP bound
+            continue
+        mine = [r for r in rows_a if r["mission"] == mission and r["p"] != "nlp"]
+        np.testing.assert_array_equal(line.get_xdata(), [r["p"] for r in mine])
+        np.testing.assert_array_equal(line.get_ydata(), [r["final_time"] for r in mine])
 
 
 def test_sweep_resume_solves_only_what_is_missing(sweeps):

@@ -96,7 +96,13 @@ def test_paper_mission_is_a_pontryagin_extremal(paper_chain, tmp_path):
     assert read_result(path).converged                         # the file is still whole
     out = tmp_path / "pmp.png"
     res = CliRunner().invoke(cli, ["plot", str(path), "--pmp", "-o", str(out)])
-    assert res.exit_code == 0 and out.stat().st_size > 10_000
+    assert res.exit_code == 0 and out.exists()
+    fig = pmp.plot(paper_chain, report, None)   # each panel: the thrust, and its phi
+    for j, ax in enumerate(fig.axes[:6]):
+        np.testing.assert_array_equal(ax.get_lines()[0].get_ydata(),
+                                      paper_chain.control[:, j])
+    for j, ax in enumerate(fig.axes[6:]):
+        np.testing.assert_array_equal(ax.get_lines()[0].get_ydata(), report.switching[:, j])
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +146,17 @@ def test_cli_robust_compares_plans(stpp_plan, paper_chain, tmp_path):
     assert res.exit_code == 0, res.stderr
     rows = [json.loads(l) for l in res.stdout.splitlines()]
     assert [r["plan"] for r in rows] == ["STPP_2", "NLP N=400"]
-    assert (tmp_path / "r.png").stat().st_size > 5_000
+    assert (tmp_path / "r.png").exists()
+    from auvplan.robust import plot, robustness
+
+    table = robustness([read_result(a), read_result(b)], 10, 0.2)
+    fig = plot(table, None, 0.2)                 # one box per plan, of its errors
+    labels = [t.get_text() for t in fig.axes[0].get_xticklabels()]
+    assert labels == ["STPP_2", "NLP N=400"]
+    lines = fig.axes[0].get_lines()            # per box: box, 2 whiskers, 2 caps, median
+    assert len(lines) == 6 * len(table)
+    for k, row in enumerate(table):
+        assert lines[6 * k + 5].get_ydata()[0] == pytest.approx(np.median(row["position"]))
 
 
 def test_pontryagin_check_of_an_stpp_plan(stpp_plan, tmp_path):

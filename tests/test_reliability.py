@@ -1,12 +1,12 @@
 """Reliability: malformed input, impossible missions, forced failures, interruptions,
 fuzzing. Nothing is lost, nothing unconverged is passed off as a solution."""
+import json
 import math
 import os
 import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import h5py
@@ -83,7 +83,9 @@ def test_ten_megabyte_file_is_refused(tmp_path, monkeypatch, no_solve):
     (["stpp", "--switches", "a"], "'a' is not a valid integer"),
     (["stpp", "--switches", "100"], "must be at most 50, not 100"),
     (["nlp", "--nodes", "1"], "must be at least 2, not 1"),
-    (["nlp", "--refine", "100,50"], "grid sizes must be at least 2 and increase"),
+    (["nlp", "--refine", "100,50"], "grid sizes must increase"),
+    (["nlp", "--refine", "1,50"], "must be at least 2, not 1"),
+    (["nlp", "--solver", "snopt"], "must be one of casadi, casadi-map, ipopt"),
     (["stpp", "-p", "2", "--ramp", "-1"], "must not be negative"),
     (["sweep", "--switches", "3-1"], "must be like 1-6"),
 ])
@@ -126,12 +128,18 @@ def _assert_marked_unconverged(path, status):
 
 def test_forced_failures_are_never_results(tmp_path, monkeypatch):
     runner = CliRunner()
-    # Ipopt stopped by the wall-clock limit
+    # Ipopt stopped by its iteration limit (the wall-clock limit is the same stop:
+    # Maximum_CpuTime_Exceeded / Maximum_WallTime_Exceeded map to not_converged too)
+    capped = tmp_path / "capped.yaml"
+    capped.write_text("vehicle: paper-auv\nfinal_state: {x: 5, y: 3}\n"
+                      "nlp: {nodes: 60, max_iter: 3, start_max_iter: 3}\n")
     out = tmp_path / "limit.h5"
-    res = runner.invoke(cli, ["nlp", "--nodes", "200", "--time-limit", "0.01", "-o",
-                              str(out), "-q"])
+    res = runner.invoke(cli, ["nlp", str(capped), "--time-limit", "600", "-o", str(out),
+                              "-q"])
     assert res.exit_code == 3
     _assert_marked_unconverged(out, "not_converged")
+    with h5py.File(out) as fh:   # --time-limit reaches Ipopt as its max_wall_time
+        assert json.loads(fh["nlp/ipopt_options"][()])["max_wall_time"] == 600.0
     # STPP stopped by max_iter
     mission = tmp_path / "m.yaml"
     mission.write_text("vehicle: paper-auv\nfinal_state: {x: 5, y: 3}\n"
@@ -176,48 +184,75 @@ def test_stpp_start_outside_the_domain_is_an_answer_not_a_crash():
 
 
 WRITER = """
-import pickle, sys
+import os, pickle, signal, sys
+import h5py
 from auvplan import interrupt
 from auvplan.io import write_result
 interrupt.install()
 res = pickle.load(open(sys.argv[1], "rb"))
-print("ready", flush=True)
+sig, at, keep = int(sys.argv[3]), int(sys.argv[4]), sys.argv[5] == "keep"
+if keep:
+    write_result(sys.argv[2], res)   # a complete earlier file, to be kept
+calls = [0]
+create = h5py.Group.create_dataset
+def signalling(self, *args, **kw):   # the signal arrives at the at-th dataset
+    calls[0] += 1
+    if calls[0] == at:
+        os.kill(os.getpid(), sig)
+    return create(self, *args, **kw)
+h5py.Group.create_dataset = signalling
 try:
-    while True:
-        write_result(sys.argv[2], res)
+    write_result(sys.argv[2], res)
 except interrupt.Interrupted as exc:
+    print(calls[0], flush=True)
     sys.exit(exc.exit_code)
 """
 
 
-def test_signals_during_the_write_leave_no_partial_or_temporary_file(tmp_path):
-
-    from auvplan.nlp.method import solve_nlp
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("keep", ["none", "keep"])
+def test_signals_during_the_write_leave_no_partial_or_temporary_file(tmp_path, monkeypatch,
+                                                                    sig, keep):
+    """The signal is raised inside the write, at its first, a middle and its last
+    dataset (the writer sends it to itself from h5py's create_dataset, so where it
+    lands does not depend on timing): the writer exits 128 + signal, no temporary is
+    left, and the target is either absent or the complete earlier file."""
     from auvplan.config import with_overrides
-
-    mission = load_mission()
+    from auvplan.io import read_result
+    from auvplan.nlp.method import solve_nlp
     from conftest import pickled_large_copy
 
+    mission = load_mission()
     pkl = tmp_path / "r.pkl"
     res = pickled_large_copy(solve_nlp(mission, with_overrides(mission.nlp, refine=(30,))),
-                             300, pkl)
-    target = tmp_path / "out" / "r.h5"
-    rng = np.random.default_rng(3)
-    trials = 0
-    for sig in (signal.SIGINT, signal.SIGTERM) * 5:
-        proc = subprocess.Popen([sys.executable, "-c", WRITER, str(pkl), str(target)],
-                                stdout=subprocess.PIPE, text=True)
-        assert proc.stdout.readline().strip() == "ready"
-        time.sleep(rng.uniform(0.0, 0.3))
-        proc.send_signal(sig)
-        assert proc.wait(timeout=30) == 128 + sig
-        names = sorted(p.name for p in target.parent.iterdir()) if target.parent.exists() else []
-        assert names in ([], ["r.h5"])                   # no temporary left behind
-        if names:
-            np.testing.assert_array_equal(
-                __import__("auvplan.io").io.read_result(target).state, res.state)
-        trials += 1
-    assert trials == 10
+                             10, pkl)
+    from auvplan.io import write_result
+
+    counted = []
+    original = h5py.Group.create_dataset
+
+    def counting(self, *args, **kw):   # how many datasets one write creates
+        counted.append(1)
+        return original(self, *args, **kw)
+
+    with monkeypatch.context() as m:
+        m.setattr(h5py.Group, "create_dataset", counting)
+        write_result(tmp_path / "probe.h5", res)
+    datasets = len(counted)
+    assert datasets >= 10
+    for at in (1, datasets // 2, datasets):
+        target = tmp_path / f"out-{at}" / "r.h5"
+        proc = subprocess.run([sys.executable, "-c", WRITER, str(pkl), str(target),
+                               str(int(sig)), str(at), keep], capture_output=True, text=True,
+                              timeout=120)
+        assert proc.returncode == 128 + sig, proc.stderr
+        assert int(proc.stdout) == at                  # it was inside the write
+        names = sorted(p.name for p in target.parent.iterdir())
+        if keep == "keep":
+            assert names == ["r.h5"]                   # the earlier file, no temporary
+            np.testing.assert_array_equal(read_result(target).state, res.state)
+        else:
+            assert names == []                         # nothing, no temporary
 
 
 VALID = [p.read_text() for p in sorted(CONFIGS.glob("*mission*.yaml"))] + \

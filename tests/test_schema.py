@@ -1,7 +1,6 @@
 """The JSON Schemas of vehicle and mission files (auvplan/schema.py): every shipped
 config validates, the committed schema files are what `auvplan schema` prints, the key
 lists agree with the validator's, and bad files are rejected by both."""
-import dataclasses
 import json
 from pathlib import Path
 
@@ -48,15 +47,32 @@ def test_committed_schema_files_are_what_the_command_prints(kind):
     assert json.loads(res.stdout)["title"] == f"auvplan {kind}"
 
 
-def test_schema_keys_are_the_validators():
-    assert set(vehicle_schema()["properties"]) == set(c._VEHICLE_KEYS)
-    assert set(vehicle_schema()["required"]) == set(c._VEHICLE_REQUIRED)
+def test_schema_keys_are_the_declarations():
+    """The schemas are generated from auvplan.settings: every declared key is there,
+    with the declared range (nlp.nodes: 2..100000, declared once)."""
+    from auvplan import settings
+
+    assert set(vehicle_schema()["properties"]) == set(settings.VehicleFile.model_fields)
     m = mission_schema()
-    assert set(m["properties"]) == set(c._MISSION_KEYS)
-    assert set(m["properties"]["final_state"]["properties"]) == set(c.STATE_NAMES)
-    assert set(m["properties"]["nlp"]["properties"]) == set(c._NLP_KEYS)
-    assert set(m["properties"]["stpp"]["properties"]) == \
-        {f.name for f in dataclasses.fields(c.StppSettings)}
+    assert set(m["properties"]) == set(settings.MissionFile.model_fields)
+    assert set(m["$defs"]["State"]["properties"]) == set(c.STATE_NAMES)
+    nodes = m["$defs"]["NlpSettings"]["properties"]["nodes"]["anyOf"][0]
+    assert (nodes["minimum"], nodes["maximum"]) == settings.field_range("nlp", "nodes")[:2]
+    assert set(m["$defs"]["StppSettings"]["properties"]) == set(c.StppSettings.model_fields)
+
+
+def test_reference_page_is_generated():
+    """docs/configuration.md is what `auvplan schema reference` prints, and names every
+    key of every section."""
+    from auvplan import settings
+
+    res = CliRunner().invoke(cli, ["schema", "reference"])
+    assert res.exit_code == 0
+    page = (Path(__file__).parents[1] / "docs" / "configuration.md").read_text()
+    assert page == res.stdout
+    for model in settings.SECTIONS.values():
+        for key in model.model_fields:
+            assert f"| `{key}` |" in page
 
 
 @pytest.mark.parametrize("change", [

@@ -191,7 +191,7 @@ def test_search_then_polish_meets_the_terminal_state_as_one_phase_does(paper_swe
         x = sh.evaluate(sh.join(rec["durations"], rec["thrusts"])).final_state
         return float(np.abs(x - problem.chiT).max())
 
-    one = solve(search_rtol=StppSettings.rtol)          # not above rtol: one phase
+    one = solve(search_rtol=StppSettings().rtol)          # not above rtol: one phase
     two = solve(search_rtol=1e-6)
     loose = solve(rtol=1e-6, atol=1e-7, search_rtol=1e-6)
     assert one["search_iterations"] == 0 and loose["search_iterations"] == 0
@@ -287,7 +287,10 @@ def test_cli_stpp_rejects_an_nlp_of_another_mission(tmp_path, monkeypatch):
 
 
 def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
-    """The C kernel (when a compiler exists) and the CasADi call give the same numbers."""
+    """The C kernel (when a compiler exists) and the CasADi call give the same numbers,
+    to rounding: a compiler may fuse multiply-adds (FMA) and so round differently from
+    CasADi's virtual machine, by a few units in the last place (tolerance: 1e-13 of the
+    largest entry). The fallback is CasADi's own call: equal to the bit."""
     from auvplan import kernels
 
     problem = Problem.from_mission(load_mission())
@@ -297,7 +300,8 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     reference = system._arc(y, u).full().ravel()
     if kernels._compiler() is not None:  # where a compiler exists, the C kernel runs
         assert isinstance(system._arc_call, kernels._CompiledFunction)
-    np.testing.assert_array_equal(system._arc_call(y, u), reference)
+    scale = np.abs(reference).max()
+    np.testing.assert_allclose(system._arc_call(y, u), reference, rtol=0, atol=1e-13 * scale)
     monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")
     monkeypatch.setattr(kernels, "_LIBS", {})
     fallback = kernels.fast_function(system._arc)

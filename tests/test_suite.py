@@ -76,10 +76,9 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     rows = mission_cases(mission, [5], tmp_path)
     nlp_row, stpp_row = rows
     assert nlp_row["p"] == "nlp" and stpp_row["p"] == 5
-    words = nlp_row["message"].split()   # "re-solved from the STPP_5 plan: T a -> b"
-    assert " ".join(words[:5]) == "re-solved from the STPP_5 plan:"
-    assert float(words[6]) > 36.5
-    assert float(words[8]) == pytest.approx(nlp_row["final_time"], abs=1e-6)
+    assert nlp_row["resolved_from"] == "stpp5"
+    assert nlp_row["first_final_time"] > 36.5             # the first (worse) NLP
+    assert nlp_row["message"].startswith("re-solved from the STPP_5 plan")
     assert nlp_row["final_time"] <= plan.final_time * (1 + 1e-3)
     assert stpp_row["ratio_to_nlp"] == pytest.approx(plan.final_time / nlp_row["final_time"])
     with h5py.File(tmp_path / f"{mission.name}-nlp.h5") as fh:

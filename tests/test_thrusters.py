@@ -34,11 +34,11 @@ def test_allocation_column_by_hand():
     """r x d of a propeller at r = (0.5, 0.3, 0.1) m pushing along (1, -1, 0):
     d = (1, -1, 0) / sqrt 2, r x d = (y d_z - z d_y, z d_x - x d_z, x d_y - y d_x)
     = (0.1, 0.1, -0.8) / sqrt 2."""
-    t = Thruster("p", -10.0, 10.0, position=(0.5, 0.3, 0.1), direction=(1.0, -1.0, 0.0))
+    t = Thruster(name="p", min=-10.0, max=10.0, position=(0.5, 0.3, 0.1), direction=(1.0, -1.0, 0.0))
     s = 1 / math.sqrt(2)
     np.testing.assert_allclose(t.column, [s, -s, 0, 0.1 * s, 0.1 * s, -0.8 * s],
                                rtol=0, atol=1e-15)
-    np.testing.assert_array_equal(Thruster("k", -5, 5, axis="K").column, np.eye(6)[3])
+    np.testing.assert_array_equal(Thruster(name="k", min=-5, max=5, axis="K").column, np.eye(6)[3])
 
 
 def test_example_vehicle_has_eight_thrusters_and_full_authority():

@@ -3,7 +3,7 @@
 The NLP of :func:`~auvplan.nlp.transcription.build_model` is N copies of one block: the
 12 defects of interval k involve only ``chi[k, :]``, ``tau[k, :]``, ``chi[k+1, :]`` and
 ``T``. Writing and importing all N copies as an NL file and expanding them to CasADi SX
-costs minutes at N = 4000 (measured: README, "Performance"); this backend instead
+costs minutes at N = 4000 (measured: docs/performance.md); this backend instead
 
 1. builds the problem's Pyomo model on *two* intervals (the step does not depend on N:
    h = T * (1/N) with 1/N a parameter) and reads the defect expressions of one

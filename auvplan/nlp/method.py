@@ -40,6 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..config import Mission, NlpSettings, STATE_NAMES
+from ..flight import STATE_TOLERANCE, dense_violation, fly, plan_segments
 from ..grid import DEFAULT_MARGIN, stiffness
 from ..ipopt import SolveReport
 from ..parallel import map_forked, workers
@@ -110,7 +111,7 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None, progress=No
     result = solve_problem(Problem.from_mission(mission), settings, progress, plan=plan,
                            default_starts_too=default_starts_too,
                            first_level_only=first_level_only)
-    result.mission_yaml, result.mission_name = mission.to_yaml(), mission.name
+    result.mission = mission
     result.inputs = mission.inputs
     return result
 
@@ -136,7 +137,6 @@ def time_slack(result: NlpResult) -> float:
 def flight_error(problem, T: float, control: np.ndarray) -> float:
     """max |chi(T) - chi_T| of the piecewise-constant control flown with DOP853 from
     chi_0 (what ``auvplan verify`` measures), in the state's units."""
-    from ..verify import fly
 
     N = control.shape[0]
     segments = [(T / N, u, u) for u in control]
@@ -317,9 +317,8 @@ def _plain_objective(problem, T, control) -> float:
 
 def _check_limits(problem, result, warn):
     """The state limits on the dense DOP853 re-flight of the NLP control: recorded, and
-    above :data:`auvplan.verify.STATE_TOLERANCE` the result is not converged (the nodes
+    above :data:`auvplan.flight.STATE_TOLERANCE` the result is not converged (the nodes
     obey the limits; between them the flight strays by up to its flight error)."""
-    from ..verify import STATE_TOLERANCE, dense_violation, plan_segments
 
     broken, name, _ = dense_violation(problem, plan_segments(result), problem.chi0)
     result.state_violation = broken

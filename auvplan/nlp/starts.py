@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..flight import plan_segments
 from ..grid import steady_speed
 from ..problem import body_thrust_range
 
@@ -156,10 +157,9 @@ def plan_start(problem, plan, N: int) -> Start:
     :class:`~auvplan.result.StppResult`) sampled onto N intervals of its own final time.
 
     States are interpolated at the grid times, the thrust is the plan's at the middle
-    of each interval (:func:`auvplan.verify.plan_segments` gives the plan's control,
+    of each interval (:func:`auvplan.flight.plan_segments` gives the plan's control,
     ramps included).
     """
-    from ..verify import plan_segments
 
     T = float(plan.final_time)
     t = np.linspace(0.0, T, N + 1)

@@ -21,7 +21,7 @@ from ..problem import Problem
 from ..ipopt import EvaluationError, load, merge_options, minimize, violation
 from ..parallel import ForkedPool
 from ..result import CONVERGED, StppResult, StppStartOutcome
-from ..verify import STATE_TOLERANCE, dense_violation
+from ..flight import STATE_TOLERANCE, dense_violation
 from .shooting import ArcSystem, InvalidPoint, PathSamples, Shooting, pitch_domain
 from . import warmstart as ws
 
@@ -251,7 +251,7 @@ CHECK_POINTS_PER_ARC = 400
 
 def _dense_violation(sh, rec, problem) -> float:
     """The largest violation of the state limits on a dense re-flight of a start's
-    plan (:func:`auvplan.verify.dense_violation`, :data:`CHECK_POINTS_PER_ARC` per
+    plan (:func:`auvplan.flight.dense_violation`, :data:`CHECK_POINTS_PER_ARC` per
     segment; 0 without limits, inf if the re-flight fails)."""
     if not len(problem.state_limited):
         return 0.0
@@ -425,7 +425,7 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
     problem, nlp = _setup(mission, settings, nlp, say)
     system = auv_system(problem)
     ramp = settings.ramp
-    cases = {p: _Case(p, dataclasses.replace(settings, switches=p)) for p in todo}
+    cases = {p: _Case(p, settings.model_copy(update={"switches": p})) for p in todo}
     tasks = {p: (system, problem, p, c.settings, ramp) for p, c in cases.items()}
     queue = []   # (p, rank, name) -> start; rank 0 for from-p-1, then the list order
 
@@ -520,7 +520,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         samples *= 2
         say(f"p = {p}: the limits are broken by {broken:.1e} between the path samples; "
             f"again with {samples} samples per arc")
-        again = dataclasses.replace(settings, path_samples=samples)
+        again = settings.model_copy(update={"path_samples": samples})
         rec = _solve_start((system, problem, p, again, ramp),
                            (f"{best['name']}+samples{samples}", best["durations"],
                             best["thrusts"]))
@@ -554,7 +554,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
                        "thrusts": best["initial_thrusts"]},
         iterations=best["iterations"], terminal_multipliers=best["multipliers"],
         nlp_final_time=nlp.final_time if nlp.converged else float("nan"),
-        mission_yaml=mission.to_yaml(), mission_name=mission.name,
+        mission=mission,
         wall_time=time.perf_counter() - t_start, inputs=mission.inputs,
         options={**{k: v for k, v in ipopt_options(settings).items()
                     if k not in ("print_level", "sb")},

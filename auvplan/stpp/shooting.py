@@ -37,6 +37,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import DOP853
 
+from ..flight import fly_segments
+from ..kernels import fast_function
+
 
 #: atol of the sensitivity components, relative to the state's atol.
 SENSITIVITY_ATOL_FACTOR = 1e4
@@ -128,7 +131,7 @@ class ArcSystem:
             fr, ca.vec(Ar @ Phi), ca.vec(Ar @ Psi + (1 - s) * Br),
             ca.vec(Ar @ Psib + s * Br)))])
         self._f = ca.Function("f", [x, u], [f])
-        from ..kernels import fast_function
+
 
         self._arc_call = fast_function(self._arc)
         self._ramp_call = fast_function(self._ramp)
@@ -381,7 +384,6 @@ class Shooting:
             The control at each sample time. A junction time appears twice, with the
             control before and after it, so that jumps plot as jumps.
         """
-        from ..verify import fly_segments
 
         segments = [(dur, ua, ub) for _, dur, ua, ub in self.segments(z)]
         flight = fly_segments(self.system.rhs, segments, self.x0, self.rtol, self.atol,

@@ -1,0 +1,94 @@
+"""The one process pool (auvplan/parallel.py): its workers die with their parent, however
+the parent dies; a batch scheduler's `kill -9` leaves no process behind."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from conftest import CONFIGS
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
+                                reason="reads processes from /proc")
+
+
+def _stat(pid: int):
+    """(state, parent id) of a process from /proc, or None when it is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return fields[0], int(fields[1])
+
+
+def _children(pid: int) -> list:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            st = _stat(int(entry.name))
+            if st is not None and st[1] == pid and st[0] not in "ZX":
+                out.append(int(entry.name))
+    return out
+
+
+def _running(pids) -> list:
+    """The processes of ``pids`` still running (a zombie has ended: it only waits to be
+    reaped by whoever adopted it)."""
+    return [p for p in pids if (st := _stat(p)) is not None and st[0] not in "ZX"]
+
+
+def _wait_for(condition, what: str, polls: int = 2000):
+    """Poll ``condition`` (every 10 ms, 20 s at most) until it holds."""
+    import threading
+
+    tick = threading.Event()
+    for _ in range(polls):
+        value = condition()
+        if value:
+            return value
+        tick.wait(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def test_sigkill_of_the_parent_leaves_no_worker(tmp_path):
+    """`kill -9` of `auvplan nlp` while its forked cold starts run: every worker is gone
+    soon after (the kernel kills them with the parent, PR_SET_PDEATHSIG)."""
+    data = yaml.safe_load((CONFIGS / "paper_mission.yaml").read_text())
+    data["vehicle"] = str(CONFIGS / data["vehicle"])
+    data["nlp"] = {"nodes": 200, "jobs": 2}   # two workers even on a one-core machine
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(data))
+    proc = subprocess.Popen([sys.executable, "-m", "auvplan", "nlp", "m.yaml", "-o", "r.h5"],
+                            cwd=tmp_path, stderr=subprocess.DEVNULL)
+    try:
+        workers = _wait_for(lambda: len(_children(proc.pid)) >= 2 and _children(proc.pid),
+                            "the cold-start workers")
+        assert proc.poll() is None, "the solve ended before the workers were seen"
+    finally:
+        proc.kill()
+        proc.wait()
+    _wait_for(lambda: not _running(workers), "the workers to end after their parent")
+    assert not _running(workers)
+    assert not (tmp_path / "r.h5").exists()
+
+
+def test_a_worker_dies_with_its_parent_in_the_library():
+    """The same through the library: a parent process that forks a ForkedPool and is
+    then SIGKILLed leaves no worker (the pool's workers block in their task)."""
+    code = ("import os, sys, threading\n"
+            "from auvplan.parallel import ForkedPool\n"
+            "def task(i):\n"
+            "    threading.Event().wait(600)\n"
+            "with ForkedPool(task, 2, 2) as pool:\n"
+            "    futures = [pool.submit(i) for i in range(2)]\n"
+            "    print('submitted', flush=True)\n"
+            "    [f.result() for f in futures]\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "submitted"
+        workers = _wait_for(lambda: len(_children(proc.pid)) >= 2 and _children(proc.pid),
+                            "the workers")
+    finally:
+        proc.kill()
+        proc.wait()
+    _wait_for(lambda: not _running(workers), "the workers to end after their parent")
