@@ -202,6 +202,9 @@ class Mission:
         (mission key ``state_bounds``; -inf / inf where open).
     objective : Objective
         What is minimised (time by default) and the final-time bounds.
+    current : ndarray, shape (3,)
+        v_c, the water's velocity over ground in the earth frame, m/s (mission key
+        ``current``; zeros: still water). The boundary states are over ground.
     source : str
         Where the mission came from (a path, or ``builtin:<name>``).
     inputs : tuple of str
@@ -218,6 +221,7 @@ class Mission:
     inputs: tuple = ()
     state_bounds: np.ndarray = field(default_factory=lambda: open_state_bounds())
     objective: Objective = Objective()
+    current: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def to_dict(self) -> dict:
         """The resolved mission (vehicle inline) as plain data."""
@@ -231,6 +235,8 @@ class Mission:
             **({"state_bounds": bounds} if (bounds := state_bounds_to_dict(
                 self.state_bounds)) else {}),
             **({} if self.objective == Objective() else self.objective.to_dict()),
+            **({"current": dict(zip("xyz", map(float, self.current)))}
+               if np.any(self.current) else {}),
         }
 
     def to_yaml(self) -> str:
@@ -245,6 +251,7 @@ class Mission:
                 and np.array_equal(self.final_state, other.final_state)
                 and np.array_equal(self.state_bounds, other.state_bounds)
                 and self.objective == other.objective
+                and np.array_equal(self.current, other.current)
                 and self.nlp == other.nlp and self.stpp == other.stpp)
 
     __hash__ = None
@@ -476,7 +483,7 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
         name=spec.name or default_name, vehicle=vehicle, initial_state=chi0,
         final_state=chiT, state_bounds=_state_bounds(doc, spec, chi0, chiT),
         objective=_objective(doc, spec), nlp=spec.nlp, stpp=spec.stpp, source=doc.file,
-        inputs=inputs)
+        inputs=inputs, current=np.array([spec.current.x, spec.current.y, spec.current.z]))
 
 
 def _objective(doc: yamlio.Document, spec: MissionFile) -> Objective:

@@ -24,6 +24,7 @@ from . import __version__, interrupt
 from . import yamlio
 from .config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS, load_mission_text
 from .errors import ResultFileError
+from .model import VehicleModel
 from .result import StartOutcome, StppStartOutcome
 from .structure import KINDS
 
@@ -158,6 +159,8 @@ def _common_attrs(fh, result, method, extra=None):
     for key, value in (extra or {}).items():
         fh.attrs[key] = value
     fh.create_dataset("config/mission", data=result.mission.to_yaml())
+    fh.attrs["current"] = np.asarray(result.mission.current, float)
+    fh.attrs["current_units"] = "m/s, earth frame (x north, y east, z down)"
 
 
 def _control_labels(result, width: int) -> tuple:
@@ -210,6 +213,7 @@ def _trajectory(fh, result):
     labels = {}
     control_names, control_units = _control_labels(result, np.shape(result.control)[1])
     for axis, names, units in (("state_component", STATE_NAMES, STATE_UNITS),
+                               ("velocity_component", STATE_NAMES[6:], STATE_UNITS[6:]),
                                ("thrust_component", control_names, control_units)):
         d = g.create_dataset(axis, data=np.array(names, dtype=h5py.string_dtype()))
         d.attrs["units_of_each"] = list(units)
@@ -220,6 +224,12 @@ def _trajectory(fh, result):
     s.attrs["names"] = list(STATE_NAMES)
     s.dims[0].attach_scale(t)
     s.dims[1].attach_scale(labels["state_component"])
+    # nu_r = nu - (R^T v_c, 0): the velocity through the water (docs/model.md s. 2a)
+    r = g.create_dataset("relative_velocity", data=_relative_velocity(result))
+    r.attrs["units"] = list(STATE_UNITS[6:])
+    r.attrs["description"] = "velocity through the water, body frame (state: over ground)"
+    r.dims[0].attach_scale(t)
+    r.dims[1].attach_scale(labels["velocity_component"])
     c = g.create_dataset("control", data=result.control)
     c.attrs["units"] = list(control_units)
     c.attrs["names"] = list(control_names)
@@ -234,6 +244,15 @@ def _trajectory(fh, result):
         ct.attrs["description"] = "start of each control interval"
         ct.make_scale("control_time")
         c.dims[0].attach_scale(ct)
+
+
+def _relative_velocity(result) -> np.ndarray:
+    """nu_r of the stored states, (K, 6), in the mission's current."""
+    state = np.asarray(result.state, float).reshape(-1, 12)
+    if result.mission is None or not np.any(result.mission.current):
+        return state[:, 6:12]
+    return VehicleModel(result.mission.vehicle, result.mission.current).relative_velocity(
+        state)
 
 
 def write_csv(path, rows, columns) -> Path:
@@ -313,6 +332,8 @@ def write_stpp(path, result, attrs=None) -> Path:
         fh.attrs["nlp_final_time"] = float(result.nlp_final_time)
         fh.attrs["wall_time"] = result.wall_time
         fh.attrs["starts_converged"] = int(result.starts_converged)
+        if result.diagnosis:
+            fh.attrs["diagnosis"] = result.diagnosis
         base = "" if result.converged else "last_iterate/"
         d = fh.create_dataset(f"{base}arcs/duration", data=result.durations)
         d.attrs["units"] = "s"
@@ -435,6 +456,7 @@ def read_stpp(path):
                            "durations": guess["duration"][()],
                            "thrusts": guess["thrust"][()]},
             nlp_final_time=float(fh.attrs.get("nlp_final_time", np.nan)),
+            diagnosis=str(fh.attrs.get("diagnosis", "")),
             mission=_stored_mission(fh, path),
             wall_time=float(fh.attrs.get("wall_time", 0.0)),
             state_violation=float(fh.attrs.get("state_violation", 0.0)),

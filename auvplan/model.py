@@ -173,6 +173,10 @@ class VehicleModel:
     Parameters
     ----------
     vehicle : Vehicle
+    current : array_like, shape (3,), optional
+        v_c, a constant irrotational ocean current in the earth frame, m/s (docs/model.md
+        section 2a). The state's velocity nu stays over ground; damping, added mass and
+        Coriolis act on the relative velocity nu_r = nu - (R^T v_c, 0).
 
     Attributes
     ----------
@@ -186,8 +190,11 @@ class VehicleModel:
         The constant control fields [0; M^-1 B].
     """
 
-    def __init__(self, vehicle: Vehicle):
+    def __init__(self, vehicle: Vehicle, current=None):
         self.vehicle = vehicle
+        self.current = np.zeros(3) if current is None else np.asarray(current, float)
+        # None: still water, the terms of the current are left out of the expressions
+        self._vc = self.current.tolist() if np.any(self.current) else None
         rg = np.asarray(vehicle.center_of_gravity, float)
         rb = np.asarray(vehicle.center_of_buoyancy, float)
         self.M = vehicle.mass_matrix  # M_RB + M_A
@@ -208,14 +215,14 @@ class VehicleModel:
         self._Minv = self.Minv.tolist()
 
     @classmethod
-    def batch(cls, vehicles):
+    def batch(cls, vehicles, current=None):
         """One model of K vehicles (for sampling): every coefficient that differs is an
         array over the batch, and :meth:`rhs_array` takes states of shape (12, K).
 
         The physics is the same code as for one vehicle.
         """
-        models = [cls(v) for v in vehicles]
-        out = cls(vehicles[0])
+        models = [cls(v, current) for v in vehicles]
+        out = cls(vehicles[0], current)
         out.M = np.stack([m.M for m in models])
         out.Minv = np.stack([m.Minv for m in models])
         out.G = None  # differs per vehicle
@@ -289,14 +296,44 @@ class VehicleModel:
         """
         ops = ops or math_for(chi, tau)
         eta, nu = list(chi[:6]), list(chi[6:])
-        c = self.coriolis(nu, ops)
-        d = self.damping(nu, ops)
+        vcb = None if self._vc is None else self.water_velocity(eta, ops)
+        nu_r = nu if vcb is None else [nu[i] - vcb[i] for i in range(3)] + nu[3:]
+        c = self.coriolis(nu_r, ops)
+        d = self.damping(nu_r, ops)
         g = self.restoring(eta, ops)
         if self._B is not None:                       # tau = B u (docs/model.md s. 2)
             tau = [_lin(row, tau) for row in self._B]
-        # M nu_dot = tau - C nu - D nu - g
+        # M nu_r_dot = tau - C(nu_r) nu_r - D(nu_r) nu_r - g   (section 2a)
         force = [tau[i] - c[i] - d[i] - g[i] for i in range(6)]
-        return kinematics(eta, nu, ops) + [_lin(row, force) for row in self._Minv]
+        acc = [_lin(row, force) for row in self._Minv]
+        if vcb is not None:  # nu_dot = nu_r_dot + d/dt (R^T v_c, 0) = nu_r_dot - (w x v_c^b, 0)
+            spin = cross(nu[3:], vcb)
+            acc = [acc[i] - spin[i] for i in range(3)] + acc[3:]
+        return kinematics(eta, nu, ops) + acc
+
+    def water_velocity(self, eta, ops=None):
+        """v_c^b = R(eta)^T v_c, the current in the body frame (docs/model.md section 2a).
+
+        Returns
+        -------
+        list of 3
+            m/s, of the type of the angles (zeros in still water).
+        """
+        if self._vc is None:
+            return [0.0, 0.0, 0.0]
+        ops = ops or math_for(eta)
+        R = rotation(eta[3], eta[4], eta[5], ops)
+        vc = self._vc
+        return [_lin(vc, [R[0][i], R[1][i], R[2][i]]) for i in range(3)]  # (R^T v_c)_i
+
+    def relative_velocity(self, chi) -> np.ndarray:
+        """nu_r = nu - (R^T v_c, 0) of states (K, 12): the velocity through the water,
+        shape (K, 6) (equal to nu in still water)."""
+        chi = np.atleast_2d(np.asarray(chi, float))
+        nu = chi[:, 6:12].copy()
+        if self._vc is not None:
+            nu[:, :3] -= np.array(self.water_velocity(list(chi[:, :6].T), _NUMPY)).T
+        return nu
 
     def rhs_array(self, chi, tau) -> np.ndarray:
         """Numeric chi_dot as an array.

@@ -72,6 +72,12 @@ def plot_results(results, path, title=None):
         t, u = _control_steps(result)
         for j, ax in enumerate(control_axes):
             ax.plot(t, u[:, j], label=label, lw=1.3)
+    vc = np.asarray(mission.current, float)
+    if np.any(vc):  # the current on the path: where the water carries the start point
+        t = np.array([0.0, max(float(r.time[-1]) for r in results)])
+        for i, ax in enumerate(state_axes[:3]):
+            ax.plot(t, results[0].state[0, i] + vc[i] * t, color="0.5", ls=":", lw=1.2,
+                    label=f"drift with the current ({vc[0]:g}, {vc[1]:g}, {vc[2]:g}) m/s")
     for i, ax in enumerate(state_axes):
         name = _GREEK.get(STATE_NAMES[i], STATE_NAMES[i])
         ax.set_ylabel(f"{name} ({STATE_UNITS[i]})")
@@ -88,8 +94,10 @@ def plot_results(results, path, title=None):
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     axes[0, 0].legend(fontsize=8, loc="best")
-    fig.suptitle(title or f"mission {mission.name}: states (rows 1-4) and controls (below, "
-                          "bounds and state limits dashed)")
+    water = (f"; current ({vc[0]:g}, {vc[1]:g}, {vc[2]:g}) m/s, its drift dotted"
+             if np.any(vc) else "")
+    fig.suptitle(title or f"mission {mission.name}: states over ground (rows 1-4) and "
+                          f"controls (below, bounds and state limits dashed{water})")
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

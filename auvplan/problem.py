@@ -94,7 +94,7 @@ class Problem:
         v = mission.vehicle
         bounds = np.asarray(mission.state_bounds, float)
         obj = mission.objective
-        return cls(VehicleModel(v), np.asarray(mission.initial_state, float),
+        return cls(VehicleModel(v, mission.current), np.asarray(mission.initial_state, float),
                    np.asarray(mission.final_state, float),
                    np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float),
                    chi_min=bounds[:, 0].copy(), chi_max=bounds[:, 1].copy(),

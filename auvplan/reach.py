@@ -79,9 +79,77 @@ def energy_bound(problem) -> float:
 
 
 def kinetic_energy(problem, chi) -> float:
-    """1/2 nu^T M nu of a state, J."""
-    nu = np.asarray(chi, float)[6:12]
+    """1/2 nu_r^T M nu_r of a state, J: the kinetic energy of the motion through the
+    water (nu_r = nu in still water; docs/model.md section 2a), the one the bound of
+    the module docstring holds for."""
+    nu = _water_velocity(problem, chi)
     return float(0.5 * nu @ problem.model.M @ nu)
+
+
+def _water_velocity(problem, chi) -> np.ndarray:
+    relative = getattr(problem.model, "relative_velocity", None)
+    chi = np.asarray(chi, float)
+    return relative(chi)[0] if relative is not None else chi[6:12]
+
+
+def steady_speed(problem) -> float:
+    """The highest speed through the water of steady flight (constant velocity, no
+    rotation) at full thrust, m/s.
+
+    In steady flight the damping balances thrust and the restoring force: along body
+    axis i, |X_u| s_i + |X_uu| s_i^2 <= F_i + g_i, with F_i the largest thrust and g
+    the net buoyancy force, a vector of length |W - B| in the body frame. The largest
+    |(s_X, s_Y, s_Z)| over the directions of g (the attitudes) bounds the speed; the
+    directions are searched on a grid of the octant and the bound taken 1 % higher
+    than the best found. Steady flight only: a transient may be faster for a while.
+    """
+    model = problem.model
+    v = model.vehicle
+    lo, hi = body_thrust_range(problem)
+    F = np.maximum(np.abs(hi), np.abs(lo))[:3]
+    G = abs(float(model._WB))
+    c1 = np.abs(np.asarray(v.damping_linear, float))[:3]
+    c2 = np.abs(np.asarray(v.damping_quadratic, float))[:3]
+    if np.any((c1 == 0) & (c2 == 0)):
+        return math.inf
+    a, b = np.meshgrid(np.linspace(0, np.pi / 2, 46), np.linspace(0, np.pi / 2, 46))
+    g = G * np.stack([np.cos(a) * np.cos(b), np.sin(a) * np.cos(b), np.sin(b)])
+    force = F[:, None, None] + g
+    quad = np.where(c2[:, None, None] > 0, c2[:, None, None], 1.0)
+    s = np.where(c2[:, None, None] > 0,
+                 (-c1[:, None, None] + np.sqrt(c1[:, None, None] ** 2
+                                               + 4 * quad * force)) / (2 * quad),
+                 force / np.where(c1 > 0, c1, 1.0)[:, None, None])
+    return 1.01 * float(np.sqrt((s ** 2).sum(axis=0)).max())
+
+
+def adverse_current(problem) -> str:
+    """Why the current makes the mission hopeless, or ``""`` (docs/methods.md,
+    "Missions that cannot be flown"): a current faster than the vehicle's steady speed
+    through the water (:func:`steady_speed`) carries it downstream whatever it does, so
+    a target upstream or across it, or holding station at the end, is out of reach."""
+    vc = np.asarray(getattr(problem.model, "current", np.zeros(3)), float)
+    speed = float(np.linalg.norm(vc))
+    if speed == 0.0:
+        return ""
+    V = steady_speed(problem)
+    if not speed > V:
+        return ""
+    along = float(np.dot(np.asarray(problem.chiT, float)[:3]
+                         - np.asarray(problem.chi0, float)[:3], vc / speed))
+    if along <= 0.0:
+        where = "upstream" if along < 0 else "across the current"
+        return (f"the current ({speed:.3g} m/s) is faster than the vehicle can swim "
+                f"through the water (at most {V:.3g} m/s at full thrust in steady flight), "
+                f"and the target lies {where} ({-along:.3g} m against it): the water "
+                f"carries the vehicle away from it")
+    needed = float(np.linalg.norm(_water_velocity(problem, problem.chiT)[:3]))
+    start = float(np.linalg.norm(_water_velocity(problem, problem.chi0)[:3]))
+    if needed > V and needed >= start and np.any(problem.chiT != problem.chi0):
+        return (f"the final state needs {needed:.3g} m/s through the water (holding its "
+                f"velocity over ground against the {speed:.3g} m/s current), more than "
+                f"the {V:.3g} m/s the thrust sustains against the damping")
+    return ""
 
 
 def blind_axes(problem) -> str:
@@ -110,13 +178,13 @@ def blind_axes(problem) -> str:
 def unreachable(problem) -> str:
     """Why the mission cannot be flown, or ``""`` when the necessary conditions hold.
 
-    Checked: the thrusters' blind axes (:func:`blind_axes`), and the final kinetic
-    energy against :func:`energy_bound` (and the initial kinetic energy, which may be
-    higher).
+    Checked: the thrusters' blind axes (:func:`blind_axes`), a current faster than the
+    vehicle (:func:`adverse_current`), and the final kinetic energy through the water
+    against :func:`energy_bound` (and the initial kinetic energy, which may be higher).
     """
     if getattr(problem.model, "vehicle", None) is None or len(problem.chiT) != 12:
         return ""
-    reason = blind_axes(problem)
+    reason = blind_axes(problem) or adverse_current(problem)
     if reason:
         return reason
     K_T = kinetic_energy(problem, problem.chiT)

@@ -277,6 +277,7 @@ class StppResult(Result):
     iterations: int = 0
     terminal_multipliers: np.ndarray = None  # Ipopt's y of x(t_f) = chi_T, shape (12,)
     nlp_final_time: float = float("nan")
+    diagnosis: str = ""   # why the mission cannot be flown (status infeasible), in words
     method: str = "stpp"
 
     @property
@@ -292,6 +293,9 @@ class StppResult(Result):
             return (f"T = {self.final_time:.6f} s ({self.status}, p = {self.switches}"
                     f"{gap}, {self.starts_converged}/{len(self.starts)} starts converged, "
                     f"terminal error {self.terminal_error:.1e})")
+        if self.status == "infeasible" and self.diagnosis:
+            return f"the mission is infeasible, STPP_{self.switches} was not tried: " \
+                   f"{self.diagnosis}"
         if any(s.status in CONVERGED for s in self.starts):
             return (f"STPP_{self.switches} breaks the state limits between its path "
                     f"samples by {self.state_violation:.2e} (raise stpp.path_samples)")

@@ -37,9 +37,10 @@ def sample_vehicles(vehicle, samples: int, spread: float, seed: int = 0):
     return out
 
 
-def refly(segments, chi0, vehicles) -> np.ndarray:
-    """Fly the control segments on every vehicle; final states, shape (K, 12)."""
-    return fly(VehicleModel.batch(vehicles), segments, chi0, RTOL, ATOL)
+def refly(segments, chi0, vehicles, current=None) -> np.ndarray:
+    """Fly the control segments on every vehicle (in the mission's current, m/s);
+    final states, shape (K, 12)."""
+    return fly(VehicleModel.batch(vehicles, current), segments, chi0, RTOL, ATOL)
 
 
 def errors(result, vehicles, jobs: int = 1):
@@ -48,8 +49,9 @@ def errors(result, vehicles, jobs: int = 1):
     segs = plan_segments(result)
     chi0 = result.state[0]
     chunks = [c for c in np.array_split(np.arange(len(vehicles)), max(1, jobs)) if len(c)]
-    final = np.vstack(map_forked(lambda c: refly(segs, chi0, [vehicles[i] for i in c]),
-                                 chunks, jobs))
+    current = result.mission.current
+    final = np.vstack(map_forked(lambda c: refly(segs, chi0, [vehicles[i] for i in c],
+                                                 current), chunks, jobs))
     d = final - problem.chiT
     return np.linalg.norm(d[:, :3], axis=1), np.max(np.abs(d[:, 3:6]), axis=1)
 

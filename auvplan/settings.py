@@ -218,6 +218,16 @@ class StateBounds(Section):
         return value if value is None else _pair(value)
 
 
+class Current(Section):
+    """An ocean current, constant and irrotational, in the earth frame (mission key
+    ``current``; docs/model.md section 2a). The vehicle's damping and added mass act on
+    its velocity through the water; states are over ground."""
+
+    x: Real = setting(0.0, "north component, earth frame", "m/s")
+    y: Real = setting(0.0, "east component", "m/s")
+    z: Real = setting(0.0, "down component", "m/s")
+
+
 class Weights(Section):
     """Weights of J = a T + b E (mission key ``objective``)."""
 
@@ -354,6 +364,8 @@ class MissionFile(Section):
     initial_state: State = setting(State(), "chi_0 (components not given are 0)")
     final_state: State = setting(description="chi_T (components not given are 0)")
     state_bounds: Optional[StateBounds] = setting(None, "limits along the transfer")
+    current: Current = setting(Current(), "the water's velocity over ground (default: "
+                                          "still water)")
     objective: Weights = setting(
         Weights(time=1.0, energy=0.0),
         "what is minimised: time (default), energy, or weights {time: a, energy: b}",
@@ -371,7 +383,8 @@ class MissionFile(Section):
             return value
         raise _custom("must be a file path, a built-in vehicle name or a mapping")
 
-    @field_validator("initial_state", "nlp", "stpp", "state_bounds", mode="before")
+    @field_validator("initial_state", "nlp", "stpp", "state_bounds", "current",
+                     mode="before")
     @classmethod
     def _empty_is_default(cls, value):
         return {} if value is None else value
@@ -400,7 +413,8 @@ class MissionFile(Section):
 
 #: The declared sections, by the name the command line and the docs use.
 SECTIONS = {"vehicle": VehicleFile, "thruster": Thruster, "mission": MissionFile,
-            "state": State, "state_bounds": StateBounds, "objective": Weights,
+            "state": State, "state_bounds": StateBounds, "current": Current,
+            "objective": Weights,
             "nlp": NlpSettings, "stpp": StppSettings}
 
 

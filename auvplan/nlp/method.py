@@ -39,7 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..config import Mission, NlpSettings, STATE_NAMES
+from ..config import Mission, NlpSettings, Objective, STATE_NAMES
 from ..flight import STATE_TOLERANCE, dense_violation, fly, plan_segments
 from ..grid import DEFAULT_MARGIN, stiffness
 from ..ipopt import SolveReport
@@ -111,9 +111,31 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None, progress=No
     result = solve_problem(Problem.from_mission(mission), settings, progress, plan=plan,
                            default_starts_too=default_starts_too,
                            first_level_only=first_level_only)
+    if not result.converged and math.isfinite(mission.objective.final_time[1]):
+        _explain_final_time(mission, settings, result, progress)
     result.mission = mission
     result.inputs = mission.inputs
     return result
+
+
+def _explain_final_time(mission, settings, result, progress):
+    """An NLP with a final-time bound that did not converge: when the mission's
+    minimum time (solved on the first stable grid) is above the bound, that is the
+    reason, and the mission is infeasible as posed (docs/methods.md, "Missions that
+    cannot be flown")."""
+    say = progress or (lambda msg: None)
+    lo, hi = mission.objective.final_time
+    say(f"the NLP with T <= {hi:g} s did not converge: solving for the minimum time")
+    fastest = solve_problem(Problem.from_mission(dataclasses.replace(
+        mission, objective=Objective())), settings, progress, first_level_only=True)
+    if not fastest.converged:
+        return
+    T_min = fastest.final_time / (1 + time_slack(fastest))  # below the continuous T_min
+    if T_min > hi:
+        bound = f"final_time {hi:g} s" if lo == hi else f"final_time at most {hi:g} s"
+        result.status = "infeasible"
+        result.diagnosis = (f"{bound}: the minimum time of this mission is "
+                            f"{fastest.final_time:.2f} s")
 
 
 #: Relative discretisation error assumed for an NLP without an estimate of its own

@@ -332,6 +332,18 @@ def _setup(mission: Mission, settings: StppSettings, nlp, say):
     return problem, nlp
 
 
+def _infeasible(mission, problem, p, settings, reason) -> StppResult:
+    """STPP_p of a mission that cannot be flown (the NLP's reason): no start tried."""
+    n_u = len(problem.tau_min)
+    return StppResult(
+        status="infeasible", final_time=float("nan"), switches=p, durations=np.zeros(0),
+        thrusts=np.zeros((0, n_u)), ramp=settings.ramp, terminal_error=float("nan"),
+        time=np.zeros(1), state=np.asarray(problem.chi0, float)[None],
+        control=np.zeros((1, n_u)), starts=[],
+        initial_guess={"name": "", "durations": np.zeros(0), "thrusts": np.zeros((0, n_u))},
+        diagnosis=reason, mission=mission, inputs=mission.inputs)
+
+
 def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
                previous: StppResult | None = None, progress=None) -> StppResult:
     """Solve STPP_p for a mission.
@@ -423,6 +435,11 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
             yield known[p]
         return
     problem, nlp = _setup(mission, settings, nlp, say)
+    if nlp.status == "infeasible" and nlp.diagnosis:  # no plan can fly it: say why
+        for p in switches:
+            yield known[p] if p in known else _infeasible(mission, problem, p, settings,
+                                                          nlp.diagnosis)
+        return
     system = auv_system(problem)
     ramp = settings.ramp
     cases = {p: _Case(p, settings.model_copy(update={"switches": p})) for p in todo}

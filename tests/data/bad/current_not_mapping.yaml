@@ -1,0 +1,3 @@
+vehicle: paper-auv
+final_state: {x: 5}
+current: 0.3
