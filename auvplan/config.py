@@ -67,12 +67,17 @@ class Vehicle:
     power_coefficient : ndarray, shape (n_u,)
         k_j of the power model P = sum_j k_j |u_j|^1.5, W / N^1.5 (docs/model.md
         section 4; default :data:`DEFAULT_POWER_COEFFICIENT`).
+    time_constant : ndarray, shape (n_u,)
+        T_c of each control's first-order lag, s (docs/model.md section 2b); zeros: no
+        lag, the actual thrust is the command.
     """
 
     def __post_init__(self):
         if self.power_coefficient is None:
             object.__setattr__(self, "power_coefficient", np.full(
                 len(self.thrust_min), DEFAULT_POWER_COEFFICIENT))
+        if self.time_constant is None:
+            object.__setattr__(self, "time_constant", np.zeros(len(self.thrust_min)))
 
     name: str
     mass: float
@@ -88,6 +93,12 @@ class Vehicle:
     thrust_max: np.ndarray
     thrusters: tuple = ()
     power_coefficient: np.ndarray = None
+    time_constant: np.ndarray = None
+
+    @property
+    def lagged(self) -> bool:
+        """Whether the thrust follows the command with a lag (docs/model.md s. 2b)."""
+        return self.time_constant is not None and bool(np.any(self.time_constant > 0))
 
     @property
     def weight(self) -> float:
@@ -132,6 +143,11 @@ class Vehicle:
             out["thrusters"] = [t.to_dict() for t in self.thrusters]
         if np.all(self.power_coefficient == self.power_coefficient[0]):
             out["power_coefficient"] = float(self.power_coefficient[0])
+        if self.lagged and not any(t.time_constant for t in self.thrusters):
+            tc = np.asarray(self.time_constant, float)
+            out["time_constant"] = float(tc[0]) if np.all(tc == tc[0]) else tc.tolist()
+        else:
+            out.pop("time_constant", None)
         return out
 
     def __eq__(self, other):
@@ -222,6 +238,12 @@ class Mission:
     state_bounds: np.ndarray = field(default_factory=lambda: open_state_bounds())
     objective: Objective = Objective()
     current: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    initial_thrust: np.ndarray = None
+
+    def __post_init__(self):
+        if self.initial_thrust is None:
+            object.__setattr__(self, "initial_thrust",
+                               np.zeros(len(self.vehicle.thrust_min)))
 
     def to_dict(self) -> dict:
         """The resolved mission (vehicle inline) as plain data."""
@@ -237,6 +259,8 @@ class Mission:
             **({} if self.objective == Objective() else self.objective.to_dict()),
             **({"current": dict(zip("xyz", map(float, self.current)))}
                if np.any(self.current) else {}),
+            **({"initial_thrust": [float(u) for u in self.initial_thrust]}
+               if np.any(self.initial_thrust) else {}),
         }
 
     def to_yaml(self) -> str:
@@ -252,6 +276,7 @@ class Mission:
                 and np.array_equal(self.state_bounds, other.state_bounds)
                 and self.objective == other.objective
                 and np.array_equal(self.current, other.current)
+                and np.array_equal(self.initial_thrust, other.initial_thrust)
                 and self.nlp == other.nlp and self.stpp == other.stpp)
 
     __hash__ = None
@@ -382,12 +407,20 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
             i = int(bad[0])
             raise fail(("thrust_max", i), f"thrust_max ({hi[i]:g}) must be larger than "
                                           f"thrust_min ({lo[i]:g}) for {CONTROL_NAMES[i]}")
-    power = np.array(spec.power_coefficient, float)
-    if power.size == 1:
-        power = np.full(lo.size, power[0])
-    elif power.size != lo.size:
-        raise fail(("power_coefficient",), f"must have {lo.size} entries (one per "
-                                           f"control), not {power.size}")
+    power = _per_control(spec.power_coefficient, lo.size, fail, "power_coefficient")
+    lag = np.zeros(lo.size)
+    if spec.time_constant is not None:
+        lag = _per_control(spec.time_constant, lo.size, fail, "time_constant")
+    if spec.thrusters is not None and any(t.time_constant for t in spec.thrusters):
+        if spec.time_constant is not None:
+            raise fail(("time_constant",), "give it for the vehicle or per thruster, not "
+                                           "both")
+        missing = [t.name for t in spec.thrusters if t.time_constant is None]
+        if missing:
+            raise fail(("thrusters", [t.name for t in spec.thrusters].index(missing[0])),
+                       f"missing key 'time_constant' (give it for every thruster, or "
+                       f"for the vehicle)")
+        lag = np.array([t.time_constant for t in spec.thrusters])
     vehicle = Vehicle(
         name=spec.name or default_name, mass=spec.mass, gravity=spec.gravity,
         buoyancy=float(buoyancy), inertia=inertia,
@@ -395,11 +428,21 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
         center_of_buoyancy=np.array(spec.center_of_buoyancy),
         added_mass=np.array(spec.added_mass), damping_linear=np.array(spec.damping_linear),
         damping_quadratic=np.array(spec.damping_quadratic), thrust_min=lo, thrust_max=hi,
-        thrusters=spec.thrusters or (), power_coefficient=power)
+        thrusters=spec.thrusters or (), power_coefficient=power, time_constant=lag)
     if not _is_spd(vehicle.mass_matrix):
         raise fail(("added_mass",), "the total mass matrix M = M_RB + M_A is not "
                                     "symmetric positive definite")
     return vehicle
+
+
+def _per_control(values, n: int, fail, key) -> np.ndarray:
+    """A key of one value for every control or one per control, as (n,)."""
+    out = np.array(values, float)
+    if out.size == 1:
+        return np.full(n, out[0])
+    if out.size != n:
+        raise fail((key,), f"must have {n} entries (one per control), not {out.size}")
+    return out
 
 
 def load_vehicle(path) -> Vehicle:
@@ -483,7 +526,30 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
         name=spec.name or default_name, vehicle=vehicle, initial_state=chi0,
         final_state=chiT, state_bounds=_state_bounds(doc, spec, chi0, chiT),
         objective=_objective(doc, spec), nlp=spec.nlp, stpp=spec.stpp, source=doc.file,
-        inputs=inputs, current=np.array([spec.current.x, spec.current.y, spec.current.z]))
+        inputs=inputs, current=np.array([spec.current.x, spec.current.y, spec.current.z]),
+        initial_thrust=_initial_thrust(doc, spec, vehicle))
+
+
+def _initial_thrust(doc: yamlio.Document, spec: MissionFile, vehicle: Vehicle) -> np.ndarray:
+    """The mission key ``initial_thrust``: one value per control, within its bounds, for
+    a vehicle with a thruster lag."""
+    n = len(vehicle.thrust_min)
+    if spec.initial_thrust is None:
+        return np.zeros(n)
+    u0 = np.array(spec.initial_thrust, float)
+    if not vehicle.lagged:
+        raise _error(doc, ("initial_thrust",), "needs a vehicle with a thruster lag "
+                                               "(vehicle key time_constant)")
+    if u0.size != n:
+        raise _error(doc, ("initial_thrust",), f"must have {n} entries (one per control), "
+                                               f"not {u0.size}")
+    bad = np.flatnonzero((u0 < vehicle.thrust_min) | (u0 > vehicle.thrust_max))
+    if bad.size:
+        j = int(bad[0])
+        raise _error(doc, ("initial_thrust", j),
+                     f"{vehicle.control_names[j]} = {u0[j]:g} is outside its bounds "
+                     f"[{vehicle.thrust_min[j]:g}, {vehicle.thrust_max[j]:g}]")
+    return u0
 
 
 def _objective(doc: yamlio.Document, spec: MissionFile) -> Objective:

@@ -113,16 +113,19 @@ def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
     ----------
     model : VehicleModel
         One vehicle, or a batch of K (:meth:`VehicleModel.batch`), flown in one
-        integration of 12 K states.
-    chi0 : ndarray, shape (12,)
+        integration of n_x K states.
+    chi0 : ndarray, shape (n_x,)
+        With a thruster lag: the 12 components and the initial thrusts; the segments
+        are then the commands.
 
     Returns
     -------
-    ndarray, shape (12,), or (K, 12) for a batch
+    ndarray, shape (n_x,), or (K, n_x) for a batch
         NaN where the integration failed.
     """
     K = getattr(model, "size", None)
-    shape = (12,) if K is None else (12, K)
+    nx = len(chi0)
+    shape = (nx,) if K is None else (nx, K)
     y = np.asarray(chi0, float)
     y = (y if K is None else np.repeat(y[:, None], K, axis=1)).ravel()
 

@@ -132,4 +132,8 @@ def stiffness(problem) -> Stiffness:
     def largest(d):
         return float(max(eigh(np.diag(d), 0.5 * (M + M.T), eigvals_only=True).max(), 0.0))
 
-    return Stiffness(rate=largest(c1 + quad), rate_at_rest=largest(c1), speeds=speeds)
+    # a thruster lag u' = (c - u) / T_c is a mode of rate 1 / T_c (docs/model.md s. 2b)
+    tc = np.asarray(getattr(v, "time_constant", np.zeros(1)), float)
+    lag = float(1.0 / tc[tc > 0].min()) if np.any(tc > 0) else 0.0
+    return Stiffness(rate=max(largest(c1 + quad), lag), rate_at_rest=max(largest(c1), lag),
+                     speeds=speeds)

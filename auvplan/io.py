@@ -219,7 +219,8 @@ def _trajectory(fh, result):
         d.attrs["units_of_each"] = list(units)
         d.make_scale(axis)
         labels[axis] = d
-    s = g.create_dataset("state", data=result.state)
+    full = np.asarray(result.state, float)
+    s = g.create_dataset("state", data=full[:, :12])
     s.attrs["units"] = list(STATE_UNITS)
     s.attrs["names"] = list(STATE_NAMES)
     s.dims[0].attach_scale(t)
@@ -230,6 +231,14 @@ def _trajectory(fh, result):
     r.attrs["description"] = "velocity through the water, body frame (state: over ground)"
     r.dims[0].attach_scale(t)
     r.dims[1].attach_scale(labels["velocity_component"])
+    if full.shape[1] > 12:  # a thruster lag: the actual thrust is a state (s. 2b)
+        a = g.create_dataset("actual_thrust", data=full[:, 12:])
+        a.attrs["units"] = list(control_units)
+        a.attrs["names"] = list(control_names)
+        a.attrs["description"] = ("the thrust the lagged thrusters give, u' = (c - u) / "
+                                  "T_c; control holds the command c")
+        a.dims[0].attach_scale(t)
+        a.dims[1].attach_scale(labels["thrust_component"])
     c = g.create_dataset("control", data=result.control)
     c.attrs["units"] = list(control_units)
     c.attrs["names"] = list(control_names)
@@ -246,9 +255,18 @@ def _trajectory(fh, result):
         c.dims[0].attach_scale(ct)
 
 
+def _state(traj) -> np.ndarray:
+    """The stored states, (K, 12), with a thruster lag (K, 12 + n_u): the actual
+    thrusts after them, as the methods return them."""
+    state = traj["state"][()]
+    if "actual_thrust" in traj:
+        return np.hstack([state, traj["actual_thrust"][()]])
+    return state
+
+
 def _relative_velocity(result) -> np.ndarray:
     """nu_r of the stored states, (K, 6), in the mission's current."""
-    state = np.asarray(result.state, float).reshape(-1, 12)
+    state = np.asarray(result.state, float)[:, :12]
     if result.mission is None or not np.any(result.mission.current):
         return state[:, 6:12]
     return VehicleModel(result.mission.vehicle, result.mission.current).relative_velocity(
@@ -407,7 +425,7 @@ def read_nlp(path):
                                 "end": float(r["end"]), "mean": float(r["mean"])}
                                for r in fh["structure"][name][()]]
         return NlpResult(
-            status=status, final_time=T, time=traj["time"][()], state=traj["state"][()],
+            status=status, final_time=T, time=traj["time"][()], state=_state(traj),
             control=traj["control"][()], costate=fh["nlp/costate"][()], levels=levels,
             solver=str(fh.attrs.get("solver", "")),
             mission=_stored_mission(fh, path),
@@ -451,7 +469,7 @@ def read_stpp(path):
             switches=int(fh.attrs["switches"]), durations=base["arcs/duration"][()],
             thrusts=base["arcs/thrust"][()], ramp=float(base["arcs/ramp"][()]),
             terminal_error=float(fh.attrs["terminal_error"]), time=traj["time"][()],
-            state=traj["state"][()], control=traj["control"][()], starts=starts,
+            state=_state(traj), control=traj["control"][()], starts=starts,
             initial_guess={"name": str(guess.attrs.get("start", "")),
                            "durations": guess["duration"][()],
                            "thrusts": guess["thrust"][()]},

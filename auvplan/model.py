@@ -186,8 +186,12 @@ class VehicleModel:
     B : ndarray, shape (6, n_u)
         The thruster allocation tau = B u (the identity for a vehicle without
         ``thrusters``: then u = tau).
-    G : ndarray, shape (12, n_u)
-        The constant control fields [0; M^-1 B].
+    G : ndarray, shape (n_x, n_u)
+        The constant control fields: [0; M^-1 B], or with a thruster lag [0; diag(1 /
+        T_c)] (the command enters through the lag alone).
+    nx : int
+        The state's size: 12, or 12 + n_u with a thruster lag (the actual thrusts
+        follow chi; docs/model.md section 2b).
     """
 
     def __init__(self, vehicle: Vehicle, current=None):
@@ -205,6 +209,14 @@ class VehicleModel:
         # u enters through tau = B u; None: u is tau (no allocation to apply)
         self._B = None if not vehicle.thrusters else self.B.tolist()
         self.G = np.vstack([np.zeros((6, self.n_controls)), self.Minv @ self.B])
+        lag = np.asarray(getattr(vehicle, "time_constant", None)
+                         if getattr(vehicle, "time_constant", None) is not None
+                         else np.zeros(self.n_controls), float)
+        # None: no lag, u = c; else 1 / T_c per control (u' = (c - u) / T_c)
+        self._inv_lag = (1.0 / lag).tolist() if np.any(lag > 0) else None
+        self.nx = 12 if self._inv_lag is None else 12 + self.n_controls
+        if self._inv_lag is not None:
+            self.G = np.vstack([np.zeros((12, self.n_controls)), np.diag(1.0 / lag)])
         W, B = vehicle.weight, vehicle.buoyancy
         self._WB = W - B
         # moments of weight about buoyancy: (x_G W - x_B B, y_G W - y_B B, z_G W - z_B B)
@@ -281,21 +293,25 @@ class VehicleModel:
 
         Parameters
         ----------
-        chi : sequence of 12
-            (eta, nu).
+        chi : sequence of n_x
+            (eta, nu), nu over ground; with a thruster lag (eta, nu, u), u the actual
+            thrusts (docs/model.md section 2b).
         tau : sequence of n_u
-            The controls u: the thrust (X, Y, Z, K, M, N), N and N m, or for a vehicle
-            with thrusters their forces (tau = B u).
+            The controls: the thrust (X, Y, Z, K, M, N), N and N m, or for a vehicle
+            with thrusters their forces (tau = B u); with a lag, the commands c.
         ops : namespace, optional
             Elementary functions; found from the argument types when omitted.
 
         Returns
         -------
-        list of 12
+        list of n_x
             Components of the type of the arguments.
         """
         ops = ops or math_for(chi, tau)
-        eta, nu = list(chi[:6]), list(chi[6:])
+        eta, nu = list(chi[:6]), list(chi[6:12])
+        if self._inv_lag is not None:  # the thrust is the lagged state, tau the command
+            command, tau = list(tau), list(chi[12:])
+            lag = [(command[j] - tau[j]) * self._inv_lag[j] for j in range(len(tau))]
         vcb = None if self._vc is None else self.water_velocity(eta, ops)
         nu_r = nu if vcb is None else [nu[i] - vcb[i] for i in range(3)] + nu[3:]
         c = self.coriolis(nu_r, ops)
@@ -309,7 +325,8 @@ class VehicleModel:
         if vcb is not None:  # nu_dot = nu_r_dot + d/dt (R^T v_c, 0) = nu_r_dot - (w x v_c^b, 0)
             spin = cross(nu[3:], vcb)
             acc = [acc[i] - spin[i] for i in range(3)] + acc[3:]
-        return kinematics(eta, nu, ops) + acc
+        out = kinematics(eta, nu, ops) + acc
+        return out if self._inv_lag is None else out + lag   # u' = (c - u) / T_c (s. 2b)
 
     def water_velocity(self, eta, ops=None):
         """v_c^b = R(eta)^T v_c, the current in the body frame (docs/model.md section 2a).
@@ -364,9 +381,9 @@ class VehicleModel:
         """The state equation as a CasADi function ``F(chi[12], tau[n_u]) -> chi_dot[12]``."""
         import casadi
 
-        n = self.n_controls
-        chi = casadi.SX.sym("chi", 12)
+        n, nx = self.n_controls, self.nx
+        chi = casadi.SX.sym("chi", nx)
         tau = casadi.SX.sym("tau", n)
-        out = self.rhs([chi[i] for i in range(12)], [tau[i] for i in range(n)])
+        out = self.rhs([chi[i] for i in range(nx)], [tau[i] for i in range(n)])
         return casadi.Function("rhs", [chi, tau], [casadi.vertcat(*out)], ["chi", "tau"],
                                ["chi_dot"])

@@ -70,8 +70,12 @@ def plot_results(results, path, title=None):
         for i, ax in enumerate(state_axes):
             ax.plot(result.time, result.state[:, i], label=label, lw=1.3)
         t, u = _control_steps(result)
+        actual = np.asarray(result.state)[:, 12:]   # a thruster lag: the actual thrust
         for j, ax in enumerate(control_axes):
-            ax.plot(t, u[:, j], label=label, lw=1.3)
+            line = ax.plot(t, u[:, j], label=label, lw=1.3)[0]
+            if actual.shape[1] == len(control_axes):
+                ax.plot(result.time, actual[:, j], color=line.get_color(), lw=0.9, ls="-.",
+                        label=f"{label}: actual thrust (lag)")
     vc = np.asarray(mission.current, float)
     if np.any(vc):  # the current on the path: where the water carries the start point
         t = np.array([0.0, max(float(r.time[-1]) for r in results)])

@@ -23,8 +23,10 @@ class Problem:
     ----------
     model : VehicleModel
         The dynamics chi' = f(chi) + G tau.
-    chi0, chiT : ndarray, shape (12,)
-        Initial and target state.
+    chi0 : ndarray, shape (n_x,)
+        Initial state (with a thruster lag: and the initial thrusts).
+    chiT : ndarray, shape (12,)
+        Target state (the thrusts at the end are free).
     tau_min, tau_max : ndarray, shape (6,)
         Thrust bounds, N and N m.
     chi_min, chi_max : ndarray, shape (12,)
@@ -85,19 +87,29 @@ class Problem:
         return np.flatnonzero(np.isfinite(self.chi_min) | np.isfinite(self.chi_max))
 
     def state_violation(self, chi) -> np.ndarray:
-        """How far states (K, 12) lie outside the limits, per component: (K, 12) >= 0."""
+        """How far states (K, n_x) lie outside the limits, per component: (K, n_x) >= 0."""
         chi = np.asarray(chi, float)
         return np.maximum(np.maximum(self.chi_min - chi, chi - self.chi_max), 0.0)
 
     @classmethod
     def from_mission(cls, mission: Mission) -> "Problem":
+        """The problem of a mission. With a thruster lag the state is (chi, u): chi0
+        holds the mission's ``initial_thrust`` after the 12 components, chiT the 12
+        components only (the final thrust is free), and the thrusts are not limited
+        beyond their bounds, which the lag keeps (docs/model.md section 2b)."""
         v = mission.vehicle
         bounds = np.asarray(mission.state_bounds, float)
         obj = mission.objective
-        return cls(VehicleModel(v, mission.current), np.asarray(mission.initial_state, float),
-                   np.asarray(mission.final_state, float),
+        model = VehicleModel(v, mission.current)
+        chi0 = np.asarray(mission.initial_state, float)
+        lo, hi = bounds[:, 0].copy(), bounds[:, 1].copy()
+        if model.nx > 12:
+            chi0 = np.concatenate([chi0, np.asarray(mission.initial_thrust, float)])
+            lo = np.concatenate([lo, np.full(model.nx - 12, -np.inf)])
+            hi = np.concatenate([hi, np.full(model.nx - 12, np.inf)])
+        return cls(model, chi0, np.asarray(mission.final_state, float),
                    np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float),
-                   chi_min=bounds[:, 0].copy(), chi_max=bounds[:, 1].copy(),
+                   chi_min=lo, chi_max=hi,
                    time_weight=obj.time_weight, energy_weight=obj.energy_weight,
                    final_time_bounds=tuple(obj.final_time),
                    power=np.asarray(v.power_coefficient, float))

@@ -52,7 +52,7 @@ def errors(result, vehicles, jobs: int = 1):
     current = result.mission.current
     final = np.vstack(map_forked(lambda c: refly(segs, chi0, [vehicles[i] for i in c],
                                                  current), chunks, jobs))
-    d = final - problem.chiT
+    d = final[:, :len(problem.chiT)] - problem.chiT
     return np.linalg.norm(d[:, :3], axis=1), np.max(np.abs(d[:, 3:6]), axis=1)
 
 

@@ -113,6 +113,9 @@ class Thruster(Section):
     min: Real = setting(description="lower force bound (N m for an axis K, M or N)",
                         unit="N")
     max: Real = setting(description="upper force bound, above min", unit="N")
+    time_constant: Optional[Positive] = setting(
+        None, "T_c of its first-order lag u' = (c - u) / T_c (instead of the vehicle's "
+              "time_constant)", "s")
 
     @property
     def column(self):
@@ -178,7 +181,12 @@ class VehicleFile(Section):
         "control (docs/model.md section 4)", "W/N^1.5",
         schema=_also_a_number)
 
-    @field_validator("power_coefficient", mode="before")
+    time_constant: Optional[Annotated[tuple[Positive, ...], Len(1)]] = setting(
+        None, "T_c of the thrusters' first-order lag u' = (c - u) / T_c, the command c "
+              "what the methods plan (docs/model.md section 2b): one for every control or "
+              "one per control (default: none, u = c)", "s", schema=_also_a_number)
+
+    @field_validator("power_coefficient", "time_constant", mode="before")
     @classmethod
     def _one_for_all(cls, value):
         return [value] if isinstance(value, (int, float)) and not isinstance(value, bool) \
@@ -366,6 +374,9 @@ class MissionFile(Section):
     state_bounds: Optional[StateBounds] = setting(None, "limits along the transfer")
     current: Current = setting(Current(), "the water's velocity over ground (default: "
                                           "still water)")
+    initial_thrust: Optional[tuple[Real, ...]] = setting(
+        None, "the actual thrust at t = 0 of a vehicle with a thruster lag, one per "
+              "control (default: zeros)", "N, N m")
     objective: Weights = setting(
         Weights(time=1.0, energy=0.0),
         "what is minimised: time (default), energy, or weights {time: a, energy: b}",

@@ -50,7 +50,8 @@ def verify(result, problem: Problem | None = None) -> Verification:
     state limits their largest violation on a dense re-flight (:data:`CHECK_POINTS`)."""
     if problem is None:
         problem = Problem.from_mission(result.mission)
-    chi0 = result.state[0] if len(result.state) else problem.chi0
+    state = np.asarray(result.state, float)
+    chi0 = state[0] if len(state) and state.shape[1] == len(problem.chi0) else problem.chi0
     segments = plan_segments(result)
     violation, component = 0.0, ""
     if len(problem.state_limited):
@@ -59,6 +60,7 @@ def verify(result, problem: Problem | None = None) -> Verification:
             violation, component = 0.0, ""  # the terminal error reports the failure
     else:
         xf = fly(problem.model, segments, chi0)
+    xf = xf[:len(problem.chiT)]   # a lagged thrust's final value is free
     err = np.abs(xf - problem.chiT)
     return Verification(terminal_error=float(np.max(err)),
                         position_error=float(np.linalg.norm(xf[:3] - problem.chiT[:3])),

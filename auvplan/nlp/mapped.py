@@ -111,57 +111,59 @@ def _step_function(model, k):
     """CasADi ``step(chi_k, tau_k, chi_k1, T) -> defect_k`` read from the model."""
     import casadi as ca
 
-    nu = model.nu
-    chi_k = ca.SX.sym("chi_k", 12)
+    nx, nu = model.nx, model.nu
+    chi_k = ca.SX.sym("chi_k", nx)
     tau_k = ca.SX.sym("tau_k", nu)
-    chi_k1 = ca.SX.sym("chi_k1", 12)
+    chi_k1 = ca.SX.sym("chi_k1", nx)
     T = ca.SX.sym("T")
     inv_N = ca.SX.sym("inv_N")
     symbols = {id(model.T): T, id(model.inv_N): inv_N}
-    for i in range(12):
+    for i in range(nx):
         symbols[id(model.chi[k, i])] = chi_k[i]
         symbols[id(model.chi[k + 1, i])] = chi_k1[i]
     for j in range(nu):
         symbols[id(model.tau[k, j])] = tau_k[j]
     cache = {}
     rows = []
-    for i in range(12):
+    for i in range(nx):
         c = model.defect[k, i]
         rows.append(pyomo_to_casadi(c.body, symbols, cache) - pe.value(c.upper))
     return ca.Function("step", [chi_k, tau_k, chi_k1, T, inv_N], [ca.vertcat(*rows)])
 
 
-def _local_rank(nu: int) -> np.ndarray:
+def _local_rank(nx: int, nu: int) -> np.ndarray:
     """Rank of each local unknown z = (chi_k, tau_k, chi_k1, T) in the global ordering
     (T, chi_0..chi_N, tau_0..tau_N-1) of :class:`_MapCompiled`: the same for every k."""
-    return np.array(list(range(12)) + [100 + j for j in range(nu)]
-                    + [12 + i for i in range(12)] + [-1])
+    return np.array(list(range(nx)) + [10 * nx + j for j in range(nu)]
+                    + [nx + i for i in range(nx)] + [-1])
 
 
-def _step_derivatives(step, nu: int):
+def _step_derivatives(step, nx: int, nu: int):
     """Sparse Jacobian and Lagrangian-Hessian kernels of one step.
 
     Returns
     -------
     dict
-        ``g(z) -> (12,)``, ``jac(z) -> nnz values`` and ``hess(z, lam) -> values`` of
+        ``g(z) -> (n_x,)``, ``jac(z) -> nnz values`` and ``hess(z, lam) -> values`` of
         the lower triangle (in the global ordering, :func:`_local_rank`) of the
         Hessian of ``lam . g``, and their local (row, col) patterns, with
-        z = (chi_k, tau_k, chi_k1, T, 1/N) of length 26 + n_u, differentiated in all
+        z = (chi_k, tau_k, chi_k1, T, 1/N) of length 2 n_x + 2 + n_u (n_x = 12, or 12 +
+        n_u with lagged thrusters), differentiated in all
         but the last entry (1/N is a parameter: one kernel serves every grid).
     """
     import casadi as ca
 
-    nz = 26 + nu
+    nz = 2 * nx + 2 + nu
     z = ca.SX.sym("z", nz)
-    lam = ca.SX.sym("lam", 12)
-    g = step(z[0:12], z[12:12 + nu], z[12 + nu:24 + nu], z[24 + nu], z[25 + nu])
+    lam = ca.SX.sym("lam", nx)
+    g = step(z[0:nx], z[nx:nx + nu], z[nx + nu:2 * nx + nu], z[2 * nx + nu],
+             z[2 * nx + nu + 1])
     J = ca.jacobian(g, z[:nz - 1])
     H = ca.hessian(ca.dot(lam, g), z[:nz - 1])[0]
     Jsp, Hsp = J.sparsity(), H.sparsity()
     Jr, Jc = Jsp.get_triplet()
     Hr, Hc = (np.array(a) for a in Hsp.get_triplet())
-    rank = _local_rank(nu)
+    rank = _local_rank(nx, nu)
     keep = np.flatnonzero(rank[Hr] >= rank[Hc])  # Ipopt takes one triangle
     return {
         "g": ca.Function("g_step", [z], [g]),
@@ -184,9 +186,9 @@ class _Step(NamedTuple):
     kernels: dict
     T_bounds: tuple
     tau_bounds: np.ndarray      # (n_u, 2)
-    chi0_bounds: np.ndarray     # (12, 2), the first node's
-    chi_bounds: np.ndarray      # (12, 2), an interior node's
-    chiN_bounds: np.ndarray     # (12, 2), the last node's
+    chi0_bounds: np.ndarray     # (n_x, 2), the first node's
+    chi_bounds: np.ndarray      # (n_x, 2), an interior node's
+    chiN_bounds: np.ndarray     # (n_x, 2), the last node's
 
 
 def _bounds(var) -> tuple:
@@ -202,23 +204,21 @@ def step_model(problem) -> _Step:
     if cached is not None and cached[0] is problem:
         return cached[1]
     model = tr.build_model(problem, 2)
-    if model.nx != 12:
-        raise SolverError("the map backend is written for the 12-state vehicle")
-    nu = model.nu
+    nx, nu = model.nx, model.nu
     step = _step_function(model, 1)
     # the repeated block: interval 0, read from the model with its own variables, must
     # be the same function (checked at random arguments)
     probe = _step_function(model, 0)
     rng = np.random.default_rng(0)
-    args = [rng.normal(size=12), rng.normal(size=nu), rng.normal(size=12), 7.3, 0.01]
+    args = [rng.normal(size=nx), rng.normal(size=nu), rng.normal(size=nx), 7.3, 0.01]
     if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
                        atol=1e-14):
         raise SolverError("interval 0 of the model is not the same block as interval 1")
-    out = _Step(kernels=_step_derivatives(step, nu), T_bounds=_bounds(model.T),
+    out = _Step(kernels=_step_derivatives(step, nx, nu), T_bounds=_bounds(model.T),
                 tau_bounds=np.array([_bounds(model.tau[0, j]) for j in range(nu)]),
-                chi0_bounds=np.array([_bounds(model.chi[0, i]) for i in range(12)]),
-                chi_bounds=np.array([_bounds(model.chi[1, i]) for i in range(12)]),
-                chiN_bounds=np.array([_bounds(model.chi[2, i]) for i in range(12)]))
+                chi0_bounds=np.array([_bounds(model.chi[0, i]) for i in range(nx)]),
+                chi_bounds=np.array([_bounds(model.chi[1, i]) for i in range(nx)]),
+                chiN_bounds=np.array([_bounds(model.chi[2, i]) for i in range(nx)]))
     _STEPS.clear()  # one problem at a time is enough (levels of one solve)
     _STEPS[key] = (problem, out)
     return out
@@ -228,10 +228,10 @@ def pyomo_order(model) -> tuple:
     """The Pyomo variables and defect constraints of a full model in the order of the
     mapped backend's unknowns (T, chi_0..chi_N, tau_0..tau_N-1, row by row) and
     constraints (defect k, component i), for loading its point into the model."""
-    N = model.N
-    variables = [model.T] + [model.chi[k, i] for k in range(N + 1) for i in range(12)] \
+    N, nx = model.N, model.nx
+    variables = [model.T] + [model.chi[k, i] for k in range(N + 1) for i in range(nx)] \
         + [model.tau[k, j] for k in range(N) for j in range(model.nu)]
-    return variables, [model.defect[k, i] for k in range(N) for i in range(12)]
+    return variables, [model.defect[k, i] for k in range(N) for i in range(nx)]
 
 
 class MapBackend(Backend):
@@ -271,26 +271,27 @@ class _MapCompiled(Compiled):
 
         kernels = step.kernels
         self.options, self.N = options, N
-        nu = len(step.tau_bounds)
-        self.nu = nu
-        n_chi = 12 * (N + 1)
+        nu, nx = len(step.tau_bounds), len(step.chi0_bounds)
+        self.nu, self.nx = nu, nx
+        n_chi = nx * (N + 1)
         k = np.arange(N)
         n = 1 + n_chi + nu * N
-        self.n, self.m = n, 12 * N
+        self.n, self.m = n, nx * N
         self._tau = slice(1 + n_chi, n)
         # global index of each local entry z = (chi_k, tau_k, chi_k1, T, 1/N):
-        # (N, 26 + n_u); 1/N is read from one entry past the unknowns
-        self.idx = np.vstack([1 + 12 * k + i for i in range(12)]
+        # (N, 2 n_x + 2 + n_u); 1/N is read from one entry past the unknowns
+        self.idx = np.vstack([1 + nx * k + i for i in range(nx)]
                              + [1 + n_chi + nu * k + j for j in range(nu)]
-                             + [1 + 12 * (k + 1) + i for i in range(12)]
+                             + [1 + nx * (k + 1) + i for i in range(nx)]
                              + [np.zeros(N, dtype=int), np.full(N, n)]).T.copy()
         self._xbuf = np.empty(n + 1)
         self._xbuf[n] = 1.0 / N
+        self._rate_rows(problem, N, n_chi)
         self.g_grid = grid_function(kernels["g"])
         self.jac_grid = grid_function(kernels["jac"])
         self.hess_grid = grid_function(kernels["hess"])
         Jr, Jc = kernels["jac_pattern"]
-        self.jac_rows = (12 * k[:, None] + Jr[None, :]).ravel()
+        self.jac_rows = (nx * k[:, None] + Jr[None, :]).ravel()
         self.jac_cols = self.idx[:, Jc].ravel()
         Hr, Hc = kernels["hess_pattern"]
         self.hess_rows = self.idx[:, Hr].ravel()
@@ -323,8 +324,8 @@ class _MapCompiled(Compiled):
             self.hess_rows = np.concatenate([self.hess_rows, u_idx, u_idx])
             self.hess_cols = np.concatenate([self.hess_cols, u_idx, np.zeros_like(u_idx)])
         # preallocated buffers: gathered unknowns, multipliers, outputs
-        self._Zbuf = np.empty((N, 26 + nu))
-        self._g = np.empty((N, 12))
+        self._Zbuf = np.empty((N, 2 * nx + 2 + nu))
+        self._g = np.empty((N, nx))
         self._jac = np.empty((N, len(Jr)))
         self._hess = np.empty((N, len(Hr)))
         chi_b = np.vstack([step.chi0_bounds] + [step.chi_bounds] * (N - 1)
@@ -339,13 +340,53 @@ class _MapCompiled(Compiled):
         self.iterations = 0
         self.monitor = None  # monitor(label, iteration, objective, infeasibility)
 
+    def _rate_rows(self, problem, N, n_chi):
+        """The thrust-rate limits as linear rows after the defects (docs/methods.md,
+        "Thruster rate limits"): for each rated control j and interval k,
+        +-(tau_k,j - tau_k-1,j) - r_j T / N <= 0, tau_-1 the mission's initial thrust."""
+        rate = np.asarray(getattr(problem, "rate_limit", np.full(self.nu, np.inf)), float)
+        u0 = np.asarray(getattr(problem, "initial_thrust", np.zeros(self.nu)), float)
+        self.n_defects = self.m
+        rated = np.flatnonzero(np.isfinite(rate))
+        rows, cols, vals, upper = [], [], [], []
+        r = self.m
+        for k in range(N):
+            for j in rated:
+                here = 1 + n_chi + self.nu * k + j
+                before = here - self.nu if k > 0 else None
+                for sign in (1.0, -1.0):
+                    rows += [r, r]
+                    cols += [here, 0]
+                    vals += [sign, -rate[j] / N]
+                    if before is not None:
+                        rows.append(r)
+                        cols.append(before)
+                        vals.append(-sign)
+                    upper.append(0.0 if k > 0 else sign * u0[j])
+                    r += 1
+        self.m = r
+        self._rate_jac = (np.array(rows, dtype=int), np.array(cols, dtype=int),
+                          np.array(vals, float))
+        self.cl = np.concatenate([np.zeros(self.n_defects), np.full(r - self.n_defects,
+                                                                    -np.inf)])
+        self.cu = np.concatenate([np.zeros(self.n_defects), np.array(upper, float)])
+
+    def _rates(self, x):
+        """The rate rows' values at x (empty without rate limits)."""
+        rows, cols, vals = self._rate_jac
+        out = np.zeros(self.m - self.n_defects)
+        np.add.at(out, rows - self.n_defects, vals * x[cols])
+        return out
+
     # -- the point and the multipliers ----------------------------------------------------
     def initialise(self, T, chi, tau, costate=None, bound_dual=None):
         """Set the start (and the multipliers of a warm start), as
         :func:`~auvplan.nlp.transcription.initialise` does for a Pyomo model."""
         self.x = np.concatenate([[float(T)], np.ravel(chi), np.ravel(tau)])
-        if costate is not None:
-            self.mult_g = np.nan_to_num(np.ravel(np.asarray(costate, float)), nan=0.0)
+        if costate is not None:  # the rate rows' multipliers start at 0
+            self.mult_g = np.concatenate([
+                np.nan_to_num(np.ravel(np.asarray(costate, float)), nan=0.0),
+                np.zeros(self.m - self.n_defects)])
         if bound_dual is not None:
             self.bound_dual = np.zeros(self.n)
             self.bound_dual[self._tau] = np.ravel(bound_dual)
@@ -353,9 +394,10 @@ class _MapCompiled(Compiled):
     def extract(self) -> tr.Iterate:
         """The current point and multipliers as an :class:`~auvplan.nlp.transcription.Iterate`."""
         N, x = self.N, self.x
-        return tr.Iterate(float(x[0]), x[1:1 + 12 * (N + 1)].reshape(N + 1, 12).copy(),
+        nx = self.nx
+        return tr.Iterate(float(x[0]), x[1:1 + nx * (N + 1)].reshape(N + 1, nx).copy(),
                           x[self._tau].reshape(N, self.nu).copy(),
-                          self.mult_g.reshape(N, 12).copy(),
+                          self.mult_g[:self.n_defects].reshape(N, nx).copy(),
                           self.bound_dual[self._tau].reshape(N, self.nu).copy())
 
     # -- evaluation (also used by the tests) ------------------------------------------
@@ -364,13 +406,17 @@ class _MapCompiled(Compiled):
         return np.take(self._xbuf, self.idx, out=self._Zbuf)
 
     def constraints_at(self, x):
-        return self.g_grid(self._g, self._Z(x)).ravel().copy()
+        g = self.g_grid(self._g, self._Z(x)).ravel().copy()
+        return g if self.m == self.n_defects else np.concatenate([g, self._rates(x)])
 
     def jacobian_values(self, x):
-        return self.jac_grid(self._jac, self._Z(x)).ravel().copy()
+        values = self.jac_grid(self._jac, self._Z(x)).ravel().copy()
+        if self.m == self.n_defects:
+            return values
+        return np.concatenate([values, self._rate_jac[2]])
 
     def hessian_values(self, x, lam, obj_factor=1.0):
-        L = np.ascontiguousarray(lam, float).reshape(self.N, 12)
+        L = np.ascontiguousarray(lam[:self.n_defects], float).reshape(self.N, self.nx)
         values = self.hess_grid(self._hess, self._Z(x), L).ravel()
         parts = [values]
         if self.smoothing > 0:
@@ -397,7 +443,7 @@ class _MapCompiled(Compiled):
         receives them (for tests)."""
         n, mm = self.n, self.m
         Jg = np.zeros((mm, n))
-        np.add.at(Jg, (self.jac_rows, self.jac_cols), self.jacobian_values(x))
+        np.add.at(Jg, self.jacobianstructure(), self.jacobian_values(x))
         Hl = np.zeros((n, n))
         np.add.at(Hl, (self.hess_rows, self.hess_cols), self.hessian_values(x, lam))
         H = Hl + Hl.T - np.diag(np.diag(Hl))
@@ -436,7 +482,10 @@ class _MapCompiled(Compiled):
         return self.jacobian_values(x)
 
     def jacobianstructure(self):
-        return self.jac_rows, self.jac_cols
+        if self.m == self.n_defects:
+            return self.jac_rows, self.jac_cols
+        return (np.concatenate([self.jac_rows, self._rate_jac[0]]),
+                np.concatenate([self.jac_cols, self._rate_jac[1]]))
 
     def hessian(self, x, lam, obj_factor):
         return self.hessian_values(x, lam, obj_factor)
@@ -452,7 +501,6 @@ class _MapCompiled(Compiled):
 
     def solve(self, warm_start=False):
         times = {}
-        zeros = np.zeros(self.m)
         warm = {}
         if warm_start:
             z = self.bound_dual
@@ -460,7 +508,7 @@ class _MapCompiled(Compiled):
                     "mult_x_U": np.maximum(z, 0.0)}
         self.iterations = 0
         t0 = time.perf_counter()
-        out = minimize(self, self.x, self.lb, self.ub, zeros, zeros,
+        out = minimize(self, self.x, self.lb, self.ub, self.cl, self.cu,
                        merge_options(self.options, warm_start), **warm)
         times["ipopt"] = time.perf_counter() - t0
         self.x = self.last_x = out.x
@@ -469,5 +517,5 @@ class _MapCompiled(Compiled):
         return SolveReport(
             status=out.status, ipopt_status=out.ipopt_status, iterations=self.iterations,
             objective=self.objective(out.x),
-            constraint_violation=violation(out.g, zeros, zeros, out.x, self.lb, self.ub),
+            constraint_violation=violation(out.g, self.cl, self.cu, out.x, self.lb, self.ub),
             times=times)

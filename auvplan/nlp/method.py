@@ -163,7 +163,7 @@ def flight_error(problem, T: float, control: np.ndarray) -> float:
     N = control.shape[0]
     segments = [(T / N, u, u) for u in control]
     xf = fly(problem.model, segments, problem.chi0, rtol=1e-9, atol=1e-10)
-    return float(np.max(np.abs(xf - problem.chiT)))
+    return float(np.max(np.abs(xf[:len(problem.chiT)] - problem.chiT)))
 
 
 def _round_nodes(n: int) -> int:
@@ -191,7 +191,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
     options = ipopt_options(settings)
     say = progress or (lambda msg: None)
     t_start = time.perf_counter()
-    vehicle = getattr(problem.model, "vehicle", None) is not None and len(problem.chi0) == 12
+    vehicle = getattr(problem.model, "vehicle", None) is not None and len(problem.chiT) == 12
     stiff = stiffness(problem) if vehicle else None
     margin = settings.margin if settings.margin is not None else DEFAULT_MARGIN
     warnings = []

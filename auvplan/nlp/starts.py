@@ -67,7 +67,10 @@ class Start:
 def straight_line(problem, N: int) -> np.ndarray:
     """The states on the straight line from chi_0 to chi_T, shape (N + 1, n_x)."""
     s = np.linspace(0.0, 1.0, N + 1)[:, None]
-    return problem.chi0 + s * (problem.chiT - problem.chi0)
+    chi0 = np.asarray(problem.chi0, float)
+    # a lagged thrust (after the 12 components) is free at the end: held at its start
+    chiT = np.concatenate([problem.chiT, chi0[len(problem.chiT):]])
+    return chi0 + s * (chiT - chi0)
 
 
 def _fibonacci_sphere(n: int) -> np.ndarray:
@@ -102,7 +105,7 @@ def time_scale(problem) -> float:
     """
     model = problem.model
     vehicle = getattr(model, "vehicle", None)
-    if vehicle is None or len(problem.chi0) != 12:
+    if vehicle is None or len(problem.chiT) != 12:
         return 1.0
     delta = problem.chiT[:6] - problem.chi0[:6]
     c1 = np.abs(np.asarray(vehicle.damping_linear, float))
@@ -142,7 +145,7 @@ def default_starts(problem, N: int, T0: float) -> list:
     line = straight_line(problem, N)
     tau = np.zeros((N, len(problem.tau_min)))
     out = [Start("line", T0, line, tau)]
-    if line.shape[1] != 12:
+    if len(problem.chiT) != 12:
         return out
     bump = np.sin(np.pi * np.linspace(0.0, 1.0, N + 1))[:, None]
     for name, signs in TILT_SIGNS.items():
@@ -163,9 +166,9 @@ def plan_start(problem, plan, N: int) -> Start:
 
     T = float(plan.final_time)
     t = np.linspace(0.0, T, N + 1)
+    nx = len(problem.chi0)
     chi = np.column_stack([np.interp(t, plan.time, plan.state[:, i])
-                           for i in range(plan.state.shape[1])])
-    chi[0], chi[-1] = problem.chi0, problem.chiT
+                           for i in range(min(plan.state.shape[1], nx))])
     segments = plan_segments(plan)
     ends = np.cumsum([d for d, _, _ in segments])
     starts = ends - np.array([d for d, _, _ in segments])
@@ -177,4 +180,7 @@ def plan_start(problem, plan, N: int) -> Start:
         w = 0.0 if d <= 0 else min(max((mid[k] - starts[j]) / d, 0.0), 1.0)
         tau[k] = np.asarray(ua) + w * (np.asarray(ub) - np.asarray(ua))
     tau = np.clip(tau, problem.tau_min, problem.tau_max)
+    if chi.shape[1] < nx:  # a plan without the lagged thrusts: the commands stand in
+        chi = np.column_stack([chi, np.vstack([tau, tau[-1:]])])
+    chi[0], chi[-1, :len(problem.chiT)] = problem.chi0, problem.chiT
     return Start("plan", T, chi, tau)

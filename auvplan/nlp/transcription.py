@@ -123,6 +123,7 @@ def build_model(problem: Problem, N: int, smoothing: float = 0.0) -> pe.Concrete
     for i in range(nx):  # boundary conditions as lb = ub (see module docstring)
         m.chi[0, i].setlb(float(problem.chi0[i]))
         m.chi[0, i].setub(float(problem.chi0[i]))
+    for i in range(len(problem.chiT)):  # a lagged thrust is free at the end
         m.chi[N, i].setlb(float(problem.chiT[i]))
         m.chi[N, i].setub(float(problem.chiT[i]))
 

@@ -206,11 +206,13 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     phases = [obj] if search is None else [search, obj]
     xT = np.asarray(xT, float)
     nx = len(xT)
-    cl, cu = xT, xT
+    free = system.nx - nx   # lagged thrusts after the 12 components: free at t_f
+    cl = np.concatenate([xT, np.full(free, -np.inf)])
+    cu = np.concatenate([xT, np.full(free, np.inf)])
     if sh.path is not None:  # the sampled limits, arc by arc and sample by sample
         reps = sh.n_path // len(sh.path.components)
-        cl = np.concatenate([xT, np.tile(limits[0][sh.path.components], reps)])
-        cu = np.concatenate([xT, np.tile(limits[1][sh.path.components], reps)])
+        cl = np.concatenate([cl, np.tile(limits[0][sh.path.components], reps)])
+        cu = np.concatenate([cu, np.tile(limits[1][sh.path.components], reps)])
     if time_row:  # T_lo <= sum(xi) + p S <= T_hi
         cl, cu = np.append(cl, T_lo), np.append(cu, T_hi)
     try:
@@ -549,7 +551,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
     z = sh.join(best["durations"], best["thrusts"])
     try:
         tt, xx, uu = sh.simulate(z)
-        err = float(np.max(np.abs(xx[-1] - problem.chiT)))
+        err = float(np.max(np.abs(xx[-1][:len(problem.chiT)] - problem.chiT)))
     except InvalidPoint:
         tt, xx, uu = np.zeros(1), problem.chi0[None], np.zeros((1, len(problem.tau_min)))
         err = float("inf")
