@@ -70,6 +70,8 @@ class Vehicle:
     time_constant : ndarray, shape (n_u,)
         T_c of each control's first-order lag, s (docs/model.md section 2b); zeros: no
         lag, the actual thrust is the command.
+    rate_limit : ndarray, shape (n_u,)
+        The fastest change of each command, N/s (N m/s); inf: none.
     """
 
     def __post_init__(self):
@@ -78,6 +80,8 @@ class Vehicle:
                 len(self.thrust_min), DEFAULT_POWER_COEFFICIENT))
         if self.time_constant is None:
             object.__setattr__(self, "time_constant", np.zeros(len(self.thrust_min)))
+        if self.rate_limit is None:
+            object.__setattr__(self, "rate_limit", np.full(len(self.thrust_min), np.inf))
 
     name: str
     mass: float
@@ -94,6 +98,11 @@ class Vehicle:
     thrusters: tuple = ()
     power_coefficient: np.ndarray = None
     time_constant: np.ndarray = None
+    rate_limit: np.ndarray = None
+
+    @property
+    def rate_limited(self) -> bool:
+        return self.rate_limit is not None and bool(np.any(np.isfinite(self.rate_limit)))
 
     @property
     def lagged(self) -> bool:
@@ -148,6 +157,10 @@ class Vehicle:
             out["time_constant"] = float(tc[0]) if np.all(tc == tc[0]) else tc.tolist()
         else:
             out.pop("time_constant", None)
+        out.pop("rate_limit", None)
+        if self.rate_limited and not any(t.rate_limit for t in self.thrusters):
+            rl = np.asarray(self.rate_limit, float)
+            out["rate_limit"] = float(rl[0]) if np.all(rl == rl[0]) else rl.tolist()
         return out
 
     def __eq__(self, other):
@@ -421,6 +434,13 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
                        f"missing key 'time_constant' (give it for every thruster, or "
                        f"for the vehicle)")
         lag = np.array([t.time_constant for t in spec.thrusters])
+    rate = np.full(lo.size, np.inf)
+    if spec.rate_limit is not None:
+        rate = _per_control(spec.rate_limit, lo.size, fail, "rate_limit")
+    if spec.thrusters is not None and any(t.rate_limit for t in spec.thrusters):
+        if spec.rate_limit is not None:
+            raise fail(("rate_limit",), "give it for the vehicle or per thruster, not both")
+        rate = np.array([t.rate_limit or np.inf for t in spec.thrusters])
     vehicle = Vehicle(
         name=spec.name or default_name, mass=spec.mass, gravity=spec.gravity,
         buoyancy=float(buoyancy), inertia=inertia,
@@ -428,7 +448,8 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
         center_of_buoyancy=np.array(spec.center_of_buoyancy),
         added_mass=np.array(spec.added_mass), damping_linear=np.array(spec.damping_linear),
         damping_quadratic=np.array(spec.damping_quadratic), thrust_min=lo, thrust_max=hi,
-        thrusters=spec.thrusters or (), power_coefficient=power, time_constant=lag)
+        thrusters=spec.thrusters or (), power_coefficient=power, time_constant=lag,
+        rate_limit=rate)
     if not _is_spd(vehicle.mass_matrix):
         raise fail(("added_mass",), "the total mass matrix M = M_RB + M_A is not "
                                     "symmetric positive definite")
@@ -537,9 +558,10 @@ def _initial_thrust(doc: yamlio.Document, spec: MissionFile, vehicle: Vehicle) -
     if spec.initial_thrust is None:
         return np.zeros(n)
     u0 = np.array(spec.initial_thrust, float)
-    if not vehicle.lagged:
-        raise _error(doc, ("initial_thrust",), "needs a vehicle with a thruster lag "
-                                               "(vehicle key time_constant)")
+    if not vehicle.lagged and not vehicle.rate_limited:
+        raise _error(doc, ("initial_thrust",), "needs a vehicle with a thruster lag or a "
+                                               "rate limit (vehicle key time_constant or "
+                                               "rate_limit)")
     if u0.size != n:
         raise _error(doc, ("initial_thrust",), f"must have {n} entries (one per control), "
                                                f"not {u0.size}")

@@ -143,10 +143,17 @@ def plan_segments(result):
         return [(d, u, u) for d, u in zip(dt, result.control)]
     segs = []
     n = len(result.durations)
+    ramps = getattr(result, "ramps", None)
+    if ramps is not None:  # rate-limited: from the initial thrust, then each junction
+        u0 = np.asarray(result.mission.initial_thrust, float)
+        segs.append((float(ramps[0]), u0, result.thrusts[0]))
+        junction = ramps[1:]
+    else:
+        junction = np.full(max(n - 1, 0), result.ramp) if result.ramp > 0 else ()
     for i in range(n):
         segs.append((float(result.durations[i]), result.thrusts[i], result.thrusts[i]))
-        if result.ramp > 0 and i < n - 1:
-            segs.append((float(result.ramp), result.thrusts[i], result.thrusts[i + 1]))
+        if len(junction) and i < n - 1:
+            segs.append((float(junction[i]), result.thrusts[i], result.thrusts[i + 1]))
     return segs
 
 

@@ -361,6 +361,11 @@ def write_stpp(path, result, attrs=None) -> Path:
         t.attrs["names"] = list(names)
         r = fh.create_dataset(f"{base}arcs/ramp", data=float(result.ramp))
         r.attrs["units"] = "s"
+        if result.ramps is not None:  # rate-limited thrusters: each ramp its own length
+            r = fh.create_dataset(f"{base}arcs/ramps", data=np.asarray(result.ramps, float))
+            r.attrs["units"] = "s"
+            r.attrs["description"] = ("from the initial thrust to the first arc's, then "
+                                      "each junction's: the change over the rate limit")
         _trajectory(fh, result)
         if not result.converged:
             fh["last_iterate"].attrs["final_time"] = float(result.final_time)
@@ -468,6 +473,7 @@ def read_stpp(path):
             status=str(fh.attrs["status"]), final_time=T,
             switches=int(fh.attrs["switches"]), durations=base["arcs/duration"][()],
             thrusts=base["arcs/thrust"][()], ramp=float(base["arcs/ramp"][()]),
+            ramps=base["arcs/ramps"][()] if "arcs/ramps" in base else None,
             terminal_error=float(fh.attrs["terminal_error"]), time=traj["time"][()],
             state=_state(traj), control=traj["control"][()], starts=starts,
             initial_guess={"name": str(guess.attrs.get("start", "")),

@@ -162,7 +162,7 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
     from .stpp.method import auv_system
     from .stpp.shooting import Shooting
 
-    if result.ramp > 0:
+    if result.ramp > 0 or getattr(result, "ramps", None) is not None:
         raise ValueError("the Pontryagin check of a plan with ramps is not implemented")
     if result.terminal_multipliers is None:
         raise ValueError("the result holds no terminal multipliers")

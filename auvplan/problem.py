@@ -45,6 +45,8 @@ class Problem:
     energy_weight: float = 0.0
     final_time_bounds: tuple = (-np.inf, np.inf)
     power: np.ndarray = None
+    rate_limit: np.ndarray = None       # (n_u,), inf: none; the commands' fastest change
+    initial_thrust: np.ndarray = None   # (n_u,): where the lag and the rates start
 
     def __post_init__(self):
         if self.power is None:
@@ -52,6 +54,10 @@ class Problem:
 
             object.__setattr__(self, "power",
                                np.full(len(self.tau_min), DEFAULT_POWER_COEFFICIENT))
+        if self.rate_limit is None:
+            object.__setattr__(self, "rate_limit", np.full(len(self.tau_min), np.inf))
+        if self.initial_thrust is None:
+            object.__setattr__(self, "initial_thrust", np.zeros(len(self.tau_min)))
 
     @property
     def is_time_optimal(self) -> bool:
@@ -112,7 +118,9 @@ class Problem:
                    chi_min=lo, chi_max=hi,
                    time_weight=obj.time_weight, energy_weight=obj.energy_weight,
                    final_time_bounds=tuple(obj.final_time),
-                   power=np.asarray(v.power_coefficient, float))
+                   power=np.asarray(v.power_coefficient, float),
+                   rate_limit=np.asarray(v.rate_limit, float),
+                   initial_thrust=np.asarray(mission.initial_thrust, float))
 
     def rhs(self, chi, tau):
         """chi' = f(chi) + G tau, on any argument type the model accepts."""

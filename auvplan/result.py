@@ -254,6 +254,9 @@ class StppResult(Result):
         Thrust on each arc, N and N m.
     ramp : float
         Duration of each junction ramp, s (0: jumps).
+    ramps : ndarray, shape (p + 1,), or None
+        With rate-limited thrusters: the ramp from the initial thrust to the first
+        arc's, then each junction's, s (each the change over the rate); None otherwise.
     terminal_error : float
         max |chi(t_f) - chi_T| of an independent re-integration of the plan (DOP853,
         state only).
@@ -274,6 +277,7 @@ class StppResult(Result):
     terminal_error: float
     starts: list
     initial_guess: dict
+    ramps: np.ndarray = None
     iterations: int = 0
     terminal_multipliers: np.ndarray = None  # Ipopt's y of x(t_f) = chi_T, shape (12,)
     nlp_final_time: float = float("nan")

@@ -116,6 +116,9 @@ class Thruster(Section):
     time_constant: Optional[Positive] = setting(
         None, "T_c of its first-order lag u' = (c - u) / T_c (instead of the vehicle's "
               "time_constant)", "s")
+    rate_limit: Optional[Positive] = setting(
+        None, "the fastest change of its command (instead of the vehicle's rate_limit)",
+        "N/s")
 
     @property
     def column(self):
@@ -186,7 +189,12 @@ class VehicleFile(Section):
               "what the methods plan (docs/model.md section 2b): one for every control or "
               "one per control (default: none, u = c)", "s", schema=_also_a_number)
 
-    @field_validator("power_coefficient", "time_constant", mode="before")
+    rate_limit: Optional[Annotated[tuple[Positive, ...], Len(1)]] = setting(
+        None, "the fastest change of each command |c'| (docs/methods.md, \"Thruster rate "
+              "limits\"): one for every control or one per control (default: none)",
+        "N/s, N m/s", schema=_also_a_number)
+
+    @field_validator("power_coefficient", "time_constant", "rate_limit", mode="before")
     @classmethod
     def _one_for_all(cls, value):
         return [value] if isinstance(value, (int, float)) and not isinstance(value, bool) \
@@ -375,8 +383,8 @@ class MissionFile(Section):
     current: Current = setting(Current(), "the water's velocity over ground (default: "
                                           "still water)")
     initial_thrust: Optional[tuple[Real, ...]] = setting(
-        None, "the actual thrust at t = 0 of a vehicle with a thruster lag, one per "
-              "control (default: zeros)", "N, N m")
+        None, "the thrust at t = 0 of a vehicle with a thruster lag or rate limit, one "
+              "per control (default: zeros)", "N, N m")
     objective: Weights = setting(
         Weights(time=1.0, energy=0.0),
         "what is minimised: time (default), energy, or weights {time: a, energy: b}",

@@ -163,6 +163,19 @@ def build_model(problem: Problem, N: int, smoothing: float = 0.0) -> pe.Concrete
         objective = objective + float(smoothing) * sum(
             ((m.tau[k + 1, j] - m.tau[k, j]) / float(r[j])) ** 2
             for k in range(N - 1) for j in range(nu))
+    # thrust-rate limits |tau_k - tau_k-1| <= r_j h, tau_-1 the initial thrust
+    # (docs/methods.md, "Thruster rate limits"); linear in tau and T
+    rate = np.asarray(getattr(problem, "rate_limit", np.full(nu, np.inf)), float)
+    u0 = np.asarray(getattr(problem, "initial_thrust", np.zeros(nu)), float)
+    rated = [j for j in range(nu) if np.isfinite(rate[j])]
+    if rated:
+        m.rate_up = pe.Constraint(m.Kint, rated)
+        m.rate_down = pe.Constraint(m.Kint, rated)
+        for k in range(N):
+            for j in rated:
+                step = m.tau[k, j] - (m.tau[k - 1, j] if k > 0 else float(u0[j]))
+                m.rate_up[k, j] = step - float(rate[j]) * h <= 0
+                m.rate_down[k, j] = -step - float(rate[j]) * h <= 0
     m.final_time = pe.Objective(expr=objective, sense=pe.minimize)
     m.dual = pe.Suffix(direction=pe.Suffix.IMPORT_EXPORT)
     m.bound_dual = pe.Suffix(direction=pe.Suffix.LOCAL)  # ipopt z_U - z_L per variable

@@ -34,10 +34,15 @@ def auv_system(problem: Problem) -> ArcSystem:
 class _StppProblem:
     """The problem object (:func:`auvplan.ipopt.minimize`'s protocol) of one STPP_p."""
 
-    def __init__(self, shooting: Shooting, problem=None, time_row: bool = False):
+    def __init__(self, shooting: Shooting, problem=None, time_row: bool = False,
+                 linear=None):
         self.sh = shooting
         n = shooting.n_arcs
+        # d t_f / dz: 1 on the durations and on ramp durations that are unknowns
         self.grad = np.concatenate([np.ones(n), np.zeros(shooting.nz - n)])
+        self.grad[shooting.nz - shooting.n_ramps:] = 1.0
+        # A z >= c: the rate limits of the ramps (rows of :func:`_rate_rows`), or None
+        self.linear = linear
         self.iterations = 0
         # J = a t_f + b E, E = sum_i xi_i P(tau^i) (docs/model.md section 4)
         self.a = float(getattr(problem, "time_weight", 1.0))
@@ -77,16 +82,21 @@ class _StppProblem:
     def constraints(self, z):
         value = self._eval(z)
         extra = [[self.sh.final_time(z)]] if self.time_row else []
+        if self.linear is not None:
+            extra.append(self.linear @ z)
         return np.concatenate([value.final_state, value.path, *extra])
 
     def jacobian(self, z):
         value = self._eval(z)
         extra = [self.grad[None, :]] if self.time_row else []
+        if self.linear is not None:
+            extra.append(self.linear)
         return np.vstack([value.jacobian, value.path_jacobian, *extra]).ravel()
 
     def jacobianstructure(self):
-        rows, cols = np.indices((self.sh.system.nx + self.sh.n_path + int(self.time_row),
-                                 self.sh.nz))
+        n_linear = 0 if self.linear is None else len(self.linear)
+        rows, cols = np.indices((self.sh.system.nx + self.sh.n_path + int(self.time_row)
+                                 + n_linear, self.sh.nz))
         return rows.ravel(), cols.ravel()
 
     def intermediate(self, alg_mod, iter_count, *args):
@@ -150,6 +160,37 @@ def ipopt_options(settings: StppSettings, search: bool = False) -> dict:
             "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
 
 
+def _ramp_times(initial, thrusts, rate) -> np.ndarray:
+    """The shortest ramps the rate limits allow, (p + 1,): from the initial thrust to
+    tau^0, then between consecutive arcs, S = max_j |b_j - a_j| / r_j."""
+    ends = np.vstack([initial[None], thrusts])
+    step = np.abs(np.diff(ends, axis=0))
+    return np.max(np.where(np.isfinite(rate), step / rate, 0.0), axis=1)
+
+
+def _rate_rows(sh: Shooting, initial, rate) -> tuple:
+    """The rate limits of the ramps as linear rows A z >= c (docs/methods.md,
+    "Thruster rate limits"): r_j S_k -+ (b_j - a_j) >= 0 for each ramp k (from a to b)
+    and rated control j; a is the initial thrust for the first ramp."""
+    n, nu = sh.n_arcs, sh.system.nu
+    first_S = sh.nz - sh.n_ramps
+    rows, lower = [], []
+    for k in range(sh.n_ramps):
+        for j in np.flatnonzero(np.isfinite(rate)):
+            for sign in (1.0, -1.0):
+                row = np.zeros(sh.nz)
+                row[first_S + k] = rate[j]
+                row[n + k * nu + j] -= sign        # b = tau^k
+                c = 0.0
+                if k == 0:
+                    c = -sign * initial[j]         # a = the initial thrust
+                else:
+                    row[n + (k - 1) * nu + j] += sign
+                rows.append(row)
+                lower.append(c)
+    return np.array(rows), np.array(lower)
+
+
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                    settings: StppSettings, ramp: float = 0.0, limits=None, problem=None):
     """Solve STPP_p from one start.
@@ -187,22 +228,30 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         0 without one), ``constraint_violation``, ``integrations``.
     """
     path = _path_samples(limits, settings.path_samples)
-    sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol, path=path)
+    rate = np.asarray(getattr(problem, "rate_limit", np.full(system.nu, np.inf)), float)
+    initial = (np.asarray(problem.initial_thrust, float) if np.any(np.isfinite(rate))
+               else None)   # rate-limited thrusters: the ramps are unknowns
+    sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol, path=path,
+                  initial=initial)
     n = sh.n_arcs
     nu = system.nu
-    z0 = sh.join(np.maximum(start[0], 0.0), np.clip(start[1], lo, hi))
-    lb = np.concatenate([np.zeros(n), np.tile(lo, n)])
-    ub = np.concatenate([np.full(n, np.inf), np.tile(hi, n)])
+    thrusts0 = np.clip(start[1], lo, hi)
+    ramps0 = (_ramp_times(initial, thrusts0, rate) if initial is not None else None)
+    z0 = sh.join(np.maximum(start[0], 0.0), thrusts0, ramps0)
+    lb = np.concatenate([np.zeros(n), np.tile(lo, n), np.zeros(sh.n_ramps)])
+    ub = np.concatenate([np.full(n, np.inf), np.tile(hi, n), np.full(sh.n_ramps, np.inf)])
     T_lo, T_hi = getattr(problem, "final_time_bounds", (-np.inf, np.inf))
     time_row = bool(np.isfinite(T_lo) or np.isfinite(T_hi))
-    obj = _StppProblem(sh, problem, time_row)
+    linear, linear_lo = _rate_rows(sh, initial, rate) if initial is not None else (None, None)
+    obj = _StppProblem(sh, problem, time_row, linear)
     # the search phase: the same problem with its arcs integrated to search_rtol (the
     # counters of a phase that did not run stay 0)
     search = None
     if settings.search_rtol > settings.rtol:
         search = _StppProblem(Shooting(system, x0, switches, ramp, settings.search_rtol,
                                        settings.atol * settings.search_rtol / settings.rtol,
-                                       path=path), problem, time_row)
+                                       path=path, initial=initial), problem, time_row,
+                              linear)
     phases = [obj] if search is None else [search, obj]
     xT = np.asarray(xT, float)
     nx = len(xT)
@@ -215,11 +264,16 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         cu = np.concatenate([cu, np.tile(limits[1][sh.path.components], reps)])
     if time_row:  # T_lo <= sum(xi) + p S <= T_hi
         cl, cu = np.append(cl, T_lo), np.append(cu, T_hi)
+    if linear is not None:  # r_j S >= |b_j - a_j| on every ramp
+        cl = np.concatenate([cl, linear_lo])
+        cu = np.concatenate([cu, np.full(len(linear_lo), np.inf)])
     try:
         # minimum time in scaled units; with an energy term in z's own units
         # (measured: the paper mission at 1.3 T_min, fixed T, STPP_3 converges from 4
         # of 4 starts unscaled and from none with the thrusts in half ranges)
         scale = variable_scale(start[0], lo, hi) if obj.b == 0 else None
+        if scale is not None and sh.n_ramps:  # ramps in the durations' unit
+            scale = np.concatenate([scale, np.full(sh.n_ramps, scale[0])])
         out = minimize(phases[0], z0, lb, ub, cl, cu,
                        ipopt_options(settings, search=search is not None), x_scale=scale)
         if search is not None and out.converged:  # polished at rtol from its point
@@ -231,11 +285,12 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                 "final_time": float("nan"), "objective": float("inf"), "durations": start[0], "thrusts": start[1],
                 "iterations": 0, "search_iterations": 0,
                 "constraint_violation": float("inf"),
-                "multipliers": np.full(len(x0), np.nan),
+                "multipliers": np.full(len(x0), np.nan), "ramps": None,
                 "integrations": sum(q.sh.integrations for q in phases)}
     z = out.x
     durations, thrusts = sh.split(z)
     return {"status": out.status, "ipopt_status": out.ipopt_status,
+            "ramps": sh.ramps(z) if sh.n_ramps else None,
             "final_time": sh.final_time(z), "objective": obj.objective(z),
             "durations": durations, "thrusts": thrusts.reshape(n, nu),
             "iterations": sum(q.iterations for q in phases),
@@ -258,7 +313,7 @@ def _dense_violation(sh, rec, problem) -> float:
     if not len(problem.state_limited):
         return 0.0
     segments = [(d, ua, ub) for _, d, ua, ub in
-                sh.segments(sh.join(rec["durations"], rec["thrusts"]))]
+                sh.segments(sh.join(rec["durations"], rec["thrusts"], rec.get("ramps")))]
     return dense_violation(problem, segments, sh.x0, CHECK_POINTS_PER_ARC * len(segments),
                            sh.rtol, sh.atol)[0]
 
@@ -316,6 +371,19 @@ def _setup(mission: Mission, settings: StppSettings, nlp, say):
     from ..nlp.method import solve_nlp
 
     problem = Problem.from_mission(mission)
+    rated = bool(np.any(np.isfinite(problem.rate_limit)))
+    if rated and settings.ramp > 0:
+        from ..errors import ConfigError
+
+        raise ConfigError("a vehicle with a rate_limit makes its own ramps (change over "
+                          "rate); give ramp 0", file=mission.source or None,
+                          key="stpp.ramp")
+    if rated and not problem.is_time_optimal:
+        from ..errors import ConfigError
+
+        raise ConfigError("the energy objective is not implemented with rate-limited "
+                          "thrusters in STPP (the NLP takes it)",
+                          file=mission.source or None, key="objective")
     if settings.ramp > 0 and not problem.is_time_optimal:
         from ..errors import ConfigError
 
@@ -528,7 +596,9 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         best = min(converged, key=lambda r: r["objective"])
     else:
         best = min(records, key=lambda r: r["constraint_violation"])
-    sh = Shooting(system, problem.chi0, p, ramp, settings.rtol, settings.atol)
+    rated = np.any(np.isfinite(problem.rate_limit))
+    sh = Shooting(system, problem.chi0, p, ramp, settings.rtol, settings.atol,
+                  initial=problem.initial_thrust if rated else None)
     # state limits hold at the path samples; where the dense re-flight breaks them
     # between samples, the best plan is solved again with twice the samples
     samples = settings.path_samples
@@ -548,7 +618,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
             break
         best = rec
         broken = _dense_violation(sh, best, problem)
-    z = sh.join(best["durations"], best["thrusts"])
+    z = sh.join(best["durations"], best["thrusts"], best.get("ramps"))
     try:
         tt, xx, uu = sh.simulate(z)
         err = float(np.max(np.abs(xx[-1][:len(problem.chiT)] - problem.chiT)))
@@ -562,13 +632,14 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         status = "not_converged"   # never passed off as a plan that obeys the limits
     starts = [StppStartOutcome(**{f.name: r[f.name] for f in dataclasses.fields(
         StppStartOutcome)}) for r in records]
-    energy = (problem.energy(best["durations"], best["thrusts"]) if ramp == 0
-              else float("nan"))
+    energy = (problem.energy(best["durations"], best["thrusts"])
+              if ramp == 0 and best.get("ramps") is None else float("nan"))
     return StppResult(
         status=status, final_time=best["final_time"], switches=p, state_violation=broken,
         energy=energy,
         durations=np.asarray(best["durations"]), thrusts=np.asarray(best["thrusts"]),
-        ramp=ramp, terminal_error=err, time=tt, state=xx, control=uu, starts=starts,
+        ramp=ramp, ramps=best.get("ramps"), terminal_error=err, time=tt, state=xx,
+        control=uu, starts=starts,
         initial_guess={"name": best["name"], "durations": best["initial_durations"],
                        "thrusts": best["initial_thrusts"]},
         iterations=best["iterations"], terminal_multipliers=best["multipliers"],

@@ -167,15 +167,23 @@ class Shooting:
         DOP853 tolerances.
     path : PathSamples, optional
         State components to sample inside every constant arc (state limits).
+    initial : ndarray, shape (nu,), optional
+        With it the ramps are unknowns (rate-limited thrusters; docs/methods.md,
+        "Thruster rate limits"): z ends with p + 1 ramp durations (S_-1, S_0, ...,
+        S_p-1), S_-1 the ramp from this initial thrust to tau^0, S_i the junction
+        after arc i; ``ramp`` is then unused.
     """
 
     def __init__(self, system: ArcSystem, x0, switches: int, ramp: float = 0.0,
-                 rtol: float = 1e-11, atol: float = 1e-12, path: PathSamples | None = None):
+                 rtol: float = 1e-11, atol: float = 1e-12, path: PathSamples | None = None,
+                 initial=None):
         self.system, self.x0 = system, np.asarray(x0, float)
         self.path = path if path is not None and len(path.components) else None
         self.p, self.ramp, self.rtol, self.atol = int(switches), float(ramp), rtol, atol
         self.n_arcs = self.p + 1
-        self.nz = self.n_arcs * (1 + system.nu)
+        self.initial = None if initial is None else np.asarray(initial, float)
+        self.n_ramps = self.n_arcs if self.initial is not None else 0
+        self.nz = self.n_arcs * (1 + system.nu) + self.n_ramps
         self._key = None
         self._value = None
         self.integrations = 0
@@ -184,14 +192,24 @@ class Shooting:
     def split(self, z):
         """(durations (p+1,), thrusts (p+1, nu)) from z."""
         z = np.asarray(z, float)
-        return z[: self.n_arcs], z[self.n_arcs:].reshape(self.n_arcs, self.system.nu)
+        n, nu = self.n_arcs, self.system.nu
+        return z[:n], z[n:n + n * nu].reshape(n, nu)
 
-    def join(self, durations, thrusts) -> np.ndarray:
-        return np.concatenate([np.asarray(durations, float).ravel(),
-                               np.asarray(thrusts, float).ravel()])
+    def ramps(self, z) -> np.ndarray:
+        """The ramp durations: (p + 1,) unknowns (S_-1, S_0, ...) with ``initial``; else
+        (p,) of the fixed ``ramp`` (empty when it is 0)."""
+        if self.initial is not None:
+            return np.asarray(z, float)[self.nz - self.n_ramps:]
+        return np.full(self.p if self.ramp > 0.0 else 0, self.ramp)
+
+    def join(self, durations, thrusts, ramps=None) -> np.ndarray:
+        parts = [np.asarray(durations, float).ravel(), np.asarray(thrusts, float).ravel()]
+        if self.initial is not None:
+            parts.append(np.asarray(ramps, float).ravel())
+        return np.concatenate(parts)
 
     def final_time(self, z) -> float:
-        return float(np.sum(self.split(z)[0]) + self.p * self.ramp)
+        return float(np.sum(self.split(z)[0]) + np.sum(self.ramps(z)))
 
     # -- integration -----------------------------------------------------------------
     @property
@@ -199,7 +217,7 @@ class Shooting:
         """Number of path-sample values (0 without ``path``)."""
         if self.path is None:
             return 0
-        pieces = self.n_arcs + (self.n_arcs - 1 if self.ramp > 0.0 else 0)
+        pieces = self.n_arcs + len(self.ramps(np.zeros(self.nz)))
         return pieces * self.path.samples * len(self.path.components)
 
     def _integrate(self, fun, y0, duration, at=None):
@@ -272,12 +290,17 @@ class Shooting:
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         xi, taus = self.split(z)
+        S = self.ramps(z)
+        variable = self.initial is not None
         self.integrations += 1
         self.trace = []  # (state at the end, transition matrix) of each constant arc
         x = self.x0.copy()
         J = np.zeros((nx, self.nz))
         eye = np.eye(nx).ravel(order="F")
         path, path_J = [], []
+        if variable:  # the ramp from the initial thrust to tau^0 (S_-1)
+            x, J = self._ramp(x, J, self.initial, taus[0], S[0], None, 0,
+                              self.nz - self.n_ramps, path, path_J)
         for i in range(n):
             # constant arc i
             y0 = np.concatenate([x, eye, np.zeros(nx * nu)])
@@ -296,33 +319,58 @@ class Shooting:
             J[:, n + i * nu:n + (i + 1) * nu] += Psi
             J[:, i] += sysm.f(x, taus[i])      # d x_end / d xi_i = F(x_end, tau^i)
             self.trace.append((x.copy(), Phi))
-            if self.ramp > 0.0 and i < n - 1:
-                y0 = np.concatenate([x, eye, np.zeros(2 * nx * nu)])
-                fun = sysm.ramp_rhs(taus[i], taus[i + 1], self.ramp)
-                if self.path is None:
-                    y = self._integrate(fun, y0, self.ramp)
-                else:  # the ramp's samples: its duration S is fixed
-                    s = self.path.fractions
-                    y, ys = self._integrate(fun, y0, self.ramp, at=s * self.ramp)
-                    path_value, path_jac = self._ramp_rows(ys, J, i)
-                    path.append(path_value)
-                    path_J.append(path_jac)
-                x = y[:nx]
-                k = nx + nx * nx
-                Phi = y[nx:k].reshape((nx, nx), order="F")
-                Psia = y[k:k + nx * nu].reshape((nx, nu), order="F")
-                Psib = y[k + nx * nu:].reshape((nx, nu), order="F")
-                J = Phi @ J
-                J[:, n + i * nu:n + (i + 1) * nu] += Psia
-                J[:, n + (i + 1) * nu:n + (i + 2) * nu] += Psib
+            if i < n - 1 and (variable or self.ramp > 0.0):
+                k_S = self.nz - self.n_ramps + i + 1 if variable else None
+                x, J = self._ramp(x, J, taus[i], taus[i + 1], S[i + 1 if variable else i],
+                                  i, i + 1, k_S, path, path_J)
         if self.path is None:
             return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)))
         return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J))
 
-    def _ramp_rows(self, ys, J_start, i):
-        """Values and Jacobian rows of the path samples of the ramp after arc i from the
-        dense states ys (M, 12 + 144 + 2 * 72): Phi J_i + Psi_a on tau^i + Psi_b on
-        tau^(i+1)."""
+    def _ramp(self, x, J, ua, ub, S, a, b, k_S, path, path_J):
+        """Integrate one ramp from ua to ub over S (thrust columns a and b of z, None:
+        a fixed thrust; k_S the column of S when it is an unknown) and carry the state
+        and its Jacobian over it. With S an unknown, d x_end / d S = F(x_end, ub) -
+        Psi_b (ub - ua) / S: the end moves, and the slope changes (docs/methods.md,
+        "Thruster rate limits")."""
+        sysm = self.system
+        nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
+        if S <= 1e-12:  # no ramp: the limit S -> 0 of the derivative is F at the mean
+            if k_S is not None:
+                J[:, k_S] += sysm.f(x, 0.5 * (np.asarray(ua) + np.asarray(ub)))
+            if self.path is not None:
+                zeros = np.repeat(x[self.path.components][None], self.path.samples, axis=0)
+                path.append(zeros.ravel())
+                path_J.append(np.vstack([J[self.path.components]] * self.path.samples))
+            return x, J
+        eye = np.eye(nx).ravel(order="F")
+        y0 = np.concatenate([x, eye, np.zeros(2 * nx * nu)])
+        fun = sysm.ramp_rhs(ua, ub, S)
+        if self.path is None:
+            y = self._integrate(fun, y0, S)
+        else:
+            s = self.path.fractions
+            y, ys = self._integrate(fun, y0, S, at=s * S)
+            path_value, path_jac = self._ramp_rows(ys, J, a, b, s, ua, ub, S, k_S)
+            path.append(path_value)
+            path_J.append(path_jac)
+        x = y[:nx]
+        k = nx + nx * nx
+        Phi = y[nx:k].reshape((nx, nx), order="F")
+        Psia = y[k:k + nx * nu].reshape((nx, nu), order="F")
+        Psib = y[k + nx * nu:].reshape((nx, nu), order="F")
+        J = Phi @ J
+        if a is not None:
+            J[:, n + a * nu:n + (a + 1) * nu] += Psia
+        J[:, n + b * nu:n + (b + 1) * nu] += Psib
+        if k_S is not None:
+            J[:, k_S] += sysm.f(x, ub) - Psib @ (np.asarray(ub) - np.asarray(ua)) / S
+        return x, J
+
+    def _ramp_rows(self, ys, J_start, a, b, s, ua, ub, S, k_S):
+        """Values and Jacobian rows of the path samples of a ramp from the dense states
+        ys (M, nx + nx^2 + 2 nx nu) at t = s S: Phi J_start + Psi_a on thrust a + Psi_b
+        on thrust b (+ s F - Psi_b (ub - ua) / S on S when it is an unknown)."""
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         comps = self.path.components
@@ -333,8 +381,13 @@ class Shooting:
             Psia = ys[m, k:k + nx * nu].reshape((nx, nu), order="F")
             Psib = ys[m, k + nx * nu:].reshape((nx, nu), order="F")
             Jm = Phi @ J_start
-            Jm[:, n + i * nu:n + (i + 1) * nu] += Psia
-            Jm[:, n + (i + 1) * nu:n + (i + 2) * nu] += Psib
+            if a is not None:
+                Jm[:, n + a * nu:n + (a + 1) * nu] += Psia
+            Jm[:, n + b * nu:n + (b + 1) * nu] += Psib
+            if k_S is not None:
+                u_m = np.asarray(ua) + s[m] * (np.asarray(ub) - np.asarray(ua))
+                Jm[:, k_S] += (s[m] * sysm.f(ys[m, :nx], u_m)
+                               - Psib @ (np.asarray(ub) - np.asarray(ua)) / S)
             values.append(ys[m, :nx][comps])
             rows.append(Jm[comps])
         return np.concatenate(values), np.vstack(rows)
@@ -361,13 +414,18 @@ class Shooting:
     def segments(self, z):
         """The control as segments (start, duration, tau_start, tau_end)."""
         xi, taus = self.split(z)
+        S = self.ramps(z)
         out, t = [], 0.0
+        if self.initial is not None:
+            out.append((t, float(S[0]), self.initial, taus[0]))
+            t += S[0]
+            S = S[1:]
         for i in range(self.n_arcs):
             out.append((t, float(xi[i]), taus[i], taus[i]))
             t += xi[i]
-            if self.ramp > 0.0 and i < self.n_arcs - 1:
-                out.append((t, self.ramp, taus[i], taus[i + 1]))
-                t += self.ramp
+            if len(S) and i < self.n_arcs - 1:
+                out.append((t, float(S[i]), taus[i], taus[i + 1]))
+                t += S[i]
         return out
 
     def simulate(self, z, points_per_segment: int = 60):
