@@ -12,6 +12,7 @@ import sys
 import traceback
 
 import click
+import numpy as np
 
 from . import __version__, interrupt
 from .result import CONVERGED
@@ -527,42 +528,113 @@ def check_cmd(result, as_json):
     return EXIT_OK
 
 
-@cli.command(name="robust")
-@click.argument("results", nargs=-1, required=True)
-@click.option("--samples", "-k", type=int, default=1000, show_default=True,
-              callback=_positive_int(1), help="Number of sampled vehicles.")
-@click.option("--spread", type=float, default=0.2, show_default=True,
-              help="Relative half-width of the coefficient factors.")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--jobs", "-j", type=int, default=1, callback=_positive_int(1))
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Plot file.")
-@click.option("--json", "as_json", is_flag=True, help="One JSON line per plan on stdout.")
-def robust_cmd(results, samples, spread, seed, jobs, output, as_json):
-    """Fly open-loop plans on vehicles with perturbed damping and added mass."""
+def _converged_plans(paths) -> list:
     from .io import read_result
-    from .robust import plot as plot_robust, robustness
 
-    if not 0 <= spread < 1:
-        raise click.BadParameter("must be in [0, 1)", param_hint="'--spread'")
-    loaded = [read_result(p) for p in results]
-    for p, r in zip(results, loaded):
+    loaded = [read_result(p) for p in paths]
+    for p, r in zip(paths, loaded):
         if not r.converged:
             raise ConfigError(f"holds no converged plan (status {r.status})", file=p)
-    rows = robustness(loaded, samples, spread, seed, jobs)
+    return loaded
+
+
+@cli.command()
+@click.argument("plan", type=click.Path(dir_okay=False))
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+def track(plan, as_json):
+    """Compute the time-varying LQR that holds PLAN (its mission's tracking weights)
+    and store its gains in the file under /tracking."""
+    from .io import write_tracking
+    from .tracking import lqr
+
+    result = _converged_plans([plan])[0]
+    tracker = lqr(result)
+    write_tracking(plan, tracker)
+    info = {"file": plan, "points": len(tracker.time), "gains_shape": list(tracker.gains.shape),
+            "largest_gain": float(np.abs(tracker.gains).max())}
+    _emit(info, as_json, f"{plan}: LQR gains on {len(tracker.time)} points, K(t) of shape "
+                         f"{tracker.gains.shape[1]} x {tracker.gains.shape[2]} -> /tracking")
+    return EXIT_OK
+
+
+@cli.command()
+@click.argument("plans", nargs=-1, required=True)
+@click.option("--samples", "-k", type=int, default=200, show_default=True,
+              callback=_positive_int(1), help="Number of sampled vehicles.")
+@click.option("--spread", type=float, default=0.2, show_default=True,
+              help="Relative half-width of the damping, added-mass and inertia factors.")
+@click.option("--current-spread", type=float, default=0.0, show_default=True,
+              help="Half-width of the current's error on each component, m/s.")
+@click.option("--lag-spread", type=float, default=0.0, show_default=True,
+              help="Relative half-width of the thruster lag's factor.")
+@click.option("--controller", type=click.Choice(["lqr", "none"]), default="lqr",
+              show_default=True, help="The feedback flown beside the open loop.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--jobs", "-j", type=int, default=1, callback=_positive_int(1))
+@click.option("--scheduler", help="Dask scheduler address (needs auvplan[cluster]).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Figure file.")
+@click.option("--json", "as_json", is_flag=True, help="One JSON line per plan on stdout.")
+def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jobs,
+        scheduler, output, as_json):
+    """Fly plans on sampled vehicles (coefficients, current and lag off the model),
+    open loop and with the tracking feedback; the misses' median, p90 and p99."""
+    from .io import read_tracking
+    from .montecarlo import Perturbation, fly as fly_plans, plot as plot_flights
+
+    for name, value in (("--spread", spread), ("--lag-spread", lag_spread)):
+        if not 0 <= value < 1:
+            raise click.BadParameter("must be in [0, 1)", param_hint=f"'{name}'")
+    if not current_spread >= 0:
+        raise click.BadParameter("must not be negative", param_hint="'--current-spread'")
+    loaded = _converged_plans(plans)
+    for path, result in zip(plans, loaded):
+        result.tracker = read_tracking(path) if controller == "lqr" else None
+    how = Perturbation(spread, current_spread, lag_spread, seed)
+    rows = fly_plans(loaded, samples, how, controller, jobs, scheduler)
     if output:
-        plot_robust(rows, output, spread)
-    keys = ("plan", "final_time", "position_median", "position_p90", "position_p99",
-            "attitude_median", "attitude_p90", "attitude_p99", "failed")
+        plot_flights(rows, output, how)
+    keys = ("open_loop", "closed_loop")
     if as_json:
         for r in rows:
-            click.echo(json.dumps({k: r[k] for k in keys}, sort_keys=True))
+            click.echo(json.dumps({"plan": r["plan"], "final_time": r["final_time"],
+                                   **{k: r[k] for k in keys}}, sort_keys=True))
         return EXIT_OK
-    click.echo(f"{samples} vehicles, spread {spread:g}, seed {seed}: terminal errors")
-    click.echo(f"{'plan':<12} {'T (s)':>9} {'pos med':>9} {'pos p90':>9} {'pos p99':>9} "
-               f"{'att med':>9} {'att p90':>9} {'att p99':>9}")
+    click.echo(f"{samples} vehicles, spread {spread:g}, current +-{current_spread:g} m/s, "
+               f"lag +-{lag_spread:g}, seed {seed}: terminal position miss (m), attitude "
+               f"miss (rad), largest path deviation (m), time saturated")
+    click.echo(f"{'plan':<12} {'mode':<12} {'T (s)':>8} {'pos med':>9} {'pos p99':>9} "
+               f"{'att med':>9} {'att p99':>9} {'path p99':>9} {'sat med':>8}")
     for r in rows:
-        click.echo(f"{r['plan']:<12} {r['final_time']:9.4f} " + " ".join(
-            f"{r[k]:9.2e}" for k in keys[2:8]))
+        for k in keys:
+            if r[k] is None:
+                continue
+            m = r[k]
+            click.echo(f"{r['plan']:<12} {k.replace('_', ' '):<12} {r['final_time']:8.3f} "
+                       f"{m['position']['median']:9.2e} {m['position']['p99']:9.2e} "
+                       f"{m['attitude']['median']:9.2e} {m['attitude']['p99']:9.2e} "
+                       f"{m['path']['p99']:9.2e} {m['saturation']['median']:8.2f}")
+    return EXIT_OK
+
+
+@cli.command()
+@click.argument("plan", type=click.Path(dir_okay=False))
+@click.option("--rate", type=float, required=True, help="Control rate, Hz.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Schedule CSV (default: <plan>-schedule.csv).")
+def export(plan, rate, output):
+    """Write PLAN as the schedule a vessel's controller runs: one CSV row per control
+    period (the command held to the next row, the reference state); the gains as a
+    second file where the plan is tracked (docs/format.md, "Schedule")."""
+    from pathlib import Path
+
+    from .io import read_tracking, write_schedule
+
+    if not rate > 0:
+        raise click.BadParameter("must be positive", param_hint="'--rate'")
+    result = _converged_plans([plan])[0]
+    out = output or str(Path(plan).with_suffix("")) + "-schedule.csv"
+    paths = write_schedule(out, result, rate, read_tracking(plan))
+    click.echo(" ".join(str(p) for p in paths))
     return EXIT_OK
 
 

@@ -25,7 +25,8 @@ from . import yamlio
 from .errors import ConfigError
 from .settings import (CONTROL_NAMES, CONTROL_UNITS, DEFAULT_POWER_COEFFICIENT,
                        MAX_SWITCHES, SOLVERS, STATE_NAMES, STATE_UNITS, MissionFile,
-                       NlpSettings, StppSettings, Thruster, VehicleFile, first_problem)
+                       NlpSettings, StppSettings, Thruster, TrackingSettings, VehicleFile,
+                       first_problem)
 
 __all__ = ["CONTROL_NAMES", "CONTROL_UNITS", "DEFAULT_POWER_COEFFICIENT", "MAX_SWITCHES",
            "SOLVERS", "STATE_NAMES", "STATE_UNITS", "Mission", "NlpSettings", "Objective",
@@ -252,6 +253,8 @@ class Mission:
     objective: Objective = Objective()
     current: np.ndarray = field(default_factory=lambda: np.zeros(3))
     initial_thrust: np.ndarray = None
+    thrust_reserve: float = 0.0
+    tracking: TrackingSettings = TrackingSettings()
 
     def __post_init__(self):
         if self.initial_thrust is None:
@@ -274,6 +277,9 @@ class Mission:
                if np.any(self.current) else {}),
             **({"initial_thrust": [float(u) for u in self.initial_thrust]}
                if np.any(self.initial_thrust) else {}),
+            **({"thrust_reserve": float(self.thrust_reserve)} if self.thrust_reserve else {}),
+            **({"tracking": self.tracking.to_dict()}
+               if self.tracking != TrackingSettings() else {}),
         }
 
     def to_yaml(self) -> str:
@@ -290,6 +296,8 @@ class Mission:
                 and self.objective == other.objective
                 and np.array_equal(self.current, other.current)
                 and np.array_equal(self.initial_thrust, other.initial_thrust)
+                and self.thrust_reserve == other.thrust_reserve
+                and self.tracking == other.tracking
                 and self.nlp == other.nlp and self.stpp == other.stpp)
 
     __hash__ = None
@@ -548,7 +556,8 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
         final_state=chiT, state_bounds=_state_bounds(doc, spec, chi0, chiT),
         objective=_objective(doc, spec), nlp=spec.nlp, stpp=spec.stpp, source=doc.file,
         inputs=inputs, current=np.array([spec.current.x, spec.current.y, spec.current.z]),
-        initial_thrust=_initial_thrust(doc, spec, vehicle))
+        initial_thrust=_initial_thrust(doc, spec, vehicle),
+        thrust_reserve=float(spec.thrust_reserve), tracking=spec.tracking)
 
 
 def _initial_thrust(doc: yamlio.Document, spec: MissionFile, vehicle: Vehicle) -> np.ndarray:

@@ -233,8 +233,16 @@ class VehicleModel:
 
         The physics is the same code as for one vehicle.
         """
-        models = [cls(v, current) for v in vehicles]
-        out = cls(vehicles[0], current)
+        currents = (np.zeros((len(vehicles), 3)) if current is None
+                    else np.broadcast_to(np.asarray(current, float), (len(vehicles), 3)))
+        models = [cls(v, c) for v, c in zip(vehicles, currents)]
+        out = cls(vehicles[0], currents[0])
+        if np.any(currents):  # one current per vehicle (sampled currents)
+            out.current = currents
+            out._vc = [_per_vehicle(currents[:, i]) for i in range(3)]
+        if out._inv_lag is not None:  # one lag per vehicle (sampled time constants)
+            out._inv_lag = [_per_vehicle([m._inv_lag[j] for m in models])
+                            for j in range(len(out._inv_lag))]
         out.M = np.stack([m.M for m in models])
         out.Minv = np.stack([m.Minv for m in models])
         out.G = None  # differs per vehicle

@@ -113,8 +113,12 @@ class Problem:
             chi0 = np.concatenate([chi0, np.asarray(mission.initial_thrust, float)])
             lo = np.concatenate([lo, np.full(model.nx - 12, -np.inf)])
             hi = np.concatenate([hi, np.full(model.nx - 12, np.inf)])
-        return cls(model, chi0, np.asarray(mission.final_state, float),
-                   np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float),
+        # the plan keeps thrust_reserve of every range for the feedback (docs/methods.md,
+        # "Tracking"): the bounds move in by reserve * range / 2 at each end
+        lo_u, hi_u = np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float)
+        room = 0.5 * float(getattr(mission, "thrust_reserve", 0.0)) * (hi_u - lo_u)
+        return cls(model, chi0, np.asarray(mission.final_state, float), lo_u + room,
+                   hi_u - room,
                    chi_min=lo, chi_max=hi,
                    time_weight=obj.time_weight, energy_weight=obj.energy_weight,
                    final_time_bounds=tuple(obj.final_time),

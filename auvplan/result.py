@@ -167,6 +167,7 @@ class Result:
     inputs: tuple = field(default=(), kw_only=True)
     state_violation: float = field(default=0.0, kw_only=True)
     energy: float = field(default=float("nan"), kw_only=True)
+    tracker: object = field(default=None, kw_only=True, repr=False)  # its feedback, if tracked
 
     @property
     def converged(self) -> bool:

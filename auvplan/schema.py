@@ -128,7 +128,9 @@ _ORDER = (("mission", "Mission file"), ("vehicle", "Vehicle file"),
           ("thruster", "A thruster (vehicle key `thrusters`)"),
           ("state", "A boundary state (`initial_state`, `final_state`)"),
           ("state_bounds", "State limits (`state_bounds`)"),
+          ("current", "An ocean current (`current`)"),
           ("objective", "Objective weights (`objective`)"),
+          ("tracking", "The tracking controller (mission key `tracking`)"),
           ("nlp", "The NLP (mission key `nlp`)"),
           ("stpp", "STPP_p (mission key `stpp`)"))
 

@@ -369,6 +369,22 @@ class StppSettings(Section):
         16, "points inside every arc where the state limits are enforced")
 
 
+class TrackingSettings(Section):
+    """Weights of the tracking controller (mission key ``tracking``; docs/methods.md,
+    "Tracking"): Bryson's rule, Q_ii = 1 / delta_i^2 for the deviation delta_i one
+    would accept in state i, R_jj = 1 / (thrust * half range_j)^2."""
+
+    position: Positive = setting(0.05, "accepted position deviation", "m")
+    attitude: Positive = setting(0.05, "accepted attitude deviation", "rad")
+    velocity: Positive = setting(0.05, "accepted velocity deviation", "m/s")
+    rate: Positive = setting(0.05, "accepted angular-rate deviation", "rad/s")
+    thrust: Positive = setting(1.0, "accepted feedback thrust, as a fraction of each "
+                                    "control's half range")
+    terminal: Positive = setting(10.0, "terminal weight Q_f = terminal Q")
+    points: Annotated[Whole, Field(ge=10, le=1_000_000)] = setting(
+        2000, "grid of the Riccati solution and of the stored gains")
+
+
 class MissionFile(Section):
     """A mission file: a transfer of a vehicle between two states."""
 
@@ -392,6 +408,10 @@ class MissionFile(Section):
     final_time: Optional[Annotated[tuple[Optional[Positive], ...], Len(2, 2)]] = setting(
         None, "T fixed, or [lo, hi] with null for an open side", "s",
         schema=_final_time_schema)
+    thrust_reserve: Annotated[Real, Field(ge=0, lt=1)] = setting(
+        0.0, "fraction of each thrust range kept back for the feedback: both methods plan "
+             "within bounds moved in by reserve * range / 2 at each end")
+    tracking: TrackingSettings = setting(TrackingSettings(), "the tracking controller")
     nlp: NlpSettings = setting(NlpSettings(), "the discretised NLP")
     stpp: StppSettings = setting(StppSettings(), "the switching-time parameterisation")
 
@@ -402,7 +422,7 @@ class MissionFile(Section):
             return value
         raise _custom("must be a file path, a built-in vehicle name or a mapping")
 
-    @field_validator("initial_state", "nlp", "stpp", "state_bounds", "current",
+    @field_validator("initial_state", "nlp", "stpp", "state_bounds", "current", "tracking",
                      mode="before")
     @classmethod
     def _empty_is_default(cls, value):
@@ -434,7 +454,7 @@ class MissionFile(Section):
 SECTIONS = {"vehicle": VehicleFile, "thruster": Thruster, "mission": MissionFile,
             "state": State, "state_bounds": StateBounds, "current": Current,
             "objective": Weights,
-            "nlp": NlpSettings, "stpp": StppSettings}
+            "nlp": NlpSettings, "stpp": StppSettings, "tracking": TrackingSettings}
 
 
 # ------------------------------------------------------------------- error messages

@@ -237,6 +237,32 @@ def run_stpp_default(max_p):
             "rows": [_timed_stpp(mission, p, nlp)[1] for p in range(1, max_p + 1)]}
 
 
+def run_flights(samples=200):
+    """The paper mission's STPP_3 (from the default command's NLP): the LQR along it,
+    then ``samples`` vehicles (spread 0.2) flown closed loop and open loop, each in one
+    batched integration (auvplan.montecarlo.fly_batch), timed apart."""
+    from auvplan.config import load_mission, with_overrides
+    from auvplan.montecarlo import Perturbation, fly_batch, sample, summarise
+    from auvplan.nlp.method import solve_nlp
+    from auvplan.stpp.method import solve_stpp
+    from auvplan.tracking import lqr
+
+    mission = load_mission()
+    nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
+    plan = solve_stpp(mission, with_overrides(mission.stpp, switches=3), nlp=nlp)
+    vehicles, currents = sample(mission, samples, Perturbation(0.2))
+    t0 = time.perf_counter()
+    tracker = lqr(plan)
+    t_lqr = time.perf_counter() - t0
+    out = {"samples": samples, "T": plan.final_time, "lqr": t_lqr}
+    for mode, trk in (("closed_loop", tracker), ("open_loop", None)):
+        t0 = time.perf_counter()
+        raw = fly_batch(plan, vehicles, currents, trk)
+        out[mode] = {"time": time.perf_counter() - t0,
+                     "position": summarise(raw["position"])}
+    return out
+
+
 def child(args):
     """Run one side and print its JSON (used through subprocesses)."""
     refine = tuple(int(n) for n in args.refine.split(","))
@@ -255,6 +281,8 @@ def child(args):
         out = run_opti(refine, args.peer_limit, dual=True)
     elif args.child == "stpp-default":
         out = run_stpp_default(args.max_p)
+    elif args.child == "flights":
+        out = run_flights()
     else:
         out = run_stpp(args.out, args.max_p)
     print(json.dumps(out))
@@ -295,6 +323,7 @@ def main():
         peer = spawn("opti", args, out)
         stpp = spawn("stpp", args, out)
         stpp_default = spawn("stpp-default", args, out)
+        flights = spawn("flights", args, out)
     stages = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
     lines = [f"Machine: {os.cpu_count()} cores; schedule {args.refine}; auvplan solver "
              f"{args.solver}", "",
@@ -346,6 +375,12 @@ def main():
             f"{1e3 * st['jacobian'] / st['jacobian_calls']:.1f} | "
             f"{st['linear_algebra']:.2f} | {st['function_evaluations']:.2f} s, "
             f"{100 * st['function_evaluations'] / st['ipopt_wall']:.0f} % |")
+    lines += ["", f"Flying the paper mission's STPP_3 (T = {flights['T']:.6f} s) on "
+              f"{flights['samples']} vehicles, spread 0.2: LQR {flights['lqr']:.1f} s; "
+              f"closed loop {flights['closed_loop']['time']:.1f} s (median miss "
+              f"{flights['closed_loop']['position']['median']:.2e} m), open loop "
+              f"{flights['open_loop']['time']:.1f} s (median miss "
+              f"{flights['open_loop']['position']['median']:.2e} m)"]
     lines += ["", f"`auvplan sweep` of the paper mission, p = 1..{args.max_p}: "
               f"{sweep['wall']:.1f} s (exit {sweep['exit_code']}); per case: " + ", ".join(
                   f"{r['p']} {r['time']:.1f} s" for r in sweep["rows"])]
@@ -354,7 +389,7 @@ def main():
         with open(args.json, "w") as fh:
             json.dump({"auvplan": ours, "chain_long": long_chain, "ipopt_stats": stats,
                        "sweep": sweep, "opti_dual": fair, "opti": peer, "stpp": stpp,
-                       "stpp_default": stpp_default,
+                       "stpp_default": stpp_default, "flights": flights,
                        "speedup_fair": fair["wall"] / ours["wall"],
                        "speedup": peer["wall"] / ours["wall"]}, fh, indent=1)
 
