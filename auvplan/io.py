@@ -529,6 +529,8 @@ def write_tracking(path, tracker) -> Path:
                                   "x)) within the vehicle's thrust bounds")
         g.create_dataset("state", data=tracker.state).attrs["description"] = "x_ref(t)"
         g.create_dataset("control", data=tracker.control).attrs["description"] = "u_ref(t)"
+        g.create_dataset("slope", data=tracker.slope).attrs["description"] = (
+            "x_ref' at both ends of each interval (cubic Hermite interpolation)")
         g.attrs["lower"], g.attrs["upper"] = tracker.lower, tracker.upper
     return Path(path)
 
@@ -543,7 +545,8 @@ def read_tracking(path):
             return None
         g = fh["tracking"]
         return Tracker(g["time"][()], g["gains"][()], g["state"][()], g["control"][()],
-                       np.asarray(g.attrs["lower"], float), np.asarray(g.attrs["upper"], float))
+                       np.asarray(g.attrs["lower"], float), np.asarray(g.attrs["upper"], float),
+                       g["slope"][()])
 
 
 def write_schedule(path, result, rate: float, tracker=None) -> list:

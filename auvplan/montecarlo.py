@@ -26,8 +26,10 @@ from .model import VehicleModel
 from .parallel import map_forked
 from .problem import Problem
 
-#: DOP853 tolerances of the flights (the misses of interest are >= 1e-4 m).
-RTOL, ATOL = 1e-8, 1e-10
+#: DOP853 tolerances of the flights (the misses of interest are >= 1e-4 m; measured on
+#: the paper mission's STPP_3, 200 vehicles: the closed-loop misses move by < 1e-6 m
+#: between rtol 1e-8 and 1e-7, and the flights take 5.0 s instead of 11.1 s).
+RTOL, ATOL = 1e-7, 1e-9
 #: Samples of each flight (uniform in time) for the path, saturation and energy.
 SAMPLES = 400
 QUANTILES = {"median": 50, "p90": 90, "p99": 99}
@@ -189,7 +191,8 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
         modes = {"open_loop": None}
         if controller == "lqr":
             modes["closed_loop"] = tracker
-        row = {"plan": _label(res), "final_time": res.final_time, "raw": {}}
+        row = {"plan": _label(res), "final_time": res.final_time, "raw": {},
+               "reference": np.asarray(res.state, float)[:, :3]}
         for mode, trk in modes.items():
             def flights(chunk, trk=trk):
                 return fly_batch(res, [vehicles[i] for i in chunk], currents[chunk], trk)
@@ -230,16 +233,20 @@ def plot(rows, path, how: Perturbation):
         paths = row["raw"][mode]["paths"]
         for k in range(min(paths.shape[2], 50)):
             axes[0].plot(paths[:, 1, k], paths[:, 0, k], lw=0.5, alpha=0.4)
+        axes[0].plot(row["reference"][:, 1], row["reference"][:, 0], color="k", lw=1.5,
+                     label=f"{row['plan']}, T = {row['final_time']:.2f} s (plan)")
         for m in ("open_loop", "closed_loop"):
             if row[m] is None:
                 continue
             miss = row["raw"][m]["position"]
             axes[1].hist(np.log10(np.maximum(miss, 1e-6)), bins=30, alpha=0.5,
-                         label=f"{row['plan']} {m.replace('_', ' ')}")
+                         label=f"{row['plan']}, T = {row['final_time']:.2f} s, "
+                               f"{m.replace('_', ' ')}")
     axes[0].set_xlabel("y (m, east)")
     axes[0].set_ylabel("x (m, north)")
     axes[0].set_title("flown paths (plan view)")
     axes[0].set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=8)
     axes[1].set_xlabel("log10 terminal position miss (m)")
     axes[1].set_ylabel("vehicles")
     axes[1].legend(fontsize=8)

@@ -372,14 +372,14 @@ class StppSettings(Section):
 class TrackingSettings(Section):
     """Weights of the tracking controller (mission key ``tracking``; docs/methods.md,
     "Tracking"): Bryson's rule, Q_ii = 1 / delta_i^2 for the deviation delta_i one
-    would accept in state i, R_jj = 1 / (thrust * half range_j)^2."""
+    would accept in state i, R_jj = 1 / (thrust * range_j)^2."""
 
     position: Positive = setting(0.05, "accepted position deviation", "m")
     attitude: Positive = setting(0.05, "accepted attitude deviation", "rad")
     velocity: Positive = setting(0.05, "accepted velocity deviation", "m/s")
     rate: Positive = setting(0.05, "accepted angular-rate deviation", "rad/s")
     thrust: Positive = setting(1.0, "accepted feedback thrust, as a fraction of each "
-                                    "control's half range")
+                                    "control's range (bound to bound)")
     terminal: Positive = setting(10.0, "terminal weight Q_f = terminal Q")
     points: Annotated[Whole, Field(ge=10, le=1_000_000)] = setting(
         2000, "grid of the Riccati solution and of the stored gains")

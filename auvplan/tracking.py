@@ -47,6 +47,9 @@ class Tracker(NamedTuple):
         u_ref(t_k), the plan's command (at a switching time: the one after it).
     lower, upper : ndarray, shape (n_u,)
         The vehicle's thrust bounds, where the feedback saturates.
+    slope : ndarray, shape (M - 1, 2, n_x)
+        x_ref' at the two ends of each interval (f of the plan's state and command on
+        that interval), for the cubic Hermite interpolation of the reference.
     """
 
     time: np.ndarray
@@ -55,15 +58,20 @@ class Tracker(NamedTuple):
     control: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    slope: np.ndarray
 
     def at(self, t: float) -> tuple:
-        """(x_ref, u_ref, K) at time t (linear between grid points; the control held
-        from its grid point, so a plan's switch stays a switch)."""
+        """(x_ref, u_ref, K) at time t: the reference by cubic Hermite interpolation
+        between grid points (an error of order h^4, which the feedback's large gains
+        would otherwise amplify), K linear, the control held from its grid point."""
         k = int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0,
                         len(self.time) - 2))
-        w = (t - self.time[k]) / (self.time[k + 1] - self.time[k])
-        w = min(max(w, 0.0), 1.0)
-        x = (1 - w) * self.state[k] + w * self.state[k + 1]
+        h = self.time[k + 1] - self.time[k]
+        w = min(max((t - self.time[k]) / h, 0.0), 1.0)
+        h00, h10 = 2 * w ** 3 - 3 * w ** 2 + 1, w ** 3 - 2 * w ** 2 + w
+        h01, h11 = -2 * w ** 3 + 3 * w ** 2, w ** 3 - w ** 2
+        x = (h00 * self.state[k] + h10 * h * self.slope[k, 0]
+             + h01 * self.state[k + 1] + h11 * h * self.slope[k, 1])
         K = (1 - w) * self.gains[k] + w * self.gains[k + 1]
         return x, self.control[k], K
 
@@ -88,7 +96,8 @@ class Tracker(NamedTuple):
 
 def weights(problem: Problem, settings) -> tuple:
     """(Q (n_x, n_x), R (n_u, n_u), Q_f) by Bryson's rule (module docstring): states by
-    the accepted deviations of ``settings``, a lagged thrust by its half range."""
+    the accepted deviations of ``settings``, a lagged thrust by its half range; the
+    feedback's thrust by ``settings.thrust`` times each control's range."""
     nx, nu = len(problem.chi0), len(problem.tau_min)
     half = 0.5 * (np.asarray(problem.model.vehicle.thrust_max, float)
                   - np.asarray(problem.model.vehicle.thrust_min, float))
@@ -96,15 +105,17 @@ def weights(problem: Problem, settings) -> tuple:
                             np.full(3, settings.velocity), np.full(3, settings.rate),
                             half[: nx - 12]])
     Q = np.diag(1.0 / delta ** 2)
-    R = np.diag(1.0 / (settings.thrust * half[:nu]) ** 2)
+    R = np.diag(1.0 / (settings.thrust * 2.0 * half[:nu]) ** 2)
     return Q, R, settings.terminal * Q
 
 
 def _reference(problem, result, points: int) -> tuple:
     """The plan flown once more, sampled on ``points`` uniform times: (t, x, u)."""
     segments = plan_segments(result)
+    # dense output at least as fine as the grid (a coarser sampling, interpolated
+    # linearly, put an error of order 1e-4 m into the reference)
     flight = fly_segments(problem.model.rhs_array, segments, problem.chi0, 1e-11, 1e-12,
-                          samples=64)
+                          samples=points)
     if flight is None:
         raise ValueError("the plan cannot be re-flown (the integration failed)")
     T = float(sum(d for d, _, _ in segments))
@@ -176,5 +187,10 @@ def lqr(result, problem: Problem | None = None, settings=None) -> Tracker:
     P = sol.y.T[::-1].reshape(len(t), nx, nx)
     gains = np.einsum("ij,kxj,kxy->kiy", Rinv, B_all, P)   # R^-1 B^T P
     v = problem.model.vehicle
+    # x_ref' at both ends of each interval, with the command of that interval (a
+    # switch inside an interval leaves its cubic slightly off there, as linear would)
+    f = problem.model.rhs_array
+    slope = np.stack([f(x_ref[:-1].T, u_ref[:-1].T).T, f(x_ref[1:].T, u_ref[:-1].T).T],
+                     axis=1)
     return Tracker(t, gains, x_ref, u_ref, np.asarray(v.thrust_min, float),
-                   np.asarray(v.thrust_max, float))
+                   np.asarray(v.thrust_max, float), slope)

@@ -50,15 +50,15 @@ def test_the_gains_solve_the_riccati_equation_at_the_end(plan, tracker):
 
 def test_zero_spread_flies_the_plan_open_and_closed_loop(plan):
     """On vehicles equal to the model both modes meet the target, and the feedback
-    never saturates. Open loop to the flights' tolerance (rtol 1e-8); closed loop to
-    1e-4 m: the reference is interpolated linearly between the 2000 grid points
-    (h = 6.6 ms here, an error of order h^2 in the state) and the feedback acts on
-    that difference (measured 5.5e-5 m)."""
+    never saturates. Open loop to the flights' tolerance (rtol 1e-7: measured 1.6e-8
+    m); closed loop to 1e-5 m: the feedback's large gains act on the difference
+    between the flight and the reference interpolated between its 2000 grid points
+    (cubic Hermite; measured 7.6e-7 m)."""
     rows = fly([plan], 3, Perturbation(spread=0.0, seed=1))
     nominal = verify(plan).position_error
     raw = rows[0]["raw"]
     np.testing.assert_allclose(raw["open_loop"]["position"], nominal, atol=1e-6)
-    assert np.all(raw["closed_loop"]["position"] < 1e-4)
+    assert np.all(raw["closed_loop"]["position"] < 1e-5)
     assert np.all(raw["closed_loop"]["saturation"] == 0.0)
 
 
@@ -111,8 +111,10 @@ def test_the_flight_figure_draws_the_flown_paths(plan):
     fig = plot(rows, None, Perturbation(spread=0.1))
     paths = rows[0]["raw"]["closed_loop"]["paths"]
     lines = fig.axes[0].get_lines()
-    assert len(lines) == 4
-    for k, line in enumerate(lines):   # plan view: y east across, x north up
+    assert len(lines) == 4 + 1          # the flown paths, then the plan's
+    np.testing.assert_array_equal(lines[-1].get_xdata(), plan.state[:, 1])
+    np.testing.assert_array_equal(lines[-1].get_ydata(), plan.state[:, 0])
+    for k, line in enumerate(lines[:-1]):   # plan view: y east across, x north up
         np.testing.assert_array_equal(line.get_xdata(), paths[:, 1, k])
         np.testing.assert_array_equal(line.get_ydata(), paths[:, 0, k])
 
