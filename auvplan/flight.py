@@ -157,6 +157,33 @@ def plan_segments(result):
     return segs
 
 
+def command_at(segments, t) -> np.ndarray:
+    """The command of (duration, tau_start, tau_end) segments at times t, shape (K,) ->
+    (K, n_u): linear inside each segment; at a junction, the segment that starts there."""
+    t = np.atleast_1d(np.asarray(t, float))
+    d = np.array([s[0] for s in segments], float)
+    ends = np.cumsum(d)
+    idx = np.minimum(np.searchsorted(ends, t, side="right"), len(segments) - 1)
+    ua = np.array([s[1] for s in segments], float)[idx]
+    ub = np.array([s[2] for s in segments], float)[idx]
+    di = d[idx]
+    w = np.where(di > 0, np.clip((t - (ends[idx] - di)) / np.where(di > 0, di, 1.0), 0.0,
+                                 1.0), 0.0)
+    return ua + w[:, None] * (ub - ua)
+
+
+def states_at(rhs, segments, y0, times, samples: int, rtol=1e-11, atol=1e-12) -> np.ndarray:
+    """The re-flight of :func:`fly_segments` (``samples`` dense points per segment)
+    interpolated linearly at ``times`` (K,): (K, len(y0)). A junction's two samples
+    count once (the first)."""
+    flight = fly_segments(rhs, segments, y0, rtol, atol, samples=samples)
+    if flight is None:
+        raise ValueError("the plan cannot be re-flown (the integration failed)")
+    keep = np.concatenate([[True], np.diff(flight.time) > 0])
+    return np.column_stack([np.interp(times, flight.time[keep], flight.state[keep, i])
+                            for i in range(flight.state.shape[1])])
+
+
 def state_violation(problem, states) -> tuple:
     """(largest violation of the problem's state limits over states (K, 12), the name
     of its component); (0.0, "") without limits."""

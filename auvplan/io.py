@@ -555,7 +555,7 @@ def write_schedule(path, result, rate: float, tracker=None) -> list:
     (its mean command over the period, held until the next row), then the reference
     state x ... r at t. With ``tracker``, a second file ``<stem>-gains.csv``: ``t`` and
     K(t) row by row (``K_<control>_<state>``). Written atomically; returns the paths."""
-    from .flight import fly_segments, plan_segments
+    from .flight import plan_segments, states_at
 
     segments = plan_segments(result)
     T = float(sum(d for d, _, _ in segments))
@@ -578,10 +578,7 @@ def write_schedule(path, result, rate: float, tracker=None) -> list:
         mean += w[:, None] * (ua + ((mid - s) / d)[:, None] * (ub - ua))
     mean /= np.diff(edges)[:, None]
     chi0 = np.asarray(result.state[0], float)
-    flight = fly_segments(_rhs_of(result), segments, chi0, 1e-10, 1e-12, samples=32)
-    keep = np.concatenate([[True], np.diff(flight.time) > 0])
-    ref = np.column_stack([np.interp(t, flight.time[keep], flight.state[keep, i])
-                           for i in range(12)])
+    ref = states_at(_rhs_of(result), segments, chi0, t, samples=32, rtol=1e-10)[:, :12]
     rows = [{"t": f"{tk:.6f}", **{c: f"{v:.9g}" for c, v in zip(names, mean[k])},
              **{s: f"{v:.9g}" for s, v in zip(STATE_NAMES, ref[k])}}
             for k, tk in enumerate(t)]

@@ -136,7 +136,7 @@ def rotation(phi, theta, psi, ops=None):
     ]
 
 
-def kinematics(eta, nu, ops=None):
+def kinematics(eta, nu, ops=None, R=None):
     """eta_dot = J(eta) nu, J = blockdiag(R, T) (docs/model.md section 1).
 
     Parameters
@@ -145,6 +145,8 @@ def kinematics(eta, nu, ops=None):
         (x, y, z, phi, theta, psi), m and rad.
     nu : sequence of 6
         (u, v, w, p, q, r), m/s and rad/s.
+    R : list of 3 lists of 3, optional
+        :func:`rotation` of eta, when the caller has it already.
 
     Returns
     -------
@@ -153,7 +155,7 @@ def kinematics(eta, nu, ops=None):
     """
     ops = ops or math_for(eta, nu)
     phi, theta = eta[3], eta[4]
-    R = rotation(phi, theta, eta[5], ops)
+    R = rotation(phi, theta, eta[5], ops) if R is None else R
     u, v, w, p, q, r = nu
     sf, cf = ops.sin(phi), ops.cos(phi)
     tt, ct = ops.tan(theta), ops.cos(theta)
@@ -317,10 +319,11 @@ class VehicleModel:
         """
         ops = ops or math_for(chi, tau)
         eta, nu = list(chi[:6]), list(chi[6:12])
+        R = rotation(eta[3], eta[4], eta[5], ops)   # once, for J(eta) and R^T v_c
         if self._inv_lag is not None:  # the thrust is the lagged state, tau the command
             command, tau = list(tau), list(chi[12:])
             lag = [(command[j] - tau[j]) * self._inv_lag[j] for j in range(len(tau))]
-        vcb = None if self._vc is None else self.water_velocity(eta, ops)
+        vcb = None if self._vc is None else self.water_velocity(eta, ops, R)
         nu_r = nu if vcb is None else [nu[i] - vcb[i] for i in range(3)] + nu[3:]
         c = self.coriolis(nu_r, ops)
         d = self.damping(nu_r, ops)
@@ -333,10 +336,10 @@ class VehicleModel:
         if vcb is not None:  # nu_dot = nu_r_dot + d/dt (R^T v_c, 0) = nu_r_dot - (w x v_c^b, 0)
             spin = cross(nu[3:], vcb)
             acc = [acc[i] - spin[i] for i in range(3)] + acc[3:]
-        out = kinematics(eta, nu, ops) + acc
+        out = kinematics(eta, nu, ops, R) + acc
         return out if self._inv_lag is None else out + lag   # u' = (c - u) / T_c (s. 2b)
 
-    def water_velocity(self, eta, ops=None):
+    def water_velocity(self, eta, ops=None, R=None):
         """v_c^b = R(eta)^T v_c, the current in the body frame (docs/model.md section 2a).
 
         Returns
@@ -347,7 +350,7 @@ class VehicleModel:
         if self._vc is None:
             return [0.0, 0.0, 0.0]
         ops = ops or math_for(eta)
-        R = rotation(eta[3], eta[4], eta[5], ops)
+        R = rotation(eta[3], eta[4], eta[5], ops) if R is None else R
         vc = self._vc
         return [_lin(vc, [R[0][i], R[1][i], R[2][i]]) for i in range(3)]  # (R^T v_c)_i
 

@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .flight import plan_segments
+from .flight import command_at, plan_segments
 from .model import VehicleModel
 from .parallel import map_forked
 from .problem import Problem
@@ -128,9 +128,9 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
     states = (np.concatenate(ys, axis=1) if ys else np.zeros((nx * K, 0))).reshape(nx, K, -1)
     ref = np.column_stack([np.interp(tt, result.time, result.state[:, i]) for i in range(3)])
     path = np.linalg.norm(states[:3].transpose(2, 1, 0) - ref[:, None, :], axis=2)
-    raw = np.stack([tracker.unsaturated(t, states[:, :, k], _open(segments, t))
-                    if tracker is not None else
-                    np.repeat(_open(segments, t)[:, None], K, axis=1)
+    planned = command_at(segments, tt) if tt.size else np.zeros((0, len(lo)))
+    raw = np.stack([tracker.unsaturated(t, states[:, :, k], planned[k])
+                    if tracker is not None else np.repeat(planned[k][:, None], K, axis=1)
                     for k, t in enumerate(tt)]) if tt.size else np.zeros((0, len(lo), K))
     u = np.clip(raw, lo[None], hi[None])
     if nx > 12:  # a thruster lag: the thrust given is the state, the command is u
@@ -148,17 +148,6 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
             "path": path.max(axis=0) if tt.size else np.full(K, np.nan),
             "saturation": saturated.mean(axis=0) if tt.size else np.zeros(K),
             "energy": energy, "paths": states[:3].transpose(2, 0, 1)}
-
-
-def _open(segments, t):
-    """The plan's command at time t."""
-    t0 = 0.0
-    for dur, ua, ub in segments:
-        if t < t0 + dur or dur <= 0 and t <= t0:
-            w = 0.0 if dur <= 0 else (t - t0) / dur
-            return np.asarray(ua, float) + w * (np.asarray(ub, float) - np.asarray(ua, float))
-        t0 += dur
-    return np.asarray(segments[-1][2], float)
 
 
 def summarise(values) -> dict:

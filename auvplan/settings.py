@@ -19,7 +19,6 @@ Units are SI and angles radians (docs/model.md).
 from __future__ import annotations
 
 import difflib
-import math
 import typing
 from typing import Annotated, Any, Literal, Optional
 

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .flight import fly_segments, plan_segments
+from .flight import command_at, plan_segments, states_at
 from .problem import Problem
 
 
@@ -112,27 +112,12 @@ def weights(problem: Problem, settings) -> tuple:
 def _reference(problem, result, points: int) -> tuple:
     """The plan flown once more, sampled on ``points`` uniform times: (t, x, u)."""
     segments = plan_segments(result)
-    # dense output at least as fine as the grid (a coarser sampling, interpolated
-    # linearly, put an error of order 1e-4 m into the reference)
-    flight = fly_segments(problem.model.rhs_array, segments, problem.chi0, 1e-11, 1e-12,
-                          samples=points)
-    if flight is None:
-        raise ValueError("the plan cannot be re-flown (the integration failed)")
     T = float(sum(d for d, _, _ in segments))
     t = np.linspace(0.0, T, points)
-    # the dense flight holds each junction twice: keep the first of equal times
-    keep = np.concatenate([[True], np.diff(flight.time) > 0])
-    x = np.column_stack([np.interp(t, flight.time[keep], flight.state[keep, i])
-                         for i in range(flight.state.shape[1])])
-    ends = np.cumsum([d for d, _, _ in segments])
-    starts = ends - np.array([d for d, _, _ in segments])
-    idx = np.minimum(np.searchsorted(ends, t, side="right"), len(segments) - 1)
-    u = np.empty((points, len(problem.tau_min)))
-    for k, j in enumerate(idx):
-        d, ua, ub = segments[j]
-        w = 0.0 if d <= 0 else min(max((t[k] - starts[j]) / d, 0.0), 1.0)
-        u[k] = np.asarray(ua, float) + w * (np.asarray(ub, float) - np.asarray(ua, float))
-    return t, x, u
+    # dense output at least as fine as the grid (a coarser sampling, interpolated
+    # linearly, put an error of order 1e-4 m into the reference)
+    x = states_at(problem.model.rhs_array, segments, problem.chi0, t, samples=points)
+    return t, x, command_at(segments, t)
 
 
 def lqr(result, problem: Problem | None = None, settings=None) -> Tracker:

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..flight import plan_segments
+from ..flight import command_at, plan_segments
 from ..grid import steady_speed
 from ..problem import body_thrust_range
 
@@ -169,17 +169,8 @@ def plan_start(problem, plan, N: int) -> Start:
     nx = len(problem.chi0)
     chi = np.column_stack([np.interp(t, plan.time, plan.state[:, i])
                            for i in range(min(plan.state.shape[1], nx))])
-    segments = plan_segments(plan)
-    ends = np.cumsum([d for d, _, _ in segments])
-    starts = ends - np.array([d for d, _, _ in segments])
-    mid = 0.5 * (t[:-1] + t[1:])
-    idx = np.minimum(np.searchsorted(ends, mid, side="right"), len(segments) - 1)
-    tau = np.empty((N, len(problem.tau_min)))
-    for k, j in enumerate(idx):
-        d, ua, ub = segments[j]
-        w = 0.0 if d <= 0 else min(max((mid[k] - starts[j]) / d, 0.0), 1.0)
-        tau[k] = np.asarray(ua) + w * (np.asarray(ub) - np.asarray(ua))
-    tau = np.clip(tau, problem.tau_min, problem.tau_max)
+    tau = np.clip(command_at(plan_segments(plan), 0.5 * (t[:-1] + t[1:])),
+                  problem.tau_min, problem.tau_max)
     if chi.shape[1] < nx:  # a plan without the lagged thrusts: the commands stand in
         chi = np.column_stack([chi, np.vstack([tau, tau[-1:]])])
     chi[0], chi[-1, :len(problem.chiT)] = problem.chi0, problem.chiT
