@@ -126,11 +126,15 @@ class _Setting(click.Option):
         return (record[0], f"{record[1]} [{allowed}]") if record and allowed else record
 
 
-def _grid_list(value: str) -> tuple:
+def _int_list(value: str, what: str) -> tuple:
     try:
         return tuple(int(v) for v in value.split(","))
     except ValueError:
-        raise ValueError(f"must be grid sizes separated by commas, not {value!r}") from None
+        raise ValueError(f"must be {what} separated by commas, not {value!r}") from None
+
+
+def _grid_list(value: str) -> tuple:
+    return _int_list(value, "grid sizes")
 
 
 class _Progress:
@@ -217,8 +221,10 @@ def nlp(mission, nodes, refine, solver, time_limit, from_plan, output, as_json, 
 
 @cli.command()
 @click.argument("mission", required=False)
-@click.option("--switches", "-p", type=int, cls=_Setting, setting="stpp.switches",
-              help="Number p of switching times (p + 1 arcs).")
+@click.option("--switches", "-p", cls=_Setting, setting="stpp.leg_switches",
+              parse=lambda v: _int_list(v, "switch counts"),
+              help="Number p of switching times (p + 1 arcs) of every leg, or one per "
+                   "leg of a mission with waypoints: 2,3,2 [1 to 50 each].")
 @click.option("--from", "from_nlp", type=click.Path(dir_okay=False),
               help="NLP result whose switching structure seeds the starts.")
 @click.option("--starts", type=int, cls=_Setting, setting="stpp.starts",
@@ -233,13 +239,23 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     """Solve STPP_p, the switching-time parameterisation: p switching times, constant
     thrust on each arc, arcs integrated with DOP853."""
     from .config import with_overrides
+    import numpy as np
+
     from .io import read_nlp, write_stpp
-    from .stpp.method import solve_stpp
+    from .stpp.method import leg_switches, solve_stpp, switches_of
 
     nlp_result = read_nlp(from_nlp) if from_nlp else None
     mission_ = _mission_and_source(mission, nlp_result, from_nlp)
-    settings = with_overrides(mission_.stpp, switches=switches, starts=starts, ramp=ramp)
-    out = output or f"{mission_.name}-stpp{settings.switches}.h5"
+    one = switches is not None and len(switches) == 1
+    settings = with_overrides(mission_.stpp, switches=switches[0] if one else None,
+                              leg_switches=None if one else switches, starts=starts,
+                              ramp=ramp)
+    if one and settings.leg_switches:  # the command line's one p for every leg
+        settings = settings.model_copy(update={"leg_switches": None})
+    p = switches_of(settings)
+    leg_switches(mission_, p)   # one count per leg
+    tag = p if np.ndim(p) == 0 else "-".join(map(str, p))
+    out = output or f"{mission_.name}-stpp{tag}.h5"
     result = solve_stpp(mission_, settings, nlp=nlp_result, progress=_progress(quiet))
     write_stpp(out, result)
     payload = {"method": "stpp", "final_time": result.final_time if result.converged else None,
@@ -297,6 +313,10 @@ def _summary(path) -> dict:
            "provenance": {k: attrs.get(k) for k in (
                "auvplan_version", "created", "host", "command", "ipopt_version",
                "inputs", "inputs_sha256") if k in attrs}}
+    if len(result.legs) > 1:
+        out["legs"] = [{"start": leg.start, "duration": leg.duration, "miss": leg.miss,
+                        **({"nodes": leg.nodes} if result.method == "nlp"
+                           else {"switches": leg.switches})} for leg in result.legs]
     if result.method == "nlp":
         out.update(nodes=result.nodes, solver=result.solver, start=result.start,
                    warnings=result.warnings, levels=[
@@ -305,7 +325,8 @@ def _summary(path) -> dict:
             for lv in result.levels],
             switches={k: len(v) - 1 for k, v in result.structure.items()})
     else:
-        out.update(switches=result.switches, ramp=result.ramp,
+        out.update(switches=(result.switches if isinstance(result.switches, int)
+                             else list(result.switches)), ramp=result.ramp,
                    terminal_error=result.terminal_error,
                    nlp_final_time=result.nlp_final_time,
                    arcs=[{"duration": float(d), "thrust": [float(x) for x in t]}
@@ -337,13 +358,21 @@ def show(result, as_json):
         lines.append("  switchings per thrust: " + ", ".join(
             f"{k} {v}" for k, v in info["switches"].items()))
     else:
-        lines.append(f"  switches    p = {info['switches']}, ramp {info['ramp']:g} s, "
+        p = info["switches"]
+        p = p if isinstance(p, int) else ",".join(map(str, p))
+        lines.append(f"  switches    p = {p}, ramp {info['ramp']:g} s, "
                      f"terminal error {info['terminal_error']:.1e}")
         lines.append(f"  starts      {info['starts_converged']}/{info['starts']} converged")
         lines.append("  arc  duration (s)   X      Y      Z      K      M      N")
         for i, arc in enumerate(info["arcs"]):
             lines.append(f"  {i:<4} {arc['duration']:10.4f}  " + " ".join(
                 f"{x:6.2f}" for x in arc["thrust"]))
+    if "legs" in info:
+        grid = "N" if info["method"] == "nlp" else "p"
+        lines.append(f"  leg  start (s)  duration (s)  {grid:>5}  miss at its end")
+        for k, leg in enumerate(info["legs"]):
+            lines.append(f"  {k + 1:<4} {leg['start']:9.3f}  {leg['duration']:12.3f}  "
+                         f"{leg.get('nodes', leg.get('switches')):>5}  {leg['miss']:.1e}")
     prov = info["provenance"]
     lines.append(f"  made by     auvplan {prov.get('auvplan_version')} on {prov.get('host')} "
                  f"at {prov.get('created')} (Ipopt {prov.get('ipopt_version')})")
@@ -370,17 +399,20 @@ def verify(result, tol, state_tol, as_json):
     tol = DEFAULT_TOLERANCE[res.method] if tol is None else tol
     state_tol = STATE_TOLERANCE[res.method] if state_tol is None else state_tol
     v = _verify(res)
-    ok_terminal = v.terminal_error <= tol
+    ok_terminal = v.error <= tol
     ok_limits = v.state_violation <= state_tol
     ok = ok_terminal and ok_limits
     payload = {"file": result, "terminal_error": v.terminal_error,
                "position_error": v.position_error, "attitude_error": v.attitude_error,
                "tolerance": tol, "state_violation": v.state_violation,
                "state_violation_component": v.state_violation_component,
-               "state_tolerance": state_tol, "ok": ok}
+               "state_tolerance": state_tol, "ok": ok,
+               "waypoint_miss": [float(e) for e in v.waypoint_miss]}
     line = (f"{result}: terminal error {v.terminal_error:.2e} (position "
-            f"{v.position_error:.2e} m, attitude {v.attitude_error:.2e} rad): "
-            f"{'within' if ok_terminal else 'NOT within'} {tol:g}")
+            f"{v.position_error:.2e} m, attitude {v.attitude_error:.2e} rad)"
+            + (f", waypoints missed by at most {max(v.waypoint_miss):.2e}"
+               if len(v.waypoint_miss) else "")
+            + f": {'within' if ok_terminal else 'NOT within'} {tol:g}")
     if v.state_violation > 0 or not ok_limits:
         line += (f"; state limits broken by {v.state_violation:.2e} "
                  f"({v.state_violation_component}): "
@@ -415,6 +447,12 @@ def plot(result, compare, output, pmp):
         plot_pmp(results[0], check(results[0]), out)
     else:
         plot_results(results, out)
+        if results[0].mission is not None and results[0].mission.waypoints:
+            from .plots import plot_route
+
+            route = str(Path(out).with_name(f"{Path(out).stem}-route{Path(out).suffix}"))
+            plot_route(results, route)
+            click.echo(route)
     click.echo(out)
     return EXIT_OK
 
@@ -516,7 +554,7 @@ def check_cmd(result, as_json):
     if as_json:
         click.echo(json.dumps(info, sort_keys=True))
         return EXIT_OK
-    what = f"N = {res.nodes}" if res.method == "nlp" else f"STPP_{res.switches}"
+    what = f"N = {res.nodes}" if res.method == "nlp" else f"STPP_{res.switches_text}"
     lines = [f"{result}: Pontryagin check ({what})",
              f"  Hamiltonian  mean {report.hamiltonian_mean:.6f}, relative spread "
              f"{report.hamiltonian_spread:.2e} (constant along an extremal)",
@@ -594,6 +632,7 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
     if output:
         plot_flights(rows, output, how)
     keys = ("open_loop", "closed_loop")
+    legs = any(r.mission.waypoints for r in loaded)
     if as_json:
         for r in rows:
             click.echo(json.dumps({"plan": r["plan"], "final_time": r["final_time"],
@@ -601,9 +640,11 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
         return EXIT_OK
     click.echo(f"{samples} vehicles, spread {spread:g}, current +-{current_spread:g} m/s, "
                f"lag +-{lag_spread:g}, seed {seed}: terminal position miss (m), attitude "
-               f"miss (rad), largest path deviation (m), time saturated")
+               f"miss (rad), largest path deviation (m), time saturated"
+               + (", largest waypoint miss (m)" if legs else ""))
     click.echo(f"{'plan':<12} {'mode':<12} {'T (s)':>8} {'pos med':>9} {'pos p99':>9} "
-               f"{'att med':>9} {'att p99':>9} {'path p99':>9} {'sat med':>8}")
+               f"{'att med':>9} {'att p99':>9} {'path p99':>9} {'sat med':>8}"
+               + (f" {'wp p99':>9}" if legs else ""))
     for r in rows:
         for k in keys:
             if r[k] is None:
@@ -612,7 +653,8 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
             click.echo(f"{r['plan']:<12} {k.replace('_', ' '):<12} {r['final_time']:8.3f} "
                        f"{m['position']['median']:9.2e} {m['position']['p99']:9.2e} "
                        f"{m['attitude']['median']:9.2e} {m['attitude']['p99']:9.2e} "
-                       f"{m['path']['p99']:9.2e} {m['saturation']['median']:8.2f}")
+                       f"{m['path']['p99']:9.2e} {m['saturation']['median']:8.2f}"
+                       + (f" {m['waypoint']['p99']:9.2e}" if legs else ""))
     return EXIT_OK
 
 

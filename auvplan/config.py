@@ -215,6 +215,63 @@ class Objective:
 
 
 @dataclass(frozen=True)
+class Waypoint:
+    """A partial state a mission passes (mission key ``waypoints``; docs/missions.md,
+    "Waypoints").
+
+    Attributes
+    ----------
+    state : ndarray, shape (12,)
+        The components given, NaN where free (SI units, radians).
+    within : float
+        0: pass through the given position; r > 0: within r m of it, the distance
+        taken over the position components (x, y, z) given.
+    """
+
+    state: np.ndarray
+    within: float = 0.0
+
+    @property
+    def given(self) -> np.ndarray:
+        """Indices of the components given."""
+        return np.flatnonzero(np.isfinite(self.state))
+
+    @property
+    def equal(self) -> np.ndarray:
+        """Indices of the components held equal: all given ones, less the position
+        components of a ``within`` waypoint."""
+        g = self.given
+        return g[g >= 3] if self.within > 0 else g
+
+    @property
+    def near(self) -> np.ndarray:
+        """Indices of the position components a ``within`` waypoint measures (empty
+        for one passed through)."""
+        g = self.given
+        return g[g < 3] if self.within > 0 else g[:0]
+
+    def miss(self, chi) -> float:
+        """How far a state (n_x,) misses it: the largest |chi_i - w_i| over the
+        components held equal and the distance beyond ``within`` (m, rad, m/s, rad/s)."""
+        chi = np.asarray(chi, float)
+        out = float(np.max(np.abs(chi[self.equal] - self.state[self.equal]), initial=0.0))
+        if len(self.near):
+            d = float(np.linalg.norm(chi[self.near] - self.state[self.near]))
+            out = max(out, d - self.within)
+        return max(out, 0.0)
+
+    def to_dict(self) -> dict:
+        out = {n: float(v) for n, v in zip(STATE_NAMES, self.state) if np.isfinite(v)}
+        return {**out, "within": float(self.within)} if self.within > 0 else out
+
+    def __eq__(self, other):
+        return (isinstance(other, Waypoint) and self.within == other.within
+                and np.array_equal(self.state, other.state, equal_nan=True))
+
+    __hash__ = None
+
+
+@dataclass(frozen=True)
 class Mission:
     """A minimum-time transfer of a vehicle between two states.
 
@@ -235,6 +292,8 @@ class Mission:
     current : ndarray, shape (3,)
         v_c, the water's velocity over ground in the earth frame, m/s (mission key
         ``current``; zeros: still water). The boundary states are over ground.
+    waypoints : tuple of Waypoint
+        Passed in order between the boundary states, one leg each (empty: one leg).
     source : str
         Where the mission came from (a path, or ``builtin:<name>``).
     inputs : tuple of str
@@ -255,6 +314,12 @@ class Mission:
     initial_thrust: np.ndarray = None
     thrust_reserve: float = 0.0
     tracking: TrackingSettings = TrackingSettings()
+    waypoints: tuple = ()
+
+    @property
+    def legs(self) -> int:
+        """Number of legs: one more than the waypoints."""
+        return len(self.waypoints) + 1
 
     def __post_init__(self):
         if self.initial_thrust is None:
@@ -268,6 +333,8 @@ class Mission:
             "vehicle": self.vehicle.to_dict(),
             "initial_state": dict(zip(STATE_NAMES, map(float, self.initial_state))),
             "final_state": dict(zip(STATE_NAMES, map(float, self.final_state))),
+            **({"waypoints": [w.to_dict() for w in self.waypoints]}
+               if self.waypoints else {}),
             "nlp": self.nlp.to_dict(),
             "stpp": self.stpp.to_dict(),
             **({"state_bounds": bounds} if (bounds := state_bounds_to_dict(
@@ -298,6 +365,8 @@ class Mission:
                 and np.array_equal(self.initial_thrust, other.initial_thrust)
                 and self.thrust_reserve == other.thrust_reserve
                 and self.tracking == other.tracking
+                and len(self.waypoints) == len(other.waypoints)
+                and all(a == b for a, b in zip(self.waypoints, other.waypoints))
                 and self.nlp == other.nlp and self.stpp == other.stpp)
 
     __hash__ = None
@@ -551,13 +620,48 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
         if abs(state[4]) >= MAX_BOUNDARY_PITCH:
             raise _error(doc, (key, "theta"), f"pitch {state[4]:g} rad is at or too near "
                          "+-pi/2, where the Euler angle kinematics are singular")
+    bounds = _state_bounds(doc, spec, chi0, chiT)
+    waypoints = _waypoints(doc, spec, bounds)
+    _check_legs(doc, spec, len(waypoints) + 1)
     return Mission(
         name=spec.name or default_name, vehicle=vehicle, initial_state=chi0,
-        final_state=chiT, state_bounds=_state_bounds(doc, spec, chi0, chiT),
+        final_state=chiT, state_bounds=bounds, waypoints=waypoints,
         objective=_objective(doc, spec), nlp=spec.nlp, stpp=spec.stpp, source=doc.file,
         inputs=inputs, current=np.array([spec.current.x, spec.current.y, spec.current.z]),
         initial_thrust=_initial_thrust(doc, spec, vehicle),
         thrust_reserve=float(spec.thrust_reserve), tracking=spec.tracking)
+
+
+def _waypoints(doc: yamlio.Document, spec: MissionFile, bounds) -> tuple:
+    """The mission key ``waypoints`` as :class:`Waypoint` records, each checked against
+    the state limits and the pitch singularity."""
+    out = []
+    for k, w in enumerate(spec.waypoints or ()):
+        state = np.array([np.nan if getattr(w, n) is None else getattr(w, n)
+                          for n in STATE_NAMES], float)
+        if np.isfinite(state[4]) and abs(state[4]) >= MAX_BOUNDARY_PITCH:
+            raise _error(doc, ("waypoints", k, "theta"),
+                         f"pitch {state[4]:g} rad is at or too near +-pi/2, where the "
+                         "Euler angle kinematics are singular")
+        for i in np.flatnonzero(np.isfinite(state)):
+            lo, hi = bounds[i]
+            if not lo <= state[i] <= hi and not (i < 3 and w.within):
+                raise _error(doc, ("waypoints", k, STATE_NAMES[i]),
+                             f"{state[i]:g} is outside the state limits [{lo:g}, {hi:g}]")
+        out.append(Waypoint(state, float(w.within or 0.0)))
+    return tuple(out)
+
+
+def _check_legs(doc: yamlio.Document, spec: MissionFile, legs: int) -> None:
+    """Rules of a mission with waypoints: ``stpp.leg_switches`` has one entry per leg;
+    the final-time bounds are not implemented over legs."""
+    per_leg = spec.stpp.leg_switches
+    if per_leg is not None and len(per_leg) != legs:
+        raise _error(doc, ("stpp", "leg_switches"),
+                     f"must have {legs} entries (one per leg), not {len(per_leg)}")
+    if legs > 1 and spec.final_time is not None:
+        raise _error(doc, ("final_time",), "is not implemented with waypoints (the legs' "
+                                           "durations are free)")
 
 
 def _initial_thrust(doc: yamlio.Document, spec: MissionFile, vehicle: Vehicle) -> np.ndarray:

@@ -136,6 +136,42 @@ def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
     return out if K is None else out.reshape(shape).T
 
 
+def fly_legs(model, segments, chi0, ends, rtol=1e-11, atol=1e-12) -> np.ndarray:
+    """The states where the legs of a plan end: ``segments`` flown with :func:`fly`
+    from chi0, leg l ending after segment ``ends[l] - 1``.
+
+    Parameters
+    ----------
+    ends : sequence of int, shape (legs,)
+        Cumulative segment counts, the last ``len(segments)``.
+
+    Returns
+    -------
+    ndarray, shape (legs, n_x)
+        The state at each leg's end (the last row is the final state); NaN from where
+        an integration failed.
+    """
+    out, x, a = [], np.asarray(chi0, float), 0
+    for b in ends:
+        x = fly(model, segments[a:b], x, rtol, atol) if b > a else x.copy()
+        out.append(x)
+        a = b
+    return np.array(out)
+
+
+def leg_ends(result) -> np.ndarray:
+    """Cumulative segment counts of :func:`plan_segments` at the end of every leg of a
+    result, shape (legs,)."""
+    segments = plan_segments(result)
+    legs = getattr(result, "legs", None) or ()
+    if len(legs) < 2:
+        return np.array([len(segments)])
+    # a leg ends at a segment boundary: the one nearest each leg's end time
+    bounds = np.concatenate([[0.0], np.cumsum([s[0] for s in segments])])
+    times = np.array([leg.start + leg.duration for leg in legs])
+    return np.array([int(np.argmin(np.abs(bounds - t))) for t in times])
+
+
 def plan_segments(result):
     """The control of a result as (duration, tau_start, tau_end) segments."""
     if result.method == "nlp":

@@ -295,6 +295,7 @@ def write_nlp(path, result, attrs=None) -> Path:
             fh.attrs["diagnosis"] = result.diagnosis
         fh.attrs["nodes"] = result.nodes
         fh.attrs["wall_time"] = result.wall_time
+        _write_legs(fh, result)
         _trajectory(fh, result)
         fh.attrs["start"] = result.start
         fh.attrs["stiffness"] = float(result.stiffness)
@@ -345,7 +346,9 @@ def write_stpp(path, result, attrs=None) -> Path:
     """
     with atomic_h5(path) as fh:
         _common_attrs(fh, result, "stpp", attrs)
-        fh.attrs["switches"] = int(result.switches)
+        fh.attrs["switches"] = (int(result.switches) if np.ndim(result.switches) == 0
+                                else [int(q) for q in result.switches])
+        _write_legs(fh, result)
         fh.attrs["terminal_error"] = float(result.terminal_error)
         fh.attrs["nlp_final_time"] = float(result.nlp_final_time)
         fh.attrs["wall_time"] = result.wall_time
@@ -381,6 +384,30 @@ def write_stpp(path, result, attrs=None) -> Path:
             m.attrs["description"] = ("Ipopt's multipliers y of x(t_f) = chi_T (L = t_f + "
                                       "y^T x(t_f)); the costate at t_f is -y")
     return Path(path)
+
+
+def _write_legs(fh, result):
+    """``/legs``: one row per leg (start, duration, miss, nodes, switches; docs/format.md)."""
+    from .result import Leg
+
+    if not result.legs:
+        return
+    d = _write_records(fh, "legs", result.legs, Leg)
+    d.attrs["units"] = "start, duration: s; miss: the state's units (m for positions)"
+    d.attrs["description"] = ("one row per leg, in order; miss: how far the re-flown plan "
+                              "misses the leg's waypoint (the final state for the last)")
+
+
+def _read_legs(fh) -> list:
+    from .result import Leg
+
+    return _read_records(fh["legs"], Leg) if "legs" in fh else []
+
+
+def _switches(value):
+    """``switches`` as stored: one p, or p per leg."""
+    value = np.asarray(value)
+    return int(value) if value.ndim == 0 else tuple(int(v) for v in value)
 
 
 def _text(ds) -> str:
@@ -442,7 +469,7 @@ def read_nlp(path):
             diagnosis=str(fh.attrs.get("diagnosis", "")),
             warnings=[str(w) for w in fh.attrs.get("warnings", ()) if str(w)],
             start=str(fh.attrs.get("start", "")),
-            stiffness=float(fh.attrs.get("stiffness", np.nan)))
+            stiffness=float(fh.attrs.get("stiffness", np.nan)), legs=_read_legs(fh))
 
 
 def _open(path):
@@ -471,7 +498,8 @@ def read_stpp(path):
         guess = fh["stpp/initial_guess"]
         return StppResult(
             status=str(fh.attrs["status"]), final_time=T,
-            switches=int(fh.attrs["switches"]), durations=base["arcs/duration"][()],
+            switches=_switches(fh.attrs["switches"]), durations=base["arcs/duration"][()],
+            legs=_read_legs(fh),
             thrusts=base["arcs/thrust"][()], ramp=float(base["arcs/ramp"][()]),
             ramps=base["arcs/ramps"][()] if "arcs/ramps" in base else None,
             terminal_error=float(fh.attrs["terminal_error"]), time=traj["time"][()],

@@ -10,8 +10,8 @@ by a factor from [1 - lag_spread, 1 + lag_spread]. All K vehicles are flown in o
 DOP853 integration through the batched vehicle model (the one physics), open loop (the
 plan's command) or closed loop (:mod:`auvplan.tracking`'s saturated LQR), segment by
 segment of the plan. Reported per plan and mode: the terminal position miss (m) and
-attitude miss (max |angle error|, rad), the largest distance from the reference path
-(m), the fraction of time some thruster saturates, and the energy used (J), each as
+attitude miss (max |angle error|, rad), the largest miss of a waypoint (a mission with
+waypoints), the largest distance from the reference path (m), the fraction of time some thruster saturates, and the energy used (J), each as
 median, p90 and p99 over the vehicles.
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .flight import command_at, plan_segments
+from .flight import command_at, leg_ends, plan_segments
 from .model import VehicleModel
 from .parallel import map_forked
 from .problem import Problem
@@ -84,7 +84,9 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
         ``position``, ``attitude``, ``path`` (m, rad, m; (K,) each), ``saturation``
         (fraction of the samples at which the feedback asks some thruster for more than
         :data:`SATURATION` of its range beyond a bound, (K,); 0 open loop),
-        ``energy`` (J, (K,)) and ``paths`` ((SAMPLES, 3, K) positions over time).
+        ``energy`` (J, (K,)), ``waypoint`` (the largest miss of the mission's
+        waypoints, :meth:`auvplan.config.Waypoint.miss`, (K,); 0 without waypoints)
+        and ``paths`` ((SAMPLES, 3, K) positions over time).
     """
     problem = Problem.from_mission(result.mission)
     model = VehicleModel.batch(vehicles, currents)
@@ -97,7 +99,11 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
     y = np.repeat(np.asarray(problem.chi0, float)[:, None], K, axis=1).ravel()
     ts, ys = [], []
     t0 = 0.0
-    for dur, ua, ub in segments:
+    ends = set(int(e) for e in leg_ends(result)[:-1])   # the waypoints' segments
+    at_waypoints = []
+    for i, (dur, ua, ub) in enumerate(segments):
+        if i in ends:   # the state where a leg ends (before segment i)
+            at_waypoints.append(y.reshape(nx, K).copy())
         if dur <= 0:
             continue
         ua, ub = np.asarray(ua, float), np.asarray(ub, float)
@@ -123,6 +129,9 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
         y = sol.y[:, -1]
         t0 += dur
     final = y.reshape(nx, K)
+    misses = [[w.miss(X[:, k]) for k in range(K)]
+              for w, X in zip(problem.waypoints, at_waypoints)]
+    waypoint = np.max(misses, axis=0) if misses else np.zeros(K)
     d = final[: len(problem.chiT)] - problem.chiT[:, None]
     tt = np.concatenate(ts) if ts else np.zeros(0)
     states = (np.concatenate(ys, axis=1) if ys else np.zeros((nx * K, 0))).reshape(nx, K, -1)
@@ -147,7 +156,7 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
     return {"position": np.linalg.norm(d[:3], axis=0), "attitude": np.abs(d[3:6]).max(axis=0),
             "path": path.max(axis=0) if tt.size else np.full(K, np.nan),
             "saturation": saturated.mean(axis=0) if tt.size else np.zeros(K),
-            "energy": energy, "paths": states[:3].transpose(2, 0, 1)}
+            "energy": energy, "waypoint": waypoint, "paths": states[:3].transpose(2, 0, 1)}
 
 
 def summarise(values) -> dict:
@@ -190,7 +199,8 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
             raw = {k: np.concatenate([p[k] for p in parts], axis=-1) for k in parts[0]}
             row["raw"][mode] = raw
             row[mode] = {k: summarise(raw[k]) for k in ("position", "attitude", "path",
-                                                         "saturation", "energy")}
+                                                         "saturation", "energy",
+                                                         "waypoint")}
         row.setdefault("closed_loop", None)
         rows.append(row)
     return rows
@@ -206,7 +216,7 @@ def _map(fn, chunks, jobs, scheduler):
 
 
 def _label(res) -> str:
-    return f"NLP N={res.nodes}" if res.method == "nlp" else f"STPP_{res.switches}"
+    return f"NLP N={res.nodes}" if res.method == "nlp" else f"STPP_{res.switches_text}"
 
 
 def plot(rows, path, how: Perturbation):

@@ -12,7 +12,7 @@ def _label(result) -> str:
     if result.method == "nlp":
         return f"NLP N={result.nodes} (T={result.final_time:.3f} s)"
     ramp = f", ramp {result.ramp:g} s" if result.ramp else ""
-    return f"STPP$_{result.switches}$ (T={result.final_time:.3f} s{ramp})"
+    return f"STPP$_{{{result.switches_text}}}$ (T={result.final_time:.3f} s{ramp})"
 
 
 def _control_steps(result):
@@ -82,6 +82,7 @@ def plot_results(results, path, title=None):
         for i, ax in enumerate(state_axes[:3]):
             ax.plot(t, results[0].state[0, i] + vc[i] * t, color="0.5", ls=":", lw=1.2,
                     label=f"drift with the current ({vc[0]:g}, {vc[1]:g}, {vc[2]:g}) m/s")
+    _mark_waypoints(results[0], state_axes)
     for i, ax in enumerate(state_axes):
         name = _GREEK.get(STATE_NAMES[i], STATE_NAMES[i])
         ax.set_ylabel(f"{name} ({STATE_UNITS[i]})")
@@ -102,6 +103,84 @@ def plot_results(results, path, title=None):
              if np.any(vc) else "")
     fig.suptitle(title or f"mission {mission.name}: states over ground (rows 1-4) and "
                           f"controls (below, bounds and state limits dashed{water})")
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def _mark_waypoints(result, state_axes):
+    """The legs' ends as dotted vertical lines, and each waypoint's given components
+    as black diamonds at the time the plan reaches it."""
+    legs = getattr(result, "legs", None) or ()
+    waypoints = result.mission.waypoints if result.mission is not None else ()
+    for leg, w in zip(legs[:-1], waypoints):
+        t = leg.start + leg.duration
+        for i, ax in enumerate(state_axes):
+            ax.axvline(t, color="0.6", ls=":", lw=0.8)
+            if np.isfinite(w.state[i]):
+                ax.plot([t], [w.state[i]], "kD", ms=4)
+
+
+def plot_route(results, path, title=None):
+    """The route of one or more results: a plan view (east y across, north x up) and
+    the depth profile z(t) (down is down), the waypoints marked (a circle of radius r
+    for one passed ``within`` r), and each leg's duration.
+
+    Parameters
+    ----------
+    results : list of NlpResult or StppResult
+        Of one mission (the first one's waypoints are drawn).
+    path : str or Path or None
+        PNG, PDF or SVG, by extension (None: not saved).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two axes: the plan view and the depth profile.
+    """
+    mission = results[0].mission
+    fig = figure(figsize=(12, 5.5))
+    plan, depth = fig.subplots(1, 2, width_ratios=(1.1, 1.0))
+    for result in results:
+        label = _label(result)
+        line = plan.plot(result.state[:, 1], result.state[:, 0], lw=1.4, label=label)[0]
+        depth.plot(result.time, result.state[:, 2], lw=1.4, color=line.get_color(),
+                   label=label)
+        for leg in (getattr(result, "legs", None) or ())[:-1]:
+            depth.axvline(leg.start + leg.duration, color=line.get_color(), ls=":", lw=0.8)
+    ends = [mission.initial_state, *[w.state for w in mission.waypoints],
+            mission.final_state]
+    for k, state in enumerate(ends):
+        x, y = state[0], state[1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        inner = 0 < k < len(ends) - 1
+        plan.plot([y], [x], "kD" if inner else "ks", ms=6)
+        plan.annotate("start" if k == 0 else "end" if not inner else f"W{k}", (y, x),
+                      textcoords="offset points", xytext=(6, 6), fontsize=9)
+        if inner and mission.waypoints[k - 1].within > 0:
+            from matplotlib.patches import Circle
+
+            plan.add_patch(Circle((y, x), mission.waypoints[k - 1].within, fill=False,
+                                  ls="--", color="k", lw=0.8))
+    for i, limit in enumerate(mission.state_bounds[2]):
+        if np.isfinite(limit):
+            depth.axhline(limit, color="k", ls="--", lw=0.8)
+    legs = getattr(results[0], "legs", None) or ()
+    if len(legs) > 1:
+        plan.set_title("legs: " + ", ".join(f"{leg.duration:.1f}" for leg in legs) + " s",
+                       fontsize=9)
+    plan.set_xlabel("y, east (m)")
+    plan.set_ylabel("x, north (m)")
+    plan.set_aspect("equal", adjustable="datalim")
+    plan.grid(alpha=0.3)
+    plan.legend(fontsize=8, loc="best")
+    depth.set_xlabel("time (s)")
+    depth.set_ylabel("z, depth (m)")
+    depth.invert_yaxis()
+    depth.grid(alpha=0.3)
+    fig.suptitle(title or f"mission {mission.name}: plan view (waypoints W1...) and depth "
+                          f"profile (legs' ends dotted)")
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

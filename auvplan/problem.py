@@ -47,6 +47,7 @@ class Problem:
     power: np.ndarray = None
     rate_limit: np.ndarray = None       # (n_u,), inf: none; the commands' fastest change
     initial_thrust: np.ndarray = None   # (n_u,): where the lag and the rates start
+    waypoints: tuple = ()               # config.Waypoint, passed in order: one leg each
 
     def __post_init__(self):
         if self.power is None:
@@ -58,6 +59,44 @@ class Problem:
             object.__setattr__(self, "rate_limit", np.full(len(self.tau_min), np.inf))
         if self.initial_thrust is None:
             object.__setattr__(self, "initial_thrust", np.zeros(len(self.tau_min)))
+
+    @property
+    def legs(self) -> int:
+        """Number of legs, one more than the waypoints (docs/methods.md, "Waypoints")."""
+        return len(self.waypoints) + 1
+
+    def junctions(self) -> np.ndarray:
+        """Guesses of the state at the legs' ends, shape (legs + 1, n_x): chi_0, the
+        waypoints, chi_T. A component a waypoint leaves free is interpolated linearly
+        (in the leg count) between the nearest ends that give it; the thrusts of a
+        lagged vehicle are held at their initial values."""
+        nx = len(self.chi0)
+        rows = np.full((self.legs + 1, nx), np.nan)
+        rows[0] = self.chi0
+        rows[-1, :len(self.chiT)] = self.chiT
+        rows[-1, len(self.chiT):] = self.chi0[len(self.chiT):]
+        for k, w in enumerate(self.waypoints):
+            rows[k + 1, :12] = w.state
+            rows[k + 1, 12:] = self.chi0[12:]
+        s = np.arange(self.legs + 1, dtype=float)
+        for i in range(nx):
+            known = np.isfinite(rows[:, i])
+            rows[:, i] = np.interp(s, s[known], rows[known, i])
+        return rows
+
+    def leg(self, start, end) -> "Problem":
+        """The one-leg problem from the state ``start`` to ``end`` (n_x or 12), e.g.
+        between two rows of :meth:`junctions` (for time estimates)."""
+        import dataclasses
+
+        return dataclasses.replace(self, chi0=np.asarray(start, float),
+                                   chiT=np.asarray(end, float)[:len(self.chiT)],
+                                   waypoints=())
+
+    def waypoint_miss(self, states) -> np.ndarray:
+        """How far the states at the legs' inner ends (legs - 1, n_x) miss the
+        waypoints (:meth:`auvplan.config.Waypoint.miss`), shape (legs - 1,)."""
+        return np.array([w.miss(x) for w, x in zip(self.waypoints, states)], float)
 
     @property
     def is_time_optimal(self) -> bool:
@@ -124,7 +163,8 @@ class Problem:
                    final_time_bounds=tuple(obj.final_time),
                    power=np.asarray(v.power_coefficient, float),
                    rate_limit=np.asarray(v.rate_limit, float),
-                   initial_thrust=np.asarray(mission.initial_thrust, float))
+                   initial_thrust=np.asarray(mission.initial_thrust, float),
+                   waypoints=tuple(getattr(mission, "waypoints", ())))
 
     def rhs(self, chi, tau):
         """chi' = f(chi) + G tau, on any argument type the model accepts."""

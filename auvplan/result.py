@@ -71,6 +71,34 @@ class StppStartOutcome:
 
 
 @dataclass
+class Leg:
+    """One leg of a plan: from a waypoint (or the initial state) to the next (or the
+    final state); written to and read from ``/legs`` (docs/format.md).
+
+    Attributes
+    ----------
+    start : float
+        s from the plan's start.
+    duration : float
+        s.
+    miss : float
+        How far the re-flown plan misses the leg's end: the waypoint
+        (:meth:`auvplan.config.Waypoint.miss`) or, for the last leg, the final state
+        (max |chi - chi_T|), in the state's units.
+    nodes : int
+        NLP: the leg's grid intervals (0 for STPP).
+    switches : int
+        STPP: the leg's switching times p_l (-1 for the NLP).
+    """
+
+    start: float
+    duration: float
+    miss: float = float("nan")
+    nodes: int = 0
+    switches: int = -1
+
+
+@dataclass
 class LevelStats:
     """One grid level of an NLP solve (one Ipopt run, or the best of the cold starts).
 
@@ -122,6 +150,7 @@ class LevelStats:
     flight_error: float = float("nan")
     smoothing: float = 0.0
     smoothing_cost: float = 0.0
+    leg_nodes: tuple = ()
 
 
 @dataclass
@@ -168,10 +197,18 @@ class Result:
     state_violation: float = field(default=0.0, kw_only=True)
     energy: float = field(default=float("nan"), kw_only=True)
     tracker: object = field(default=None, kw_only=True, repr=False)  # its feedback, if tracked
+    legs: list = field(default_factory=list, kw_only=True)   # Leg, one per leg
 
     @property
     def converged(self) -> bool:
         return self.status in CONVERGED
+
+    @property
+    def leg_durations(self) -> np.ndarray:
+        """T_l of every leg, s (one leg: the final time)."""
+        if not self.legs:
+            return np.array([self.final_time])
+        return np.array([leg.duration for leg in self.legs], float)
 
     @property
     def mission_name(self) -> str:
@@ -247,8 +284,8 @@ class StppResult(Result):
         ``infeasible`` or ``error``.
     final_time : float
         t_f = sum(durations) + p ramp, s.
-    switches : int
-        p.
+    switches : int or tuple of int
+        p (of every leg), or p_l per leg.
     durations : ndarray, shape (p + 1,)
         Durations of the constant arcs, s.
     thrusts : ndarray, shape (p + 1, 6)
@@ -290,19 +327,25 @@ class StppResult(Result):
         return sum(s.status in CONVERGED for s in self.starts)
 
     @property
+    def switches_text(self) -> str:
+        """p as written on the command line: ``3``, or ``2,3,2`` per leg."""
+        return (str(self.switches) if np.ndim(self.switches) == 0
+                else ",".join(map(str, self.switches)))
+
+    @property
     def message(self) -> str:
         if self.converged:
             gap = ""
             if np.isfinite(self.nlp_final_time):
                 gap = f", {100 * (self.final_time / self.nlp_final_time - 1):+.2f} % vs NLP"
-            return (f"T = {self.final_time:.6f} s ({self.status}, p = {self.switches}"
+            return (f"T = {self.final_time:.6f} s ({self.status}, p = {self.switches_text}"
                     f"{gap}, {self.starts_converged}/{len(self.starts)} starts converged, "
                     f"terminal error {self.terminal_error:.1e})")
         if self.status == "infeasible" and self.diagnosis:
-            return f"the mission is infeasible, STPP_{self.switches} was not tried: " \
+            return f"the mission is infeasible, STPP_{self.switches_text} was not tried: " \
                    f"{self.diagnosis}"
         if any(s.status in CONVERGED for s in self.starts):
-            return (f"STPP_{self.switches} breaks the state limits between its path "
+            return (f"STPP_{self.switches_text} breaks the state limits between its path "
                     f"samples by {self.state_violation:.2e} (raise stpp.path_samples)")
-        return (f"STPP_{self.switches} did not converge from any of {len(self.starts)} "
+        return (f"STPP_{self.switches_text} did not converge from any of {len(self.starts)} "
                 f"starts: status {self.status}")

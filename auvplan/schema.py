@@ -127,6 +127,7 @@ def _default(info) -> str:
 _ORDER = (("mission", "Mission file"), ("vehicle", "Vehicle file"),
           ("thruster", "A thruster (vehicle key `thrusters`)"),
           ("state", "A boundary state (`initial_state`, `final_state`)"),
+          ("waypoint", "A waypoint (mission key `waypoints`)"),
           ("state_bounds", "State limits (`state_bounds`)"),
           ("current", "An ocean current (`current`)"),
           ("objective", "Objective weights (`objective`)"),

@@ -209,6 +209,32 @@ class State(Section):
                      in zip(STATE_NAMES, _STATE_MEANING, STATE_UNITS)})
 
 
+class Waypoint(Section):
+    """A point a mission passes between its initial and final states (mission key
+    ``waypoints``, docs/missions.md, "Waypoints"): a partial state, the components not
+    given free there; with ``within``, the position components given need only come
+    within that distance of the given point."""
+
+    __annotations__ = {**{name: Optional[Real] for name in STATE_NAMES},
+                       "within": Optional[Positive]}
+    locals().update({name: setting(None, meaning, unit) for name, meaning, unit
+                     in zip(STATE_NAMES, _STATE_MEANING, STATE_UNITS)})
+    within: Optional[Positive] = setting(
+        None, "pass within this distance of the position given (over the position "
+              "components given) instead of through it", "m")
+
+    @model_validator(mode="after")
+    def _something_given(self):
+        given = [n for n in STATE_NAMES if getattr(self, n) is not None]
+        if not given:
+            raise _custom("gives no state component (give any of x, y, z, phi, theta, "
+                          "psi, u, v, w, p, q, r)")
+        if self.within is not None and not set(given) & {"x", "y", "z"}:
+            raise _custom("within needs a position component (x, y or z) to measure the "
+                          "distance from")
+        return self
+
+
 #: A state limit [lo, hi], None (null) for an open side.
 Bound = Annotated[tuple[Optional[Real], ...], Len(2, 2)]
 
@@ -344,7 +370,11 @@ class StppSettings(Section):
     docs/methods.md)."""
 
     switches: Annotated[Whole, Field(ge=1, le=MAX_SWITCHES)] = setting(
-        3, "p, the number of switching times (p + 1 arcs)")
+        3, "p, the number of switching times (p + 1 arcs), of every leg")
+    leg_switches: Optional[Annotated[tuple[Annotated[Whole, Field(ge=1, le=MAX_SWITCHES)],
+                                           ...], Len(1)]] = setting(
+        None, "p of each leg of a mission with waypoints (instead of switches for every "
+              "leg)")
     starts: Annotated[Whole, Field(ge=1)] = setting(4, "deterministic multi-starts")
     ramp: NonNegative = setting(0.0, "duration of the linear thrust ramps at the "
                                      "junctions (0: jumps)", "s")
@@ -394,6 +424,9 @@ class MissionFile(Section):
                                        "this file) or the vehicle inline")
     initial_state: State = setting(State(), "chi_0 (components not given are 0)")
     final_state: State = setting(description="chi_T (components not given are 0)")
+    waypoints: Optional[tuple[Waypoint, ...]] = setting(
+        None, "partial states passed in order between initial_state and final_state, "
+              "one leg of the plan each (docs/missions.md, \"Waypoints\")")
     state_bounds: Optional[StateBounds] = setting(None, "limits along the transfer")
     current: Current = setting(Current(), "the water's velocity over ground (default: "
                                           "still water)")
@@ -451,7 +484,7 @@ class MissionFile(Section):
 
 #: The declared sections, by the name the command line and the docs use.
 SECTIONS = {"vehicle": VehicleFile, "thruster": Thruster, "mission": MissionFile,
-            "state": State, "state_bounds": StateBounds, "current": Current,
+            "state": State, "waypoint": Waypoint, "state_bounds": StateBounds, "current": Current,
             "objective": Weights,
             "nlp": NlpSettings, "stpp": StppSettings, "tracking": TrackingSettings}
 

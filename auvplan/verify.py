@@ -2,7 +2,7 @@
 
 The stored control is flown with DOP853 from the stored initial state
 (:mod:`auvplan.flight`), and the state reached at the final time is compared with the
-target. For an STPP plan this checks the shooting (errors ~1e-9 or better); for an NLP
+target, the states at the legs' ends with the waypoints. For an STPP plan this checks the shooting (errors ~1e-9 or better); for an NLP
 control it measures the error of Heun's scheme on that grid.
 """
 from __future__ import annotations
@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .flight import DEFAULT_TOLERANCE, STATE_TOLERANCE, dense_violation, fly, plan_segments
+from .flight import (DEFAULT_TOLERANCE, STATE_TOLERANCE, dense_violation, fly_legs, leg_ends,
+                     plan_segments)
 from .problem import Problem
 
 __all__ = ["DEFAULT_TOLERANCE", "STATE_TOLERANCE", "Verification", "verify"]
@@ -35,6 +36,9 @@ class Verification:
         (0 without limits), in the component's units.
     state_violation_component : str
         The state component where it occurs ("" if none).
+    waypoint_miss : ndarray, shape (legs - 1,)
+        How far the re-flown states at the legs' inner ends miss the waypoints
+        (:meth:`auvplan.config.Waypoint.miss`).
     """
 
     terminal_error: float
@@ -43,6 +47,14 @@ class Verification:
     final_state: np.ndarray
     state_violation: float = 0.0
     state_violation_component: str = ""
+    waypoint_miss: np.ndarray = None
+
+    @property
+    def error(self) -> float:
+        """The largest of the terminal error and the waypoint misses: what
+        ``auvplan verify`` holds against its tolerance."""
+        inner = self.waypoint_miss if self.waypoint_miss is not None else ()
+        return float(max([self.terminal_error, *inner]))
 
 
 def verify(result, problem: Problem | None = None) -> Verification:
@@ -58,11 +70,14 @@ def verify(result, problem: Problem | None = None) -> Verification:
         violation, component, xf = dense_violation(problem, segments, chi0)
         if not np.all(np.isfinite(xf)):
             violation, component = 0.0, ""  # the terminal error reports the failure
-    else:
-        xf = fly(problem.model, segments, chi0)
+    ends = leg_ends(result)
+    states = fly_legs(problem.model, segments, chi0, ends)
+    if not len(problem.state_limited):
+        xf = states[-1]
     xf = xf[:len(problem.chiT)]   # a lagged thrust's final value is free
     err = np.abs(xf - problem.chiT)
     return Verification(terminal_error=float(np.max(err)),
                         position_error=float(np.linalg.norm(xf[:3] - problem.chiT[:3])),
                         attitude_error=float(np.max(err[3:6])), final_state=xf,
-                        state_violation=violation, state_violation_component=component)
+                        state_violation=violation, state_violation_component=component,
+                        waypoint_miss=problem.waypoint_miss(states[:-1]))

@@ -14,6 +14,9 @@ from auvplan.nlp.method import solve_nlp, straight_line
 from auvplan.problem import Problem
 from conftest import CONFIGS
 
+#: two waypoints, one passed within a distance (its row sum (x - w)^2 <= r^2 is checked)
+WAYPOINTS = "../tests/data/waypoint_within.yaml"
+
 
 def nl_functions(compiled):
     x, f, g = compiled._x, compiled._f, compiled._g
@@ -27,7 +30,7 @@ def nl_functions(compiled):
 @pytest.mark.parametrize("mission_file,smoothing,energy", [
     ("paper_mission.yaml", 0.0, False), ("survey_dive_turn.yaml", 0.0, False),
     ("paper_mission.yaml", 0.37, False), ("paper_mission.yaml", 0.37, True),
-    ("octo_survey_limited.yaml", 0.0, True)])
+    ("octo_survey_limited.yaml", 0.0, True), (WAYPOINTS, 0.37, False)])
 def test_map_backend_evaluates_the_nl_model(mission_file, smoothing, energy):
     import dataclasses
 
@@ -35,14 +38,17 @@ def test_map_backend_evaluates_the_nl_model(mission_file, smoothing, energy):
     if energy:  # J = 0.5 T + 2 E, T <= 20 s (docs/model.md section 4)
         problem = dataclasses.replace(problem, time_weight=0.5, energy_weight=2.0,
                                       final_time_bounds=(-np.inf, 20.0))
-    N = 50
-    m = tr.build_model(problem, N, smoothing)
+    nodes = (50,) if problem.legs == 1 else (20, 13, 17)   # legs: each its own grid
+    N = sum(nodes)
+    m = tr.build_model(problem, nodes, smoothing)
     rng = np.random.default_rng(31)
-    chi = straight_line(problem, N) + rng.normal(scale=0.2, size=(N + 1, 12))
+    chi = straight_line(problem, nodes) + rng.normal(scale=0.2, size=(N + 1, 12))
     chi[0], chi[-1] = problem.chi0, problem.chiT
-    tr.initialise(m, 11.0, chi, rng.uniform(problem.tau_min, problem.tau_max, (N, len(problem.tau_min))))
+    durations = 11.0 * np.asarray(nodes) / N * rng.uniform(0.7, 1.3, len(nodes))
+    tr.initialise(m, durations, chi,
+                  rng.uniform(problem.tau_min, problem.tau_max, (N, len(problem.tau_min))))
     nl = get_backend("casadi").compile_model(m, {})
-    fast = get_backend("casadi-map").compile(problem, N, {}, smoothing=smoothing)
+    fast = get_backend("casadi-map").compile(problem, nodes, {}, smoothing=smoothing)
     # permutations between the two variable and constraint orders, by Pyomo identity
     variables, constraints = pyomo_order(m)
     pos = {id(v): i for i, v in enumerate(nl.info.variables)}
@@ -65,7 +71,7 @@ def test_map_backend_evaluates_the_nl_model(mission_file, smoothing, energy):
     assert ff == pytest.approx(float(f_nl[0]), rel=1e-13)
     np.testing.assert_allclose(dff, df_nl[perm_x], rtol=0, atol=1e-12)
     tau = x_fast[fast._tau].reshape(N, len(problem.tau_min))
-    T = x_fast[0]
+    T = float(np.sum(x_fast[:len(nodes)]))
     rest = ff - problem.time_weight * T
     if energy:  # b E with E = sum_k h P(u_k), P from problem.energy_rate (numpy)
         E = problem.energy(np.full(N, T / N), tau)

@@ -103,7 +103,7 @@ def test_solution_loaded_back_is_what_ipopt_returned():
     assert report.converged
     loaded = np.array([v.value for v in compiled.info.variables])
     np.testing.assert_array_equal(loaded, compiled.last_x)
-    assert m.T.value == pytest.approx(report.objective, rel=1e-15)
+    assert m.T[0].value == pytest.approx(report.objective, rel=1e-15)
     assert len(m.dual) == 12 * N  # one multiplier per defect
 
 

@@ -80,7 +80,7 @@ def test_ten_megabyte_file_is_refused(tmp_path, monkeypatch, no_solve):
 @pytest.mark.parametrize("args,fragment", [
     (["stpp", "--switches", "0"], "must be at least 1, not 0"),
     (["stpp", "--switches", "-1"], "must be at least 1, not -1"),
-    (["stpp", "--switches", "a"], "'a' is not a valid integer"),
+    (["stpp", "--switches", "a"], "must be switch counts separated by commas, not 'a'"),
     (["stpp", "--switches", "100"], "must be at most 50, not 100"),
     (["nlp", "--nodes", "1"], "must be at least 2, not 1"),
     (["nlp", "--refine", "100,50"], "grid sizes must increase"),
@@ -158,7 +158,7 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
 
     def singular(problem, N):
         chi = line(problem, N)
-        chi[N // 2, 4] = np.nan
+        chi[len(chi) // 2, 4] = np.nan
         return chi
 
     monkeypatch.setattr(method, "straight_line", singular)

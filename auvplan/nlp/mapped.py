@@ -117,7 +117,7 @@ def _step_function(model, k):
     chi_k1 = ca.SX.sym("chi_k1", nx)
     T = ca.SX.sym("T")
     inv_N = ca.SX.sym("inv_N")
-    symbols = {id(model.T): T, id(model.inv_N): inv_N}
+    symbols = {id(model.T[0]): T, id(model.inv_N[0]): inv_N}  # interval k is in leg 0
     for i in range(nx):
         symbols[id(model.chi[k, i])] = chi_k[i]
         symbols[id(model.chi[k + 1, i])] = chi_k1[i]
@@ -132,8 +132,9 @@ def _step_function(model, k):
 
 
 def _local_rank(nx: int, nu: int) -> np.ndarray:
-    """Rank of each local unknown z = (chi_k, tau_k, chi_k1, T) in the global ordering
-    (T, chi_0..chi_N, tau_0..tau_N-1) of :class:`_MapCompiled`: the same for every k."""
+    """Rank of each local unknown z = (chi_k, tau_k, chi_k1, T_l) in the global ordering
+    (T_0..T_L-1, chi_0..chi_N, tau_0..tau_N-1) of :class:`_MapCompiled`: the same for
+    every k (the durations come first)."""
     return np.array(list(range(nx)) + [10 * nx + j for j in range(nu)]
                     + [nx + i for i in range(nx)] + [-1])
 
@@ -189,6 +190,8 @@ class _Step(NamedTuple):
     chi0_bounds: np.ndarray     # (n_x, 2), the first node's
     chi_bounds: np.ndarray      # (n_x, 2), an interior node's
     chiN_bounds: np.ndarray     # (n_x, 2), the last node's
+    junction_bounds: np.ndarray  # (legs - 1, n_x, 2), the waypoints' nodes'
+    near: tuple                 # per waypoint with ``within``: (q, components, centre, r)
 
 
 def _bounds(var) -> tuple:
@@ -198,12 +201,15 @@ def _bounds(var) -> tuple:
 
 def step_model(problem) -> _Step:
     """Build the problem's Pyomo model on two intervals (cached per problem) and read
-    the step, its derivative kernels and the variables' bounds from it."""
+    the step, its derivative kernels and the variables' bounds from it (with
+    waypoints: one interval more per leg, whose end nodes give the waypoints' bounds)."""
     key = id(problem)
     cached = _STEPS.get(key)
     if cached is not None and cached[0] is problem:
         return cached[1]
-    model = tr.build_model(problem, 2)
+    legs = getattr(problem, "legs", 1)
+    model = tr.build_model(problem, (2,) + (1,) * (legs - 1))
+    ends = tr.junction_nodes(model.nodes)
     nx, nu = model.nx, model.nu
     step = _step_function(model, 1)
     # the repeated block: interval 0, read from the model with its own variables, must
@@ -214,24 +220,43 @@ def step_model(problem) -> _Step:
     if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
                        atol=1e-14):
         raise SolverError("interval 0 of the model is not the same block as interval 1")
-    out = _Step(kernels=_step_derivatives(step, nx, nu), T_bounds=_bounds(model.T),
+    # the within rows sum_i (chi_i - w_i)^2 <= r^2, read from the model's constraints
+    near = []
+    if hasattr(model, "near"):
+        for q in model.near:
+            w = problem.waypoints[q]
+            near.append((q, w.near.copy(), w.state[w.near].copy(),
+                         float(pe.value(model.near[q].upper))))
+    out = _Step(kernels=_step_derivatives(step, nx, nu), T_bounds=_bounds(model.T[0]),
                 tau_bounds=np.array([_bounds(model.tau[0, j]) for j in range(nu)]),
                 chi0_bounds=np.array([_bounds(model.chi[0, i]) for i in range(nx)]),
                 chi_bounds=np.array([_bounds(model.chi[1, i]) for i in range(nx)]),
-                chiN_bounds=np.array([_bounds(model.chi[2, i]) for i in range(nx)]))
+                chiN_bounds=np.array([_bounds(model.chi[model.N, i]) for i in range(nx)]),
+                junction_bounds=np.array([[_bounds(model.chi[int(k), i]) for i in range(nx)]
+                                          for k in ends[1:-1]]).reshape(legs - 1, nx, 2),
+                near=tuple(near))
     _STEPS.clear()  # one problem at a time is enough (levels of one solve)
     _STEPS[key] = (problem, out)
     return out
 
 
 def pyomo_order(model) -> tuple:
-    """The Pyomo variables and defect constraints of a full model in the order of the
-    mapped backend's unknowns (T, chi_0..chi_N, tau_0..tau_N-1, row by row) and
-    constraints (defect k, component i), for loading its point into the model."""
+    """The Pyomo variables and constraints of a full model in the order of the mapped
+    backend's unknowns (T_0..T_L-1, chi_0..chi_N, tau_0..tau_N-1, row by row) and rows
+    (defect k, component i; the rate rows, up and down per interval and control; the
+    waypoints' within rows), for loading its point into the model."""
     N, nx = model.N, model.nx
-    variables = [model.T] + [model.chi[k, i] for k in range(N + 1) for i in range(nx)] \
+    variables = [model.T[l] for l in range(len(model.nodes))] \
+        + [model.chi[k, i] for k in range(N + 1) for i in range(nx)] \
         + [model.tau[k, j] for k in range(N) for j in range(model.nu)]
-    return variables, [model.defect[k, i] for k in range(N) for i in range(nx)]
+    rows = [model.defect[k, i] for k in range(N) for i in range(nx)]
+    if hasattr(model, "rate_up"):
+        rated = sorted({j for _, j in model.rate_up})
+        rows += [c[k, j] for k in range(N) for j in rated
+                 for c in (model.rate_up, model.rate_down)]
+    if hasattr(model, "near"):
+        rows += [model.near[q] for q in model.near]
+    return variables, rows
 
 
 class MapBackend(Backend):
@@ -248,13 +273,12 @@ class MapBackend(Backend):
     name = "casadi-map"
 
     def compile(self, problem, N, options, smoothing=0.0):
-        if N < 2:
-            raise ValueError("N must be at least 2")
+        nodes = tr.leg_nodes(problem, N)
         t0 = time.perf_counter()
         step = step_model(problem)
         times = {"build": time.perf_counter() - t0}
         t0 = time.perf_counter()
-        compiled = _MapCompiled(problem, N, step, options, smoothing)
+        compiled = _MapCompiled(problem, nodes, step, options, smoothing)
         times["setup"] = time.perf_counter() - t0
         compiled.setup_times = times
         return compiled
@@ -264,29 +288,39 @@ class _MapCompiled(Compiled):
     """Triplet assembly of the grid's NLP from step kernels evaluated over the grid
     (:func:`~auvplan.kernels.grid_function`: one compiled C loop per evaluation, into
     preallocated arrays), for :func:`auvplan.ipopt.minimize`. The point and the
-    multipliers live in arrays (:meth:`initialise`, :meth:`extract`)."""
+    multipliers live in arrays (:meth:`initialise`, :meth:`extract`).
 
-    def __init__(self, problem, N, step: _Step, options, smoothing=0.0):
+    Unknowns x = (T_0..T_L-1, chi_0..chi_N, tau_0..tau_N-1); rows: the defects, the
+    rate limits (linear), the waypoints' ``within`` rows (quadratic)."""
+
+    def __init__(self, problem, nodes, step: _Step, options, smoothing=0.0):
         from ..kernels import grid_function
 
         kernels = step.kernels
-        self.options, self.N = options, N
+        N = sum(nodes)
+        L = len(nodes)
+        self.options, self.N, self.nodes, self.L = options, N, tuple(nodes), L
         nu, nx = len(step.tau_bounds), len(step.chi0_bounds)
         self.nu, self.nx = nu, nx
         n_chi = nx * (N + 1)
         k = np.arange(N)
-        n = 1 + n_chi + nu * N
+        leg = tr.leg_of_interval(nodes)
+        self._leg = leg
+        self._inv_N = 1.0 / np.asarray(nodes, float)
+        n = L + n_chi + nu * N
         self.n, self.m = n, nx * N
-        self._tau = slice(1 + n_chi, n)
-        # global index of each local entry z = (chi_k, tau_k, chi_k1, T, 1/N):
-        # (N, 2 n_x + 2 + n_u); 1/N is read from one entry past the unknowns
-        self.idx = np.vstack([1 + nx * k + i for i in range(nx)]
-                             + [1 + n_chi + nu * k + j for j in range(nu)]
-                             + [1 + nx * (k + 1) + i for i in range(nx)]
-                             + [np.zeros(N, dtype=int), np.full(N, n)]).T.copy()
-        self._xbuf = np.empty(n + 1)
-        self._xbuf[n] = 1.0 / N
-        self._rate_rows(problem, N, n_chi)
+        self._chi = slice(L, L + n_chi)
+        self._tau = slice(L + n_chi, n)
+        # global index of each local entry z = (chi_k, tau_k, chi_k1, T_l, 1/N_l):
+        # (N, 2 n_x + 2 + n_u); 1/N_l is read from past the unknowns
+        self.idx = np.vstack([L + nx * k + i for i in range(nx)]
+                             + [L + n_chi + nu * k + j for j in range(nu)]
+                             + [L + nx * (k + 1) + i for i in range(nx)]
+                             + [leg, n + leg]).T.copy()
+        self._xbuf = np.empty(n + L)
+        self._xbuf[n:] = self._inv_N
+        self._rate_rows(problem, n_chi)
+        self._near_rows(step.near)
         self.g_grid = grid_function(kernels["g"])
         self.jac_grid = grid_function(kernels["jac"])
         self.hess_grid = grid_function(kernels["hess"])
@@ -304,14 +338,14 @@ class _MapCompiled(Compiled):
         # at one position
         self.smoothing = float(smoothing)
         self._scales = tr.variation_scales(problem)
+        tau_idx = (L + n_chi + nu * k[:, None] + np.arange(nu)[None, :])
         if self.smoothing > 0:
-            tau_idx = (1 + n_chi + nu * k[:, None] + np.arange(nu)[None, :])
             self.hess_rows = np.concatenate([self.hess_rows, tau_idx.ravel(),
                                              tau_idx[1:].ravel()])
             self.hess_cols = np.concatenate([self.hess_cols, tau_idx.ravel(),
                                              tau_idx[:-1].ravel()])
-        # the energy term b E = b (T / N) sum_k sum_j k_j phi(u_kj) of the objective
-        # (docs/model.md section 4): Hessian on each u_kj and between u_kj and T
+        # the energy term b E = b sum_k (T_l / N_l) sum_j k_j phi(u_kj) of the objective
+        # (docs/model.md section 4): Hessian on each u_kj and between u_kj and T_l
         self._a = float(getattr(problem, "time_weight", 1.0))
         self._b = float(getattr(problem, "energy_weight", 0.0))
         if self._b > 0:
@@ -320,17 +354,22 @@ class _MapCompiled(Compiled):
             self._power_terms = power_terms
             self._k = np.asarray(problem.power, float)
             self._ranges = np.asarray(step.tau_bounds[:, 1] - step.tau_bounds[:, 0])
-            u_idx = (1 + n_chi + nu * k[:, None] + np.arange(nu)[None, :]).ravel()
+            u_idx = tau_idx.ravel()
             self.hess_rows = np.concatenate([self.hess_rows, u_idx, u_idx])
-            self.hess_cols = np.concatenate([self.hess_cols, u_idx, np.zeros_like(u_idx)])
+            self.hess_cols = np.concatenate([self.hess_cols, u_idx, np.repeat(leg, nu)])
+        if len(self._near_hess):  # d2/dchi_i2 of sum (chi_i - w_i)^2: 2 on the diagonal
+            self.hess_rows = np.concatenate([self.hess_rows, self._near_hess])
+            self.hess_cols = np.concatenate([self.hess_cols, self._near_hess])
         # preallocated buffers: gathered unknowns, multipliers, outputs
         self._Zbuf = np.empty((N, 2 * nx + 2 + nu))
         self._g = np.empty((N, nx))
         self._jac = np.empty((N, len(Jr)))
         self._hess = np.empty((N, len(Hr)))
         chi_b = np.vstack([step.chi0_bounds] + [step.chi_bounds] * (N - 1)
-                          + [step.chiN_bounds])
-        bounds = np.vstack([np.array([step.T_bounds]), chi_b,
+                          + [step.chiN_bounds]).reshape(N + 1, nx, 2)
+        for node, b in zip(tr.junction_nodes(nodes)[1:-1], step.junction_bounds):
+            chi_b[node] = b
+        bounds = np.vstack([np.tile(step.T_bounds, (L, 1)), chi_b.reshape(-1, 2),
                             np.tile(step.tau_bounds, (N, 1))])
         self.lb, self.ub = bounds[:, 0].copy(), bounds[:, 1].copy()
         self.x = np.zeros(n)
@@ -340,50 +379,77 @@ class _MapCompiled(Compiled):
         self.iterations = 0
         self.monitor = None  # monitor(label, iteration, objective, infeasibility)
 
-    def _rate_rows(self, problem, N, n_chi):
+    def _rate_rows(self, problem, n_chi):
         """The thrust-rate limits as linear rows after the defects (docs/methods.md,
-        "Thruster rate limits"): for each rated control j and interval k,
-        +-(tau_k,j - tau_k-1,j) - r_j T / N <= 0, tau_-1 the mission's initial thrust."""
+        "Thruster rate limits"): for each rated control j and interval k of leg l,
+        +-(tau_k,j - tau_k-1,j) - r_j T_l / N_l <= 0, tau_-1 the mission's initial
+        thrust."""
         rate = np.asarray(getattr(problem, "rate_limit", np.full(self.nu, np.inf)), float)
         u0 = np.asarray(getattr(problem, "initial_thrust", np.zeros(self.nu)), float)
         self.n_defects = self.m
         rated = np.flatnonzero(np.isfinite(rate))
         rows, cols, vals, upper = [], [], [], []
         r = self.m
-        for k in range(N):
+        for k in range(self.N):
+            leg = int(self._leg[k])
             for j in rated:
-                here = 1 + n_chi + self.nu * k + j
+                here = self.L + n_chi + self.nu * k + j
                 before = here - self.nu if k > 0 else None
                 for sign in (1.0, -1.0):
                     rows += [r, r]
-                    cols += [here, 0]
-                    vals += [sign, -rate[j] / N]
+                    cols += [here, leg]
+                    vals += [sign, -rate[j] * self._inv_N[leg]]
                     if before is not None:
                         rows.append(r)
                         cols.append(before)
                         vals.append(-sign)
                     upper.append(0.0 if k > 0 else sign * u0[j])
                     r += 1
+        self.n_linear = r - self.n_defects
         self.m = r
         self._rate_jac = (np.array(rows, dtype=int), np.array(cols, dtype=int),
                           np.array(vals, float))
-        self.cl = np.concatenate([np.zeros(self.n_defects), np.full(r - self.n_defects,
+        self.cl = np.concatenate([np.zeros(self.n_defects), np.full(self.n_linear,
                                                                     -np.inf)])
         self.cu = np.concatenate([np.zeros(self.n_defects), np.array(upper, float)])
 
-    def _rates(self, x):
-        """The rate rows' values at x (empty without rate limits)."""
+    def _near_rows(self, near):
+        """The waypoints' ``within`` rows after the rate rows (docs/methods.md,
+        "Waypoints"): g_q = sum_i (chi_i - w_i)^2 <= r_q^2 at the junction node of
+        waypoint q."""
+        ends = tr.junction_nodes(self.nodes)
+        self._near = []   # (row, chi columns, centre)
+        cols_all = []
+        for q, comps, centre, upper in near:
+            cols = self.L + self.nx * int(ends[q + 1]) + np.asarray(comps, int)
+            self._near.append((self.m, cols, np.asarray(centre, float)))
+            cols_all.append(cols)
+            self.cl = np.append(self.cl, -np.inf)
+            self.cu = np.append(self.cu, upper)
+            self.m += 1
+        self._near_hess = (np.concatenate(cols_all) if cols_all
+                           else np.zeros(0, dtype=int))
+        self._near_rows_idx = (np.concatenate([np.full(len(c), r) for r, c, _ in self._near])
+                               if self._near else np.zeros(0, dtype=int))
+
+    def _extra(self, x):
+        """The rows after the defects at x: rate rows, then within rows."""
         rows, cols, vals = self._rate_jac
         out = np.zeros(self.m - self.n_defects)
         np.add.at(out, rows - self.n_defects, vals * x[cols])
+        for r, cols, centre in self._near:
+            d = x[cols] - centre
+            out[r - self.n_defects] = float(d @ d)
         return out
 
     # -- the point and the multipliers ----------------------------------------------------
     def initialise(self, T, chi, tau, costate=None, bound_dual=None):
         """Set the start (and the multipliers of a warm start), as
-        :func:`~auvplan.nlp.transcription.initialise` does for a Pyomo model."""
-        self.x = np.concatenate([[float(T)], np.ravel(chi), np.ravel(tau)])
-        if costate is not None:  # the rate rows' multipliers start at 0
+        :func:`~auvplan.nlp.transcription.initialise` does for a Pyomo model; T is
+        the final time or the legs' durations."""
+        self.x = np.concatenate([tr.leg_durations(T, self.nodes), np.ravel(chi),
+                                 np.ravel(tau)])
+        if costate is not None:  # the other rows' multipliers start at 0
             self.mult_g = np.concatenate([
                 np.nan_to_num(np.ravel(np.asarray(costate, float)), nan=0.0),
                 np.zeros(self.m - self.n_defects)])
@@ -393,31 +459,33 @@ class _MapCompiled(Compiled):
 
     def extract(self) -> tr.Iterate:
         """The current point and multipliers as an :class:`~auvplan.nlp.transcription.Iterate`."""
-        N, x = self.N, self.x
-        nx = self.nx
-        return tr.Iterate(float(x[0]), x[1:1 + nx * (N + 1)].reshape(N + 1, nx).copy(),
+        N, x, nx = self.N, self.x, self.nx
+        T = x[:self.L].copy()
+        return tr.Iterate(float(T.sum()), x[self._chi].reshape(N + 1, nx).copy(),
                           x[self._tau].reshape(N, self.nu).copy(),
                           self.mult_g[:self.n_defects].reshape(N, nx).copy(),
-                          self.bound_dual[self._tau].reshape(N, self.nu).copy())
+                          self.bound_dual[self._tau].reshape(N, self.nu).copy(),
+                          T, self.nodes)
 
     # -- evaluation (also used by the tests) ------------------------------------------
     def _Z(self, x):
-        self._xbuf[:-1] = x
+        self._xbuf[:self.n] = x
         return np.take(self._xbuf, self.idx, out=self._Zbuf)
 
     def constraints_at(self, x):
         g = self.g_grid(self._g, self._Z(x)).ravel().copy()
-        return g if self.m == self.n_defects else np.concatenate([g, self._rates(x)])
+        return g if self.m == self.n_defects else np.concatenate([g, self._extra(x)])
 
     def jacobian_values(self, x):
         values = self.jac_grid(self._jac, self._Z(x)).ravel().copy()
         if self.m == self.n_defects:
             return values
-        return np.concatenate([values, self._rate_jac[2]])
+        near = [2.0 * (x[cols] - centre) for _, cols, centre in self._near]
+        return np.concatenate([values, self._rate_jac[2], *near])
 
     def hessian_values(self, x, lam, obj_factor=1.0):
-        L = np.ascontiguousarray(lam[:self.n_defects], float).reshape(self.N, self.nx)
-        values = self.hess_grid(self._hess, self._Z(x), L).ravel()
+        Lam = np.ascontiguousarray(lam[:self.n_defects], float).reshape(self.N, self.nx)
+        values = self.hess_grid(self._hess, self._Z(x), Lam).ravel()
         parts = [values]
         if self.smoothing > 0:
             tau = x[self._tau].reshape(self.N, self.nu)
@@ -429,13 +497,19 @@ class _MapCompiled(Compiled):
             parts += [diag.ravel(), -c.ravel()]
         if self._b > 0:
             _, d1, d2 = self._energy_terms(x)
-            w = obj_factor * self._b * self._k / self.N
-            parts += [(w * x[0] * d2).ravel(), (w * d1).ravel()]
+            w = obj_factor * self._b * self._k * self._inv_N[self._leg][:, None]  # (N, n_u)
+            parts += [(w * x[self._leg][:, None] * d2).ravel(), (w * d1).ravel()]
+        if self._near:
+            parts.append(2.0 * np.asarray(lam, float)[self._near_rows_idx])
         return np.concatenate(parts) if len(parts) > 1 else values.copy()
 
     def _energy_terms(self, x):
         u = x[self._tau].reshape(self.N, self.nu)
         return self._power_terms(u, self._ranges)
+
+    def _steps(self, x) -> np.ndarray:
+        """h_k = T_l / N_l of every interval, (N,)."""
+        return x[self._leg] * self._inv_N[self._leg]
 
     def evaluate(self, x, lam):
         """J(x), its gradient (n,), g (m,), the Jacobian (m, n) and the full Hessian of
@@ -451,9 +525,10 @@ class _MapCompiled(Compiled):
 
     # -- the problem protocol of auvplan.ipopt.minimize ----------------------------
     def objective(self, x):
-        J = self._a * float(x[0])
+        J = self._a * float(np.sum(x[:self.L]))
         if self._b > 0:
-            J += self._b * float(x[0]) / self.N * float(np.sum(self._k * self._energy_terms(x)[0]))
+            P = np.sum(self._k * self._energy_terms(x)[0], axis=1)    # (N,)
+            J += self._b * float(self._steps(x) @ P)
         if self.smoothing > 0:
             J += self.smoothing * tr.control_variation(x[self._tau].reshape(self.N, self.nu),
                                                        self._scales)
@@ -461,11 +536,12 @@ class _MapCompiled(Compiled):
 
     def gradient(self, x):
         g = np.zeros(len(x))
-        g[0] = self._a
+        g[:self.L] = self._a
         if self._b > 0:
             phi, d1, _ = self._energy_terms(x)
-            g[0] += self._b / self.N * float(np.sum(self._k * phi))
-            g[self._tau] += (self._b * float(x[0]) / self.N * self._k * d1).ravel()
+            P = np.sum(self._k * phi, axis=1)
+            np.add.at(g, self._leg, self._b * self._inv_N[self._leg] * P)
+            g[self._tau] += (self._b * self._steps(x)[:, None] * self._k * d1).ravel()
         if self.smoothing > 0:  # d/dtau of rho sum phi((tau_k+1 - tau_k) / r)
             tau = x[self._tau].reshape(self.N, self.nu)
             d = self.smoothing / self._scales * tr.variation_terms(tau, self._scales)[1]
@@ -484,8 +560,10 @@ class _MapCompiled(Compiled):
     def jacobianstructure(self):
         if self.m == self.n_defects:
             return self.jac_rows, self.jac_cols
-        return (np.concatenate([self.jac_rows, self._rate_jac[0]]),
-                np.concatenate([self.jac_cols, self._rate_jac[1]]))
+        near_rows = [np.full(len(cols), r) for r, cols, _ in self._near]
+        near_cols = [cols for _, cols, _ in self._near]
+        return (np.concatenate([self.jac_rows, self._rate_jac[0], *near_rows]),
+                np.concatenate([self.jac_cols, self._rate_jac[1], *near_cols]))
 
     def hessian(self, x, lam, obj_factor):
         return self.hessian_values(x, lam, obj_factor)

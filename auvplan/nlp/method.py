@@ -40,17 +40,18 @@ from typing import NamedTuple
 import numpy as np
 
 from ..config import Mission, NlpSettings, Objective, STATE_NAMES
-from ..flight import STATE_TOLERANCE, dense_violation, fly, plan_segments
+from ..flight import STATE_TOLERANCE, dense_violation, fly_legs, plan_segments
 from ..grid import DEFAULT_MARGIN, stiffness
 from ..ipopt import SolveReport
 from ..parallel import map_forked, workers
 from ..problem import Problem
 from ..reach import unreachable
-from ..result import CONVERGED, NOT_SOLVED, LevelStats, NlpResult, StartOutcome
+from ..result import CONVERGED, NOT_SOLVED, Leg, LevelStats, NlpResult, StartOutcome
 from ..structure import switching_structure
 from . import transcription as tr
 from .backends import get_backend
-from .starts import default_starts, plan_start, straight_line, time_scale
+from .starts import (Start, default_starts, leg_times, plan_start, straight_line,
+                     time_scale)
 
 __all__ = ["solve_nlp", "solve_problem", "ipopt_options", "time_scale", "straight_line",
            "flight_error", "time_slack"]
@@ -156,14 +157,38 @@ def time_slack(result: NlpResult) -> float:
     return slack + last.smoothing_cost / result.final_time
 
 
-def flight_error(problem, T: float, control: np.ndarray) -> float:
-    """max |chi(T) - chi_T| of the piecewise-constant control flown with DOP853 from
-    chi_0 (what ``auvplan verify`` measures), in the state's units."""
+def leg_misses(problem, time, control, nodes=None) -> np.ndarray:
+    """How far the piecewise-constant control on the grid ``time`` (N + 1,), flown
+    with DOP853 from chi_0, misses the end of every leg (``nodes`` intervals each,
+    default one leg): the waypoints (:meth:`~auvplan.problem.Problem.waypoint_miss`)
+    and max |chi(T) - chi_T| (what ``auvplan verify`` measures), shape (legs,), in
+    the state's units."""
+    segments = [(d, u, u) for d, u in zip(np.diff(time), control)]
+    ends = np.cumsum(nodes) if nodes is not None else [len(segments)]
+    states = fly_legs(problem.model, segments, problem.chi0, ends, rtol=1e-9, atol=1e-10)
+    terminal = float(np.max(np.abs(states[-1][:len(problem.chiT)] - problem.chiT)))
+    inner = (problem.waypoint_miss(states[:-1]) if len(ends) > 1 else np.zeros(0))
+    return np.append(inner, terminal)
 
-    N = control.shape[0]
-    segments = [(T / N, u, u) for u in control]
-    xf = fly(problem.model, segments, problem.chi0, rtol=1e-9, atol=1e-10)
-    return float(np.max(np.abs(xf[:len(problem.chiT)] - problem.chiT)))
+
+def flight_error(problem, time, control, nodes=None) -> float:
+    """The largest of :func:`leg_misses`: the flown control's worst miss of a waypoint
+    or of the final state."""
+    return float(np.max(leg_misses(problem, time, control, nodes)))
+
+
+def _split_nodes(N: int, durations) -> tuple:
+    """N intervals shared among legs in proportion to their durations (at least one
+    each; the total is N)."""
+    durations = np.asarray(durations, float)
+    if len(durations) == 1:
+        return (int(N),)
+    share = np.maximum(1, np.floor(N * durations / durations.sum()).astype(int))
+    while share.sum() < N:  # the remainder to the legs with the coarsest steps
+        share[int(np.argmax(durations / share))] += 1
+    while share.sum() > N and share.max() > 1:
+        share[int(np.argmax(share))] -= 1
+    return tuple(int(n) for n in share)
 
 
 def _round_nodes(n: int) -> int:
@@ -171,11 +196,16 @@ def _round_nodes(n: int) -> int:
     return max(20, int(math.ceil(n / 10.0)) * 10)
 
 
-def _stability_warning(stiff, T, N, margin, what):
-    ratio = stiff.step_ratio(T, N)
+def _stability_warning(stiff, durations, nodes, margin, what):
+    """The warning of a grid whose coarsest leg breaks the stability bound ("" if
+    none does)."""
+    ratios = [stiff.step_ratio(T, n) for T, n in zip(durations, nodes)]
+    l = int(np.argmax(ratios))
+    ratio, T, N = ratios[l], float(durations[l]), int(nodes[l])
     if ratio <= margin + 1e-12:
         return ""
-    return (f"N = {N} breaks Heun's stability bound for the {what} T = {T:.4g} s: "
+    leg = f" (leg {l + 1})" if len(nodes) > 1 else ""
+    return (f"N = {N}{leg} breaks Heun's stability bound for the {what} T = {T:.4g} s: "
             f"h |lambda| = {2 * ratio:.3g} > {2 * margin:.3g} (fastest mode "
             f"{stiff.rate:.3g} 1/s); the NLP may exploit numerical growth; use N >= "
             f"{stiff.min_nodes(T, margin)} or the automatic grid")
@@ -206,42 +236,60 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
         say(f"infeasible before any solve: {reason}")
         return _unsolved(problem, "infeasible", reason, backend.name, options, t_start,
                          stiff, warnings)
+    legs = getattr(problem, "legs", 1)
+    T_legs = leg_times(problem)            # the legs' estimated durations, s
     T_est = (plan.final_time if plan is not None and not default_starts_too
-             else time_scale(problem))
+             else float(T_legs.sum()))
     T_lo, T_hi = getattr(problem, "final_time_bounds", (-math.inf, math.inf))
     T_est = min(max(T_est, T_lo), T_hi) if not getattr(problem, "energy_weight", 0.0) \
         else (T_hi if math.isfinite(T_hi) else max(T_est, T_lo))
+    T_legs = T_legs * (T_est / T_legs.sum())
+    if plan is not None and len(getattr(plan, "legs", ())) == legs:
+        T_plan = plan.leg_durations
+        if not default_starts_too:
+            T_legs = T_plan
+    else:
+        T_plan = T_legs * (plan.final_time / T_est) if plan is not None else None
     auto = settings.refine is None
     if auto:
         cold_margin = min(margin, COLD_MARGIN)
-        N = _round_nodes(stiff.min_nodes(T_est, cold_margin)) if stiff else 100
-        if plan is not None and stiff is not None:
-            N = max(N, _round_nodes(stiff.min_nodes(plan.final_time, cold_margin)))
+        N = tuple(_round_nodes(stiff.min_nodes(T_l, cold_margin)) if stiff else 100
+                  for T_l in T_legs)
+        if T_plan is not None and stiff is not None:
+            N = tuple(max(n, _round_nodes(stiff.min_nodes(T_l, cold_margin)))
+                      for n, T_l in zip(N, T_plan))
         schedule = [N]
     else:
-        schedule = list(settings.refine)
+        schedule = [_split_nodes(settings.refine[0], T_legs)]
         if stiff is not None:
-            warn(_stability_warning(stiff, T_est, schedule[0], margin, "estimated"))
+            warn(_stability_warning(stiff, T_legs, schedule[0], margin, "estimated"))
     levels = []
     level_controls = []
     level_costates = {}
     previous = None
     while True:
-        N = schedule[len(levels)]
+        nodes = schedule[len(levels)]
+        N = sum(nodes)
         t_level = time.perf_counter()
         if previous is None:
             cold = dict(COLD_OPTIONS, **options)
             cold["max_iter"] = min(settings.max_iter, settings.start_max_iter)
-            compiled = backend.compile(problem, N, cold)
+            compiled = backend.compile(problem, nodes, cold)
             compiled.monitor = getattr(progress, "iteration", None)
-            starts = _candidates(problem, N, settings, T_est, plan, default_starts_too)
-            stats, previous = _cold_level(compiled, N, starts, say, settings.jobs)
+            starts = _candidates(problem, nodes, settings, T_legs, plan, default_starts_too)
+            first = [s for s in starts if s.name == "stop-and-go"] or starts
+            stats, previous = _cold_level(compiled, N, first, say, settings.jobs)
+            if stats.status not in CONVERGED and len(first) < len(starts):
+                # the stop-and-go plan did not converge: the other candidates
+                outcomes = stats.starts
+                stats, previous = _cold_level(compiled, N, starts[1:], say, settings.jobs)
+                stats.starts = outcomes + stats.starts
         else:
             rho = settings.smoothing * previous.final_time   # docs/model.md section 5
-            compiled = backend.compile(problem, N, options, smoothing=rho)
+            compiled = backend.compile(problem, nodes, options, smoothing=rho)
             compiled.monitor = getattr(progress, "iteration", None)
-            chi_n, tau_n, lam_n, z_n = tr.interpolate(previous, N)
-            compiled.initialise(previous.final_time, chi_n, tau_n, lam_n, z_n)
+            chi_n, tau_n, lam_n, z_n = tr.interpolate(previous, nodes)
+            compiled.initialise(previous.durations, chi_n, tau_n, lam_n, z_n)
             say(f"N = {N}: warm start from T = {previous.final_time:.6f}")
             report = compiled.solve(warm_start=True)
             previous = compiled.extract()
@@ -253,36 +301,39 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
                                warm_start=True, smoothing=rho,
                                smoothing_cost=rho * tr.control_variation(
                                    previous.control, tr.variation_scales(problem)))
+        stats.leg_nodes = tuple(nodes)
         for key, value in compiled.setup_times.items():
             stats.times[key] = stats.times.get(key, 0.0) + value
         levels.append(stats)
-        level_controls.append(previous.control)
+        level_controls.append(previous)
         level_costates[N] = (previous.final_time, previous.costate)
         if stats.status not in CONVERGED:
             stats.times["total"] = time.perf_counter() - t_level
             say(f"N = {N}: {stats.status} after {stats.iterations} iterations")
             break
-        T = previous.final_time
+        T, T_l = previous.final_time, previous.durations
         if stiff is not None:
-            stats.step_ratio = stiff.step_ratio(T, N)
+            stats.step_ratio = _step_ratio(stiff, T_l, nodes)
         if len(levels) > 1:
             T_prev, N_prev = levels[-2].final_time, levels[-2].nodes
             r2 = (N / N_prev) ** 2
             stats.time_error = abs(T - T_prev) / (r2 - 1) / T
             if not getattr(problem, "is_time_optimal", True):  # Richardson on J instead
-                J, J_prev = (_plain_objective(problem, lv_T, c) for lv_T, c in
-                             ((T, previous.control), (T_prev, level_controls[-2])))
+                J, J_prev = (_plain_objective(problem, it) for it in
+                             (previous, level_controls[-2]))
                 stats.time_error = abs(J - J_prev) / (r2 - 1) / max(abs(J), 1e-12)
         if auto and not first_level_only:
-            stats.flight_error = flight_error(problem, T, previous.control)
+            stats.flight_error = flight_error(problem, previous.time, previous.control,
+                                              nodes)
         stats.times["total"] = time.perf_counter() - t_level
         say(f"N = {N}: {stats.status}, T = {T:.6f} s, {stats.iterations} iterations, "
             f"{stats.times['total']:.1f} s" + _level_note(stats))
         if not auto:
             if stiff is not None:
-                warn(_stability_warning(stiff, T, N, margin, "solved"))
-            if len(levels) == len(schedule):
+                warn(_stability_warning(stiff, T_l, nodes, margin, "solved"))
+            if len(levels) == len(settings.refine):
                 break
+            schedule.append(_split_nodes(settings.refine[len(levels)], T_l))
             continue
         stable = stiff is None or stats.step_ratio <= margin + 1e-12
         if first_level_only and stable:
@@ -291,34 +342,35 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
                 and stats.flight_error <= settings.flight_tolerance)
         if done:
             break
-        N_next = REFINE_FACTOR * N
+        factor = REFINE_FACTOR
         if stats.flight_error > settings.flight_tolerance:  # Heun: the error goes as h^2
-            need = N * math.sqrt(stats.flight_error / settings.flight_tolerance) * 1.1
-            N_next = max(N_next, _round_nodes(min(need, MAX_FACTOR * N)))
-        if stiff is not None:
-            N_next = max(N_next, _round_nodes(stiff.min_nodes(T, margin)))
-        if N_next > settings.max_nodes:
+            need = math.sqrt(stats.flight_error / settings.flight_tolerance) * 1.1
+            factor = max(factor, min(need, MAX_FACTOR))
+        nodes_next = tuple(
+            max(_round_nodes(factor * n) if factor > REFINE_FACTOR else REFINE_FACTOR * n,
+                _round_nodes(stiff.min_nodes(t, margin)) if stiff is not None else 0)
+            for n, t in zip(nodes, T_l))
+        if sum(nodes_next) > settings.max_nodes:
             warn(f"the automatic grid stopped at N = {N} (max_nodes {settings.max_nodes}): "
                  f"estimated error in T {stats.time_error:.2g} (accuracy "
                  f"{settings.accuracy:g}), flight error {stats.flight_error:.2g}")
             if stiff is not None:
-                warn(_stability_warning(stiff, T, N, margin, "solved"))
+                warn(_stability_warning(stiff, T_l, nodes, margin, "solved"))
             break
-        schedule.append(N_next)
+        schedule.append(nodes_next)
     final = previous
     last = levels[-1]
     result = NlpResult(
-        status=last.status, final_time=final.final_time,
-        time=np.linspace(0.0, final.final_time, final.control.shape[0] + 1),
+        status=last.status, final_time=final.final_time, time=final.time,
         state=final.state, control=final.control, costate=final.costate, levels=levels,
         solver=backend.name, wall_time=time.perf_counter() - t_start, options=options)
+    result.legs = _legs(problem, final)
     result.level_costates = level_costates
     result.warnings = warnings
     result.start = levels[0].winner
     result.stiffness = stiff.rate if stiff is not None else float("nan")
     if hasattr(problem, "energy") and final.control.size:
-        N_f = final.control.shape[0]
-        result.energy = problem.energy(np.full(N_f, final.final_time / N_f), final.control)
+        result.energy = problem.energy(np.diff(final.time), final.control)
     result.structure = switching_structure(result.time, final.control, problem.tau_min,
                                            problem.tau_max,
                                            control_names=getattr(problem, "control_names",
@@ -330,11 +382,27 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
     return result
 
 
-def _plain_objective(problem, T, control) -> float:
-    """J = a T + b E of a grid control (without the smoothing term)."""
-    N = control.shape[0]
-    return (problem.time_weight * T
-            + problem.energy_weight * problem.energy(np.full(N, T / N), control))
+def _plain_objective(problem, it: tr.Iterate) -> float:
+    """J = a T + b E of a level's solution (without the smoothing term)."""
+    return (problem.time_weight * it.final_time
+            + problem.energy_weight * problem.energy(np.diff(it.time), it.control))
+
+
+def _step_ratio(stiff, durations, nodes) -> float:
+    """h |lambda_max| / 2 of the coarsest leg (at most the margin on a stable grid)."""
+    return max(stiff.step_ratio(T, n) for T, n in zip(durations, nodes))
+
+
+def _legs(problem, it: tr.Iterate) -> list:
+    """The :class:`~auvplan.result.Leg` records of a solution: start, duration, grid
+    and how far its re-flown control misses each leg's end (:func:`leg_misses`)."""
+    if not np.all(np.isfinite(it.state)) or not np.isfinite(it.final_time):
+        misses = np.full(len(it.nodes), np.nan)
+    else:
+        misses = leg_misses(problem, it.time, it.control, it.nodes)
+    starts = np.concatenate([[0.0], np.cumsum(it.durations)[:-1]])
+    return [Leg(start=float(a), duration=float(d), miss=float(e), nodes=int(n))
+            for a, d, e, n in zip(starts, it.durations, misses, it.nodes)]
 
 
 def _check_limits(problem, result, warn):
@@ -363,10 +431,11 @@ def _level_note(stats) -> str:
 
 def _unsolved(problem, status, reason, solver, options, t_start, stiff, warnings):
     """An NLP result without a solve (a mission found unreachable beforehand)."""
-    N = 1
-    line = straight_line(problem, N)
+    N = getattr(problem, "legs", 1)
+    line = straight_line(problem, (1,) * N)
     result = NlpResult(
-        status=status, final_time=float("nan"), time=np.array([0.0, 1.0]), state=line,
+        status=status, final_time=float("nan"), time=np.linspace(0.0, 1.0, N + 1),
+        state=line,
         control=np.zeros((N, len(problem.tau_min))),
         costate=np.full((N, len(problem.chi0)), np.nan),
         levels=[LevelStats(nodes=0, status=status, ipopt_status=NOT_SOLVED,
@@ -379,25 +448,59 @@ def _unsolved(problem, status, reason, solver, options, t_start, stiff, warnings
     return result
 
 
-def _candidates(problem, N, settings, T_est, plan, default_starts_too):
+def _candidates(problem, N, settings, T_legs, plan, default_starts_too):
+    """The cold starts on the grid N (per leg); T_legs the legs' estimated durations
+    (``initial_times`` scale them to each T0 given)."""
     out = []
     if plan is not None:
         out.append(plan_start(problem, plan, N))
+    if getattr(problem, "legs", 1) > 1 and (plan is None or default_starts_too):
+        start = stop_and_go(problem, N, settings)
+        if start is not None:
+            out.append(start)
     if plan is None or default_starts_too:
+        T_est = float(np.sum(T_legs))
         times = settings.initial_times or (T_est,)
         for T0 in times:
-            starts = default_starts(problem, N, T0)
+            starts = default_starts(problem, N, np.asarray(T_legs) * (T0 / T_est))
             if len(times) > 1:  # name the start by its T0 too
                 starts = [dataclasses.replace(s, name=f"{s.name}@{T0:g}") for s in starts]
             out.extend(starts)
     return out
 
 
+def stop_and_go(problem, N, settings: NlpSettings):
+    """The ``stop-and-go`` start of a problem with waypoints (docs/methods.md,
+    "Waypoints"): every leg solved on its own, from rest at one junction guess
+    (:meth:`~auvplan.problem.Problem.junctions`: the waypoint's components, the free
+    ones interpolated) to rest at the next, on its first stable grid, and the legs'
+    solutions laid end to end on the grid N. It meets every waypoint, so Ipopt starts
+    the whole mission from a feasible plan and trades the stops away. None if a leg
+    does not converge."""
+    ends = problem.junctions()
+    nodes = tr.leg_nodes(problem, N)
+    quiet = settings.model_copy(update={"jobs": 1})
+    chi, tau, durations = [ends[:1]], [], []
+    for l, n in enumerate(nodes):
+        leg = problem.leg(ends[l], ends[l + 1])
+        res = solve_problem(leg, quiet, first_level_only=True)
+        if not res.converged:
+            return None
+        start = plan_start(leg, res, n)
+        chi.append(start.state[1:])
+        tau.append(start.control)
+        durations.append(res.final_time)
+    return Start("stop-and-go", float(np.sum(durations)), np.vstack(chi), np.vstack(tau),
+                 np.array(durations))
+
+
 def diagnose(problem, result: NlpResult) -> str:
     """Which constraint set an unconverged NLP could not meet, in words."""
     if not np.all(np.isfinite(result.state)) or not np.isfinite(result.final_time):
         return "the iterate holds invalid numbers (NaN or inf)"
-    d = np.abs(tr.heun_defects(problem, result.final_time, result.state, result.control))
+    nodes = [leg.nodes for leg in result.legs] if result.legs else None
+    d = np.abs(tr.heun_defects(problem, result.leg_durations, result.state, result.control,
+                               nodes))
     k, i = np.unravel_index(int(np.argmax(d)), d.shape)
     what = ("the dynamics (Heun defects) could not be met between the fixed initial and "
             "final states within the thrust bounds" if result.status == "infeasible" else
@@ -415,7 +518,7 @@ class _ColdRun(NamedTuple):
 
 
 def _solve_cold(compiled, start) -> _ColdRun:
-    compiled.initialise(start.final_time, start.state, start.control)
+    compiled.initialise(start.leg_durations, start.state, start.control)
     t0 = time.perf_counter()
     report = compiled.solve(warm_start=False)
     return _ColdRun(report, compiled.extract(), time.perf_counter() - t0)
@@ -474,6 +577,6 @@ def _cold_level(compiled, N, starts, say, jobs=1):
                        constraint_violation=best_report.constraint_violation, times=times,
                        iterations_total=total_iters, starts=outcomes,
                        winner=best_outcome.name)
-    compiled.initialise(best.final_time, best.state, best.control, costate=best.costate,
+    compiled.initialise(best.durations, best.state, best.control, costate=best.costate,
                         bound_dual=best.bound_dual)  # the compiled NLP holds the winner
     return stats, best

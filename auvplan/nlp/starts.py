@@ -35,6 +35,7 @@ import numpy as np
 from ..flight import command_at, plan_segments
 from ..grid import steady_speed
 from ..problem import body_thrust_range
+from . import transcription as tr
 
 #: Amplitude of the attitude bumps of the tilted starts, rad.
 TILT = 0.5
@@ -53,24 +54,46 @@ class Start:
     final_time : float
         T0, s.
     state : ndarray, shape (N + 1, n_x)
-        chi_k on the grid t_k = k T0 / N.
+        chi_k on the grid t_k = k T0 / N (leg by leg with waypoints).
     control : ndarray, shape (N, n_u)
         tau_k on [t_k, t_k+1).
+    durations : ndarray, shape (legs,), optional
+        The legs' durations T0_l (default: one leg of T0).
     """
 
     name: str
     final_time: float
     state: np.ndarray
     control: np.ndarray
+    durations: np.ndarray = None
+
+    @property
+    def leg_durations(self) -> np.ndarray:
+        return (np.array([self.final_time]) if self.durations is None
+                else np.asarray(self.durations, float))
 
 
-def straight_line(problem, N: int) -> np.ndarray:
-    """The states on the straight line from chi_0 to chi_T, shape (N + 1, n_x)."""
-    s = np.linspace(0.0, 1.0, N + 1)[:, None]
-    chi0 = np.asarray(problem.chi0, float)
-    # a lagged thrust (after the 12 components) is free at the end: held at its start
-    chiT = np.concatenate([problem.chiT, chi0[len(problem.chiT):]])
-    return chi0 + s * (chiT - chi0)
+def straight_line(problem, N) -> np.ndarray:
+    """The states on the straight lines from chi_0 through the waypoints to chi_T (the
+    guesses of :meth:`~auvplan.problem.Problem.junctions`), N intervals (per leg),
+    shape (N + 1, n_x). A lagged thrust is held at its start."""
+    nodes = tr.leg_nodes(problem, N)
+    ends = problem.junctions() if hasattr(problem, "junctions") else np.vstack([
+        problem.chi0, np.concatenate([problem.chiT, problem.chi0[len(problem.chiT):]])])
+    parts = [ends[:1]]
+    for l, n in enumerate(nodes):
+        s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        parts.append(ends[l] + s * (ends[l + 1] - ends[l]))
+    return np.vstack(parts)
+
+
+def leg_times(problem) -> np.ndarray:
+    """:func:`time_scale` of every leg between the guesses of
+    :meth:`~auvplan.problem.Problem.junctions`, shape (legs,), s."""
+    if getattr(problem, "legs", 1) == 1:
+        return np.array([time_scale(problem)])
+    ends = problem.junctions()
+    return np.array([time_scale(problem.leg(a, b)) for a, b in zip(ends[:-1], ends[1:])])
 
 
 def _fibonacci_sphere(n: int) -> np.ndarray:
@@ -134,38 +157,49 @@ def time_scale(problem) -> float:
     return float(max(times))
 
 
-def default_starts(problem, N: int, T0: float) -> list:
-    """The deterministic candidates of the module docstring on N intervals.
+def default_starts(problem, N, T0) -> list:
+    """The deterministic candidates of the module docstring on N intervals (per leg;
+    T0 the final time or the legs' durations). With waypoints the bumps are one
+    half-sine per leg, zero at the waypoints.
 
     Returns
     -------
     list of Start
         ``line`` first; the tilted starts for a 12-state vehicle.
     """
-    line = straight_line(problem, N)
-    tau = np.zeros((N, len(problem.tau_min)))
-    out = [Start("line", T0, line, tau)]
+    nodes = tr.leg_nodes(problem, N)
+    durations = tr.leg_durations(T0, nodes)
+    T0 = float(durations.sum())
+    line = straight_line(problem, nodes)
+    tau = np.zeros((sum(nodes), len(problem.tau_min)))
+    out = [Start("line", T0, line, tau, durations)]
     if len(problem.chiT) != 12:
         return out
-    bump = np.sin(np.pi * np.linspace(0.0, 1.0, N + 1))[:, None]
+    bump = np.concatenate([[0.0]] + [np.sin(np.pi * np.linspace(0.0, 1.0, n + 1))[1:]
+                                     for n in nodes])[:, None]
     for name, signs in TILT_SIGNS.items():
         chi = line.copy()
         chi[:, 3:6] += TILT * bump * np.asarray(signs, float)
-        out.append(Start(name, T0, chi, tau))
+        out.append(Start(name, T0, chi, tau, durations))
     return out
 
 
-def plan_start(problem, plan, N: int) -> Start:
+def plan_start(problem, plan, N) -> Start:
     """A plan (an :class:`~auvplan.result.NlpResult` or
-    :class:`~auvplan.result.StppResult`) sampled onto N intervals of its own final time.
+    :class:`~auvplan.result.StppResult`) sampled onto N intervals (per leg) of its own
+    legs' durations.
 
     States are interpolated at the grid times, the thrust is the plan's at the middle
     of each interval (:func:`auvplan.flight.plan_segments` gives the plan's control,
     ramps included).
     """
 
-    T = float(plan.final_time)
-    t = np.linspace(0.0, T, N + 1)
+    nodes = tr.leg_nodes(problem, N)
+    legs = getattr(plan, "legs", None) or ()
+    durations = (np.array([leg.duration for leg in legs], float) if len(legs) == len(nodes)
+                 else tr.leg_durations(float(plan.final_time), nodes))
+    T = float(durations.sum())
+    t = tr.grid_times(durations, nodes)
     nx = len(problem.chi0)
     chi = np.column_stack([np.interp(t, plan.time, plan.state[:, i])
                            for i in range(min(plan.state.shape[1], nx))])
@@ -174,4 +208,6 @@ def plan_start(problem, plan, N: int) -> Start:
     if chi.shape[1] < nx:  # a plan without the lagged thrusts: the commands stand in
         chi = np.column_stack([chi, np.vstack([tau, tau[-1:]])])
     chi[0], chi[-1, :len(problem.chiT)] = problem.chi0, problem.chiT
-    return Start("plan", T, chi, tau)
+    for w, k in zip(getattr(problem, "waypoints", ()), tr.junction_nodes(nodes)[1:-1]):
+        chi[k, w.equal] = w.state[w.equal]
+    return Start("plan", T, chi, tau, durations)

@@ -20,8 +20,8 @@ from ..config import Mission, StppSettings
 from ..problem import Problem
 from ..ipopt import EvaluationError, load, merge_options, minimize, violation
 from ..parallel import ForkedPool
-from ..result import CONVERGED, StppResult, StppStartOutcome
-from ..flight import STATE_TOLERANCE, dense_violation
+from ..result import CONVERGED, Leg, StppResult, StppStartOutcome
+from ..flight import STATE_TOLERANCE, dense_violation, fly_legs
 from .shooting import ArcSystem, InvalidPoint, PathSamples, Shooting, pitch_domain
 from . import warmstart as ws
 
@@ -37,6 +37,9 @@ class _StppProblem:
     def __init__(self, shooting: Shooting, problem=None, time_row: bool = False,
                  linear=None):
         self.sh = shooting
+        # the waypoints at the checkpoints (legs' ends): their equal components, and
+        # one row sum (x_i - w_i)^2 per waypoint passed within a distance
+        self.waypoints = tuple(getattr(problem, "waypoints", ()))[:len(shooting.checkpoints)]
         n = shooting.n_arcs
         # d t_f / dz: 1 on the durations and on ramp durations that are unknowns
         self.grad = np.concatenate([np.ones(n), np.zeros(shooting.nz - n)])
@@ -79,24 +82,60 @@ class _StppProblem:
         except InvalidPoint as exc:
             raise EvaluationError(str(exc)) from None
 
+    @property
+    def n_waypoint_rows(self) -> int:
+        return sum(len(w.equal) + int(len(w.near) > 0) for w in self.waypoints)
+
+    def _waypoint_rows(self, value):
+        """The waypoint rows' values and Jacobian (n_rows, nz): x_q[equal] and
+        sum_i (x_q,i - w_i)^2 over the ``near`` components (docs/methods.md,
+        "Waypoints")."""
+        vals, jac = [], []
+        for q, w in enumerate(self.waypoints):
+            x, J = value.interior[q], value.interior_jacobian[q]
+            vals.append(x[w.equal])
+            jac.append(J[w.equal])
+            if len(w.near):
+                d = x[w.near] - w.state[w.near]
+                vals.append([float(d @ d)])
+                jac.append((2.0 * d)[None] @ J[w.near])
+        if not vals:
+            return np.zeros(0), np.zeros((0, self.sh.nz))
+        return np.concatenate(vals), np.vstack(jac)
+
+    def bounds(self):
+        """(lower, upper) of the waypoint rows."""
+        lo, hi = [], []
+        for w in self.waypoints:
+            lo.append(w.state[w.equal])
+            hi.append(w.state[w.equal])
+            if len(w.near):
+                lo.append([-np.inf])
+                hi.append([w.within ** 2])
+        if not lo:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(lo), np.concatenate(hi)
+
     def constraints(self, z):
         value = self._eval(z)
         extra = [[self.sh.final_time(z)]] if self.time_row else []
         if self.linear is not None:
             extra.append(self.linear @ z)
-        return np.concatenate([value.final_state, value.path, *extra])
+        return np.concatenate([value.final_state, value.path,
+                               self._waypoint_rows(value)[0], *extra])
 
     def jacobian(self, z):
         value = self._eval(z)
         extra = [self.grad[None, :]] if self.time_row else []
         if self.linear is not None:
             extra.append(self.linear)
-        return np.vstack([value.jacobian, value.path_jacobian, *extra]).ravel()
+        return np.vstack([value.jacobian, value.path_jacobian,
+                          self._waypoint_rows(value)[1], *extra]).ravel()
 
     def jacobianstructure(self):
         n_linear = 0 if self.linear is None else len(self.linear)
-        rows, cols = np.indices((self.sh.system.nx + self.sh.n_path + int(self.time_row)
-                                 + n_linear, self.sh.nz))
+        rows, cols = np.indices((self.sh.system.nx + self.sh.n_path + self.n_waypoint_rows
+                                 + int(self.time_row) + n_linear, self.sh.nz))
         return rows.ravel(), cols.ravel()
 
     def intermediate(self, alg_mod, iter_count, *args):
@@ -192,7 +231,8 @@ def _rate_rows(sh: Shooting, initial, rate) -> tuple:
 
 
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
-                   settings: StppSettings, ramp: float = 0.0, limits=None, problem=None):
+                   settings: StppSettings, ramp: float = 0.0, limits=None, problem=None,
+                   leg_arcs=None):
     """Solve STPP_p from one start.
 
     Where ``settings.search_rtol`` is above ``settings.rtol`` the start is solved in
@@ -218,7 +258,11 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         constant arc (docs/methods.md, "State limits").
     problem : Problem, optional
         Its objective weights, power model and final-time bounds (default: minimum
-        time, T free).
+        time, T free), and its waypoints.
+    leg_arcs : sequence of int, optional
+        Arcs per leg (summing to switches + 1) of a problem with waypoints: the state
+        after each leg's last constant arc meets its waypoint (docs/methods.md,
+        "Waypoints").
 
     Returns
     -------
@@ -231,8 +275,9 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     rate = np.asarray(getattr(problem, "rate_limit", np.full(system.nu, np.inf)), float)
     initial = (np.asarray(problem.initial_thrust, float) if np.any(np.isfinite(rate))
                else None)   # rate-limited thrusters: the ramps are unknowns
+    checkpoints = (np.cumsum(leg_arcs)[:-1] - 1) if leg_arcs is not None else ()
     sh = Shooting(system, x0, switches, ramp, settings.rtol, settings.atol, path=path,
-                  initial=initial)
+                  initial=initial, checkpoints=checkpoints)
     n = sh.n_arcs
     nu = system.nu
     thrusts0 = np.clip(start[1], lo, hi)
@@ -250,7 +295,8 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     if settings.search_rtol > settings.rtol:
         search = _StppProblem(Shooting(system, x0, switches, ramp, settings.search_rtol,
                                        settings.atol * settings.search_rtol / settings.rtol,
-                                       path=path, initial=initial), problem, time_row,
+                                       path=path, initial=initial,
+                                       checkpoints=checkpoints), problem, time_row,
                               linear)
     phases = [obj] if search is None else [search, obj]
     xT = np.asarray(xT, float)
@@ -262,6 +308,8 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         reps = sh.n_path // len(sh.path.components)
         cl = np.concatenate([cl, np.tile(limits[0][sh.path.components], reps)])
         cu = np.concatenate([cu, np.tile(limits[1][sh.path.components], reps)])
+    wp_lo, wp_hi = obj.bounds()   # the waypoints at the legs' ends
+    cl, cu = np.concatenate([cl, wp_lo]), np.concatenate([cu, wp_hi])
     if time_row:  # T_lo <= sum(xi) + p S <= T_hi
         cl, cu = np.append(cl, T_lo), np.append(cu, T_hi)
     if linear is not None:  # r_j S >= |b_j - a_j| on every ramp
@@ -327,13 +375,32 @@ def _path_samples(limits, samples):
     return PathSamples(comps, int(samples)) if len(comps) else None
 
 
+def leg_switches(problem, p) -> tuple:
+    """p of every leg: an int for all legs, or one per leg (checked)."""
+    legs = getattr(problem, "legs", 1)
+    counts = (int(p),) * legs if np.ndim(p) == 0 else tuple(int(q) for q in p)
+    if len(counts) != legs:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"give one switch count per leg ({legs}), not {len(counts)}",
+                          key="stpp.leg_switches")
+    return counts
+
+
+def _arcs(problem, p) -> tuple:
+    """Arcs per leg of STPP_p: p_l + 1 each."""
+    return tuple(q + 1 for q in leg_switches(problem, p))
+
+
 def _solve_start(task, start):
     system, problem, p, settings, ramp = task
     name, durations, thrusts = start
+    arcs = _arcs(problem, p)
     t0 = time.perf_counter()
     rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
-                         problem.tau_max, p, (durations, thrusts), settings, ramp,
-                         limits=(problem.chi_min, problem.chi_max), problem=problem)
+                         problem.tau_max, sum(arcs) - 1, (durations, thrusts), settings,
+                         ramp, limits=(problem.chi_min, problem.chi_max), problem=problem,
+                         leg_arcs=arcs if len(arcs) > 1 else None)
     rec.update(name=name, wall_time=time.perf_counter() - t0,
                initial_durations=durations, initial_thrusts=thrusts)
     return rec
@@ -346,9 +413,12 @@ def _starts(nlp, problem, p, settings, previous, ramp, structure):
     lo, hi = problem.tau_min, problem.tau_max
     durations, thrusts = structure
     base = [("nlp-structure", durations, thrusts)]
-    if previous is not None and previous.switches == p - 1 and previous.converged:
-        d_prev, thrusts_prev = ws.insert_switch(previous.durations, previous.thrusts,
-                                                nlp.time, nlp.control, lo, hi)
+    one_less = tuple(q - 1 for q in leg_switches(problem, p))
+    if (previous is not None and previous.converged and min(one_less) >= 0
+            and leg_switches(problem, previous.switches) == one_less):
+        d_prev, thrusts_prev = ws.insert_switch_legs(
+            previous.durations, previous.thrusts, nlp.time, nlp.control, lo, hi,
+            tuple(q + 1 for q in one_less), nlp_leg_ends(nlp))
         base.append(("from-p-1", d_prev, thrusts_prev))
     out = base + ws.variants(durations, thrusts, lo, hi,
                              max(settings.starts - len(base), 0), settings.seed)
@@ -436,7 +506,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     StppResult
     """
     settings = settings or mission.stpp
-    return list(solve_series(mission, [settings.switches], settings, nlp, previous,
+    return list(solve_series(mission, [switches_of(settings)], settings, nlp, previous,
                              progress))[0]
 
 
@@ -498,7 +568,7 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
     say = progress or (lambda msg: None)
     known = dict(known or {})
     t_last = time.perf_counter()
-    switches = [int(p) for p in switches]
+    switches = [int(p) if np.ndim(p) == 0 else tuple(int(q) for q in p) for p in switches]
     todo = [p for p in switches if p not in known]
     if not todo:
         for p in switches:
@@ -512,7 +582,7 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
         return
     system = auv_system(problem)
     ramp = settings.ramp
-    cases = {p: _Case(p, settings.model_copy(update={"switches": p})) for p in todo}
+    cases = {p: _Case(p, case_settings(settings, p)) for p in todo}
     tasks = {p: (system, problem, p, c.settings, ramp) for p, c in cases.items()}
     queue = []   # (p, rank, name) -> start; rank 0 for from-p-1, then the list order
 
@@ -534,8 +604,9 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
         case.order = [s[0] for s in final]
         push(case, final)
 
-    structures = {p: ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max,
-                                p + 1)[:2] for p in todo}
+    structures = {p: ws.segment_legs(nlp.time, nlp.control, problem.tau_min,
+                                     problem.tau_max, _arcs(problem, p), nlp_leg_ends(nlp))
+                  for p in todo}
     # the starts of every p that do not depend on p - 1: the list without a previous
     # result, less its last entry (replaced by from-p-1 when p - 1 converges)
     for c in cases.values():
@@ -582,22 +653,68 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
                         f"{rec['wall_time']:.1f} s")
 
 
+def case_settings(settings: StppSettings, p) -> StppSettings:
+    """The settings of STPP_p: ``switches`` p, or ``leg_switches`` for per-leg counts."""
+    if np.ndim(p) == 0:
+        return settings.model_copy(update={"switches": int(p), "leg_switches": None})
+    return settings.model_copy(update={"leg_switches": tuple(int(q) for q in p)})
+
+
+def switches_of(settings: StppSettings):
+    """The p a settings section asks for: ``leg_switches`` (a tuple) where given, else
+    ``switches``."""
+    return tuple(settings.leg_switches) if settings.leg_switches else settings.switches
+
+
+def nlp_leg_ends(nlp) -> np.ndarray:
+    """The grid index of every leg's ends of an NLP result (0 and N for one leg)."""
+    from ..nlp.transcription import junction_nodes
+
+    legs = getattr(nlp, "legs", None) or ()
+    if len(legs) < 2:
+        return np.array([0, len(nlp.control)])
+    return junction_nodes([leg.nodes for leg in legs])
+
+
 def _same_start(a, b) -> bool:
     return a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
+
+
+def _legs(problem, sh: Shooting, z, arcs, terminal_error) -> list:
+    """The :class:`~auvplan.result.Leg` records of a plan: each leg ends after its last
+    constant arc (a junction ramp after it belongs to the next leg); the waypoint
+    misses from one re-flight (:func:`auvplan.flight.fly_legs`)."""
+    segments = sh.segments(z)           # (start, duration, tau_a, tau_b)
+    per_arc = 2 if (sh.initial is not None or sh.ramp > 0.0) else 1
+    first = 1 if sh.initial is not None else 0      # the ramp from the initial thrust
+    last_arcs = np.cumsum(arcs) - 1
+    ends = [min(first + per_arc * int(a) + 1, len(segments)) for a in last_arcs]
+    ends[-1] = len(segments)
+    bounds = np.concatenate([[0.0], np.cumsum([seg[1] for seg in segments])])
+    misses = np.full(len(arcs), np.nan)
+    misses[-1] = terminal_error
+    if len(arcs) > 1 and np.isfinite(terminal_error):
+        states = fly_legs(problem.model, [seg[1:] for seg in segments], sh.x0, ends,
+                          sh.rtol, sh.atol)
+        misses[:-1] = problem.waypoint_miss(states[:-1])
+    t = bounds[np.concatenate([[0], ends])]
+    return [Leg(start=float(t[l]), duration=float(t[l + 1] - t[l]), miss=float(misses[l]),
+                switches=int(arcs[l] - 1)) for l in range(len(arcs))]
 
 
 def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> StppResult:
     """STPP_p's result from its starts' records: the best, its limits checked on a
     dense re-flight (solved again with more path samples where they are broken), the
     plan re-flown."""
-    p, ramp = settings.switches, settings.ramp
+    p, ramp = switches_of(settings), settings.ramp
+    arcs = _arcs(problem, p)
     converged = [r for r in records if r["status"] in CONVERGED]
     if converged:
         best = min(converged, key=lambda r: r["objective"])
     else:
         best = min(records, key=lambda r: r["constraint_violation"])
     rated = np.any(np.isfinite(problem.rate_limit))
-    sh = Shooting(system, problem.chi0, p, ramp, settings.rtol, settings.atol,
+    sh = Shooting(system, problem.chi0, sum(arcs) - 1, ramp, settings.rtol, settings.atol,
                   initial=problem.initial_thrust if rated else None)
     # state limits hold at the path samples; where the dense re-flight breaks them
     # between samples, the best plan is solved again with twice the samples
@@ -627,6 +744,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         err = float("inf")
     if not np.isfinite(err):
         broken = 0.0  # the terminal error reports the failed re-flight
+    legs = _legs(problem, sh, z, arcs, err)
     status = best["status"]
     if status in CONVERGED and broken > STATE_TOLERANCE["stpp"]:
         status = "not_converged"   # never passed off as a plan that obeys the limits
@@ -639,7 +757,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         energy=energy,
         durations=np.asarray(best["durations"]), thrusts=np.asarray(best["thrusts"]),
         ramp=ramp, ramps=best.get("ramps"), terminal_error=err, time=tt, state=xx,
-        control=uu, starts=starts,
+        control=uu, starts=starts, legs=legs,
         initial_guess={"name": best["name"], "durations": best["initial_durations"],
                        "thrusts": best["initial_thrusts"]},
         iterations=best["iterations"], terminal_multipliers=best["multipliers"],

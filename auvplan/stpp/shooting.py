@@ -56,12 +56,18 @@ class ShootingValue(NamedTuple):
         The limited components at the path samples (piece, sample, component order:
         arc 0, ramp 0, arc 1, ...; empty without ``path``).
     path_jacobian : ndarray, shape (len(path), nz)
+    interior : ndarray, shape (n_checkpoints, nx)
+        The state at the end of each checkpoint arc (a leg's last arc; docs/methods.md,
+        "Waypoints").
+    interior_jacobian : ndarray, shape (n_checkpoints, nx, nz)
     """
 
     final_state: np.ndarray
     jacobian: np.ndarray
     path: np.ndarray
     path_jacobian: np.ndarray
+    interior: np.ndarray = None
+    interior_jacobian: np.ndarray = None
 
 
 class PathSamples(NamedTuple):
@@ -172,12 +178,16 @@ class Shooting:
         "Thruster rate limits"): z ends with p + 1 ramp durations (S_-1, S_0, ...,
         S_p-1), S_-1 the ramp from this initial thrust to tau^0, S_i the junction
         after arc i; ``ramp`` is then unused.
+    checkpoints : sequence of int, optional
+        Arcs after whose constant part the state and its Jacobian are recorded (the
+        legs' ends of a mission with waypoints: :attr:`ShootingValue.interior`).
     """
 
     def __init__(self, system: ArcSystem, x0, switches: int, ramp: float = 0.0,
                  rtol: float = 1e-11, atol: float = 1e-12, path: PathSamples | None = None,
-                 initial=None):
+                 initial=None, checkpoints=()):
         self.system, self.x0 = system, np.asarray(x0, float)
+        self.checkpoints = tuple(int(i) for i in checkpoints)
         self.path = path if path is not None and len(path.components) else None
         self.p, self.ramp, self.rtol, self.atol = int(switches), float(ramp), rtol, atol
         self.n_arcs = self.p + 1
@@ -298,6 +308,7 @@ class Shooting:
         J = np.zeros((nx, self.nz))
         eye = np.eye(nx).ravel(order="F")
         path, path_J = [], []
+        inner, inner_J = [], []
         if variable:  # the ramp from the initial thrust to tau^0 (S_-1)
             x, J = self._ramp(x, J, self.initial, taus[0], S[0], None, 0,
                               self.nz - self.n_ramps, path, path_J)
@@ -319,13 +330,18 @@ class Shooting:
             J[:, n + i * nu:n + (i + 1) * nu] += Psi
             J[:, i] += sysm.f(x, taus[i])      # d x_end / d xi_i = F(x_end, tau^i)
             self.trace.append((x.copy(), Phi))
+            if i in self.checkpoints:
+                inner.append(x.copy())
+                inner_J.append(J.copy())
             if i < n - 1 and (variable or self.ramp > 0.0):
                 k_S = self.nz - self.n_ramps + i + 1 if variable else None
                 x, J = self._ramp(x, J, taus[i], taus[i + 1], S[i + 1 if variable else i],
                                   i, i + 1, k_S, path, path_J)
+        inner = np.array(inner).reshape(len(inner), nx)
+        inner_J = np.array(inner_J).reshape(len(inner), nx, self.nz)
         if self.path is None:
-            return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)))
-        return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J))
+            return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)), inner, inner_J)
+        return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J), inner, inner_J)
 
     def _ramp(self, x, J, ua, ub, S, a, b, k_S, path, path_J):
         """Integrate one ramp from ua to ub over S (thrust columns a and b of z, None:

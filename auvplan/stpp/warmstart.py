@@ -89,6 +89,40 @@ def segment(time, tau, lo, hi, pieces: int):
     return durations, np.clip(thrusts, lo, hi), float(D[pieces, N])
 
 
+def _leg_slices(time, arcs, ends):
+    """(node slice, arc slice) of every leg: ``ends`` the NLP grid's leg ends
+    (:func:`auvplan.nlp.transcription.junction_nodes`), ``arcs`` the arcs per leg."""
+    a_arc = np.concatenate([[0], np.cumsum(arcs)]).astype(int)
+    return [(slice(int(ends[l]), int(ends[l + 1]) + 1), slice(a_arc[l], a_arc[l + 1]))
+            for l in range(len(arcs))]
+
+
+def segment_legs(time, tau, lo, hi, arcs, ends):
+    """:func:`segment` leg by leg (docs/methods.md, "Waypoints"): each leg's NLP control
+    in ``arcs[l]`` pieces, concatenated.
+
+    Returns
+    -------
+    durations : ndarray, shape (sum(arcs),)
+    thrusts : ndarray, shape (sum(arcs), n_u)
+    """
+    parts = [segment(time[nodes], tau[nodes.start:nodes.stop - 1], lo, hi, arcs[l])[:2]
+             for l, (nodes, _) in enumerate(_leg_slices(time, arcs, ends))]
+    return (np.concatenate([d for d, _ in parts]), np.vstack([t for _, t in parts]))
+
+
+def insert_switch_legs(durations, thrusts, time, tau, lo, hi, arcs, ends):
+    """:func:`insert_switch` in every leg: a start with one arc more per leg from a
+    solution with ``arcs`` arcs per leg."""
+    ds, ts = [], []
+    for nodes, cut in _leg_slices(time, arcs, ends):
+        d, t = insert_switch(durations[cut], thrusts[cut], time[nodes],
+                             tau[nodes.start:nodes.stop - 1], lo, hi)
+        ds.append(d)
+        ts.append(t)
+    return np.concatenate(ds), np.vstack(ts)
+
+
 def insert_switch(durations, thrusts, time, tau, lo, hi):
     """A p-switch start from a (p-1)-switch solution: one arc split in two.
 
