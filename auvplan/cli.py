@@ -292,7 +292,9 @@ def _check_same_problem(mission, nlp_result, path):
     stored = nlp_result.mission
     same = (stored.vehicle == mission.vehicle
             and np.array_equal(stored.initial_state, mission.initial_state)
-            and np.array_equal(stored.final_state, mission.final_state))
+            and np.array_equal(stored.final_state, mission.final_state)
+            and len(stored.waypoints) == len(mission.waypoints)
+            and all(u == v for u, v in zip(stored.waypoints, mission.waypoints)))
     if not same:
         raise ConfigError(f"was computed for another mission or vehicle "
                           f"('{stored.name}'), not for '{mission.name}'", file=str(path))

@@ -7,6 +7,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,9 +87,7 @@ class Problem:
 
     def leg(self, start, end) -> "Problem":
         """The one-leg problem from the state ``start`` to ``end`` (n_x or 12), e.g.
-        between two rows of :meth:`junctions` (for time estimates)."""
-        import dataclasses
-
+        between two rows of :meth:`junctions` (time estimates, the stop-and-go start)."""
         return dataclasses.replace(self, chi0=np.asarray(start, float),
                                    chiT=np.asarray(end, float)[:len(self.chiT)],
                                    waypoints=())

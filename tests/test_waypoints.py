@@ -189,3 +189,34 @@ def test_flights_report_the_waypoint_miss(stpp_free):
     assert exact["open_loop"]["waypoint"]["p99"] < 1e-5
     off, = fly([stpp_free], 8, Perturbation(spread=0.2), controller="none")
     assert off["open_loop"]["waypoint"]["median"] > 1e-2
+
+
+def test_legs_carry_the_lag_and_the_limits():
+    """A lagged, depth-limited vehicle through a waypoint passed at a given surge
+    speed: both methods plan it, the lagged thrust is continuous at the junction (one
+    state), and the re-flights (lag included) meet the waypoint and the final state.
+    (A current enters the legs through the same model; its first NLP compiles a kernel
+    for a minute, so it is left to the single-leg tests of tests/test_current.py.)"""
+    import yaml
+
+    from auvplan.config import PAPER_VEHICLE
+
+    vehicle = dict(PAPER_VEHICLE, time_constant=0.2)
+    m = load_mission_text(yaml.safe_dump({
+        "vehicle": vehicle, "final_state": {"x": 4, "y": 2, "z": 1},
+        "waypoints": [{"x": 2, "z": 0.5, "u": 0.4}],
+        "state_bounds": {"z": [-0.2, 1.2]},
+        "stpp": {"switches": 2, "starts": 2}}), "lagged.yaml")
+    nlp = solve_nlp(m)
+    assert nlp.converged, nlp.message
+    k = nlp.legs[0].nodes
+    assert nlp.state.shape[1] == 18   # (eta, nu, u): the lag's thrust is a state
+    assert nlp.state[k, [0, 2, 6]] == pytest.approx([2.0, 0.5, 0.4], abs=1e-9)
+    v = verify(nlp)
+    assert v.error < 1e-2 and v.state_violation < 1e-2
+    s = solve_stpp(m, nlp=nlp)
+    assert s.converged, s.message
+    v = verify(s)
+    assert v.terminal_error < 1e-6 and v.waypoint_miss[0] < 1e-6
+    assert v.state_violation < 1e-3
+    assert nlp.final_time <= s.final_time * (1 + 1e-3)

@@ -264,7 +264,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
         if stiff is not None:
             warn(_stability_warning(stiff, T_legs, schedule[0], margin, "estimated"))
     levels = []
-    level_controls = []
+    level_iterates = []
     level_costates = {}
     previous = None
     while True:
@@ -305,7 +305,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
         for key, value in compiled.setup_times.items():
             stats.times[key] = stats.times.get(key, 0.0) + value
         levels.append(stats)
-        level_controls.append(previous)
+        level_iterates.append(previous)
         level_costates[N] = (previous.final_time, previous.costate)
         if stats.status not in CONVERGED:
             stats.times["total"] = time.perf_counter() - t_level
@@ -320,7 +320,7 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
             stats.time_error = abs(T - T_prev) / (r2 - 1) / T
             if not getattr(problem, "is_time_optimal", True):  # Richardson on J instead
                 J, J_prev = (_plain_objective(problem, it) for it in
-                             (previous, level_controls[-2]))
+                             (previous, level_iterates[-2]))
                 stats.time_error = abs(J - J_prev) / (r2 - 1) / max(abs(J), 1e-12)
         if auto and not first_level_only:
             stats.flight_error = flight_error(problem, previous.time, previous.control,
@@ -476,18 +476,34 @@ def stop_and_go(problem, N, settings: NlpSettings):
     ones interpolated) to rest at the next, on its first stable grid, and the legs'
     solutions laid end to end on the grid N. It meets every waypoint, so Ipopt starts
     the whole mission from a feasible plan and trades the stops away. None if a leg
-    does not converge."""
+    does not converge.
+
+    The dynamics do not depend on the position (docs/model.md: g(eta) depends on the
+    attitude, the current is uniform), so without limits on x, y and z a leg is solved
+    once per displacement and end states, and repeated legs (a lawnmower's lanes)
+    reuse it, shifted.
+    """
     ends = problem.junctions()
     nodes = tr.leg_nodes(problem, N)
-    quiet = settings.model_copy(update={"jobs": 1})
+    shift = not np.any(np.isfinite(problem.chi_min[:3]) | np.isfinite(problem.chi_max[:3]))
+    solved = {}
     chi, tau, durations = [ends[:1]], [], []
     for l, n in enumerate(nodes):
-        leg = problem.leg(ends[l], ends[l + 1])
-        res = solve_problem(leg, quiet, first_level_only=True)
+        a, b = ends[l].copy(), ends[l + 1].copy()
+        origin = a[:3].copy() if shift else np.zeros(3)
+        a[:3] -= origin
+        b[:3] -= origin
+        key = (a.tobytes(), b.tobytes())
+        if key not in solved:
+            leg = problem.leg(a, b)
+            solved[key] = (leg, solve_problem(leg, settings, first_level_only=True))
+        leg, res = solved[key]
         if not res.converged:
             return None
         start = plan_start(leg, res, n)
-        chi.append(start.state[1:])
+        state = start.state[1:].copy()
+        state[:, :3] += origin
+        chi.append(state)
         tau.append(start.control)
         durations.append(res.final_time)
     return Start("stop-and-go", float(np.sum(durations)), np.vstack(chi), np.vstack(tau),
