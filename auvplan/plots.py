@@ -121,6 +121,10 @@ def _mark_waypoints(result, state_axes):
                 ax.plot([t], [w.state[i]], "kD", ms=4)
 
 
+#: How a waypoint that gives one horizontal coordinate is drawn in the plan view.
+_GIVEN = {"color": "k", "ls": "--", "lw": 0.8}
+
+
 def plot_route(results, path, title=None):
     """The route of one or more results: a plan view (east y across, north x up) and
     the depth profile z(t) (down is down), the waypoints marked (a circle of radius r
@@ -150,23 +154,34 @@ def plot_route(results, path, title=None):
             depth.axvline(leg.start + leg.duration, color=line.get_color(), ls=":", lw=0.8)
     ends = [mission.initial_state, *[w.state for w in mission.waypoints],
             mission.final_state]
+    legs = getattr(results[0], "legs", None) or ()
     for k, state in enumerate(ends):
         x, y = state[0], state[1]
-        if not (np.isfinite(x) and np.isfinite(y)):
-            continue
         inner = 0 < k < len(ends) - 1
-        plan.plot([y], [x], "kD" if inner else "ks", ms=6)
-        plan.annotate("start" if k == 0 else "end" if not inner else f"W{k}", (y, x),
-                      textcoords="offset points", xytext=(6, 6), fontsize=9)
-        if inner and mission.waypoints[k - 1].within > 0:
-            from matplotlib.patches import Circle
+        name = "start" if k == 0 else "end" if not inner else f"W{k}"
+        r = mission.waypoints[k - 1].within if inner else 0.0
+        if np.isfinite(x) and np.isfinite(y):
+            plan.plot([y], [x], "kD" if inner else "ks", ms=6)
+            plan.annotate(name, (y, x), textcoords="offset points", xytext=(6, 6),
+                          fontsize=9)
+            if r > 0:
+                from matplotlib.patches import Circle
 
-            plan.add_patch(Circle((y, x), mission.waypoints[k - 1].within, fill=False,
-                                  ls="--", color="k", lw=0.8))
+                plan.add_patch(Circle((y, x), r, fill=False, ls="--", color="k", lw=0.8))
+        elif np.isfinite(x) or np.isfinite(y):   # one coordinate given: a line
+            line = plan.axhline(x, **_GIVEN) if np.isfinite(x) else plan.axvline(y, **_GIVEN)
+            line.set_label(f"{name}: {'x' if np.isfinite(x) else 'y'} = "
+                           f"{x if np.isfinite(x) else y:g} m" + (f" (within {r:g} m)"
+                                                                    if r else ""))
+        if inner and np.isfinite(state[2]) and len(legs) == len(ends) - 1:
+            t = legs[k - 1].start + legs[k - 1].duration   # the depth given, when reached
+            depth.errorbar([t], [state[2]], yerr=[[r], [r]] if r else None, fmt="kD",
+                           ms=5, capsize=3)
+            depth.annotate(name, (t, state[2]), textcoords="offset points", xytext=(6, 6),
+                           fontsize=9)
     for i, limit in enumerate(mission.state_bounds[2]):
         if np.isfinite(limit):
             depth.axhline(limit, color="k", ls="--", lw=0.8)
-    legs = getattr(results[0], "legs", None) or ()
     if len(legs) > 1:
         plan.set_title("legs: " + ", ".join(f"{leg.duration:.1f}" for leg in legs) + " s",
                        fontsize=9)
