@@ -29,7 +29,7 @@ from .result import StartOutcome, StppStartOutcome
 from .structure import KINDS
 
 #: HDF5 column types of record fields, by their annotation.
-_H5_TYPES = {"str": "S40", "float": "f8", "int": "i8", "bool": "?"}
+_H5_TYPES = {"str": "S80", "float": "f8", "int": "i8", "bool": "?"}
 _CASTS = {"str": lambda v: v.decode() if isinstance(v, bytes) else str(v), "float": float,
           "int": int, "bool": bool}
 

@@ -59,6 +59,9 @@ class StppStartOutcome:
         max |x(t_f) - chi_T| at that point.
     wall_time : float
         s.
+    reason : str
+        Why it ended as it did where that is not ``optimal``: stopped as dominated
+        (its T above a bound), Ipopt's acceptable level, a start outside the domain.
     """
 
     name: str
@@ -68,6 +71,7 @@ class StppStartOutcome:
     iterations: int
     constraint_violation: float
     wall_time: float
+    reason: str = ""
 
 
 @dataclass

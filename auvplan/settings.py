@@ -378,6 +378,11 @@ class StppSettings(Section):
     starts: Annotated[Whole, Field(ge=1)] = setting(4, "deterministic multi-starts")
     ramp: NonNegative = setting(0.0, "duration of the linear thrust ramps at the "
                                      "junctions (0: jumps)", "s")
+    hessian: Literal["limited-memory", "exact"] = setting(
+        "limited-memory", "Ipopt's Hessian of the Lagrangian: its limited-memory "
+                          "approximation, or exact (a second-order adjoint over the arcs; "
+                          "minimum time without ramps): fewer iterations and better optima "
+                          "more often, about ten times slower")
     rtol: Positive = setting(1e-11, "DOP853 rtol of every arc")
     atol: Positive = setting(1e-12, "DOP853 atol of every arc")
     tol: Positive = setting(1e-9, "Ipopt's tol")

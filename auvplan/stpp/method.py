@@ -138,9 +138,71 @@ class _StppProblem:
                                  + int(self.time_row) + n_linear, self.sh.nz))
         return rows.ravel(), cols.ravel()
 
-    def intermediate(self, alg_mod, iter_count, *args):
+    #: Set by :meth:`intermediate` when the start is stopped as dominated (the reason).
+    dominated = ""
+    #: Stop a start whose objective exceeds this (s; None: never), see DOMINATED_FACTOR.
+    bound = None
+
+    def intermediate(self, alg_mod, iter_count, obj_value, *args):
         self.iterations = iter_count
+        if self.bound is not None and obj_value > self.bound:
+            self.dominated = (f"T {obj_value:.4g} s > {DOMINATED_FACTOR:g} T_NLP "
+                              f"at iteration {iter_count}")
+            return False
         return True
+
+
+#: A start whose objective exceeds this multiple of the NLP's T is stopped as dominated
+#: (docs/methods.md, "STPP_p"): no plan that slow is wanted, and the starts that wander
+#: there spend most of a solve's time (measured over the suite: STPP_1 is at most 1.9
+#: T_NLP; the wandering starts reach 4 to 12 T_NLP before they come back or hit the cap).
+DOMINATED_FACTOR = 3.0
+
+
+class _StppExactProblem(_StppProblem):
+    """:class:`_StppProblem` with the exact Hessian of the Lagrangian
+    (:meth:`.shooting.Shooting.lagrangian_hessian`; docs/methods.md, "Continuation,
+    dominated starts and the Hessian"): minimum time (the objective is linear), constant arcs."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.sh.keep_dense = True
+        self._rows, self._cols = np.tril_indices(self.sh.nz)
+
+    def hessianstructure(self):
+        return self._rows, self._cols
+
+    def hessian(self, z, lam, obj_factor):
+        sh = self.sh
+        nx = sh.system.nx
+        lam = np.asarray(lam, float)
+        k = nx + sh.n_path
+        w_inner, inner_hess = [], []
+        value = self._eval(z)
+        for q, w in enumerate(self.waypoints):    # the rows of _waypoint_rows, in order
+            wq = np.zeros(nx)
+            wq[w.equal] = lam[k:k + len(w.equal)]
+            k += len(w.equal)
+            Hq = None
+            if len(w.near):   # y (sum (x_i - w_i)^2): gradient 2 y (x - w), curvature 2 y
+                wq[w.near] += 2.0 * lam[k] * (value.interior[q][w.near] - w.state[w.near])
+                Hq = np.zeros((nx, nx))
+                Hq[w.near, w.near] = 2.0 * lam[k]
+                k += 1
+            w_inner.append(wq)
+            inner_hess.append(Hq)
+        try:
+            H = sh.lagrangian_hessian(z, lam[:nx], lam[nx:nx + sh.n_path] if sh.n_path
+                                      else None, w_inner or None, inner_hess or None)
+        except InvalidPoint as exc:
+            raise EvaluationError(str(exc)) from None
+        return H[self._rows, self._cols]
+
+
+def exact_hessian(problem, ramp: float, rated: bool) -> bool:
+    """Whether STPP solves with the exact Hessian: minimum time, constant arcs (no
+    ramps, no rate limits); the other cases keep the limited-memory approximation."""
+    return (getattr(problem, "energy_weight", 0.0) == 0.0 and ramp == 0.0 and not rated)
 
 
 #: Ipopt's unit of the arc durations, as a fraction of the start's final time.
@@ -175,7 +237,7 @@ def variable_scale(durations, lo, hi) -> np.ndarray:
     return np.concatenate([np.full(len(durations), unit_time), np.tile(half, len(durations))])
 
 
-def ipopt_options(settings: StppSettings, search: bool = False) -> dict:
+def ipopt_options(settings: StppSettings, search: bool = False, exact: bool = False) -> dict:
     """Ipopt's options of one STPP start (of its search phase with ``search``).
 
     An acceptable point (Ipopt stops after ``acceptable_iter`` successive ones) must
@@ -192,11 +254,20 @@ def ipopt_options(settings: StppSettings, search: bool = False) -> dict:
     else:
         tol, viol = settings.tol, max(settings.tol, 1e-10)
         acceptable_viol = viol
-    return {"hessian_approximation": "limited-memory", "tol": tol,
+    opts = {"hessian_approximation": "exact" if exact else "limited-memory", "tol": tol,
             "constr_viol_tol": viol, "mu_strategy": "adaptive",
             "acceptable_iter": 3, "acceptable_constr_viol_tol": acceptable_viol,
             "acceptable_compl_inf_tol": 1e-6,
             "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
+    if not exact:
+        # a longer quasi-Newton memory than Ipopt's 6 pairs: z has at most a few dozen
+        # entries (measured over the suite: iterations -8 %, starts at the cap 17 -> 8)
+        opts["limited_memory_max_history"] = LBFGS_HISTORY
+    return opts
+
+
+#: Pairs kept by the limited-memory Hessian of STPP (docs/methods.md, "STPP_p").
+LBFGS_HISTORY = 20
 
 
 def _ramp_times(initial, thrusts, rate) -> np.ndarray:
@@ -232,7 +303,7 @@ def _rate_rows(sh: Shooting, initial, rate) -> tuple:
 
 def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                    settings: StppSettings, ramp: float = 0.0, limits=None, problem=None,
-                   leg_arcs=None):
+                   leg_arcs=None, bound=None):
     """Solve STPP_p from one start.
 
     Where ``settings.search_rtol`` is above ``settings.rtol`` the start is solved in
@@ -263,6 +334,8 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         Arcs per leg (summing to switches + 1) of a problem with waypoints: the state
         after each leg's last constant arc meets its waypoint (docs/methods.md,
         "Waypoints").
+    bound : float, optional
+        The start is stopped as ``dominated`` when its objective exceeds this (s).
 
     Returns
     -------
@@ -288,17 +361,22 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     T_lo, T_hi = getattr(problem, "final_time_bounds", (-np.inf, np.inf))
     time_row = bool(np.isfinite(T_lo) or np.isfinite(T_hi))
     linear, linear_lo = _rate_rows(sh, initial, rate) if initial is not None else (None, None)
-    obj = _StppProblem(sh, problem, time_row, linear)
+    # hessian "exact" (docs/methods.md, "Continuation, dominated starts and the
+    # Hessian"), where it applies
+    exact = settings.hessian == "exact" and exact_hessian(problem, ramp, initial is not None)
+    kind = _StppExactProblem if exact else _StppProblem
+    obj = kind(sh, problem, time_row, linear)
     # the search phase: the same problem with its arcs integrated to search_rtol (the
     # counters of a phase that did not run stay 0)
     search = None
     if settings.search_rtol > settings.rtol:
-        search = _StppProblem(Shooting(system, x0, switches, ramp, settings.search_rtol,
-                                       settings.atol * settings.search_rtol / settings.rtol,
-                                       path=path, initial=initial,
-                                       checkpoints=checkpoints), problem, time_row,
-                              linear)
+        search = kind(
+            Shooting(system, x0, switches, ramp, settings.search_rtol,
+                     settings.atol * settings.search_rtol / settings.rtol, path=path,
+                     initial=initial, checkpoints=checkpoints), problem, time_row, linear)
     phases = [obj] if search is None else [search, obj]
+    for q in phases:
+        q.bound = bound
     xT = np.asarray(xT, float)
     nx = len(xT)
     free = system.nx - nx   # lagged thrusts after the 12 components: free at t_f
@@ -323,13 +401,16 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         if scale is not None and sh.n_ramps:  # ramps in the durations' unit
             scale = np.concatenate([scale, np.full(sh.n_ramps, scale[0])])
         out = minimize(phases[0], z0, lb, ub, cl, cu,
-                       ipopt_options(settings, search=search is not None), x_scale=scale)
+                       ipopt_options(settings, search=search is not None, exact=exact),
+                       x_scale=scale)
         if search is not None and out.converged:  # polished at rtol from its point
-            polish = merge_options({}, warm_start=True, defaults=ipopt_options(settings))
+            polish = merge_options({}, warm_start=True,
+                                   defaults=ipopt_options(settings, exact=exact))
             out = minimize(obj, out.x, lb, ub, cl, cu, polish, out.mult_g, out.mult_x_L,
                            out.mult_x_U, x_scale=scale)
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
+                "reason": "the start leaves the model's valid domain",
                 "final_time": float("nan"), "objective": float("inf"), "durations": start[0], "thrusts": start[1],
                 "iterations": 0, "search_iterations": 0,
                 "constraint_violation": float("inf"),
@@ -337,7 +418,11 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                 "integrations": sum(q.sh.integrations for q in phases)}
     z = out.x
     durations, thrusts = sh.split(z)
-    return {"status": out.status, "ipopt_status": out.ipopt_status,
+    reason = next((q.dominated for q in phases if q.dominated), "")
+    status = "dominated" if reason else out.status
+    if status == "acceptable":
+        reason = "Ipopt's acceptable level: tol not reached"
+    return {"status": status, "ipopt_status": out.ipopt_status, "reason": reason,
             "ramps": sh.ramps(z) if sh.n_ramps else None,
             "final_time": sh.final_time(z), "objective": obj.objective(z),
             "durations": durations, "thrusts": thrusts.reshape(n, nu),
@@ -393,14 +478,14 @@ def _arcs(problem, p) -> tuple:
 
 
 def _solve_start(task, start):
-    system, problem, p, settings, ramp = task
+    system, problem, p, settings, ramp, bound = task
     name, durations, thrusts = start
     arcs = _arcs(problem, p)
     t0 = time.perf_counter()
     rec = solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
                          problem.tau_max, sum(arcs) - 1, (durations, thrusts), settings,
                          ramp, limits=(problem.chi_min, problem.chi_max), problem=problem,
-                         leg_arcs=arcs if len(arcs) > 1 else None)
+                         leg_arcs=arcs if len(arcs) > 1 else None, bound=bound)
     rec.update(name=name, wall_time=time.perf_counter() - t0,
                initial_durations=durations, initial_thrusts=thrusts)
     return rec
@@ -498,7 +583,9 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         it, the NLP is solved here on a ``settings.warm_nodes`` grid with the NLP
         method's default initialisation.
     previous : StppResult, optional
-        A solution with p - 1 switches, used as one more start.
+        A solution with p - 1 switches, used as one more start. Without it (and p > 1
+        the same for every leg), STPP_1 ... STPP_p-1 are solved first, each the start
+        ``from-p-1`` of the next: the result is the one ``auvplan sweep`` gives for p.
     progress : callable, optional
 
     Returns
@@ -506,8 +593,16 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     StppResult
     """
     settings = settings or mission.stpp
-    return list(solve_series(mission, [switches_of(settings)], settings, nlp, previous,
-                             progress))[0]
+    p = switches_of(settings)
+    if np.ndim(p) == 0 and p > 1 and previous is None:
+        # the continuation of a sweep: STPP_1 ... STPP_p, each p's starts with the plan
+        # of p - 1 among them, so that STPP_p is the sweep's (docs/methods.md, "STPP_p")
+        t0 = time.perf_counter()
+        result = list(solve_series(mission, list(range(1, p + 1)), settings, nlp, None,
+                                   progress))[-1]
+        result.wall_time = time.perf_counter() - t0   # the whole continuation
+        return result
+    return list(solve_series(mission, [p], settings, nlp, previous, progress))[0]
 
 
 class _Case:
@@ -583,7 +678,11 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
     system = auv_system(problem)
     ramp = settings.ramp
     cases = {p: _Case(p, case_settings(settings, p)) for p in todo}
-    tasks = {p: (system, problem, p, c.settings, ramp) for p, c in cases.items()}
+    # the dominated bound on the objective a T (minimum time only: with an energy term
+    # the objective is not a time)
+    bound = (DOMINATED_FACTOR * problem.time_weight * nlp.final_time
+             if nlp.converged and problem.is_time_optimal else None)
+    tasks = {p: (system, problem, p, c.settings, ramp, bound) for p, c in cases.items()}
     queue = []   # (p, rank, name) -> start; rank 0 for from-p-1, then the list order
 
     def push(case, starts):
@@ -727,7 +826,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         say(f"p = {p}: the limits are broken by {broken:.1e} between the path samples; "
             f"again with {samples} samples per arc")
         again = settings.model_copy(update={"path_samples": samples})
-        rec = _solve_start((system, problem, p, again, ramp),
+        rec = _solve_start((system, problem, p, again, ramp, None),
                            (f"{best['name']}+samples{samples}", best["durations"],
                             best["thrusts"]))
         records.append(rec)
@@ -745,7 +844,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
     if not np.isfinite(err):
         broken = 0.0  # the terminal error reports the failed re-flight
     legs = _legs(problem, sh, z, arcs, err)
-    status = best["status"]
+    status = best["status"] if best["status"] != "dominated" else "not_converged"
     if status in CONVERGED and broken > STATE_TOLERANCE["stpp"]:
         status = "not_converged"   # never passed off as a plan that obeys the limits
     starts = [StppStartOutcome(**{f.name: r[f.name] for f in dataclasses.fields(
@@ -764,7 +863,9 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         nlp_final_time=nlp.final_time if nlp.converged else float("nan"),
         mission=mission,
         wall_time=time.perf_counter() - t_start, inputs=mission.inputs,
-        options={**{k: v for k, v in ipopt_options(settings).items()
+        options={**{k: v for k, v in ipopt_options(
+            settings, exact=settings.hessian == "exact" and exact_hessian(
+                problem, ramp, bool(rated))).items()
                     if k not in ("print_level", "sb")},
                  "rtol": settings.rtol, "atol": settings.atol,
                  "search_rtol": settings.search_rtol, "search_tol": settings.search_tol,

@@ -43,6 +43,9 @@ from ..kernels import fast_function
 
 #: atol of the sensitivity components, relative to the state's atol.
 SENSITIVITY_ATOL_FACTOR = 1e4
+#: rtol of the adjoint's backward integration in the exact Hessian (its atol relative
+#: to the largest weight): the Hessian steers Newton steps, 1e-6 of it is plenty.
+ADJOINT_RTOL = 1e-8
 
 
 class ShootingValue(NamedTuple):
@@ -143,6 +146,39 @@ class ArcSystem:
         self._ramp_call = fast_function(self._ramp)
         self.rhs = rhs or (lambda xx, uu: np.asarray(self._f(xx, uu)).ravel())
         self.domain = domain
+        self._second = None
+
+    def second_order(self):
+        """(adjoint, curvature) callers, compiled at first use (the exact Hessian of
+        :meth:`Shooting.lagrangian_hessian`): ``adjoint(x, u, lam) -> -f_x^T lam``
+        (nx,), and ``curvature(x, u, lam)`` -> the Hessian of L = lam^T f(x, u) in
+        (x, u), column-major ((nx + nu)^2,), then its gradient (nx + nu,)."""
+        if self._second is None:
+            import casadi as ca
+
+            nx, nu = self.nx, self.nu
+            x, u, lam = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("lam", nx)
+            f = self.F(x, u)
+            w = ca.vertcat(x, u)
+            L = ca.dot(lam, f)
+            H, g = ca.hessian(L, w)
+            adjoint = ca.Function("adjoint", [x, u, lam],
+                                  [ca.densify(-ca.jtimes(f, x, lam, True))])
+            curvature = ca.Function("curvature", [x, u, lam],
+                                    [ca.densify(ca.vertcat(ca.vec(H), g))])
+            self._second = (fast_function(adjoint), fast_function(curvature))
+            self._curvature = curvature
+        return self._second
+
+    def f_many(self, X, u) -> np.ndarray:
+        """f(x, u) at the columns of X (nx, Q): (nx, Q)."""
+        return np.asarray(self._f(X, u)).reshape(self.nx, -1)
+
+    def curvature_many(self, X, u, L) -> np.ndarray:
+        """The ``curvature`` of :meth:`second_order` at the columns of X and L (nx, Q):
+        ((nx + nu)^2 + nx + nu, Q)."""
+        self.second_order()
+        return np.asarray(self._curvature(X, u, L)).reshape(-1, X.shape[1])
 
     def f(self, x, u) -> np.ndarray:
         return np.asarray(self._f(x, u)).ravel()
@@ -197,6 +233,9 @@ class Shooting:
         self._key = None
         self._value = None
         self.integrations = 0
+        #: keep each constant arc's dense output (for :meth:`lagrangian_hessian`)
+        self.keep_dense = False
+        self._dense = {}
 
     # -- decision vector -----------------------------------------------------------
     def split(self, z):
@@ -253,8 +292,12 @@ class Shooting:
         solver.fun = fun
         domain = self.system.domain
         samples, k = [], 0
+        steps = [] if self.keep_dense else None
         while solver.status == "running":
+            t_old = solver.t
             message = solver.step()
+            if steps is not None and solver.status != "failed":
+                steps.append((t_old, solver.t, solver.dense_output()))
             if solver.status == "failed":
                 raise InvalidPoint(f"integration failed: {message}")
             if domain is not None and domain(solver.y) <= 0.0:
@@ -266,6 +309,7 @@ class Shooting:
         y = solver.y
         if not np.all(np.isfinite(y)):
             raise InvalidPoint("integration failed: a non-finite state")
+        self._steps = steps
         if at is None:
             return y
         return y, np.vstack(samples) if samples else np.zeros((0, y.size))
@@ -303,6 +347,7 @@ class Shooting:
         S = self.ramps(z)
         variable = self.initial is not None
         self.integrations += 1
+        self._dense = {}
         self.trace = []  # (state at the end, transition matrix) of each constant arc
         x = self.x0.copy()
         J = np.zeros((nx, self.nz))
@@ -315,6 +360,8 @@ class Shooting:
         for i in range(n):
             # constant arc i
             y0 = np.concatenate([x, eye, np.zeros(nx * nu)])
+            J_start = J.copy()
+            self._steps = None
             if self.path is None:
                 y = self._integrate(sysm.arc_rhs(taus[i]), y0, xi[i])
             else:
@@ -323,6 +370,8 @@ class Shooting:
                 path_value, path_jac = self._path_rows(ys, s, J, i, taus[i])
                 path.append(path_value)
                 path_J.append(path_jac)
+            if self.keep_dense:
+                self._dense[i] = (J_start, self._steps or [])
             x = y[:nx]
             Phi = y[nx:nx + nx * nx].reshape((nx, nx), order="F")
             Psi = y[nx + nx * nx:].reshape((nx, nu), order="F")
@@ -426,6 +475,149 @@ class Shooting:
             rows.append(Jm[comps])
         return np.concatenate(values), np.vstack(rows)
 
+    # -- the exact Hessian ---------------------------------------------------------------
+    #: Gauss-Legendre nodes per piece of the Hessian's quadrature (a piece is one DOP853
+    #: step, cut at the path samples): order 10, above the integrator's 8.
+    QUADRATURE_NODES = 5
+
+    def lagrangian_hessian(self, z, w_final, w_path=None, w_inner=None, inner_hess=None):
+        """The exact Hessian of a weighted sum of what the shooting returns,
+        phi(z) = w_final . x(t_f) + w_path . path + sum_q r_q(x_q), r_q a function of
+        the state x_q at checkpoint q with gradient ``w_inner[q]`` and second derivative
+        ``inner_hess[q]`` there, by the forward-over-adjoint formula (docs/methods.md,
+        "Continuation, dominated starts and the Hessian")
+
+            d2 phi / dz2 = sum_i int_0^xi_i [S; e; E]^T M_i [S; e; E] dt
+                           + sum_q J_q^T inner_hess[q] J_q,
+
+        S = dx/dz along arc i (its Phi J_i, Psi and (t / xi_i) f columns), e and E the
+        selectors of xi_i and tau^i, M_i the second derivatives of (1 / xi_i) xi_i
+        lambda^T f(x, tau^i) in (x, xi_i, tau^i): lambda^T f's Hessian in (x, tau) and
+        f_x^T lambda / xi_i, f_u^T lambda / xi_i against xi_i; lambda is the adjoint,
+        lambda' = -f_x^T lambda backward from the weights, jumping by them where a
+        weighted state is taken (path samples, checkpoints). Constant arcs only (no
+        ramps).
+
+        Parameters
+        ----------
+        z : ndarray, shape (nz,)
+        w_final : ndarray, shape (nx,)
+        w_path : ndarray, shape (n_path,), optional
+        w_inner : sequence of ndarray (nx,), optional
+            One per checkpoint.
+        inner_hess : sequence of ndarray (nx, nx) or None, optional
+
+        Returns
+        -------
+        ndarray, shape (nz, nz)
+        """
+        from scipy.integrate import OdeSolution, solve_ivp
+
+        if self.initial is not None or self.ramp > 0.0:
+            raise NotImplementedError("the exact Hessian of ramps is not implemented")
+        sysm = self.system
+        nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
+        keep, self.keep_dense = self.keep_dense, True
+        try:
+            if self._key != np.asarray(z, float).tobytes() or not self._dense:
+                self._key = None
+            value = self.evaluate(z)
+        finally:
+            self.keep_dense = keep
+        xi, taus = self.split(z)
+        adjoint, curvature = sysm.second_order()
+        nw = nx + nu
+        H = np.zeros((self.nz, self.nz))
+        comps = self.path.components if self.path is not None else np.zeros(0, int)
+        M = self.path.samples if self.path is not None else 0
+        w_path = (np.zeros(n * M * len(comps)) if w_path is None
+                  else np.asarray(w_path, float)).reshape(n, M, len(comps)) if M else None
+        inner_at = {a: q for q, a in enumerate(self.checkpoints)}
+        gl_s, gl_w = np.polynomial.legendre.leggauss(self.QUADRATURE_NODES)
+        lam_end = np.asarray(w_final, float).copy()       # lambda at the end of arc i
+        for i in reversed(range(n)):
+            if i in inner_at and w_inner is not None:     # a checkpoint after arc i
+                lam_end = lam_end + np.asarray(w_inner[inner_at[i]], float)
+            J_i, steps = self._dense.get(i, (None, []))
+            d = float(xi[i])
+            u = taus[i]
+            if d <= 0.0 or not steps:   # the limit xi -> 0: only the xi cross terms stay
+                x_i = self.trace[i][0]
+                g = sysm.second_order()[1](x_i, u, lam_end)[nw * nw:]
+                S = J_i.copy()
+                row = g[:nx] @ S
+                row[n + i * nu:n + (i + 1) * nu] += g[nx:]
+                H[i] += row
+                H[:, i] += row
+                continue
+            forward = OdeSolution([steps[0][0]] + [b for _, b, _ in steps],
+                                  [dense for _, _, dense in steps])
+            state_at = _StateInterpolant(steps, nx)
+            # the adjoint backward over the arc, jumping at the path samples
+            jumps = (self.path.fractions * d) if M else np.zeros(0)
+            cuts = np.concatenate([[d], jumps[::-1], [0.0]])
+            lam = lam_end.copy()
+            pieces = []
+            for k in range(len(cuts) - 1):
+                hi, lo = cuts[k], cuts[k + 1]
+                if k > 0 and M:     # crossing sample M - k (backward) adds its weight
+                    row = np.zeros(nx)
+                    row[comps] = w_path[i, M - k]
+                    lam = lam + row
+                if hi > lo:
+                    sol = solve_ivp(lambda t, l: adjoint(state_at(t), u, l), (hi, lo),
+                                    lam, method="DOP853", rtol=ADJOINT_RTOL,
+                                    atol=ADJOINT_RTOL * max(1e-3, np.abs(lam).max()),
+                                    dense_output=True)
+                    pieces.append((lo, hi, sol.sol))
+                    lam = sol.y[:, -1]
+            lam_start = lam
+            # quadrature on every forward step, cut at the path samples
+            edges = np.unique(np.concatenate([[0.0, d], [a for a, _, _ in steps], jumps]))
+            edges = edges[(edges >= 0.0) & (edges <= d)]
+            a_, b_ = edges[:-1], edges[1:]
+            keep = b_ > a_
+            a_, b_ = a_[keep], b_[keep]
+            ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
+            wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
+            ys = forward(ts)                                       # (n_y, Q)
+            ls = np.empty((nx, len(ts)))
+            for lo, hi, fn in pieces:
+                sel = (ts >= lo) & (ts <= hi)
+                if np.any(sel):
+                    ls[:, sel] = fn(ts[sel])
+            Q = len(ts)
+            Phi = ys[nx:nx + nx * nx].T.reshape(Q, nx, nx, order="F")   # (Q, nx, nx)
+            Psi = ys[nx + nx * nx:].T.reshape(Q, nx, nu, order="F")
+            S = Phi @ J_i                                                # (Q, nx, nz)
+            S[:, :, n + i * nu:n + (i + 1) * nu] += Psi
+            f_q = sysm.f_many(ys[:nx], u)                                # (nx, Q)
+            S[:, :, i] += ((ts / d)[:, None] * f_q.T)
+            out = sysm.curvature_many(ys[:nx], u, ls)                    # (nw*nw+nw, Q)
+            Hw = out[:nw * nw].T.reshape(Q, nw, nw, order="F")
+            g = out[nw * nw:].T                                          # (Q, nw)
+            # [S; e_xi; E_u]^T M [S; e_xi; E_u] with M's blocks (the docstring)
+            own = slice(n + i * nu, n + (i + 1) * nu)
+            Hxx, Hxu, Huu = Hw[:, :nx, :nx], Hw[:, :nx, nx:], Hw[:, nx:, nx:]
+            H += np.einsum("q,qai,qab,qbj->ij", wq, S, Hxx, S, optimize=True)
+            cross = np.einsum("q,qai,qab->ib", wq, S, Hxu, optimize=True)   # (nz, nu)
+            H[:, own] += cross
+            H[own, :] += cross.T
+            H[own, own] += np.einsum("q,qab->ab", wq, Huu)
+            gx = np.einsum("q,qa,qaj->j", wq, g[:, :nx], S) / d             # (nz,)
+            gu = (wq @ g[:, nx:]) / d                                       # (nu,)
+            H[i, :] += gx
+            H[:, i] += gx
+            H[i, own] += gu
+            H[own, i] += gu
+            lam_end = lam_start
+        if inner_hess is not None:
+            for q, Hq in enumerate(inner_hess):
+                if Hq is not None:
+                    Jq = value.interior_jacobian[q]
+                    H += Jq.T @ Hq @ Jq
+        return 0.5 * (H + H.T)
+
     # -- re-integration ----------------------------------------------------------------
     def segments(self, z):
         """The control as segments (start, duration, tau_start, tau_end)."""
@@ -465,6 +657,31 @@ class Shooting:
         if flight is None:
             raise InvalidPoint("re-integration failed")
         return flight.time, flight.state, flight.control
+
+
+class _StateInterpolant:
+    """x(t) from the dense output of a forward integration's steps, the state part
+    only (the adjoint's right-hand side asks for it thousands of times): DOP853's
+    interpolating polynomial (SciPy's ``Dop853DenseOutput``) on the first nx
+    components."""
+
+    def __init__(self, steps, nx):
+        import bisect
+
+        self._bisect = bisect.bisect_right
+        self.t = [a for a, _, _ in steps]
+        self.h = [b - a for a, b, _ in steps]
+        self.F = [dense.F[::-1, :nx].copy() for _, _, dense in steps]
+        self.y0 = [dense.y_old[:nx].copy() for _, _, dense in steps]
+
+    def __call__(self, t):
+        k = min(max(self._bisect(self.t, t) - 1, 0), len(self.t) - 1)
+        x = (t - self.t[k]) / self.h[k]
+        y = np.zeros_like(self.y0[k])
+        for i, f in enumerate(self.F[k]):
+            y += f
+            y *= x if i % 2 == 0 else 1.0 - x
+        return y + self.y0[k]
 
 
 def pitch_domain(margin: float = 1e-2):
