@@ -220,3 +220,13 @@ def test_legs_carry_the_lag_and_the_limits():
     assert v.terminal_error < 1e-6 and v.waypoint_miss[0] < 1e-6
     assert v.state_violation < 1e-3
     assert nlp.final_time <= s.final_time * (1 + 1e-3)
+
+
+def test_nlp_from_a_plan_over_legs_tries_the_feasible_starts(stpp_free):
+    """`auvplan nlp --from PLAN` of a mission with waypoints: the plan and the
+    stop-and-go start (both meet the waypoints), the line and tilted ones only if
+    neither converges; the plan's legs size the grid."""
+    res = solve_nlp(stpp_free.mission, plan=stpp_free)
+    assert res.converged
+    assert [s.name for s in res.levels[0].starts] == ["plan", "stop-and-go"]
+    assert res.final_time <= stpp_free.final_time

@@ -277,12 +277,17 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
             compiled = backend.compile(problem, nodes, cold)
             compiled.monitor = getattr(progress, "iteration", None)
             starts = _candidates(problem, nodes, settings, T_legs, plan, default_starts_too)
-            first = [s for s in starts if s.name == "stop-and-go"] or starts
+            # with waypoints the feasible starts first (a given plan, stop-and-go), the
+            # line and tilted ones only if none of them converges (docs/methods.md,
+            # "Waypoints")
+            feasible = ("plan", "stop-and-go")
+            first = ([s for s in starts if s.name in feasible]
+                     if any(s.name == "stop-and-go" for s in starts) else starts)
             stats, previous = _cold_level(compiled, N, first, say, settings.jobs)
-            if stats.status not in CONVERGED and len(first) < len(starts):
-                # the stop-and-go plan did not converge: the other candidates
+            rest = [s for s in starts if all(s is not f for f in first)]
+            if stats.status not in CONVERGED and rest:
                 outcomes = stats.starts
-                stats, previous = _cold_level(compiled, N, starts[1:], say, settings.jobs)
+                stats, previous = _cold_level(compiled, N, rest, say, settings.jobs)
                 stats.starts = outcomes + stats.starts
         else:
             rho = settings.smoothing * previous.final_time   # docs/model.md section 5
