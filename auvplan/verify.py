@@ -71,13 +71,15 @@ def verify(result, problem: Problem | None = None) -> Verification:
         if not np.all(np.isfinite(xf)):
             violation, component = 0.0, ""  # the terminal error reports the failure
     ends = leg_ends(result)
-    states = fly_legs(problem.model, segments, chi0, ends)
-    if not len(problem.state_limited):
-        xf = states[-1]
+    if len(problem.state_limited):   # the dense flight gave the final state: the legs'
+        inner = fly_legs(problem.model, segments, chi0, ends[:-1])   # inner ends only
+    else:
+        states = fly_legs(problem.model, segments, chi0, ends)
+        inner, xf = states[:-1], states[-1]
     xf = xf[:len(problem.chiT)]   # a lagged thrust's final value is free
     err = np.abs(xf - problem.chiT)
     return Verification(terminal_error=float(np.max(err)),
                         position_error=float(np.linalg.norm(xf[:3] - problem.chiT[:3])),
                         attitude_error=float(np.max(err[3:6])), final_state=xf,
                         state_violation=violation, state_violation_component=component,
-                        waypoint_miss=problem.waypoint_miss(states[:-1]))
+                        waypoint_miss=problem.waypoint_miss(inner))

@@ -199,10 +199,13 @@ class _StppExactProblem(_StppProblem):
         return H[self._rows, self._cols]
 
 
-def exact_hessian(problem, ramp: float, rated: bool) -> bool:
-    """Whether STPP solves with the exact Hessian: minimum time, constant arcs (no
-    ramps, no rate limits); the other cases keep the limited-memory approximation."""
-    return (getattr(problem, "energy_weight", 0.0) == 0.0 and ramp == 0.0 and not rated)
+def exact_hessian(settings: StppSettings, problem, ramp: float) -> bool:
+    """Whether STPP solves with the exact Hessian: ``hessian: exact`` asked for, minimum
+    time, constant arcs (no ramps, no rate limits); the other cases keep the
+    limited-memory approximation."""
+    rated = bool(np.any(np.isfinite(getattr(problem, "rate_limit", np.inf))))
+    return (settings.hessian == "exact" and getattr(problem, "energy_weight", 0.0) == 0.0
+            and ramp == 0.0 and not rated)
 
 
 #: Ipopt's unit of the arc durations, as a fraction of the start's final time.
@@ -363,7 +366,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     linear, linear_lo = _rate_rows(sh, initial, rate) if initial is not None else (None, None)
     # hessian "exact" (docs/methods.md, "Continuation, dominated starts and the
     # Hessian"), where it applies
-    exact = settings.hessian == "exact" and exact_hessian(problem, ramp, initial is not None)
+    exact = exact_hessian(settings, problem, ramp)
     kind = _StppExactProblem if exact else _StppProblem
     obj = kind(sh, problem, time_row, linear)
     # the search phase: the same problem with its arcs integrated to search_rtol (the
@@ -864,8 +867,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
         mission=mission,
         wall_time=time.perf_counter() - t_start, inputs=mission.inputs,
         options={**{k: v for k, v in ipopt_options(
-            settings, exact=settings.hessian == "exact" and exact_hessian(
-                problem, ramp, bool(rated))).items()
+            settings, exact=exact_hessian(settings, problem, ramp)).items()
                     if k not in ("print_level", "sb")},
                  "rtol": settings.rtol, "atol": settings.atol,
                  "search_rtol": settings.search_rtol, "search_tol": settings.search_tol,
