@@ -13,7 +13,8 @@ with the same Heun NLP, the same refinement schedule and the same Ipopt toleranc
   peer: ``opti.set_initial(opti.lam_g, ...)`` and auvplan's warm-start options), and
   primal only (what ``set_initial`` on the variables alone gives).
 
-Then, in the same run: auvplan's chain extended to 4 N (N = 16 000), Ipopt's own timing
+Then, in the same run: auvplan's chain extended to 4 N (N = 16 000), plain and with the
+smoothing term (the chain users run, docs/model.md section 5), Ipopt's own timing
 statistics (per iteration, per Hessian and Jacobian call, linear algebra, function
 evaluations) of chains ending at the last two N and at 4 N, ``auvplan sweep`` of the
 paper mission over p = 1..6 as a user runs it, and STPP_p for p = 1..6 from auvplan's
@@ -38,15 +39,19 @@ def rss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_auvplan(refine, solver, out, ipopt=None):
+def run_auvplan(refine, solver, out, ipopt=None, plain=True):
+    """auvplan's chain on the paper mission: ``plain`` the Heun NLP with objective T (no
+    smoothing term), the problem the peers solve; else with the smoothing term of the
+    settings, the chain users run."""
     from auvplan.config import load_mission, with_overrides
     from auvplan.io import write_nlp
     from auvplan.nlp.method import solve_nlp
 
     t0 = time.perf_counter()
     mission = load_mission()
-    # the plain Heun NLP (objective T, no smoothing term): the problem the peers solve
-    settings = with_overrides(mission.nlp, refine=refine, solver=solver, smoothing=0.0)
+    settings = with_overrides(mission.nlp, refine=refine, solver=solver)
+    if plain:
+        settings = with_overrides(settings, smoothing=0.0)
     if ipopt:
         settings = with_overrides(settings, ipopt=dict(settings.ipopt, **ipopt))
     result = solve_nlp(mission, settings)
@@ -270,6 +275,8 @@ def child(args):
         out = run_auvplan(refine, args.solver, args.out)
     elif args.child == "chain-long":
         out = run_auvplan(refine + (4 * refine[-1],), args.solver, args.out)
+    elif args.child == "chain-long-smooth":
+        out = run_auvplan(refine + (4 * refine[-1],), args.solver, args.out, plain=False)
     elif args.child == "stats":
         out = [run_ipopt_stats(tuple(n for n in refine if n < N) + (N,), args.solver)
                for N in (refine[-2], refine[-1], 4 * refine[-1])]
@@ -317,6 +324,7 @@ def main():
         out = os.path.join(tmp, "nlp.h5")
         ours = spawn("auvplan", args, out)
         long_chain = spawn("chain-long", args, os.path.join(tmp, "long.h5"))
+        long_smooth = spawn("chain-long-smooth", args, os.path.join(tmp, "smooth.h5"))
         stats = spawn("stats", args, out)
         sweep = spawn("sweep", args, out)
         fair = spawn("opti-dual", args, out)
@@ -363,7 +371,14 @@ def main():
                      f"{r['converged']}/{r['starts']} | {r['slowest_start']:.1f} |")
     lines += ["", f"auvplan, the chain extended to N = {long_chain['levels'][-1]['N']}: "
               f"{long_chain['wall']:.1f} s, {long_chain['peak_rss_mb']:.0f} MB peak, "
-              f"T = {long_chain['T']:.6f} ({long_chain['status']})", "",
+              f"T = {long_chain['T']:.6f} ({long_chain['status']}); with the smoothing "
+              f"term (the chain users run): {long_smooth['wall']:.1f} s "
+              f"({long_smooth['wall'] / long_chain['wall']:.2f} x), T = "
+              f"{long_smooth['T']:.6f} ({long_smooth['status']}); last level "
+              f"{long_chain['levels'][-1]['iterations']} against "
+              f"{long_smooth['levels'][-1]['iterations']} iterations, "
+              f"{long_chain['levels'][-1]['times'].get('ipopt', 0):.1f} against "
+              f"{long_smooth['levels'][-1]['times'].get('ipopt', 0):.1f} s", "",
               "| N | iterations | Ipopt wall (s) | per iteration (ms) | Hessian per call (ms) "
               "| Jacobian per call (ms) | linear algebra (s) | function evaluations |",
               "|---|---|---|---|---|---|---|---|"]
@@ -387,7 +402,8 @@ def main():
     print("\n".join(lines))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"auvplan": ours, "chain_long": long_chain, "ipopt_stats": stats,
+            json.dump({"auvplan": ours, "chain_long": long_chain,
+                       "chain_long_smooth": long_smooth, "ipopt_stats": stats,
                        "sweep": sweep, "opti_dual": fair, "opti": peer, "stpp": stpp,
                        "stpp_default": stpp_default, "flights": flights,
                        "speedup_fair": fair["wall"] / ours["wall"],

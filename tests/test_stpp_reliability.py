@@ -46,6 +46,31 @@ def test_a_start_above_the_bound_is_stopped_as_dominated(paper_nlp100):
     assert rec["iterations"] < free["iterations"]
 
 
+def test_a_start_at_the_quasi_newton_cap_is_continued_with_the_exact_hessian(paper_nlp100):
+    """A start whose limited-memory iterations reach max_iter goes on from its point with
+    the exact Hessian (docs/methods.md, "Continuation, dominated starts and the
+    Hessian"): with a cap of 8 the paper mission's STPP_2 still ends optimal, at the T
+    of the uncapped solve (tol 1e-9), and its record says it was continued."""
+    mission, nlp = paper_nlp100
+    problem = Problem.from_mission(mission)
+    d, t = ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max, 3)[:2]
+    common = (auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
+              problem.tau_max, 2, (d, t))
+    free = solve_shooting(*common, mission.stpp, problem=problem)
+    assert free["status"] == "optimal" and free["iterations"] > 8 and free["reason"] == ""
+    capped = solve_shooting(*common, with_overrides(mission.stpp, max_iter=8),
+                            problem=problem)
+    assert capped["status"] == "optimal"
+    assert "continued exact" in capped["reason"]
+    assert capped["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+    # a continuation that reaches the cap too is reported as not converged
+    short = solve_shooting(*common, with_overrides(mission.stpp, max_iter=5),
+                           problem=problem)
+    assert short["status"] == "not_converged"
+    assert short["ipopt_status"] == "Maximum_Iterations_Exceeded"
+    assert "continued exact" in short["reason"]
+
+
 @pytest.mark.parametrize("mission_file,p", [("paper_mission.yaml", 2),
                                             ("octo_survey_limited.yaml", 1),
                                             ("../tests/data/waypoint_within.yaml", 0)])

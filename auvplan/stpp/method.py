@@ -199,13 +199,18 @@ class _StppExactProblem(_StppProblem):
         return H[self._rows, self._cols]
 
 
-def exact_hessian(settings: StppSettings, problem, ramp: float) -> bool:
-    """Whether STPP solves with the exact Hessian: ``hessian: exact`` asked for, minimum
-    time, constant arcs (no ramps, no rate limits); the other cases keep the
-    limited-memory approximation."""
+def exact_applies(problem, ramp: float) -> bool:
+    """Whether the exact Hessian is implemented for the problem: minimum time, constant
+    arcs (no ramps, no rate limits)."""
     rated = bool(np.any(np.isfinite(getattr(problem, "rate_limit", np.inf))))
-    return (settings.hessian == "exact" and getattr(problem, "energy_weight", 0.0) == 0.0
-            and ramp == 0.0 and not rated)
+    return getattr(problem, "energy_weight", 0.0) == 0.0 and ramp == 0.0 and not rated
+
+
+def exact_hessian(settings: StppSettings, problem, ramp: float) -> bool:
+    """Whether STPP solves with the exact Hessian: ``hessian: exact`` asked for, where
+    it applies (:func:`exact_applies`); the other cases keep the limited-memory
+    approximation."""
+    return settings.hessian == "exact" and exact_applies(problem, ramp)
 
 
 #: Ipopt's unit of the arc durations, as a fraction of the start's final time.
@@ -396,6 +401,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     if linear is not None:  # r_j S >= |b_j - a_j| on every ramp
         cl = np.concatenate([cl, linear_lo])
         cu = np.concatenate([cu, np.full(len(linear_lo), np.inf)])
+    continued = False
     try:
         # minimum time in scaled units; with an energy term in z's own units
         # (measured: the paper mission at 1.3 T_min, fixed T, STPP_3 converges from 4
@@ -411,6 +417,19 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                                    defaults=ipopt_options(settings, exact=exact))
             out = minimize(obj, out.x, lb, ub, cl, cu, polish, out.mult_g, out.mult_x_L,
                            out.mult_x_U, x_scale=scale)
+        if (out.ipopt_status == "Maximum_Iterations_Exceeded" and not exact
+                and exact_applies(problem, ramp) and not any(q.dominated for q in phases)):
+            # a quasi-Newton start at the cap goes on from its primal-dual point with
+            # the exact Hessian, at rtol (docs/methods.md, "Continuation, dominated
+            # starts and the Hessian")
+            cont = _StppExactProblem(sh, problem, time_row, linear)
+            cont.bound = bound
+            phases.append(cont)
+            opts = merge_options({}, warm_start=True,
+                                 defaults=ipopt_options(settings, exact=True))
+            out = minimize(cont, out.x, lb, ub, cl, cu, opts, out.mult_g, out.mult_x_L,
+                           out.mult_x_U, x_scale=scale)
+            continued = True
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "reason": "the start leaves the model's valid domain",
@@ -418,13 +437,16 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                 "iterations": 0, "search_iterations": 0,
                 "constraint_violation": float("inf"),
                 "multipliers": np.full(len(x0), np.nan), "ramps": None,
-                "integrations": sum(q.sh.integrations for q in phases)}
+                "integrations": _integrations(phases)}
     z = out.x
     durations, thrusts = sh.split(z)
     reason = next((q.dominated for q in phases if q.dominated), "")
     status = "dominated" if reason else out.status
     if status == "acceptable":
         reason = "Ipopt's acceptable level: tol not reached"
+    if continued:
+        reason = "; ".join(filter(None, [f"limited-memory Hessian at max_iter "
+                                         f"{settings.max_iter}, continued exact", reason]))
     return {"status": status, "ipopt_status": out.ipopt_status, "reason": reason,
             "ramps": sh.ramps(z) if sh.n_ramps else None,
             "final_time": sh.final_time(z), "objective": obj.objective(z),
@@ -433,7 +455,13 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             "search_iterations": search.iterations if search is not None else 0,
             "multipliers": out.mult_g[:nx],
             "constraint_violation": violation(out.g, cl, cu),
-            "integrations": sum(q.sh.integrations for q in phases)}
+            "integrations": _integrations(phases)}
+
+
+def _integrations(phases) -> int:
+    """Arc integrations of a start's phases (a continuation shares its polish's
+    shooting)."""
+    return sum(sh.integrations for sh in {id(q.sh): q.sh for q in phases}.values())
 
 
 #: Re-solves with twice the path samples when the dense re-flight breaks a limit.
