@@ -125,14 +125,26 @@ WARM_START_OPTIONS = {
 }
 
 
+#: Options of a cold start that is a flown plan (feasible, its thrust on the bounds
+#: along bang arcs; docs/methods.md, "Cold starts"): a small initial barrier, so that
+#: Ipopt does not first push the thrust off its bounds. Measured on 16 plans of four
+#: suite missions and the 180-degree turn (STPP_2 ... STPP_6): all converge, in
+#: about the iterations of the default; with Ipopt's defaults (mu_init 0.1, bound_push
+#: 1e-2) the turn's STPP_5 and STPP_6 plans wander to T = 62 s and stop at the cap.
+FEASIBLE_START_OPTIONS = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
+
+
 def merge_options(user: dict, warm_start: bool = False, defaults: dict | None = None,
-                  drop: tuple = ()) -> dict:
+                  drop: tuple = (), feasible: bool = False) -> dict:
     """The options of one solve: ``defaults`` (:data:`DEFAULT_OPTIONS`), then
-    :data:`WARM_START_OPTIONS` for a warm start, then ``user``; keys in ``drop`` removed
-    (e.g. ``sb``, which the executable does not take)."""
+    :data:`WARM_START_OPTIONS` for a warm start (or :data:`FEASIBLE_START_OPTIONS` for
+    a ``feasible`` cold start), then ``user``; keys in ``drop`` removed (e.g. ``sb``,
+    which the executable does not take)."""
     opts = dict(DEFAULT_OPTIONS if defaults is None else defaults)
     if warm_start:
         opts.update(WARM_START_OPTIONS)
+    elif feasible:
+        opts.update(FEASIBLE_START_OPTIONS)
     opts.update(user)
     for key in drop:
         opts.pop(key, None)
@@ -203,7 +215,8 @@ class Compiled:
     def initialise(self, T, chi, tau, costate=None, bound_dual=None):  # pragma: no cover
         raise NotImplementedError
 
-    def solve(self, warm_start: bool = False) -> SolveReport:  # pragma: no cover
+    def solve(self, warm_start: bool = False,
+              feasible: bool = False) -> SolveReport:  # pragma: no cover
         raise NotImplementedError
 
     def extract(self):  # pragma: no cover

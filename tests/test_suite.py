@@ -58,10 +58,10 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     local optimum of the first report (T = 37.0 s; measured 36.996), and STPP from that
     structure stays there too (STPP_4: 36.989, within the NLP's discretisation error); a
     plan from a good NLP flies 28.5 s. Given that plan, the sweep must notice, solve the
-    NLP again from it and record what happened. (The NLP re-solved from today's STPP_4
-    plan, 28.510095 s, converges to 28.506704 s, measured; from the STPP_5 and STPP_6
-    plans, 28.508124 s, it stops at its iteration cap near T = 62 s, and the sweep then
-    keeps the first NLP, the other branch of the same code.)"""
+    NLP again from it and record what happened. (From today's STPP_5 plan, 28.508124 s,
+    the re-solve with Ipopt's own barrier start, mu_init 0.1 and bound_push 1e-2,
+    pushed the thrust off its bounds, wandered to T = 62 s and stopped at its iteration
+    cap; as a feasible start, auvplan.ipopt.FEASIBLE_START_OPTIONS, it converges.)"""
     import auvplan.nlp.method as method
     import auvplan.stpp.method as stpp_method
     from auvplan.nlp.starts import default_starts
@@ -69,20 +69,20 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
 
     mission = load_mission(CONFIGS / "suite" / "turn-180.yaml")
     good = solve_nlp(mission, first_level_only=True)
-    plan = solve_stpp(mission, with_overrides(mission.stpp, switches=4), nlp=good)
+    plan = solve_stpp(mission, with_overrides(mission.stpp, switches=5), nlp=good)
     assert plan.converged and plan.final_time < 29.0
     monkeypatch.setattr(method, "default_starts",
                         lambda problem, N, T0: default_starts(problem, N, T0)[:1])
     monkeypatch.setattr(stpp_method, "solve_series", lambda *args, **kw: iter([plan]))
-    rows = mission_cases(mission, [4], tmp_path)
+    rows = mission_cases(mission, [5], tmp_path)
     nlp_row, stpp_row = rows
-    assert nlp_row["p"] == "nlp" and stpp_row["p"] == 4
-    assert nlp_row["resolved_from"] == "stpp4"
+    assert nlp_row["p"] == "nlp" and stpp_row["p"] == 5
+    assert nlp_row["resolved_from"] == "stpp5"
     assert nlp_row["first_final_time"] > 36.5             # the first (worse) NLP
-    assert nlp_row["message"].startswith("re-solved from the STPP_4 plan")
+    assert nlp_row["message"].startswith("re-solved from the STPP_5 plan")
     assert nlp_row["final_time"] <= plan.final_time * (1 + 1e-3)
     assert stpp_row["ratio_to_nlp"] == pytest.approx(plan.final_time / nlp_row["final_time"])
     with h5py.File(tmp_path / f"{mission.name}-nlp.h5") as fh:
-        assert fh.attrs["resolved_from_plan"] == "stpp4"
+        assert fh.attrs["resolved_from_plan"] == "stpp5"
         assert fh.attrs["start"] == "plan"
         assert fh.attrs["final_time"] == pytest.approx(nlp_row["final_time"])

@@ -117,13 +117,14 @@ class CasadiBackend(_PyomoBackend):
         nlp = {"x": casadi.vertcat(*nl.x), "f": nl.f, "g": casadi.vertcat(*nl.g)}
         solvers = {}
 
-        def solver(warm):
-            if warm not in solvers:
-                o = merge_options(options, warm)
-                solvers[warm] = casadi.nlpsol("auvplan", "ipopt", nlp, {
+        def solver(warm, feasible=False):
+            key = (warm, feasible)
+            if key not in solvers:
+                o = merge_options(options, warm, feasible=feasible)
+                solvers[key] = casadi.nlpsol("auvplan", "ipopt", nlp, {
                     "expand": True, "print_time": False, "error_on_fail": False,
                     "ipopt": o})
-            return solvers[warm]
+            return solvers[key]
 
         # the Ipopt solver (expansion to SX, derivative graphs) is built at the first
         # solve, cold or warm, so that a warm-started level pays for one set-up only
@@ -148,11 +149,11 @@ class _CasadiCompiled(_PyomoCompiled):
         g = casadi.Function("g", [self._x], [self._g])
         return np.array(g(x)).ravel() - self.bounds["ubg"]
 
-    def solve(self, warm_start=False):
+    def solve(self, warm_start=False, feasible=False):
         m, info = self.model, self.info
         times = {}
         t0 = time.perf_counter()
-        solver = self.solver(bool(warm_start))
+        solver = self.solver(bool(warm_start), bool(feasible))
         times["setup"] = times.get("setup", 0.0) + time.perf_counter() - t0
         args = dict(self.bounds)
         args["x0"] = np.array([v.value if v.value is not None else 0.0
@@ -213,10 +214,10 @@ class _ExecutableCompiled(_PyomoCompiled):
     def __init__(self, model, options):
         self.model, self.options = model, options
 
-    def solve(self, warm_start=False):
+    def solve(self, warm_start=False, feasible=False):
         m = self.model
         opt = pe.SolverFactory("ipopt")
-        opts = merge_options(self.options, warm_start, drop=("sb",))
+        opts = merge_options(self.options, warm_start, drop=("sb",), feasible=feasible)
         if warm_start:
             for v, z in m.bound_dual.items():
                 m.ipopt_zL_in[v] = max(-z, 0.0)

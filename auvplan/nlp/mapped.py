@@ -577,7 +577,7 @@ class _MapCompiled(Compiled):
             self.monitor(f"N = {self.N}", iter_count, obj_value, inf_pr)
         return True
 
-    def solve(self, warm_start=False):
+    def solve(self, warm_start=False, feasible=False):
         times = {}
         warm = {}
         if warm_start:
@@ -587,7 +587,7 @@ class _MapCompiled(Compiled):
         self.iterations = 0
         t0 = time.perf_counter()
         out = minimize(self, self.x, self.lb, self.ub, self.cl, self.cu,
-                       merge_options(self.options, warm_start), **warm)
+                       merge_options(self.options, warm_start, feasible=feasible), **warm)
         times["ipopt"] = time.perf_counter() - t0
         self.x = self.last_x = out.x
         self.mult_g = out.mult_g

@@ -541,7 +541,7 @@ class _ColdRun(NamedTuple):
 def _solve_cold(compiled, start) -> _ColdRun:
     compiled.initialise(start.leg_durations, start.state, start.control)
     t0 = time.perf_counter()
-    report = compiled.solve(warm_start=False)
+    report = compiled.solve(warm_start=False, feasible=start.feasible)
     return _ColdRun(report, compiled.extract(), time.perf_counter() - t0)
 
 

@@ -59,6 +59,8 @@ class Start:
         tau_k on [t_k, t_k+1).
     durations : ndarray, shape (legs,), optional
         The legs' durations T0_l (default: one leg of T0).
+    feasible : bool
+        A flown plan: solved with :data:`auvplan.ipopt.FEASIBLE_START_OPTIONS`.
     """
 
     name: str
@@ -66,6 +68,7 @@ class Start:
     state: np.ndarray
     control: np.ndarray
     durations: np.ndarray = None
+    feasible: bool = False
 
     @property
     def leg_durations(self) -> np.ndarray:
@@ -210,4 +213,4 @@ def plan_start(problem, plan, N) -> Start:
     chi[0], chi[-1, :len(problem.chiT)] = problem.chi0, problem.chiT
     for w, k in zip(getattr(problem, "waypoints", ()), tr.junction_nodes(nodes)[1:-1]):
         chi[k, w.equal] = w.state[w.equal]
-    return Start("plan", T, chi, tau, durations)
+    return Start("plan", T, chi, tau, durations, feasible=True)

@@ -44,8 +44,10 @@ from ..kernels import fast_function
 #: atol of the sensitivity components, relative to the state's atol.
 SENSITIVITY_ATOL_FACTOR = 1e4
 #: rtol of the adjoint's backward integration in the exact Hessian (its atol relative
-#: to the largest weight): the Hessian steers Newton steps, 1e-6 of it is plenty.
-ADJOINT_RTOL = 1e-8
+#: to the largest weight): the Hessian steers Newton steps, 1e-6 of it is plenty
+#: (measured on the dive's STPP_3: the Hessian moves by 5.7e-8 of its largest entry
+#: from rtol 1e-8, and costs 0.066 instead of 0.090 s).
+ADJOINT_RTOL = 1e-6
 
 
 class ShootingValue(NamedTuple):
@@ -677,11 +679,15 @@ class _StateInterpolant:
     def __call__(self, t):
         k = min(max(self._bisect(self.t, t) - 1, 0), len(self.t) - 1)
         x = (t - self.t[k]) / self.h[k]
-        y = np.zeros_like(self.y0[k])
-        for i, f in enumerate(self.F[k]):
-            y += f
-            y *= x if i % 2 == 0 else 1.0 - x
-        return y + self.y0[k]
+        # SciPy's nested form y = (((F_0 x + F_1)(1 - x) + F_2) x + ...) as one product
+        # c . F, c_i the product of the factors x, 1 - x, x, ... applied after F_i
+        F = self.F[k]
+        c = [0.0] * len(F)
+        acc = 1.0
+        for i in range(len(F) - 1, -1, -1):
+            acc *= x if i % 2 == 0 else 1.0 - x
+            c[i] = acc
+        return np.dot(c, F) + self.y0[k]
 
 
 def pitch_domain(margin: float = 1e-2):
