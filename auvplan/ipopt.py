@@ -200,8 +200,9 @@ class Compiled:
 
     Subclass contract: :meth:`initialise` sets the start (T, states (N + 1, 12),
     thrusts (N, 6)) and, for a warm start, the defect multipliers (N, 12) and the
-    thrust-bound multipliers z_U - z_L (N, 6); :meth:`solve` solves from it and
-    returns a :class:`SolveReport`, after which :meth:`extract` gives the point and
+    thrust-bound multipliers z_U - z_L (N, 6); :meth:`solve` solves from it (with
+    :func:`merge_options`' options of a warm start, or of a ``feasible`` cold start)
+    and returns a :class:`SolveReport`, after which :meth:`extract` gives the point and
     the multipliers (an :class:`auvplan.nlp.transcription.Iterate`) and the next
     :meth:`solve` starts from them. ``monitor``, if set, is called as ``monitor(label,
     iteration, objective, infeasibility)`` by backends that see Ipopt's iterations.
