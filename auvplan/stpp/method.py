@@ -412,11 +412,16 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         out = minimize(phases[0], z0, lb, ub, cl, cu,
                        ipopt_options(settings, search=search is not None, exact=exact),
                        x_scale=scale)
+
+        def go_on(q, last, exact_q):
+            """Ipopt on phase q from the primal-dual point of ``last``."""
+            opts = merge_options({}, warm_start=True,
+                                 defaults=ipopt_options(settings, exact=exact_q))
+            return minimize(q, last.x, lb, ub, cl, cu, opts, last.mult_g, last.mult_x_L,
+                            last.mult_x_U, x_scale=scale)
+
         if search is not None and out.converged:  # polished at rtol from its point
-            polish = merge_options({}, warm_start=True,
-                                   defaults=ipopt_options(settings, exact=exact))
-            out = minimize(obj, out.x, lb, ub, cl, cu, polish, out.mult_g, out.mult_x_L,
-                           out.mult_x_U, x_scale=scale)
+            out = go_on(obj, out, exact)
         if (out.ipopt_status == "Maximum_Iterations_Exceeded" and not exact
                 and exact_applies(problem, ramp) and not any(q.dominated for q in phases)):
             # a quasi-Newton start at the cap goes on from its primal-dual point with
@@ -425,10 +430,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             cont = _StppExactProblem(sh, problem, time_row, linear)
             cont.bound = bound
             phases.append(cont)
-            opts = merge_options({}, warm_start=True,
-                                 defaults=ipopt_options(settings, exact=True))
-            out = minimize(cont, out.x, lb, ub, cl, cu, opts, out.mult_g, out.mult_x_L,
-                           out.mult_x_U, x_scale=scale)
+            out = go_on(cont, out, True)
             continued = True
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
