@@ -233,7 +233,7 @@ class Backend:
                 smoothing: float = 0.0) -> Compiled:  # pragma: no cover
         """The NLP of ``problem`` on N intervals, compiled (``setup_times`` says what it
         took: ``build``, ``nl_write``, ``import``, ``setup``); ``smoothing`` is rho
-        (s), the weight of the objective's control-variation term (docs/model.md
+        (s), the weight of the objective's thrust-effort term (docs/model.md
         section 5; 0: the objective is T)."""
         raise NotImplementedError
 

@@ -132,7 +132,7 @@ class LevelStats:
     flight_error : float
         max |chi(T) - chi_T| of the control flown with DOP853 (NaN if not measured).
     smoothing : float
-        rho, s: the weight of the objective's control-variation term on this level
+        rho, s: the weight of the objective's thrust-effort term on this level
         (docs/model.md section 5; 0 on the cold level).
     smoothing_cost : float
         Its value at the solution, s (the objective is T plus this).

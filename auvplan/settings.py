@@ -323,8 +323,8 @@ class NlpSettings(Section):
         0, "processes for the cold starts (0: one per core); the result does not depend "
            "on it")
     smoothing: NonNegative = setting(
-        5e-6, "weight of the control-variation term on warm-started levels, relative to "
-              "the last level's T (0: the objective is T alone)")
+        1.5e-4, "weight of the thrust-effort term on warm-started levels, relative to "
+                "the last level's T (0: the objective is T alone)")
 
     @field_validator("refine", mode="before")
     @classmethod

@@ -77,9 +77,8 @@ def test_map_backend_evaluates_the_nl_model(mission_file, smoothing, energy):
         E = problem.energy(np.full(N, T / N), tau)
         assert E > 1.0
         rest -= problem.energy_weight * E
-    if smoothing:  # the term is there, and is rho times the variation of the thrust
-        assert rest == pytest.approx(
-            smoothing * tr.control_variation(tau, tr.variation_scales(problem)), rel=1e-9)
+    if smoothing:  # the term is there, and is rho times the thrust effort
+        assert rest == pytest.approx(smoothing * tr.Effort.of(problem).value(tau), rel=1e-9)
         assert rest > 1e-3
     else:
         assert rest == pytest.approx(0.0, abs=1e-9 * abs(ff))

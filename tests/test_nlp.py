@@ -121,7 +121,7 @@ def test_refinement_matches_direct_solve_in_fewer_iterations(survey):
 def test_smoothing_term_trades_little_time_for_a_smooth_control(survey):
     """docs/model.md section 5. Both are optima of one basin: the smoothed T lies above
     the plain one (which minimises T alone) by at most the term's saving,
-    rho (V(tau_plain) - V(tau_smooth)), and the smoothed control varies less."""
+    rho (E(tau_plain) - E(tau_smooth)), and the smoothed control varies less."""
     mission, _, plain = survey
     problem = Problem.from_mission(mission)
     smooth = solve_nlp(mission, with_overrides(mission.nlp, refine=(50, 100)))
@@ -129,12 +129,15 @@ def test_smoothing_term_trades_little_time_for_a_smooth_control(survey):
     last = smooth.levels[-1]
     assert last.smoothing == pytest.approx(mission.nlp.smoothing * smooth.levels[0].final_time,
                                            rel=1e-12) and last.smoothing > 0
-    w = tr.variation_scales(problem)
-    V_plain, V_smooth = (tr.control_variation(r.control, w) for r in (plain, smooth))
-    assert last.smoothing_cost == pytest.approx(last.smoothing * V_smooth, rel=1e-12)
-    assert V_smooth < 0.5 * V_plain
+    effort = tr.Effort.of(problem)
+    E_plain, E_smooth = (effort.value(r.control) for r in (plain, smooth))
+    assert last.smoothing_cost == pytest.approx(last.smoothing * E_smooth, rel=1e-12)
     assert plain.final_time - 1e-7 <= smooth.final_time
-    assert smooth.final_time <= plain.final_time + last.smoothing * (V_plain - V_smooth)
+    assert smooth.final_time <= plain.final_time + last.smoothing * (E_plain - E_smooth)
+    # the variation of the thrust, in its ranges: the chattering of the plain optimum
+    V_plain, V_smooth = (np.sum((np.diff(r.control, axis=0) / effort.scale) ** 2)
+                         for r in (plain, smooth))
+    assert V_smooth < 0.5 * V_plain
 
 
 def test_default_initialisation_on_the_second_mission(survey):

@@ -14,9 +14,9 @@ costs minutes at N = 4000 (measured: docs/performance.md); this backend instead
 3. differentiates that one step (Jacobian and lower-triangle Hessian blocks) and
    compiles them to C with a loop over the grid (:func:`auvplan.kernels.grid_function`);
 4. takes the bounds of the unknowns from the two-interval model's variables (first,
-   interior and last node; T; thrust), and the objective's smoothing term (a function
-   of the thrust of neighbouring intervals, docs/model.md section 5) from
-   :func:`~auvplan.nlp.transcription.variation_terms`; it keeps the point and the
+   interior and last node; T; thrust), and the objective's smoothing term (a sum over
+   the intervals' thrust, docs/model.md section 5) from
+   :class:`~auvplan.nlp.transcription.Effort`; it keeps the point and the
    multipliers in arrays (:meth:`_MapCompiled.initialise`, :meth:`_MapCompiled.extract`);
    :func:`pyomo_order` maps them onto a full model's variables for anyone who builds
    one.
@@ -332,18 +332,17 @@ class _MapCompiled(Compiled):
         self.hess_cols = self.idx[:, Hc].ravel()
         if np.any(self.hess_rows < self.hess_cols):  # _local_rank is the global order
             raise SolverError("the step Hessian is not in the lower triangle")
-        # the smoothing term rho sum_k sum_j phi((tau_k+1,j - tau_k,j) / r_j) of the
-        # objective (docs/model.md section 5; tr.variation_terms): its Hessian couples
-        # neighbouring intervals only (diagonal, and (k + 1, k)); Ipopt adds triplets
-        # at one position
+        # the smoothing term rho E(tau) of the objective (docs/model.md section 5;
+        # tr.Effort): its Hessian is diagonal, so the KKT matrix keeps the pattern of
+        # the steps (a term coupling tau_k and tau_k+1 doubled the cost of a
+        # factorisation at N = 16 000: docs/performance.md); Ipopt adds triplets at one
+        # position
         self.smoothing = float(smoothing)
-        self._scales = tr.variation_scales(problem)
+        self._effort = tr.Effort.of(problem)
         tau_idx = (L + n_chi + nu * k[:, None] + np.arange(nu)[None, :])
         if self.smoothing > 0:
-            self.hess_rows = np.concatenate([self.hess_rows, tau_idx.ravel(),
-                                             tau_idx[1:].ravel()])
-            self.hess_cols = np.concatenate([self.hess_cols, tau_idx.ravel(),
-                                             tau_idx[:-1].ravel()])
+            self.hess_rows = np.concatenate([self.hess_rows, tau_idx.ravel()])
+            self.hess_cols = np.concatenate([self.hess_cols, tau_idx.ravel()])
         # the energy term b E = b sum_k (T_l / N_l) sum_j k_j phi(u_kj) of the objective
         # (docs/model.md section 4): Hessian on each u_kj and between u_kj and T_l
         self._a = float(getattr(problem, "time_weight", 1.0))
@@ -488,13 +487,8 @@ class _MapCompiled(Compiled):
         values = self.hess_grid(self._hess, self._Z(x), Lam).ravel()
         parts = [values]
         if self.smoothing > 0:
-            tau = x[self._tau].reshape(self.N, self.nu)
-            c = (obj_factor * self.smoothing / self._scales ** 2
-                 * tr.variation_terms(tau, self._scales)[2])          # (N - 1, n_u)
-            diag = np.zeros((self.N, self.nu))
-            diag[:-1] += c
-            diag[1:] += c
-            parts += [diag.ravel(), -c.ravel()]
+            c = obj_factor * self.smoothing * self._effort.curvature(self.N)   # (n_u,)
+            parts.append(np.tile(c, self.N))
         if self._b > 0:
             _, d1, d2 = self._energy_terms(x)
             w = obj_factor * self._b * self._k * self._inv_N[self._leg][:, None]  # (N, n_u)
@@ -530,8 +524,7 @@ class _MapCompiled(Compiled):
             P = np.sum(self._k * self._energy_terms(x)[0], axis=1)    # (N,)
             J += self._b * float(self._steps(x) @ P)
         if self.smoothing > 0:
-            J += self.smoothing * tr.control_variation(x[self._tau].reshape(self.N, self.nu),
-                                                       self._scales)
+            J += self.smoothing * self._effort.value(x[self._tau].reshape(self.N, self.nu))
         return J
 
     def gradient(self, x):
@@ -542,13 +535,9 @@ class _MapCompiled(Compiled):
             P = np.sum(self._k * phi, axis=1)
             np.add.at(g, self._leg, self._b * self._inv_N[self._leg] * P)
             g[self._tau] += (self._b * self._steps(x)[:, None] * self._k * d1).ravel()
-        if self.smoothing > 0:  # d/dtau of rho sum phi((tau_k+1 - tau_k) / r)
+        if self.smoothing > 0:  # d/dtau of rho E(tau)
             tau = x[self._tau].reshape(self.N, self.nu)
-            d = self.smoothing / self._scales * tr.variation_terms(tau, self._scales)[1]
-            grad = np.zeros((self.N, self.nu))
-            grad[:-1] -= d
-            grad[1:] += d
-            g[self._tau] += grad.ravel()
+            g[self._tau] += self.smoothing * self._effort.gradient(tau).ravel()
         return g
 
     def constraints(self, x):

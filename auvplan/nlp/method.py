@@ -14,14 +14,16 @@ at most ``accuracy`` times T, and the control flown with DOP853 ends within
 given, with a warning (on the progress channel and in the result) for every level that
 breaks the stability bound.
 
-Smoothing: every warm-started level minimises T plus a small control-variation term,
-rho = ``smoothing`` * T_prev (docs/model.md section 5). On singular arcs the Heun NLP
-has many near-equivalent controls, and without the term Ipopt returns thrust that
-chatters between its bounds at the grid's own frequency, whose flight error falls only
-as h^2 everywhere (40 m transit: 2.1e-2 at N = 2200, 157 iterations); with it the same
-level ends smooth in 22 iterations, flies to 4.8e-4, and T moves by 1e-5 relative.
-The cold level is solved without it (on the cold grid it steered the same mission into
-a local optimum 0.8 % slower).
+Smoothing: every warm-started level minimises T plus a small thrust-effort term,
+rho E with rho = ``smoothing`` * T_prev and E the mean squared thrust in its ranges
+(docs/model.md section 5). On singular arcs the Heun NLP has many near-equivalent
+controls, and without the term Ipopt returns thrust that chatters between its bounds at
+the grid's own frequency, whose flight error falls only as h^2 everywhere (40 m
+transit: 2.2e-2 at N = 2200, 202 iterations); with it the same level ends smooth in 25
+iterations, flies to 4.8e-4, and T moves by 4e-6 relative. The term's Hessian is
+diagonal, so the KKT matrix keeps the steps' pattern. The cold level is solved without
+it (on the cold grid a smoothing term steered the same mission into a local optimum
+0.8 % slower).
 
 Cold starts (:mod:`auvplan.nlp.starts`): the first level is solved from every
 candidate start on one compiled model, each capped at ``start_max_iter`` Ipopt
@@ -304,8 +306,8 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
                                constraint_violation=report.constraint_violation,
                                times=dict(report.times), iterations_total=report.iterations,
                                warm_start=True, smoothing=rho,
-                               smoothing_cost=rho * tr.control_variation(
-                                   previous.control, tr.variation_scales(problem)))
+                               smoothing_cost=rho * tr.Effort.of(problem).value(
+                                   previous.control))
         stats.leg_nodes = tuple(nodes)
         for key, value in compiled.setup_times.items():
             stats.times[key] = stats.times.get(key, 0.0) + value

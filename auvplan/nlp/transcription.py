@@ -9,16 +9,17 @@ interval k (k = 0..N-1) and T. The defects of the explicit trapezoid rule
     \chi_{k+1} - \chi_k - \tfrac{h}{2}(k_1 + k_2) = 0,
 
 with F = f + G tau from :mod:`auvplan.model`. The objective is T, plus, when
-``smoothing`` (rho, s) is positive, the control-variation term of docs/model.md
+``smoothing`` (rho, s) is positive, the thrust-effort term of docs/model.md
 section 5,
 
 .. math::
 
-    J = T + \rho \sum_{k=0}^{N-2} \sum_j \big((\tau_{k+1,j} - \tau_{k,j}) / r_j\big)^2,
-    \quad r_j = \tau_{\max,j} - \tau_{\min,j},
+    J = T + \rho \frac{1}{N} \sum_{k=0}^{N-1} \sum_j \big((\tau_{k,j} - c_j) / r_j\big)^2,
+    \quad r_j = \tau_{\max,j} - \tau_{\min,j}, \quad c_j = \mathrm{clip}(0, \tau_{\min,j},
+    \tau_{\max,j}),
 
 which selects the smooth control among the near-equivalent chattering ones on singular
-arcs (:func:`control_variation`). ``k1`` and the predictor state are named
+arcs (:class:`Effort`); each term involves one interval's thrust only. ``k1`` and the predictor state are named
 ``Expression`` components, so the NL writer emits each once as a defined variable
 instead of copying it into every constraint that uses it.
 
@@ -40,36 +41,45 @@ from ..problem import Problem
 T_MIN = 1e-3
 
 
-def variation_scales(problem) -> np.ndarray:
-    """r_j = tau_max_j - tau_min_j, shape (n_u,): the thrust range the variation of
-    component j is measured in (a full-range jump of any component costs rho)."""
-    r = np.asarray(problem.tau_max, float) - np.asarray(problem.tau_min, float)
-    return np.where(r > 0, r, 1.0)
+class Effort(NamedTuple):
+    """The smoothing term's measure of a control (docs/model.md section 5),
 
+    E(tau) = (1/N) sum_k sum_j ((tau_k,j - c_j) / r_j)^2,
 
-def variation_terms(tau, scales):
-    """phi(d) = d^2 and its first two derivatives at d = (tau_{k+1,j} - tau_{k,j}) / r_j.
+    the mean over the grid's intervals of the squared thrust, each component measured
+    from the thrust nearest zero it may take (c_j) in its range (r_j). Each term
+    involves one interval's thrust, so its Hessian is diagonal.
 
-    Parameters
+    Attributes
     ----------
-    tau : ndarray, shape (N, n_u)
-    scales : ndarray, shape (n_u,)
-        :func:`variation_scales`.
-
-    Returns
-    -------
-    tuple of ndarray, each (N - 1, n_u)
-        phi, dphi/dd, d2phi/dd2.
+    centre : ndarray, shape (n_u,)
+        c_j = clip(0, tau_min,j, tau_max,j), N or N m.
+    scale : ndarray, shape (n_u,)
+        r_j = tau_max,j - tau_min,j (1 where the range is empty), N or N m.
     """
-    d = np.diff(np.asarray(tau, float), axis=0) / scales
-    return d * d, 2 * d, np.full_like(d, 2.0)
 
+    centre: np.ndarray
+    scale: np.ndarray
 
-def control_variation(tau, scales) -> float:
-    """V = sum_k sum_j ((tau_{k+1,j} - tau_{k,j}) / r_j)^2 of a control (N, n_u), its
-    squared variation in thrust ranges; the smoothing term costs rho V (docs/model.md
-    section 5)."""
-    return float(np.sum(variation_terms(tau, scales)[0]))
+    @classmethod
+    def of(cls, problem) -> "Effort":
+        lo, hi = (np.asarray(b, float) for b in (problem.tau_min, problem.tau_max))
+        r = hi - lo
+        return cls(np.clip(0.0, lo, hi), np.where(r > 0, r, 1.0))
+
+    def value(self, tau) -> float:
+        """E of a control (N, n_u)."""
+        d = (np.asarray(tau, float) - self.centre) / self.scale
+        return float(np.sum(d * d)) / len(d)
+
+    def gradient(self, tau) -> np.ndarray:
+        """dE/dtau, shape (N, n_u)."""
+        tau = np.asarray(tau, float)
+        return 2.0 * (tau - self.centre) / (self.scale ** 2 * len(tau))
+
+    def curvature(self, N: int) -> np.ndarray:
+        """d2E/dtau_k,j^2, the same on every interval, shape (n_u,)."""
+        return 2.0 / (self.scale ** 2 * N)
 
 
 def leg_nodes(problem, N) -> tuple:
@@ -116,7 +126,7 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     N : int or sequence of int
         Number of grid intervals (N + 1 grid points); one per leg with waypoints.
     smoothing : float
-        rho, s: weight of the control-variation term of the objective (0: J = T).
+        rho, s: weight of the thrust-effort term of the objective (0: J = T).
 
     Returns
     -------
@@ -214,11 +224,11 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
             h[k] * float(k_j[j]) * ((m.tau[k, j] ** 2 + float(e[j]) ** 2) ** 0.75
                                     - float(e[j]) ** 1.5)
             for k in range(N) for j in range(nu) if k_j[j] > 0)
-    if smoothing > 0:  # J = T + rho V(tau) (docs/model.md section 5)
-        r = variation_scales(problem)
-        objective = objective + float(smoothing) * sum(
-            ((m.tau[k + 1, j] - m.tau[k, j]) / float(r[j])) ** 2
-            for k in range(N - 1) for j in range(nu))
+    if smoothing > 0:  # J = T + rho E(tau) (docs/model.md section 5)
+        c, r = Effort.of(problem)
+        objective = objective + float(smoothing) / N * sum(
+            ((m.tau[k, j] - float(c[j])) / float(r[j])) ** 2
+            for k in range(N) for j in range(nu))
     # thrust-rate limits |tau_k - tau_k-1| <= r_j h_k, tau_-1 the initial thrust
     # (docs/methods.md, "Thruster rate limits"); linear in tau and T
     rate = np.asarray(getattr(problem, "rate_limit", np.full(nu, np.inf)), float)
