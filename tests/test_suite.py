@@ -16,7 +16,7 @@ import pytest
 
 from auvplan.config import load_mission, with_overrides
 from auvplan.nlp.method import solve_nlp, time_slack
-from auvplan.stpp.method import solve_stpp
+from auvplan.stpp.method import solve_series, solve_stpp
 from auvplan.verify import verify
 from conftest import CONFIGS
 
@@ -47,9 +47,13 @@ def test_mission_of_the_suite(path: Path):
     assert flown <= 8e-3
     assert flown <= 4 * prev.flight_error * (prev.nodes / last.nodes) ** 2
     slack = time_slack(nlp)
-    for p in (2, 3, 4):
-        plan = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp)
-        assert plan.converged, plan.message
+    # STPP_2..4 as `auvplan stpp -p 4` solves them: the continuation p = 1..4 (the same
+    # plans as each `auvplan stpp -p P`, test_stpp_reliability.py)
+    for plan in solve_series(mission, [1, 2, 3, 4], mission.stpp, nlp=nlp):
+        p = plan.switches
+        if p < 2:
+            continue
+        assert plan.converged, (p, plan.message)
         assert nlp.final_time <= plan.final_time * (1 + slack), (p, plan.final_time)
 
 
