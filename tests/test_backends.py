@@ -90,6 +90,24 @@ def test_map_backend_evaluates_the_nl_model(mission_file, smoothing, energy):
     assert np.abs(Hn).max() > 1e-3 and np.abs(Jn).max() > 1e-3
 
 
+def test_smoothing_term_keeps_the_hessian_pattern_of_the_steps():
+    """docs/model.md section 5: the smoothing term adds only diagonal entries, one per
+    thrust unknown, so the KKT matrix has the steps' off-diagonal pattern (a term that
+    coupled neighbouring intervals doubled a factorisation's cost at N = 16 000)."""
+    problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
+    backend = get_backend("casadi-map")
+    plain, smooth = (backend.compile(problem, (30,), {}, smoothing=rho) for rho in (0, 0.5))
+
+    def off_diagonal(c):
+        return {(r, k) for r, k in zip(c.hess_rows, c.hess_cols) if r != k}
+
+    assert off_diagonal(smooth) == off_diagonal(plain)
+    added = len(smooth.hess_rows) - len(plain.hess_rows)
+    assert added == 30 * len(problem.tau_min)
+    tau = np.arange(smooth.n)[smooth._tau]
+    assert sorted(smooth.hess_rows[-added:]) == sorted(tau)
+
+
 def test_map_backend_solves_like_the_nl_backend():
     mission = load_mission(CONFIGS / "survey_dive_turn.yaml")
     settings = with_overrides(mission.nlp, refine=(40,))

@@ -19,9 +19,9 @@ section 5,
     \tau_{\max,j}),
 
 which selects the smooth control among the near-equivalent chattering ones on singular
-arcs (:class:`Effort`); each term involves one interval's thrust only. ``k1`` and the predictor state are named
-``Expression`` components, so the NL writer emits each once as a defined variable
-instead of copying it into every constraint that uses it.
+arcs (:class:`Effort`); each term involves one interval's thrust only. ``k1`` and the
+predictor state are named ``Expression`` components, so the NL writer emits each once
+as a defined variable instead of copying it into every constraint that uses it.
 
 The boundary states are variables with equal lower and upper bounds rather than fixed
 variables: Pyomo 6.10's NL writer mis-writes the coefficient of a named expression that
