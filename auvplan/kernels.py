@@ -20,7 +20,9 @@ import os
 import shutil
 import subprocess
 import tempfile
+from importlib.resources import files
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -122,25 +124,6 @@ class _CompiledFunction:
             raise ArithmeticError("evaluation failed")
         return self._out[0].copy()
 
-    def bind(self, *fixed):
-        """``fun(t, y)`` = ``self(y, *fixed)``, an ODE right-hand side: the fixed inputs
-        are copied once into buffers of its own (two bound callers never share them)."""
-        args = (ctypes.c_void_p * len(self._args))()
-        y_buf = np.zeros_like(self._in[0])
-        own = [y_buf] + [np.array(a, float).ravel() for a in fixed]
-        for i, buf in enumerate(own):
-            args[i] = buf.ctypes.data
-        f, res, iw, w, out = self._f, self._res, self._iw_p, self._w_p, self._out[0]
-
-        def fun(t, y):
-            y_buf[:] = y
-            if f(args, res, iw, w, 0):
-                raise ArithmeticError("evaluation failed")
-            return out.copy()
-
-        fun.buffers = own  # keeps them alive with the caller
-        return fun
-
 
 class _Fallback:
     def __init__(self, fn):
@@ -148,10 +131,6 @@ class _Fallback:
 
     def __call__(self, *args):
         return self.fn(*args).full().ravel()
-
-    def bind(self, *fixed):
-        """``fun(t, y)`` = ``self(y, *fixed)`` (see :meth:`_CompiledFunction.bind`)."""
-        return lambda t, y: self(y, *fixed)
 
 
 def fast_function(fn):
@@ -259,3 +238,229 @@ def grid_function(fn):
         except (OSError, AttributeError):
             pass
     return _GridFallback(fn)
+
+
+# ------------------------------------------------------------------ the ODE stepper
+class Domain(NamedTuple):
+    """A state's valid domain for an integration: |y[index]| < limit.
+
+    Attributes
+    ----------
+    index : int
+        The bounded component of y.
+    limit : float
+    """
+
+    index: int
+    limit: float
+
+    def __call__(self, y) -> float:
+        """Positive inside the domain."""
+        return self.limit - abs(y[self.index])
+
+
+class Integration(NamedTuple):
+    """What one DOP853 integration from t = 0 gives (:func:`dop853_function`).
+
+    Attributes
+    ----------
+    y : ndarray, shape (n,)
+        The state at ``t_bound``.
+    samples : ndarray, shape (len(at), n)
+        The state at the times ``at``, from the dense output (empty without them).
+    steps : list of (float, float, Dop853DenseOutput) or None
+        Every accepted step (t_old, t, its interpolant), with ``keep``.
+    n_steps : int
+        Accepted steps.
+    """
+
+    y: np.ndarray
+    samples: np.ndarray
+    steps: list | None
+    n_steps: int
+
+
+class IntegrationError(Exception):
+    """An integration stopped: ``reason`` is "failed", "domain" or "non-finite"."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+def _tableau() -> np.ndarray:
+    """SciPy's DOP853 tableau, packed as dop853.c reads it: A (16 x 16), C, B, E3, E5,
+    D (4 x 16)."""
+    from scipy.integrate._ivp import dop853_coefficients as c
+
+    parts = [c.A, c.C, c.B, c.E3, c.E5, c.D]
+    shapes = [(16, 16), (16,), (12,), (13,), (13,), (4, 16)]
+    for part, shape in zip(parts, shapes):
+        if np.shape(part) != shape:  # a SciPy whose method changed: use SciPy itself
+            raise ValueError(f"unexpected DOP853 tableau shape {np.shape(part)}")
+    return np.concatenate([np.asarray(a, float).ravel() for a in parts])
+
+
+def _reference_dop853(fun, y0, t_bound, rtol, atol, at=None, domain=None, keep=False):
+    """The integration of :class:`Dop853` with SciPy's own DOP853 stepped from Python
+    (the fallback without a compiler, and the reference in the tests)."""
+    from scipy.integrate import DOP853
+
+    y0 = np.asarray(y0, float)
+    if t_bound <= 0.0:
+        n_at = 0 if at is None else len(at)
+        return Integration(y0.copy(), np.repeat(y0[None], n_at, axis=0),
+                           [] if keep else None, 0)
+    solver = DOP853(fun, 0.0, y0, t_bound, rtol=rtol, atol=atol)
+    # the steps call ``fun`` itself, without OdeSolver's two wrapping layers (an
+    # evaluation counter and a dtype conversion: ``fun`` returns a new float array
+    # of y's size already)
+    solver.fun = fun
+    samples, k, n_steps = [], 0, 0
+    steps = [] if keep else None
+    while solver.status == "running":
+        t_old = solver.t
+        message = solver.step()
+        if solver.status == "failed":
+            raise IntegrationError("failed", f"integration failed: {message}")
+        n_steps += 1
+        if keep:
+            steps.append((t_old, solver.t, solver.dense_output()))
+        if domain is not None and domain(solver.y) <= 0.0:
+            raise IntegrationError("domain", "the state left the model's valid domain")
+        if at is not None and k < len(at) and at[k] <= solver.t:
+            j = int(np.searchsorted(at, solver.t, side="right"))
+            samples.append(solver.dense_output()(at[k:j]).T)
+            k = j
+    y = solver.y
+    if not np.all(np.isfinite(y)):
+        raise IntegrationError("non-finite", "integration failed: a non-finite state")
+    n_at = 0 if at is None else len(at)
+    out = np.vstack(samples) if samples else np.zeros((n_at, y.size))
+    return Integration(y, out, steps, n_steps)
+
+
+class _Dop853Compiled:
+    """ctypes caller of ``auvplan_dop853`` (dop853.c) for one right-hand side."""
+
+    _CODES = {1: ("failed", "integration failed: the right-hand side could not be "
+                  "evaluated"),
+              2: ("failed", "integration failed: Required step size is less than "
+                  "spacing between numbers."),
+              3: ("domain", "the state left the model's valid domain"),
+              4: ("non-finite", "integration failed: a non-finite state")}
+
+    def __init__(self, fn, lib_path, tableau):
+        lib = ctypes.CDLL(str(lib_path))
+        self._f = lib.auvplan_dop853
+        self._f.restype = ctypes.c_int
+        dp, ip, dbl = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
+        self._f.argtypes = [ip, dp, dp, dbl, dbl, dp, dp, dp, ip, dp, ip, dbl, ip, ip,
+                            dp, dp, dp, dp, dp, dp]
+        _, _, n_iw, n_w = _work_sizes(fn)
+        self.n = fn.nnz_in(0)
+        self._iw = np.zeros(n_iw, dtype=np.int64)
+        self._w = np.zeros(n_w)
+        self._tab = tableau
+        self._work = np.zeros(27 * self.n)  # K (16 n), y, y_new, tmp, scale, F (7 n)
+        self._counts = np.zeros(3, dtype=np.int64)
+        self._cap = 256
+        self._rec = None
+
+    def __call__(self, p, y0, t_bound, rtol, atol, at=None, domain=None, keep=False):
+        n = self.n
+        y0 = np.ascontiguousarray(y0, float)
+        if t_bound <= 0.0:
+            n_at = 0 if at is None else len(at)
+            return Integration(y0.copy(), np.repeat(y0[None], n_at, axis=0),
+                               [] if keep else None, 0)
+        p = np.ascontiguousarray(p, float)
+        atol = np.ascontiguousarray(np.broadcast_to(atol, (n,)), float)
+        at = np.zeros(0) if at is None else np.ascontiguousarray(at, float)
+        y_at = np.zeros((len(at), n))
+        y_end = np.zeros(n)
+        index, limit = (-1, 0.0) if domain is None else (int(domain.index),
+                                                          float(domain.limit))
+        while True:
+            if keep and (self._rec is None or self._rec.shape[0] < self._cap):
+                self._rec = np.zeros((self._cap, 2 + 8 * n))
+            rec = self._rec if keep else self._work  # unused without keep
+            code = self._f(n, p.ctypes.data, y0.ctypes.data, float(t_bound), float(rtol),
+                           atol.ctypes.data, self._tab.ctypes.data, at.ctypes.data,
+                           len(at), y_at.ctypes.data, index, limit, int(keep),
+                           self._cap if keep else 0, rec.ctypes.data,
+                           self._counts.ctypes.data, y_end.ctypes.data,
+                           self._work.ctypes.data, self._iw.ctypes.data,
+                           self._w.ctypes.data)
+            if code != 5:
+                break
+            self._cap *= 4  # more steps than records: again with room for them
+        if code:
+            raise IntegrationError(*self._CODES[code])
+        n_steps = int(self._counts[0])
+        steps = None
+        if keep:
+            from scipy.integrate._ivp.rk import Dop853DenseOutput
+
+            steps = []
+            for r in self._rec[: int(self._counts[1])]:
+                t_old, t = float(r[0]), float(r[1])
+                steps.append((t_old, t, Dop853DenseOutput(
+                    t_old, t, r[2:2 + n].copy(), r[2 + n:].reshape(7, n).copy())))
+        return Integration(y_end, y_at, steps, n_steps)
+
+
+class _Dop853Fallback:
+    """:func:`_reference_dop853` on ``fn``'s CasADi calls (no compiler here)."""
+
+    def __init__(self, fn):
+        self.call = fast_function(fn)
+
+    def __call__(self, p, y0, t_bound, rtol, atol, at=None, domain=None, keep=False):
+        p = np.asarray(p, float)
+        call = self.call
+
+        def fun(t, y):
+            return call(y, p, t)
+
+        return _reference_dop853(fun, y0, t_bound, rtol, atol, at, domain, keep)
+
+
+def dop853_function(fn):
+    """An integrator of y' = fn(y, p, t) from t = 0 with SciPy's DOP853 method.
+
+    Where a C compiler exists, SciPy's method runs in C (``dop853.c``: its tableau,
+    initial step, step-size control, error norm and dense output, without the Python
+    overhead of each step: measured in docs/performance.md); elsewhere SciPy's
+    ``DOP853`` itself steps it.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        Inputs y (n,), p (n_p,), t (scalar); one dense output y_dot (n,).
+
+    Returns
+    -------
+    callable
+        ``integrate(p, y0, t_bound, rtol, atol, at=None, domain=None, keep=False) ->
+        Integration``: ``at`` increasing times in (0, t_bound] to sample, ``domain``
+        a :class:`Domain` checked after every step, ``keep`` to return every step's
+        interpolant. Raises :class:`IntegrationError`.
+    """
+    if fn.n_in() != 3 or fn.n_out() != 1 or fn.nnz_out(0) != fn.nnz_in(0):
+        raise ValueError("an ODE function takes (y, p, t) and gives y_dot")
+    n_arg, n_res, _, _ = _work_sizes(fn)
+    try:
+        tableau = _tableau()
+        source = files("auvplan").joinpath("dop853.c").read_text()
+    except (ValueError, ImportError, OSError):
+        return _Dop853Fallback(fn)
+    extra = (f"\n#define AUVPLAN_RHS {fn.name()}\n#define AUVPLAN_NARG {max(n_arg, 3)}\n"
+             f"#define AUVPLAN_NRES {max(n_res, 1)}\n" + source)
+    lib = _library(("dop853", fn.serialize()), fn, extra)
+    if lib is not None:
+        try:
+            return _Dop853Compiled(fn, lib, tableau)
+        except (OSError, AttributeError):
+            pass
+    return _Dop853Fallback(fn)

@@ -72,19 +72,81 @@ def test_invalid_domain_stops_the_arc():
         sh.evaluate(z)
 
 
-def test_bound_right_hand_sides_keep_their_own_inputs():
-    """kernels.bind: two arcs' fun(t, y), called interleaved, each give the CasADi
-    function's value with its own thrust (no shared input buffers)."""
+def _variational_start(problem, n_psi):
+    """y(0) of the variational equations: the mission's start, Phi = I, Psi = 0."""
+    return np.concatenate([problem.chi0, np.eye(12).ravel(), np.zeros(12 * n_psi)])
+
+
+@pytest.mark.parametrize("kind", ["arc", "ramp"])
+def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
+    """The C stepper (auvplan/dop853.c, SciPy's tableau, step control and dense output)
+    against SciPy's DOP853 stepping the same right-hand side from Python, on a constant
+    arc and on a ramp of the paper vehicle at full thrust: both within tolerance units
+    of an rtol 1e-13 reference (the error of each at most twice the other's, plus
+    rtol |y|), the same steps within one (the step-size controller amplifies rounding
+    differences of the error estimate), the dense samples and every
+    recorded step's interpolant as close to the reference as SciPy's."""
+    from scipy.integrate import solve_ivp
+
+    from auvplan import kernels
+
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
-    rng = np.random.default_rng(2)
-    ua, ub = rng.uniform(-5, 5, 6), rng.uniform(-5, 5, 6)
-    fa, fb = system.arc_rhs(ua), system.arc_rhs(ub)
-    for _ in range(3):
-        y = rng.normal(scale=0.3, size=12 + 144 + 72)
-        for f, u in ((fa, ua), (fb, ub)):
-            np.testing.assert_allclose(f(0.0, y), np.array(system._arc(y, u)).ravel(),
-                                       rtol=1e-14, atol=1e-14)
+    u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
+    if kind == "arc":
+        fn, p, T, y0 = system._arc, u, 5.0, _variational_start(problem, 6)
+        compiled = system.integrate_arc
+    else:
+        fn, p, T = system._ramp, np.concatenate([u, -0.5 * u, [1 / 0.7]]), 0.7
+        y0, compiled = _variational_start(problem, 12), system.integrate_ramp
+    if kernels._compiler() is not None:   # where a compiler exists, the C stepper runs
+        assert isinstance(compiled, kernels._Dop853Compiled)
+    rtol = 1e-11
+    atol = np.full(y0.size, 1e-8)
+    atol[:12] = 1e-12
+    at = np.array([0.1, 0.37, 0.5, 0.99]) * T
+    call = kernels.fast_function(fn)
+    ref = solve_ivp(lambda t, y: call(y, p, t), (0.0, T), y0, method="DOP853",
+                    rtol=1e-13, atol=1e-15, dense_output=True)
+    c = compiled(p, y0, T, rtol, atol, at=at, keep=True)
+    s = kernels._reference_dop853(lambda t, y: call(y, p, t), y0, T, rtol, atol, at=at,
+                                  keep=True)
+    units = rtol * np.abs(ref.y[:, -1]).max()
+    err_c = np.abs(c.y - ref.y[:, -1]).max()
+    err_s = np.abs(s.y - ref.y[:, -1]).max()
+    assert err_c <= 2 * err_s + units and err_s <= 2 * err_c + units
+    assert abs(c.n_steps - s.n_steps) <= 1 and c.n_steps == len(c.steps)
+    err_at = np.abs(c.samples - ref.sol(at).T).max()
+    assert err_at <= 2 * np.abs(s.samples - ref.sol(at).T).max() + units
+    # every recorded step's interpolant, at its midpoint, against the reference
+    dense = [max(np.abs(d(0.5 * (a + b)) - ref.sol(0.5 * (a + b))).max()
+                 for a, b, d in run.steps) for run in (c, s)]
+    assert dense[0] <= 2 * dense[1] + units
+    # without a compiler: SciPy's own DOP853 steps it, the same numbers
+    monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")
+    monkeypatch.setattr(kernels, "_LIBS", {})
+    fallback = kernels.dop853_function(fn)
+    assert isinstance(fallback, kernels._Dop853Fallback)
+    np.testing.assert_array_equal(fallback(p, y0, T, rtol, atol, at=at).y, s.y)
+
+
+def test_compiled_dop853_stops_where_scipy_stops():
+    """Leaving the domain (|theta| >= pi/2 - 0.01, full pitch moment for 30 s) stops
+    both steppers with the same reason."""
+    from auvplan import kernels
+
+    problem = Problem.from_mission(load_mission())
+    system = auv_system(problem)
+    u = np.array([0, 0, 0, 0, 5.0, 0])
+    y0 = _variational_start(problem, 6)
+    call = kernels.fast_function(system._arc)
+    runs = [lambda: system.integrate_arc(u, y0, 30.0, 1e-11, 1e-12, domain=system.domain),
+            lambda: kernels._reference_dop853(lambda t, y: call(y, u, t), y0, 30.0, 1e-11,
+                                              1e-12, domain=system.domain)]
+    for run in runs:
+        with pytest.raises(kernels.IntegrationError) as err:
+            run()
+        assert err.value.reason == "domain"
 
 
 def test_segmentation_recovers_a_piecewise_constant_control():
@@ -297,16 +359,17 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     system = auv_system(problem)
     y = np.random.default_rng(5).normal(size=12 + 144 + 72)
     u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
-    reference = system._arc(y, u).full().ravel()
+    reference = system._arc(y, u, 0.0).full().ravel()
+    compiled = kernels.fast_function(system._arc)
     if kernels._compiler() is not None:  # where a compiler exists, the C kernel runs
-        assert isinstance(system._arc_call, kernels._CompiledFunction)
+        assert isinstance(compiled, kernels._CompiledFunction)
     scale = np.abs(reference).max()
-    np.testing.assert_allclose(system._arc_call(y, u), reference, rtol=0, atol=1e-13 * scale)
+    np.testing.assert_allclose(compiled(y, u, 0.0), reference, rtol=0, atol=1e-13 * scale)
     monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")
     monkeypatch.setattr(kernels, "_LIBS", {})
     fallback = kernels.fast_function(system._arc)
     assert isinstance(fallback, kernels._Fallback)
-    np.testing.assert_array_equal(fallback(y, u), reference)
+    np.testing.assert_array_equal(fallback(y, u, 0.0), reference)
 
 
 def test_jobs_one_solves_the_starts_in_this_process(monkeypatch):

@@ -35,10 +35,10 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.integrate import DOP853
 
 from ..flight import fly_segments
-from ..kernels import fast_function
+from ..kernels import (Domain, IntegrationError, dop853_function, fast_function,
+                       grid_function)
 
 
 #: atol of the sensitivity components, relative to the state's atol.
@@ -108,9 +108,9 @@ class ArcSystem:
     rhs : callable, optional
         Numeric ``rhs(x, u) -> x_dot`` (numpy); used for the independent
         re-integration. Defaults to ``F``.
-    domain : callable, optional
-        ``domain(x) -> float``, positive inside the valid domain; an arc stops (and
-        the point is invalid) where it crosses zero.
+    domain : auvplan.kernels.Domain, optional
+        The valid domain of the state, |x_k| < limit, checked after every step; an
+        arc that leaves it makes the point invalid.
     """
 
     def __init__(self, F, rhs=None, domain=None):
@@ -121,7 +121,7 @@ class ArcSystem:
         x = ca.SX.sym("x", nx)
         u = ca.SX.sym("u", nu)
         ua = ca.SX.sym("ua", nu)
-        s = ca.SX.sym("s")
+        t = ca.SX.sym("t")
         Phi = ca.SX.sym("Phi", nx, nx)
         Psi = ca.SX.sym("Psi", nx, nu)
         Psib = ca.SX.sym("Psib", nx, nu)
@@ -129,32 +129,38 @@ class ArcSystem:
         A = ca.jacobian(f, x)
         B = ca.jacobian(f, u)
         y = ca.vertcat(x, ca.vec(Phi), ca.vec(Psi))
-        # outputs densified: the compiled kernels write dense vectors
-        self._arc = ca.Function("arc", [y, u], [ca.densify(ca.vertcat(
+        # y' of a constant arc, as an ODE y' = g(y, p, t) with p = tau^i (outputs
+        # densified: the compiled kernels write dense vectors)
+        self._arc = ca.Function("arc", [y, u, t], [ca.densify(ca.vertcat(
             f, ca.vec(A @ Phi), ca.vec(A @ Psi + B)))])
-        # ramp: u(s) = ua + s (u - ua), here u plays tau^{i+1}
+        # a ramp of duration S, p = (tau^i, tau^{i+1}, 1 / S): u(s) = ua + s (u - ua),
+        # s = t / S, here u plays tau^{i+1}
+        inv_S = ca.SX.sym("inv_S")
+        s = t * inv_S
         ur = ua + s * (u - ua)
         fr = F(x, ur)
         Ar = ca.jacobian(fr, x)
         Br = ca.substitute(ca.jacobian(f, u), u, ur)
         yr = ca.vertcat(x, ca.vec(Phi), ca.vec(Psi), ca.vec(Psib))
-        self._ramp = ca.Function("ramp", [yr, ua, u, s], [ca.densify(ca.vertcat(
-            fr, ca.vec(Ar @ Phi), ca.vec(Ar @ Psi + (1 - s) * Br),
-            ca.vec(Ar @ Psib + s * Br)))])
-        self._f = ca.Function("f", [x, u], [f])
-
-
-        self._arc_call = fast_function(self._arc)
-        self._ramp_call = fast_function(self._ramp)
+        self._ramp = ca.Function("ramp", [yr, ca.vertcat(ua, u, inv_S), t], [ca.densify(
+            ca.vertcat(fr, ca.vec(Ar @ Phi), ca.vec(Ar @ Psi + (1 - s) * Br),
+                       ca.vec(Ar @ Psib + s * Br)))])
+        self._f = ca.Function("f", [x, u], [ca.densify(f)])
+        self._f_call = fast_function(self._f)
+        self._f_grid = grid_function(self._f)
+        #: ``integrate(p, y0, duration, rtol, atol, at, domain, keep)`` of the arcs' and
+        #: the ramps' variational equations (:func:`auvplan.kernels.dop853_function`)
+        self.integrate_arc = dop853_function(self._arc)
+        self.integrate_ramp = dop853_function(self._ramp)
         self.rhs = rhs or (lambda xx, uu: np.asarray(self._f(xx, uu)).ravel())
         self.domain = domain
         self._second = None
 
     def second_order(self):
-        """(adjoint, curvature) callers, compiled at first use (the exact Hessian of
-        :meth:`Shooting.lagrangian_hessian`): ``adjoint(x, u, lam) -> -f_x^T lam``
-        (nx,), and ``curvature(x, u, lam)`` -> the Hessian of L = lam^T f(x, u) in
-        (x, u), column-major ((nx + nu)^2,), then its gradient (nx + nu,)."""
+        """The curvature caller, compiled at first use (the exact Hessian of
+        :meth:`Shooting.lagrangian_hessian`): ``curvature(x, u, lam)`` -> the Hessian of
+        L = lam^T f(x, u) in (x, u), column-major ((nx + nu)^2,), then its gradient
+        (nx + nu,)."""
         if self._second is None:
             import casadi as ca
 
@@ -164,36 +170,50 @@ class ArcSystem:
             w = ca.vertcat(x, u)
             L = ca.dot(lam, f)
             H, g = ca.hessian(L, w)
-            adjoint = ca.Function("adjoint", [x, u, lam],
-                                  [ca.densify(-ca.jtimes(f, x, lam, True))])
             curvature = ca.Function("curvature", [x, u, lam],
                                     [ca.densify(ca.vertcat(ca.vec(H), g))])
-            self._second = (fast_function(adjoint), fast_function(curvature))
-            self._curvature = curvature
+            # the same on a grid of points: inputs (x, lam) stacked, u
+            xl = ca.vertcat(x, lam)
+            self._curvature_grid = grid_function(ca.Function(
+                "curvature_grid", [xl, u], [curvature(xl[:nx], u, xl[nx:])]))
+            # the adjoint backward over one forward step, in tau = t_hi - t:
+            # d lambda / d tau = f_x(x(t), u)^T lambda, x(t) DOP853's interpolant of
+            # the step (SciPy's Dop853DenseOutput: t_old, h, y_old, F rows 0..6)
+            tau = ca.SX.sym("tau")
+            t_hi, t_old, h = ca.SX.sym("t_hi"), ca.SX.sym("t_old"), ca.SX.sym("h")
+            x_old, Fs = ca.SX.sym("x_old", nx), ca.SX.sym("F", nx, 7)
+            r = (t_hi - tau - t_old) / h
+            xt = ca.SX.zeros(nx)
+            for k in range(7):
+                xt = (xt + Fs[:, 6 - k]) * (r if k % 2 == 0 else 1 - r)
+            xt = xt + x_old
+            f_x_lam = ca.substitute(ca.jtimes(f, x, lam, True), x, xt)
+            adjoint = ca.Function("adjoint", [lam, ca.vertcat(u, t_hi, t_old, h, x_old,
+                                                             ca.vec(Fs)), tau],
+                                  [ca.densify(f_x_lam)])
+            self._second = fast_function(curvature)
+            self.integrate_adjoint = dop853_function(adjoint)
         return self._second
 
     def f_many(self, X, u) -> np.ndarray:
         """f(x, u) at the columns of X (nx, Q): (nx, Q)."""
-        return np.asarray(self._f(X, u)).reshape(self.nx, -1)
+        Q = X.shape[1]
+        out = np.empty((Q, self.nx))
+        U = np.ascontiguousarray(np.broadcast_to(np.asarray(u, float), (Q, self.nu)))
+        return self._f_grid(out, np.ascontiguousarray(X.T), U).T
 
     def curvature_many(self, X, u, L) -> np.ndarray:
         """The ``curvature`` of :meth:`second_order` at the columns of X and L (nx, Q):
         ((nx + nu)^2 + nx + nu, Q)."""
         self.second_order()
-        return np.asarray(self._curvature(X, u, L)).reshape(-1, X.shape[1])
+        Q, nw = X.shape[1], self.nx + self.nu
+        out = np.empty((Q, nw * nw + nw))
+        U = np.ascontiguousarray(np.broadcast_to(np.asarray(u, float), (Q, self.nu)))
+        XL = np.ascontiguousarray(np.vstack([X, L]).T)
+        return self._curvature_grid(out, XL, U).T
 
     def f(self, x, u) -> np.ndarray:
-        return np.asarray(self._f(x, u)).ravel()
-
-    def arc_rhs(self, u):
-        """fun(t, y) of a constant arc: y = (x, vec Phi, vec Psi)."""
-        return self._arc_call.bind(np.asarray(u, float))
-
-    def ramp_rhs(self, ua, ub, S):
-        """fun(t, y) of a ramp of duration S: y = (x, vec Phi, vec Psi_a, vec Psi_b)."""
-        ua, ub = np.asarray(ua, float), np.asarray(ub, float)
-        call = self._ramp_call
-        return lambda t, y: call(y, ua, ub, np.array([t / S]))
+        return self._f_call(x, u)
 
 
 class Shooting:
@@ -271,50 +291,27 @@ class Shooting:
         pieces = self.n_arcs + len(self.ramps(np.zeros(self.nz)))
         return pieces * self.path.samples * len(self.path.components)
 
-    def _integrate(self, fun, y0, duration, at=None):
-        """y(duration) of y' = fun(t, y), y(0) = y0; with ``at`` (increasing times in
-        (0, duration)) also y at those times from the dense output: (y_end, (len(at),
-        y.size))."""
-        if duration <= 0.0:
-            return y0 if at is None else (y0, np.repeat(y0[None, :], len(at), axis=0))
+    def _integrate(self, integrate, p, y0, duration, at=None):
+        """y(duration) of the variational equations ``integrate`` (an
+        :attr:`ArcSystem.integrate_arc` or ``integrate_ramp``) with parameters p from
+        y(0) = y0; with ``at`` (increasing times in (0, duration)) also y at those
+        times from the dense output: (y_end, (len(at), y.size)). With
+        :attr:`keep_dense` the steps' interpolants are left in ``self._steps``."""
         # step control led by the state: the sensitivities ride on the same steps with
         # an absolute tolerance SENSITIVITY_ATOL_FACTOR times looser (measured with the
         # defaults: 40 instead of 55 steps on a 5.5 s arc, state and sensitivities
         # still within 3e-12 of an rtol 1e-13 run)
         atol = np.full(y0.size, self.atol * SENSITIVITY_ATOL_FACTOR)
         atol[: self.system.nx] = self.atol
-        # SciPy's DOP853 stepped directly (what solve_ivp does without its event,
-        # dense-output and bookkeeping layers): the domain is checked after every step,
-        # and an arc that leaves it makes the point invalid (where it left does not
-        # matter)
-        solver = DOP853(fun, 0.0, y0, duration, rtol=self.rtol, atol=atol)
-        # the steps call ``fun`` itself, without OdeSolver's two wrapping layers (an
-        # evaluation counter and a dtype conversion: ``fun`` returns a new float array
-        # of y's size already); measured ~9 % of a solve
-        solver.fun = fun
-        domain = self.system.domain
-        samples, k = [], 0
-        steps = [] if self.keep_dense else None
-        while solver.status == "running":
-            t_old = solver.t
-            message = solver.step()
-            if steps is not None and solver.status != "failed":
-                steps.append((t_old, solver.t, solver.dense_output()))
-            if solver.status == "failed":
-                raise InvalidPoint(f"integration failed: {message}")
-            if domain is not None and domain(solver.y) <= 0.0:
-                raise InvalidPoint("the state left the model's valid domain")
-            if at is not None and k < len(at) and at[k] <= solver.t:
-                j = int(np.searchsorted(at, solver.t, side="right"))
-                samples.append(solver.dense_output()(at[k:j]).T)
-                k = j
-        y = solver.y
-        if not np.all(np.isfinite(y)):
-            raise InvalidPoint("integration failed: a non-finite state")
-        self._steps = steps
-        if at is None:
-            return y
-        return y, np.vstack(samples) if samples else np.zeros((0, y.size))
+        # the domain is checked after every step, and an arc that leaves it makes the
+        # point invalid (where it left does not matter)
+        try:
+            run = integrate(p, y0, max(duration, 0.0), self.rtol, atol, at=at,
+                            domain=self.system.domain, keep=self.keep_dense)
+        except IntegrationError as exc:
+            raise InvalidPoint(str(exc)) from None
+        self._steps = run.steps
+        return run.y if at is None else (run.y, run.samples)
 
     def evaluate(self, z):
         """Final state and its Jacobian at z (cached).
@@ -365,10 +362,11 @@ class Shooting:
             J_start = J.copy()
             self._steps = None
             if self.path is None:
-                y = self._integrate(sysm.arc_rhs(taus[i]), y0, xi[i])
+                y = self._integrate(sysm.integrate_arc, taus[i], y0, xi[i])
             else:
                 s = self.path.fractions
-                y, ys = self._integrate(sysm.arc_rhs(taus[i]), y0, xi[i], at=s * xi[i])
+                y, ys = self._integrate(sysm.integrate_arc, taus[i], y0, xi[i],
+                                        at=s * xi[i])
                 path_value, path_jac = self._path_rows(ys, s, J, i, taus[i])
                 path.append(path_value)
                 path_J.append(path_jac)
@@ -412,12 +410,12 @@ class Shooting:
             return x, J
         eye = np.eye(nx).ravel(order="F")
         y0 = np.concatenate([x, eye, np.zeros(2 * nx * nu)])
-        fun = sysm.ramp_rhs(ua, ub, S)
+        q = np.concatenate([np.asarray(ua, float), np.asarray(ub, float), [1.0 / S]])
         if self.path is None:
-            y = self._integrate(fun, y0, S)
+            y = self._integrate(sysm.integrate_ramp, q, y0, S)
         else:
             s = self.path.fractions
-            y, ys = self._integrate(fun, y0, S, at=s * S)
+            y, ys = self._integrate(sysm.integrate_ramp, q, y0, S, at=s * S)
             path_value, path_jac = self._ramp_rows(ys, J, a, b, s, ua, ub, S, k_S)
             path.append(path_value)
             path_J.append(path_jac)
@@ -513,7 +511,7 @@ class Shooting:
         -------
         ndarray, shape (nz, nz)
         """
-        from scipy.integrate import OdeSolution, solve_ivp
+        from scipy.integrate import OdeSolution
 
         if self.initial is not None or self.ramp > 0.0:
             raise NotImplementedError("the exact Hessian of ramps is not implemented")
@@ -527,7 +525,7 @@ class Shooting:
         finally:
             self.keep_dense = keep
         xi, taus = self.split(z)
-        adjoint, curvature = sysm.second_order()
+        curvature = sysm.second_order()
         nw = nx + nu
         H = np.zeros((self.nz, self.nz))
         comps = self.path.components if self.path is not None else np.zeros(0, int)
@@ -545,7 +543,7 @@ class Shooting:
             u = taus[i]
             if d <= 0.0 or not steps:   # the limit xi -> 0: only the xi cross terms stay
                 x_i = self.trace[i][0]
-                g = sysm.second_order()[1](x_i, u, lam_end)[nw * nw:]
+                g = curvature(x_i, u, lam_end)[nw * nw:]
                 S = J_i.copy()
                 row = g[:nx] @ S
                 row[n + i * nu:n + (i + 1) * nu] += g[nx:]
@@ -554,26 +552,7 @@ class Shooting:
                 continue
             forward = OdeSolution([steps[0][0]] + [b for _, b, _ in steps],
                                   [dense for _, _, dense in steps])
-            state_at = _StateInterpolant(steps, nx)
-            # the adjoint backward over the arc, jumping at the path samples
             jumps = (self.path.fractions * d) if M else np.zeros(0)
-            cuts = np.concatenate([[d], jumps[::-1], [0.0]])
-            lam = lam_end.copy()
-            pieces = []
-            for k in range(len(cuts) - 1):
-                hi, lo = cuts[k], cuts[k + 1]
-                if k > 0 and M:     # crossing sample M - k (backward) adds its weight
-                    row = np.zeros(nx)
-                    row[comps] = w_path[i, M - k]
-                    lam = lam + row
-                if hi > lo:
-                    sol = solve_ivp(lambda t, l: adjoint(state_at(t), u, l), (hi, lo),
-                                    lam, method="DOP853", rtol=ADJOINT_RTOL,
-                                    atol=ADJOINT_RTOL * max(1e-3, np.abs(lam).max()),
-                                    dense_output=True)
-                    pieces.append((lo, hi, sol.sol))
-                    lam = sol.y[:, -1]
-            lam_start = lam
             # quadrature on every forward step, cut at the path samples
             edges = np.unique(np.concatenate([[0.0, d], [a for a, _, _ in steps], jumps]))
             edges = edges[(edges >= 0.0) & (edges <= d)]
@@ -583,13 +562,10 @@ class Shooting:
             ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
             wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
             ys = forward(ts)                                       # (n_y, Q)
-            ls = np.empty((nx, len(ts)))
-            for lo, hi, fn in pieces:
-                sel = (ts >= lo) & (ts <= hi)
-                if np.any(sel):
-                    ls[:, sel] = fn(ts[sel])
             Q = len(ts)
             Phi = ys[nx:nx + nx * nx].T.reshape(Q, nx, nx, order="F")   # (Q, nx, nx)
+            ls, lam_start = self._adjoint(steps, u, lam_end, a_, b_, ts, jumps,
+                                          w_path[i] if M else None)
             Psi = ys[nx + nx * nx:].T.reshape(Q, nx, nu, order="F")
             S = Phi @ J_i                                                # (Q, nx, nz)
             S[:, :, n + i * nu:n + (i + 1) * nu] += Psi
@@ -619,6 +595,45 @@ class Shooting:
                     Jq = value.interior_jacobian[q]
                     H += Jq.T @ Hq @ Jq
         return 0.5 * (H + H.T)
+
+    def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps, w_samples):
+        """The adjoint lambda' = -f_x^T lambda of one constant arc, backward from
+        lambda_end over the quadrature's pieces [lo_k, hi_k] (forward steps cut at the
+        path samples), one compiled DOP853 integration per piece on the forward step's
+        interpolant of x, jumping by a sample's weights where it is crossed.
+
+        Returns
+        -------
+        ls : ndarray, shape (nx, len(ts))
+            lambda at the quadrature nodes ts (G per piece, piece by piece).
+        lam_start : ndarray, shape (nx,)
+            lambda at the arc's start.
+        """
+        sysm = self.system
+        nx = sysm.nx
+        sysm.second_order()
+        integrate = sysm.integrate_adjoint
+        starts = np.array([a for a, _, _ in steps])
+        G = len(ts) // max(len(lo), 1)
+        ls = np.empty((nx, len(ts)))
+        comps = self.path.components if self.path is not None else None
+        weight_at = {float(t): m for m, t in enumerate(jumps)}
+        lam = np.asarray(lam_end, float).copy()
+        for k in reversed(range(len(lo))):
+            m = weight_at.get(float(hi[k]))
+            if m is not None:            # crossing sample m backward adds its weight
+                lam[comps] += w_samples[m]
+            dense = steps[min(max(int(np.searchsorted(starts, lo[k], side="right")) - 1,
+                                  0), len(steps) - 1)][2]
+            p = np.concatenate([u, [hi[k], dense.t_old, dense.h], dense.y_old[:nx],
+                                dense.F[:, :nx].T.ravel(order="F")])
+            nodes = ts[k * G:(k + 1) * G]
+            run = integrate(p, lam, hi[k] - lo[k], ADJOINT_RTOL,
+                            ADJOINT_RTOL * max(1e-3, np.abs(lam).max()),
+                            at=(hi[k] - nodes)[::-1])
+            ls[:, k * G:(k + 1) * G] = run.samples[::-1].T
+            lam = run.y
+        return ls, lam
 
     # -- re-integration ----------------------------------------------------------------
     def segments(self, z):
@@ -661,40 +676,6 @@ class Shooting:
         return flight.time, flight.state, flight.control
 
 
-class _StateInterpolant:
-    """x(t) from the dense output of a forward integration's steps, the state part
-    only (the adjoint's right-hand side asks for it thousands of times): DOP853's
-    interpolating polynomial (SciPy's ``Dop853DenseOutput``) on the first nx
-    components."""
-
-    def __init__(self, steps, nx):
-        import bisect
-
-        self._bisect = bisect.bisect_right
-        self.t = [a for a, _, _ in steps]
-        self.h = [b - a for a, b, _ in steps]
-        self.F = [dense.F[::-1, :nx].copy() for _, _, dense in steps]
-        self.y0 = [dense.y_old[:nx].copy() for _, _, dense in steps]
-
-    def __call__(self, t):
-        k = min(max(self._bisect(self.t, t) - 1, 0), len(self.t) - 1)
-        x = (t - self.t[k]) / self.h[k]
-        # SciPy's nested form y = (((F_0 x + F_1)(1 - x) + F_2) x + ...) as one product
-        # c . F, c_i the product of the factors x, 1 - x, x, ... applied after F_i
-        F = self.F[k]
-        c = [0.0] * len(F)
-        acc = 1.0
-        for i in range(len(F) - 1, -1, -1):
-            acc *= x if i % 2 == 0 else 1.0 - x
-            c[i] = acc
-        return np.dot(c, F) + self.y0[k]
-
-
-def pitch_domain(margin: float = 1e-2):
+def pitch_domain(margin: float = 1e-2) -> Domain:
     """Valid domain of the Euler-angle kinematics: |theta| < pi/2 - margin."""
-    limit = math.pi / 2 - margin
-
-    def domain(y):
-        return limit - abs(y[4])
-
-    return domain
+    return Domain(4, math.pi / 2 - margin)
