@@ -9,8 +9,13 @@ the system C compiler into a shared library cached under ``~/.cache/auvplan`` (k
 by a hash of the code), and calls it through ctypes with preallocated buffers (~2 us).
 :func:`grid_function` does the same for a function evaluated at every interval of a
 grid: one C call loops over the N columns and writes into a caller's array.
-Without a compiler (or with ``AUVPLAN_NO_CODEGEN=1``) both fall back to CasADi calls:
-the same numbers, only slower.
+:func:`dop853_function` goes one step further for an ODE y' = g(y, p, t): SciPy's
+DOP853 (its tableau, initial step, step-size control, error norm and dense output) runs
+in C (``dop853.c``) around the generated right-hand side, so an integration is one
+ctypes call instead of a Python loop of numpy operations per step (about 65 us of
+overhead per step against 13 right-hand sides of ~2 us; docs/performance.md).
+Without a compiler (or with ``AUVPLAN_NO_CODEGEN=1``) all fall back to CasADi calls
+and SciPy's own ``DOP853``: the same method, only slower.
 """
 from __future__ import annotations
 
