@@ -371,6 +371,11 @@ class _Dop853Compiled:
         self._counts = np.zeros(3, dtype=np.int64)
         self._cap = 256
         self._rec = None
+        # the fixed buffers' addresses, taken once (an integration of the Hessian's
+        # adjoint is a few steps: per-call overhead counts)
+        self._fixed = tuple(a.ctypes.data for a in (self._tab, self._counts, self._work,
+                                                    self._iw, self._w))
+        self._no_at = np.zeros(0)
 
     def __call__(self, p, y0, t_bound, rtol, atol, at=None, domain=None, keep=False):
         n = self.n
@@ -380,23 +385,23 @@ class _Dop853Compiled:
             return Integration(y0.copy(), np.repeat(y0[None], n_at, axis=0),
                                [] if keep else None, 0)
         p = np.ascontiguousarray(p, float)
-        atol = np.ascontiguousarray(np.broadcast_to(atol, (n,)), float)
-        at = np.zeros(0) if at is None else np.ascontiguousarray(at, float)
-        y_at = np.zeros((len(at), n))
-        y_end = np.zeros(n)
+        atol = (np.full(n, float(atol)) if np.ndim(atol) == 0
+                else np.ascontiguousarray(atol, float))
+        at = self._no_at if at is None else np.ascontiguousarray(at, float)
+        y_at = np.empty((len(at), n))
+        y_end = np.empty(n)
         index, limit = (-1, 0.0) if domain is None else (int(domain.index),
                                                           float(domain.limit))
+        tab, counts, work, iw, w = self._fixed
         while True:
             if keep and (self._rec is None or self._rec.shape[0] < self._cap):
                 self._rec = np.zeros((self._cap, 2 + 8 * n))
-            rec = self._rec if keep else self._work  # unused without keep
+            rec = self._rec.ctypes.data if keep else work  # unused without keep
             code = self._f(n, p.ctypes.data, y0.ctypes.data, float(t_bound), float(rtol),
-                           atol.ctypes.data, self._tab.ctypes.data, at.ctypes.data,
-                           len(at), y_at.ctypes.data, index, limit, int(keep),
-                           self._cap if keep else 0, rec.ctypes.data,
-                           self._counts.ctypes.data, y_end.ctypes.data,
-                           self._work.ctypes.data, self._iw.ctypes.data,
-                           self._w.ctypes.data)
+                           atol.ctypes.data, tab, at.ctypes.data, len(at),
+                           y_at.ctypes.data, index, limit, int(keep),
+                           self._cap if keep else 0, rec, counts, y_end.ctypes.data,
+                           work, iw, w)
             if code != 5:
                 break
             self._cap *= 4  # more steps than records: again with room for them

@@ -511,8 +511,6 @@ class Shooting:
         -------
         ndarray, shape (nz, nz)
         """
-        from scipy.integrate import OdeSolution
-
         if self.initial is not None or self.ramp > 0.0:
             raise NotImplementedError("the exact Hessian of ramps is not implemented")
         sysm = self.system
@@ -550,8 +548,6 @@ class Shooting:
                 H[i] += row
                 H[:, i] += row
                 continue
-            forward = OdeSolution([steps[0][0]] + [b for _, b, _ in steps],
-                                  [dense for _, _, dense in steps])
             jumps = (self.path.fractions * d) if M else np.zeros(0)
             # quadrature on every forward step, cut at the path samples
             edges = np.unique(np.concatenate([[0.0, d], [a for a, _, _ in steps], jumps]))
@@ -561,7 +557,7 @@ class Shooting:
             a_, b_ = a_[keep], b_[keep]
             ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
             wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
-            ys = forward(ts)                                       # (n_y, Q)
+            ys = _dense_at(steps, ts)                              # (n_y, Q)
             Q = len(ts)
             Phi = ys[nx:nx + nx * nx].T.reshape(Q, nx, nx, order="F")   # (Q, nx, nx)
             ls, lam_start = self._adjoint(steps, u, lam_end, a_, b_, ts, jumps,
@@ -674,6 +670,23 @@ class Shooting:
         if flight is None:
             raise InvalidPoint("re-integration failed")
         return flight.time, flight.state, flight.control
+
+
+def _dense_at(steps, ts) -> np.ndarray:
+    """y at the times ts from the interpolants of the steps (t_old, t, Dop853DenseOutput)
+    that contain them, all at once: SciPy's Dop853DenseOutput formula, vectorised over
+    the times; (n_y, len(ts))."""
+    starts = np.array([a for a, _, _ in steps])
+    k = np.clip(np.searchsorted(starts, ts, side="right") - 1, 0, len(steps) - 1)
+    F = np.stack([d.F for _, _, d in steps])[k]                  # (Q, 7, n_y)
+    h = np.array([d.h for _, _, d in steps])[k]
+    x = ((ts - starts[k]) / h)[:, None]
+    y = np.zeros((len(ts), F.shape[2]))
+    for i in range(F.shape[1]):
+        y += F[:, F.shape[1] - 1 - i]
+        y *= x if i % 2 == 0 else 1 - x
+    y += np.stack([d.y_old for _, _, d in steps])[k]
+    return y.T
 
 
 def pitch_domain(margin: float = 1e-2) -> Domain:
