@@ -246,3 +246,43 @@ out:
   memcpy(y_end, y, n * sizeof(double));
   return code;
 }
+
+/* auvplan_dop853_chain: pieces k = 0 .. n_pieces - 1 integrated one after the other,
+ * y continuing from each piece's end into the next: before piece k, y += jumps[k]
+ * (jumps may be 0), its atol is atol_factor * max(atol_floor, max |y|) on every
+ * component, then y' = f(t, y, P[k]) from t = 0 to lengths[k] with the states at its
+ * G times at[k] (increasing, in (0, lengths[k]]) written to y_at[k] (G x n). What the
+ * exact Hessian's adjoint needs (one piece per forward step, on that step's
+ * interpolant), in one call. ybuf: n doubles of scratch. Return codes as above. */
+int auvplan_dop853_chain(casadi_int n, casadi_int n_p, casadi_int n_pieces,
+                         const double* P, const double* lengths, const double* jumps,
+                         const double* y0, double rtol, double atol_factor,
+                         double atol_floor, const double* tab, const double* at,
+                         casadi_int G, double* y_at, double* atol, double* ybuf,
+                         casadi_int* counts, double* y_end, double* work,
+                         casadi_int* iw, double* w) {
+  casadi_int k, i, steps = 0, fun = 0;
+  int code;
+  memcpy(y_end, y0, n * sizeof(double));
+  for (k = 0; k < n_pieces; ++k) {
+    double m = atol_floor;
+    if (jumps) for (i = 0; i < n; ++i) y_end[i] += jumps[k * n + i];
+    for (i = 0; i < n; ++i) if (fabs(y_end[i]) > m) m = fabs(y_end[i]);
+    for (i = 0; i < n; ++i) atol[i] = atol_factor * m;
+    memcpy(ybuf, y_end, n * sizeof(double));
+    code = auvplan_dop853(n, P + k * n_p, ybuf, lengths[k], rtol, atol, tab, at + k * G,
+                          G, y_at + k * G * n, -1, 0.0, 0, 0, 0, counts, y_end, work,
+                          iw, w);
+    steps += counts[0];
+    fun += counts[2];
+    if (code) {
+      counts[0] = steps;
+      counts[2] = fun;
+      return code;
+    }
+  }
+  counts[0] = steps;
+  counts[1] = 0;
+  counts[2] = fun;
+  return 0;
+}

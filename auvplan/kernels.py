@@ -376,6 +376,11 @@ class _Dop853Compiled:
         self._fixed = tuple(a.ctypes.data for a in (self._tab, self._counts, self._work,
                                                     self._iw, self._w))
         self._no_at = np.zeros(0)
+        self._chain = lib.auvplan_dop853_chain
+        self._chain.restype = ctypes.c_int
+        self._chain.argtypes = [ip, ip, ip, dp, dp, dp, dp, dbl, dbl, dbl, dp, dp, ip, dp,
+                                dp, dp, dp, dp, dp, dp, dp]
+        self._scratch = np.zeros(2 * self.n)   # the chain's atol and y buffers
 
     def __call__(self, p, y0, t_bound, rtol, atol, at=None, domain=None, keep=False):
         n = self.n
@@ -420,6 +425,66 @@ class _Dop853Compiled:
         return Integration(y_end, y_at, steps, n_steps)
 
 
+    def chain(self, P, lengths, jumps, y0, rtol, atol_factor, atol_floor, at):
+        """Pieces integrated one after the other in one C call (dop853.c,
+        ``auvplan_dop853_chain``; :meth:`_Dop853Fallback.chain` is the same in Python).
+
+        Parameters
+        ----------
+        P : ndarray, shape (K, n_p)
+            Each piece's parameters.
+        lengths : ndarray, shape (K,)
+            Each piece's duration (> 0).
+        jumps : ndarray, shape (K, n) or None
+            Added to y before each piece.
+        y0 : ndarray, shape (n,)
+        rtol, atol_factor, atol_floor : float
+            A piece's atol is ``atol_factor * max(atol_floor, max |y|)`` at its start.
+        at : ndarray, shape (K, G)
+            Each piece's sample times, increasing in (0, length].
+
+        Returns
+        -------
+        y : ndarray, shape (n,)
+            The state at the end of the last piece.
+        samples : ndarray, shape (K, G, n)
+        """
+        n = self.n
+        P = np.ascontiguousarray(P, float)
+        lengths = np.ascontiguousarray(lengths, float)
+        at = np.ascontiguousarray(at, float)
+        K, G = at.shape
+        y0 = np.ascontiguousarray(y0, float)
+        jumps_p = None if jumps is None else np.ascontiguousarray(jumps, float)
+        y_at = np.empty((K, G, n))
+        y_end = np.empty(n)
+        tab, counts, work, iw, w = self._fixed
+        code = self._chain(n, P.shape[1], K, P.ctypes.data, lengths.ctypes.data,
+                           None if jumps_p is None else jumps_p.ctypes.data,
+                           y0.ctypes.data, float(rtol), float(atol_factor),
+                           float(atol_floor), tab, at.ctypes.data, G, y_at.ctypes.data,
+                           self._scratch.ctypes.data, self._scratch[n:].ctypes.data,
+                           counts, y_end.ctypes.data, work, iw, w)
+        if code:
+            raise IntegrationError(*self._CODES[code])
+        return y_end, y_at
+
+
+def _chain_in_python(integrate, P, lengths, jumps, y0, rtol, atol_factor, atol_floor,
+                     at):
+    """:meth:`_Dop853Compiled.chain` piece by piece through ``integrate``."""
+    y = np.asarray(y0, float).copy()
+    out = np.empty((len(lengths), at.shape[1], y.size))
+    for k in range(len(lengths)):
+        if jumps is not None:
+            y = y + jumps[k]
+        atol = atol_factor * max(atol_floor, float(np.abs(y).max()))
+        run = integrate(P[k], y, lengths[k], rtol, atol, at=at[k])
+        out[k] = run.samples
+        y = run.y
+    return y, out
+
+
 class _Dop853Fallback:
     """:func:`_reference_dop853` on ``fn``'s CasADi calls (no compiler here)."""
 
@@ -434,6 +499,11 @@ class _Dop853Fallback:
             return call(y, p, t)
 
         return _reference_dop853(fun, y0, t_bound, rtol, atol, at, domain, keep)
+
+    def chain(self, P, lengths, jumps, y0, rtol, atol_factor, atol_floor, at):
+        """:meth:`_Dop853Compiled.chain`, stepped by SciPy."""
+        return _chain_in_python(self, P, lengths, jumps, y0, rtol, atol_factor,
+                                atol_floor, np.asarray(at, float))
 
 
 def dop853_function(fn):

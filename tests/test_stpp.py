@@ -130,6 +130,30 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
     np.testing.assert_array_equal(fallback(p, y0, T, rtol, atol, at=at).y, s.y)
 
 
+def test_chained_pieces_are_the_pieces_one_after_another():
+    """kernels chain (the exact Hessian's adjoint: pieces with their own parameters,
+    jumps between them, samples in each, in one C call) against the same pieces
+    integrated one call after another: equal to the bit (the same stepper, the same
+    inputs)."""
+    from auvplan import kernels
+
+    problem = Problem.from_mission(load_mission())
+    system = auv_system(problem)
+    rng = np.random.default_rng(11)
+    K, G = 3, 4
+    P = rng.uniform(problem.tau_min, problem.tau_max, (K, 6))
+    lengths = np.array([0.4, 1.1, 0.7])
+    jumps = np.zeros((K, 228))
+    jumps[1, :12] = rng.normal(scale=0.01, size=12)
+    at = np.sort(rng.uniform(0.05, 0.95, (K, G)), axis=1) * lengths[:, None]
+    y0 = _variational_start(problem, 6)
+    chained = system.integrate_arc.chain(P, lengths, jumps, y0, 1e-10, 1e-8, 1e-3, at)
+    alone = kernels._chain_in_python(system.integrate_arc, P, lengths, jumps, y0, 1e-10,
+                                     1e-8, 1e-3, at)
+    np.testing.assert_array_equal(chained[0], alone[0])
+    np.testing.assert_array_equal(chained[1], alone[1])
+
+
 def test_compiled_dop853_stops_where_scipy_stops():
     """Leaving the domain (|theta| >= pi/2 - 0.01, full pitch moment for 30 s) stops
     both steppers with the same reason."""

@@ -592,11 +592,12 @@ class Shooting:
                     H += Jq.T @ Hq @ Jq
         return 0.5 * (H + H.T)
 
-    def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps, w_samples):
+    def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps_t, w_samples):
         """The adjoint lambda' = -f_x^T lambda of one constant arc, backward from
         lambda_end over the quadrature's pieces [lo_k, hi_k] (forward steps cut at the
-        path samples), one compiled DOP853 integration per piece on the forward step's
-        interpolant of x, jumping by a sample's weights where it is crossed.
+        path samples), each piece a DOP853 integration on its forward step's
+        interpolant of x, all in one call (:meth:`auvplan.kernels._Dop853Compiled.chain`),
+        jumping by a sample's weights where one is crossed.
 
         Returns
         -------
@@ -608,27 +609,31 @@ class Shooting:
         sysm = self.system
         nx = sysm.nx
         sysm.second_order()
-        integrate = sysm.integrate_adjoint
+        K = len(lo)
+        G = len(ts) // max(K, 1)
         starts = np.array([a for a, _, _ in steps])
-        G = len(ts) // max(len(lo), 1)
-        ls = np.empty((nx, len(ts)))
-        comps = self.path.components if self.path is not None else None
-        weight_at = {float(t): m for m, t in enumerate(jumps)}
-        lam = np.asarray(lam_end, float).copy()
-        for k in reversed(range(len(lo))):
-            m = weight_at.get(float(hi[k]))
-            if m is not None:            # crossing sample m backward adds its weight
-                lam[comps] += w_samples[m]
-            dense = steps[min(max(int(np.searchsorted(starts, lo[k], side="right")) - 1,
-                                  0), len(steps) - 1)][2]
-            p = np.concatenate([u, [hi[k], dense.t_old, dense.h], dense.y_old[:nx],
-                                dense.F[:, :nx].T.ravel(order="F")])
-            nodes = ts[k * G:(k + 1) * G]
-            run = integrate(p, lam, hi[k] - lo[k], ADJOINT_RTOL,
-                            ADJOINT_RTOL * max(1e-3, np.abs(lam).max()),
-                            at=(hi[k] - nodes)[::-1])
-            ls[:, k * G:(k + 1) * G] = run.samples[::-1].T
-            lam = run.y
+        step = np.clip(np.searchsorted(starts, lo, side="right") - 1, 0, len(steps) - 1)
+        F = np.stack([d.F[:, :nx] for _, _, d in steps])[step]        # (K, 7, nx)
+        t_old = np.array([d.t_old for _, _, d in steps])[step]
+        h = np.array([d.h for _, _, d in steps])[step]
+        x_old = np.stack([d.y_old[:nx] for _, _, d in steps])[step]
+        # each piece's parameters (u, t_hi, t_old, h, x_old, F column-major), backward
+        P = np.hstack([np.tile(u, (K, 1)), hi[:, None], t_old[:, None], h[:, None], x_old,
+                       F.reshape(K, -1)])[::-1]
+        nodes = ts.reshape(K, G)
+        at = (hi[:, None] - nodes)[::-1, ::-1]                          # increasing
+        jumps = None
+        if len(jumps_at := np.asarray(jumps_t, float)):
+            jumps = np.zeros((K, nx))
+            m = np.searchsorted(jumps_at, hi)                           # crossing t_m
+            hit = (m < len(jumps_at)) & (jumps_at[np.minimum(m, len(jumps_at) - 1)] == hi)
+            comps = self.path.components
+            for k in np.flatnonzero(hit):
+                jumps[k, comps] = w_samples[m[k]]
+            jumps = jumps[::-1]
+        lam, y_at = sysm.integrate_adjoint.chain(
+            P, (hi - lo)[::-1], jumps, lam_end, ADJOINT_RTOL, ADJOINT_RTOL, 1e-3, at)
+        ls = y_at[::-1, ::-1].reshape(K * G, nx).T
         return ls, lam
 
     # -- re-integration ----------------------------------------------------------------
