@@ -14,7 +14,9 @@ scheduler's time limit): on Linux the kernel kills it with the parent
 (:func:`_die_with_parent`).
 
 Every process pool of the package is this one (NLP cold starts, STPP starts, sweep
-missions, robustness samples).
+missions, robustness samples). Its tasks run with BLAS on one thread
+(:func:`single_threaded_blas`): the processes are the parallelism, and the tasks'
+matrices are small (12 x 12 to a few hundred), where BLAS threads only contend.
 """
 from __future__ import annotations
 
@@ -65,12 +67,28 @@ def _watch_parent(parent: int):
     threading.Thread(target=watch, name="auvplan-parent-watch", daemon=True).start()
 
 
+def single_threaded_blas():
+    """numpy's and SciPy's BLAS on one thread while the returned context is open (or,
+    not used as a context, from now on in this process): ``threadpoolctl``'s limits.
+
+    Measured 2026-12-17 (docs/performance.md, "BLAS threads"): two workers on two
+    cores, each with OpenBLAS's two threads, made the exact Hessian of the paper
+    mission's STPP_1..6 series 6 times slower than with one thread each (27.6 against
+    4.6 s) and the limited-memory series 1.05 to 1.1 times.
+    """
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _worker_start(parent: int):
     """A worker's first act: die with the parent (:func:`_die_with_parent`); leave
     SIGINT to the parent (which terminates it) and die quietly on SIGTERM, instead of
-    inheriting the parent's handlers (:mod:`auvplan.interrupt`); then let through the
-    signals blocked over the fork."""
+    inheriting the parent's handlers (:mod:`auvplan.interrupt`); BLAS on one thread
+    (:func:`single_threaded_blas`); then let through the signals blocked over the
+    fork."""
     _die_with_parent(parent)
+    single_threaded_blas()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, _SIGNALS)
@@ -180,7 +198,8 @@ class ForkedPool:
         """Run ``fn(item)`` (in a worker when there are several)."""
         if self._pool is None:  # an error is raised here, as by a serial loop
             future = Future()
-            future.set_result(self.fn(item))
+            with single_threaded_blas():
+                future.set_result(self.fn(item))
             return future
         with _forking():  # a submission may fork the workers
             return self._pool.submit(_call_item, item)

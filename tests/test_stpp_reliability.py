@@ -71,6 +71,26 @@ def test_a_start_at_the_quasi_newton_cap_is_continued_with_the_exact_hessian(pap
     assert "continued exact" in short["reason"]
 
 
+def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
+    """A start that stops at Ipopt's acceptable level goes on with the exact Hessian
+    (docs/methods.md, "Continuation, dominated starts and the Hessian"): with tol
+    1e-13, below what arcs integrated to rtol 1e-11 allow, Newton's steps stop at the
+    acceptable level too, and the record says so; the plan is the default solve's."""
+    mission, nlp = paper_nlp100
+    problem = Problem.from_mission(mission)
+    d, t = ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max, 3)[:2]
+    common = (auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
+              problem.tau_max, 2, (d, t))
+    free = solve_shooting(*common, mission.stpp, problem=problem)
+    tight = solve_shooting(*common, with_overrides(mission.stpp, tol=1e-13),
+                           problem=problem)
+    assert free["status"] == "optimal"
+    assert tight["status"] == "acceptable"
+    assert "exact Hessian either" in tight["reason"]
+    assert tight["iterations"] > free["iterations"]
+    assert tight["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+
+
 @pytest.mark.parametrize("mission_file,p", [("paper_mission.yaml", 2),
                                             ("octo_survey_limited.yaml", 1),
                                             ("../tests/data/waypoint_within.yaml", 0)])

@@ -401,7 +401,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     if linear is not None:  # r_j S >= |b_j - a_j| on every ramp
         cl = np.concatenate([cl, linear_lo])
         cu = np.concatenate([cu, np.full(len(linear_lo), np.inf)])
-    continued = False
+    continued = ""
     try:
         # minimum time in scaled units; with an energy term in z's own units
         # (measured: the paper mission at 1.3 T_min, fixed T, STPP_3 converges from 4
@@ -422,16 +422,22 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
 
         if search is not None and out.converged:  # polished at rtol from its point
             out = go_on(obj, out, exact)
-        if (out.ipopt_status == "Maximum_Iterations_Exceeded" and not exact
+        capped = out.ipopt_status == "Maximum_Iterations_Exceeded"
+        if ((capped or out.status == "acceptable") and not exact
                 and exact_applies(problem, ramp) and not any(q.dominated for q in phases)):
-            # a quasi-Newton start at the cap goes on from its primal-dual point with
-            # the exact Hessian, at rtol (docs/methods.md, "Continuation, dominated
-            # starts and the Hessian")
+            # a quasi-Newton start at the cap, or stopped at the acceptable level, goes
+            # on from its primal-dual point with the exact Hessian, at rtol
+            # (docs/methods.md, "Continuation, dominated starts and the Hessian"); an
+            # acceptable point is kept if Newton's steps do not converge from it
             cont = _StppExactProblem(sh, problem, time_row, linear)
             cont.bound = bound
             phases.append(cont)
-            out = go_on(cont, out, True)
-            continued = True
+            more = go_on(cont, out, True)
+            continued = "cap" if capped else "acceptable"
+            if capped or more.converged or cont.dominated:
+                out = more
+            else:
+                continued = "acceptable, not converged"
     except InvalidPoint:  # the start itself is outside the domain
         return {"status": "error", "ipopt_status": "Invalid_Starting_Point",
                 "reason": "the start leaves the model's valid domain",
@@ -445,10 +451,16 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     reason = next((q.dominated for q in phases if q.dominated), "")
     status = "dominated" if reason else out.status
     if status == "acceptable":
-        reason = "Ipopt's acceptable level: tol not reached"
-    if continued:
+        reason = ("Ipopt's acceptable level: tol not reached" if not continued else
+                  "Ipopt's acceptable level: tol not reached with the exact Hessian either")
+    if continued == "cap":
         reason = "; ".join(filter(None, [f"limited-memory Hessian at max_iter "
                                          f"{settings.max_iter}, continued exact", reason]))
+    elif continued == "acceptable" and status == "optimal":
+        reason = "limited-memory Hessian at Ipopt's acceptable level, continued exact"
+    elif continued == "acceptable, not converged":
+        reason = ("Ipopt's acceptable level: tol not reached; continued exact, which did "
+                  "not converge: the acceptable point kept")
     return {"status": status, "ipopt_status": out.ipopt_status, "reason": reason,
             "ramps": sh.ramps(z) if sh.n_ramps else None,
             "final_time": sh.final_time(z), "objective": obj.objective(z),
