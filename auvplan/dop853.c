@@ -59,6 +59,21 @@ static double dop_rms(const double* x, const double* scale, casadi_int n) {
   return sqrt(s) / sqrt((double)n);
 }
 
+/* stage s of a step of size h from (t, y): K[s] = f(t + C[s] h, y + h sum_j<s A[s][j]
+ * K[j]) (rk_step's stages, and _dense_output_impl's extra ones); tmp: n doubles */
+static inline int dop_stage(casadi_int s, double t, double h, const double* y,
+                            double* K, const double* A, const double* C,
+                            const double* p, double* tmp, casadi_int n, casadi_int* iw,
+                            double* w) {
+  casadi_int i, j;
+  for (i = 0; i < n; ++i) {
+    double dy = 0.0;
+    for (j = 0; j < s; ++j) dy += K[j * n + i] * A[s * DOP_N_EXTENDED + j];
+    tmp[i] = y[i] + dy * h;
+  }
+  return dop_f(t + C[s] * h, tmp, p, K + s * n, iw, w);
+}
+
 /* tab: A (16 x 16, row-major), C (16), B (12), E3 (13), E5 (13), D (4 x 16) */
 int auvplan_dop853(casadi_int n, const double* p, const double* y0, double t_bound,
                    double rtol, const double* atol, const double* tab,
@@ -129,12 +144,7 @@ int auvplan_dop853(casadi_int n, const double* p, const double* y0, double t_bou
       h_abs = fabs(h);
       /* rk_step: K[0] holds f(t, y) */
       for (s = 1; s < DOP_N_STAGES; ++s) {
-        for (i = 0; i < n; ++i) {
-          double dy = 0.0;
-          for (j = 0; j < s; ++j) dy += K[j * n + i] * A[s * DOP_N_EXTENDED + j];
-          tmp[i] = y[i] + dy * h;
-        }
-        if (dop_f(t + C[s] * h, tmp, p, K + s * n, iw, w)) return 1;
+        if (dop_stage(s, t, h, y, K, A, C, p, tmp, n, iw, w)) return 1;
         ++n_fun;
       }
       for (i = 0; i < n; ++i) {
@@ -186,12 +196,7 @@ int auvplan_dop853(casadi_int n, const double* p, const double* y0, double t_bou
       const double* f_old = K;
       const double* f_new = K + DOP_N_STAGES * n;
       for (s = DOP_N_STAGES + 1; s < DOP_N_EXTENDED; ++s) {
-        for (i = 0; i < n; ++i) {
-          double dy = 0.0;
-          for (j = 0; j < s; ++j) dy += K[j * n + i] * A[s * DOP_N_EXTENDED + j];
-          tmp[i] = y[i] + dy * h;
-        }
-        if (dop_f(t + C[s] * h, tmp, p, K + s * n, iw, w)) return 1;
+        if (dop_stage(s, t, h, y, K, A, C, p, tmp, n, iw, w)) return 1;
         ++n_fun;
       }
       for (i = 0; i < n; ++i) {
