@@ -557,10 +557,11 @@ class Shooting:
             a_, b_ = a_[keep], b_[keep]
             ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
             wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
-            ys = _dense_at(steps, ts)                              # (n_y, Q)
+            table = _Steps.of(steps)
+            ys = table.at(ts)                                      # (n_y, Q)
             Q = len(ts)
             Phi = ys[nx:nx + nx * nx].T.reshape(Q, nx, nx, order="F")   # (Q, nx, nx)
-            ls, lam_start = self._adjoint(steps, u, lam_end, a_, b_, ts, jumps,
+            ls, lam_start = self._adjoint(table, u, lam_end, a_, b_, ts, jumps,
                                           w_path[i] if M else None)
             Psi = ys[nx + nx * nx:].T.reshape(Q, nx, nu, order="F")
             S = Phi @ J_i                                                # (Q, nx, nz)
@@ -593,11 +594,12 @@ class Shooting:
         return 0.5 * (H + H.T)
 
     def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps_t, w_samples):
-        """The adjoint lambda' = -f_x^T lambda of one constant arc, backward from
-        lambda_end over the quadrature's pieces [lo_k, hi_k] (forward steps cut at the
-        path samples), each piece a DOP853 integration on its forward step's
-        interpolant of x, all in one call (:meth:`auvplan.kernels._Dop853Compiled.chain`),
-        jumping by a sample's weights where one is crossed.
+        """The adjoint lambda' = -f_x^T lambda of one constant arc (``steps``, its
+        :class:`_Steps`), backward from lambda_end over the quadrature's pieces
+        [lo_k, hi_k] (forward steps cut at the path samples), each piece a DOP853
+        integration on its forward step's interpolant of x, all in one call
+        (:meth:`auvplan.kernels._Dop853Compiled.chain`), jumping by a sample's weights
+        where one is crossed.
 
         Returns
         -------
@@ -611,15 +613,11 @@ class Shooting:
         sysm.second_order()
         K = len(lo)
         G = len(ts) // max(K, 1)
-        starts = np.array([a for a, _, _ in steps])
-        step = np.clip(np.searchsorted(starts, lo, side="right") - 1, 0, len(steps) - 1)
-        F = np.stack([d.F[:, :nx] for _, _, d in steps])[step]        # (K, 7, nx)
-        t_old = np.array([d.t_old for _, _, d in steps])[step]
-        h = np.array([d.h for _, _, d in steps])[step]
-        x_old = np.stack([d.y_old[:nx] for _, _, d in steps])[step]
+        step = steps.containing(lo)
         # each piece's parameters (u, t_hi, t_old, h, x_old, F column-major), backward
-        P = np.hstack([np.tile(u, (K, 1)), hi[:, None], t_old[:, None], h[:, None], x_old,
-                       F.reshape(K, -1)])[::-1]
+        P = np.hstack([np.tile(u, (K, 1)), hi[:, None], steps.t_old[step, None],
+                       steps.h[step, None], steps.y_old[step, :nx],
+                       steps.F[step, :, :nx].reshape(K, -1)])[::-1]
         nodes = ts.reshape(K, G)
         at = (hi[:, None] - nodes)[::-1, ::-1]                          # increasing
         jumps = None
@@ -677,21 +675,39 @@ class Shooting:
         return flight.time, flight.state, flight.control
 
 
-def _dense_at(steps, ts) -> np.ndarray:
-    """y at the times ts from the interpolants of the steps (t_old, t, Dop853DenseOutput)
-    that contain them, all at once: SciPy's Dop853DenseOutput formula, vectorised over
-    the times; (n_y, len(ts))."""
-    starts = np.array([a for a, _, _ in steps])
-    k = np.clip(np.searchsorted(starts, ts, side="right") - 1, 0, len(steps) - 1)
-    F = np.stack([d.F for _, _, d in steps])[k]                  # (Q, 7, n_y)
-    h = np.array([d.h for _, _, d in steps])[k]
-    x = ((ts - starts[k]) / h)[:, None]
-    y = np.zeros((len(ts), F.shape[2]))
-    for i in range(F.shape[1]):
-        y += F[:, F.shape[1] - 1 - i]
-        y *= x if i % 2 == 0 else 1 - x
-    y += np.stack([d.y_old for _, _, d in steps])[k]
-    return y.T
+class _Steps(NamedTuple):
+    """The accepted steps of one arc's integration as arrays (from its list of
+    (t_old, t, Dop853DenseOutput)), built once per arc for the Hessian's quadrature
+    nodes and its adjoint."""
+
+    t_old: np.ndarray   # (S,)
+    h: np.ndarray       # (S,)
+    y_old: np.ndarray   # (S, n_y)
+    F: np.ndarray       # (S, 7, n_y), Dop853DenseOutput's coefficients
+
+    @classmethod
+    def of(cls, steps) -> "_Steps":
+        dense = [d for _, _, d in steps]
+        return cls(np.array([d.t_old for d in dense]), np.array([d.h for d in dense]),
+                   np.stack([d.y_old for d in dense]), np.stack([d.F for d in dense]))
+
+    def containing(self, t) -> np.ndarray:
+        """Index of the step that contains each time t."""
+        k = np.searchsorted(self.t_old, t, side="right") - 1
+        return np.clip(k, 0, len(self.t_old) - 1)
+
+    def at(self, ts) -> np.ndarray:
+        """y at the times ts, all at once: SciPy's Dop853DenseOutput formula,
+        vectorised over the times; (n_y, len(ts))."""
+        k = self.containing(ts)
+        F = self.F[k]                                              # (Q, 7, n_y)
+        x = ((ts - self.t_old[k]) / self.h[k])[:, None]
+        y = np.zeros((len(ts), F.shape[2]))
+        for i in range(F.shape[1]):
+            y += F[:, F.shape[1] - 1 - i]
+            y *= x if i % 2 == 0 else 1 - x
+        y += self.y_old[k]
+        return y.T
 
 
 def pitch_domain(margin: float = 1e-2) -> Domain:
