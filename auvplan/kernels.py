@@ -284,6 +284,12 @@ class Integration(NamedTuple):
     steps: list | None
     n_steps: int
 
+    @classmethod
+    def standing(cls, y0, at=None, keep=False) -> "Integration":
+        """The integration over no time: y0 at the end and at every sample."""
+        n_at = 0 if at is None else len(at)
+        return cls(y0.copy(), np.repeat(y0[None], n_at, axis=0), [] if keep else None, 0)
+
 
 class IntegrationError(Exception):
     """An integration stopped: ``reason`` is "failed", "domain" or "non-finite"."""
@@ -313,9 +319,7 @@ def _reference_dop853(fun, y0, t_bound, rtol, atol, at=None, domain=None, keep=F
 
     y0 = np.asarray(y0, float)
     if t_bound <= 0.0:
-        n_at = 0 if at is None else len(at)
-        return Integration(y0.copy(), np.repeat(y0[None], n_at, axis=0),
-                           [] if keep else None, 0)
+        return Integration.standing(y0, at, keep)
     solver = DOP853(fun, 0.0, y0, t_bound, rtol=rtol, atol=atol)
     # the steps call ``fun`` itself, without OdeSolver's two wrapping layers (an
     # evaluation counter and a dtype conversion: ``fun`` returns a new float array
@@ -386,9 +390,7 @@ class _Dop853Compiled:
         n = self.n
         y0 = np.ascontiguousarray(y0, float)
         if t_bound <= 0.0:
-            n_at = 0 if at is None else len(at)
-            return Integration(y0.copy(), np.repeat(y0[None], n_at, axis=0),
-                               [] if keep else None, 0)
+            return Integration.standing(y0, at, keep)
         p = np.ascontiguousarray(p, float)
         atol = (np.full(n, float(atol)) if np.ndim(atol) == 0
                 else np.ascontiguousarray(atol, float))
