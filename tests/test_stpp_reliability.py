@@ -30,12 +30,19 @@ def test_stpp_p_is_the_sweeps_continuation(paper_nlp100):
     assert alone.wall_time >= sweep[-1].wall_time * 0.5   # the whole continuation
 
 
-def test_a_start_above_the_bound_is_stopped_as_dominated(paper_nlp100):
+def _stpp2_from_the_nlp(paper_nlp100):
+    """(mission, problem, the positional arguments of solve_shooting up to its settings)
+    of the paper mission's STPP_2 from the NLP structure."""
     mission, nlp = paper_nlp100
     problem = Problem.from_mission(mission)
     d, t = ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max, 3)[:2]
-    common = (auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
-              problem.tau_max, 2, (d, t), mission.stpp)
+    return mission, problem, (auv_system(problem), problem.chi0, problem.chiT,
+                              problem.tau_min, problem.tau_max, 2, (d, t))
+
+
+def test_a_start_above_the_bound_is_stopped_as_dominated(paper_nlp100):
+    mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
+    common = common + (mission.stpp,)
     free = solve_shooting(*common, problem=problem)
     assert free["status"] == "optimal" and free["reason"] == ""
     # a bound below the plan's own T: the start is stopped, and says why
@@ -51,11 +58,7 @@ def test_a_start_at_the_quasi_newton_cap_is_continued_with_the_exact_hessian(pap
     the exact Hessian (docs/methods.md, "Continuation, dominated starts and the
     Hessian"): with a cap of 8 the paper mission's STPP_2 still ends optimal, at the T
     of the uncapped solve (tol 1e-9), and its record says it was continued."""
-    mission, nlp = paper_nlp100
-    problem = Problem.from_mission(mission)
-    d, t = ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max, 3)[:2]
-    common = (auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
-              problem.tau_max, 2, (d, t))
+    mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = solve_shooting(*common, mission.stpp, problem=problem)
     assert free["status"] == "optimal" and free["iterations"] > 8 and free["reason"] == ""
     capped = solve_shooting(*common, with_overrides(mission.stpp, max_iter=8),
@@ -76,11 +79,7 @@ def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
     (docs/methods.md, "Continuation, dominated starts and the Hessian"): with tol
     1e-13, below what arcs integrated to rtol 1e-11 allow, Newton's steps stop at the
     acceptable level too, and the record says so; the plan is the default solve's."""
-    mission, nlp = paper_nlp100
-    problem = Problem.from_mission(mission)
-    d, t = ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max, 3)[:2]
-    common = (auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
-              problem.tau_max, 2, (d, t))
+    mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = solve_shooting(*common, mission.stpp, problem=problem)
     tight = solve_shooting(*common, with_overrides(mission.stpp, tol=1e-13),
                            problem=problem)
