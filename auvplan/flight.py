@@ -51,7 +51,8 @@ class Flight(NamedTuple):
     control: np.ndarray   # (K, m)
 
 
-def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0):
+def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0,
+                 integrate=None):
     """The one re-flight: integrate y' = rhs(y, tau) with DOP853 over (duration,
     tau_start, tau_end) segments, the thrust moving linearly over each (constant when
     the ends are equal).
@@ -66,6 +67,11 @@ def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0):
         0: return the final state only. Otherwise also ``samples + 1`` points per
         segment from the dense output; a junction time appears twice, with the control
         before and after it, so that jumps plot as jumps.
+    integrate : callable, optional
+        SciPy's DOP853 method stepped in C for the same right-hand side with the
+        thrust as its parameter (:func:`compiled_flight`), used on the constant
+        segments; ``rhs`` and SciPy's ``solve_ivp`` fly the ramps, and everything
+        without it.
 
     Returns
     -------
@@ -78,23 +84,36 @@ def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0):
     t_start = 0.0
     for dur, ua, ub in merge_segments(segments):
         ua, ub = np.asarray(ua, float), np.asarray(ub, float)
-        if np.array_equal(ua, ub):
-            def fun(t, yy, u=ua):
-                return rhs(yy, u)
+        tt = np.linspace(0.0, dur, samples + 1) if samples else None
+        if integrate is not None and np.array_equal(ua, ub):
+            from .kernels import IntegrationError
+
+            try:
+                run = integrate(ua, y, dur, rtol, atol, at=None if tt is None else tt[1:])
+            except IntegrationError:
+                return None if samples else np.full_like(y, np.nan)
+            y_end, dense = run.y, (None if tt is None else
+                                   np.vstack([y[None], run.samples]))
         else:
-            def fun(t, yy, ua=ua, ub=ub, d=dur):
-                return rhs(yy, ua + (t / d) * (ub - ua))
-        sol = solve_ivp(fun, (0.0, dur), y, method="DOP853", rtol=rtol, atol=atol,
-                        dense_output=bool(samples))
-        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+            if np.array_equal(ua, ub):
+                def fun(t, yy, u=ua):
+                    return rhs(yy, u)
+            else:
+                def fun(t, yy, ua=ua, ub=ub, d=dur):
+                    return rhs(yy, ua + (t / d) * (ub - ua))
+            sol = solve_ivp(fun, (0.0, dur), y, method="DOP853", rtol=rtol, atol=atol,
+                            dense_output=bool(samples))
+            if sol.status != 0:
+                return None if samples else np.full_like(y, np.nan)
+            y_end, dense = sol.y[:, -1], (None if tt is None else sol.sol(tt).T)
+        if not np.all(np.isfinite(y_end)):
             return None if samples else np.full_like(y, np.nan)
         if samples:
-            tt = np.linspace(0.0, dur, samples + 1)
             ts.extend(t_start + tt)
-            xs.extend(sol.sol(tt).T)
+            xs.extend(dense)
             xs[-len(tt)] = y                       # exactly the state handed over
             us.extend(ua + (tt[:, None] / dur) * (ub - ua))
-        y = sol.y[:, -1]
+        y = y_end
         if samples:
             xs[-1] = y
         t_start += dur
@@ -106,7 +125,33 @@ def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0):
     return Flight(np.array(ts), np.array(xs), np.array(us))
 
 
-def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
+_COMPILED: dict = {}
+
+
+def compiled_flight(model):
+    """SciPy's DOP853 method stepped in C (:func:`auvplan.kernels.dop853_function`) for
+    chi' = F(chi, tau) of one vehicle model, the thrust its parameter; cached per
+    model (a few at a time)."""
+    key = id(model)
+    cached = _COMPILED.get(key)
+    if cached is not None and cached[0] is model:
+        return cached[1]
+    import casadi as ca
+
+    from .kernels import dop853_function
+
+    F = model.casadi_rhs()
+    y = ca.SX.sym("y", F.size1_in(0))
+    u = ca.SX.sym("u", F.size1_in(1))
+    t = ca.SX.sym("t")
+    integrate = dop853_function(ca.Function("flight", [y, u, t], [ca.densify(F(y, u))]))
+    while len(_COMPILED) >= 4:
+        del _COMPILED[next(iter(_COMPILED))]
+    _COMPILED[key] = (model, integrate)
+    return integrate
+
+
+def fly(model, segments, chi0, rtol=1e-11, atol=1e-12, compiled: bool = False) -> np.ndarray:
     """The final state of a plan flown on a vehicle model (:func:`fly_segments`).
 
     Parameters
@@ -117,6 +162,11 @@ def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
     chi0 : ndarray, shape (n_x,)
         With a thruster lag: the 12 components and the initial thrusts; the segments
         are then the commands.
+    compiled : bool
+        Fly one vehicle's constant segments with :func:`compiled_flight` (the NLP's
+        flight check: thousands of segments); False keeps the numpy evaluator of the
+        model (``auvplan verify`` and STPP's re-flight: independent of the CasADi
+        one the plans were computed with).
 
     Returns
     -------
@@ -132,11 +182,13 @@ def fly(model, segments, chi0, rtol=1e-11, atol=1e-12) -> np.ndarray:
     def rhs(yy, u):
         return model.rhs_array(yy.reshape(shape), u).ravel()
 
-    out = fly_segments(rhs, segments, y, rtol, atol)
+    integrate = compiled_flight(model) if compiled and K is None else None
+    out = fly_segments(rhs, segments, y, rtol, atol, integrate=integrate)
     return out if K is None else out.reshape(shape).T
 
 
-def fly_legs(model, segments, chi0, ends, rtol=1e-11, atol=1e-12) -> np.ndarray:
+def fly_legs(model, segments, chi0, ends, rtol=1e-11, atol=1e-12,
+             compiled: bool = False) -> np.ndarray:
     """The states where the legs of a plan end: ``segments`` flown with :func:`fly`
     from chi0, leg l ending after segment ``ends[l] - 1``.
 
@@ -144,6 +196,8 @@ def fly_legs(model, segments, chi0, ends, rtol=1e-11, atol=1e-12) -> np.ndarray:
     ----------
     ends : sequence of int, shape (legs,)
         Cumulative segment counts, the last ``len(segments)``.
+    compiled : bool
+        As in :func:`fly`.
 
     Returns
     -------
@@ -153,7 +207,7 @@ def fly_legs(model, segments, chi0, ends, rtol=1e-11, atol=1e-12) -> np.ndarray:
     """
     out, x, a = [], np.asarray(chi0, float), 0
     for b in ends:
-        x = fly(model, segments[a:b], x, rtol, atol) if b > a else x.copy()
+        x = fly(model, segments[a:b], x, rtol, atol, compiled) if b > a else x.copy()
         out.append(x)
         a = b
     return np.array(out)

@@ -17,6 +17,7 @@ from auvplan.problem import Problem
 from auvplan.stpp.method import solve_stpp
 from auvplan.tracking import lqr, weights
 from auvplan.verify import verify
+from conftest import CONFIGS
 
 
 @pytest.fixture(scope="module")
@@ -171,3 +172,27 @@ def test_fly_on_a_local_dask_cluster(plan):
         there = fly([plan], 4, how, controller="none",
                     scheduler=cluster.scheduler_address)[0]["raw"]["open_loop"]["position"]
     np.testing.assert_array_equal(here, there)
+
+
+@pytest.mark.parametrize("config", ["paper_mission.yaml", "paper_cross_current.yaml",
+                                    "octo_survey_limited.yaml"])
+def test_the_compiled_flight_is_the_numpy_flight(config):
+    """The NLP's flight check flies its constant segments with SciPy's DOP853 method
+    stepped in C on the CasADi evaluator (auvplan.flight.compiled_flight), everything
+    else with solve_ivp on the numpy one: the same method and physics, so the two
+    land within one tolerance unit of each other (rtol 1e-9, atol 1e-10 as the flight
+    check uses them; measured 0.009 to 0.16 units). A ramp segment is flown by
+    solve_ivp on both sides."""
+    from auvplan.flight import fly_legs
+
+    problem = Problem.from_mission(load_mission(CONFIGS / config))
+    rng = np.random.default_rng(1)
+    u = rng.uniform(problem.tau_min, problem.tau_max, size=(100, len(problem.tau_min)))
+    segments = [(0.1, ui, ui) for ui in u]
+    segments.insert(40, (0.3, u[39], u[40]))            # one ramp
+    ends = [30, len(segments)]
+    numpy_, compiled = (fly_legs(problem.model, segments, problem.chi0, ends, rtol=1e-9,
+                                 atol=1e-10, compiled=c) for c in (False, True))
+    scale = 1e-10 + 1e-9 * np.abs(numpy_)
+    assert np.max(np.abs(compiled - numpy_) / scale) < 1
+    assert np.max(np.abs(numpy_[-1] - problem.chi0)) > 0.1      # it went somewhere
