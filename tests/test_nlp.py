@@ -145,7 +145,9 @@ def test_default_initialisation_on_the_second_mission(survey):
     starts = direct.levels[0].starts
     assert [s.name for s in starts] == ["line", "tilt+++", "tilt+-+", "tilt++0"]
     converged = [s.final_time for s in starts if s.status in ("optimal", "acceptable")]
-    assert direct.final_time == min(converged)
+    # the starts stop at Ipopt's tol 1e-4 and the winner is then polished to tol
+    # (docs/methods.md, "Cold starts"): T moves by a fraction of that
+    assert direct.final_time == pytest.approx(min(converged), rel=1e-4)
     assert direct.start == direct.levels[0].winner == next(
         s.name for s in starts if s.final_time == min(converged))
 
@@ -256,3 +258,62 @@ def test_cli_nlp_from_a_plan(tmp_path, monkeypatch):
     # a plan of another mission is refused in one line
     res = runner.invoke(cli, ["nlp", "--from", "s.h5", "--nodes", "40"] + ["paper"])
     assert res.exit_code == 2 and "another mission" in res.stderr
+
+
+@pytest.mark.parametrize("config", ["paper_mission.yaml", "suite/moving-start.yaml",
+                                    "paper_cross_current.yaml", "survey_lawnmower.yaml",
+                                    "octo_survey_limited.yaml"])
+def test_the_flown_line_nearly_meets_the_dynamics(config):
+    """The ``line`` start (docs/methods.md, "Cold starts"): flown along the path, its
+    Heun defects are a fraction of those of the line at rest (measured mean ratio 0.20
+    to 0.55 on these missions: still water, a moving start, a current, waypoints, a
+    thruster vehicle), it keeps the boundary states and waypoints, and its thrust is
+    within its bounds."""
+    from auvplan.nlp.starts import default_starts, leg_times
+
+    problem = Problem.from_mission(load_mission(CONFIGS / config))
+    T0 = leg_times(problem)
+    nodes = (60,) * problem.legs
+    line = default_starts(problem, nodes, T0)[0]
+    assert line.name == "line"
+    at_rest = straight_line(problem, nodes)
+    zero = np.zeros_like(line.control)
+    flown, resting = (np.abs(tr.heun_defects(problem, T0, chi, tau, nodes)).mean()
+                      for chi, tau in ((line.state, line.control), (at_rest, zero)))
+    assert flown < 0.6 * resting
+    np.testing.assert_array_equal(line.state[0], problem.chi0)
+    np.testing.assert_array_equal(line.state[-1, :12], problem.chiT)
+    for w, k in zip(problem.waypoints, tr.junction_nodes(nodes)[1:-1]):
+        np.testing.assert_array_equal(line.state[k, w.equal], w.state[w.equal])
+    assert np.all(line.control >= problem.tau_min) and np.all(line.control <= problem.tau_max)
+    assert np.ptp(line.control) > 0    # thrust, not the zero of the line at rest
+
+
+def test_a_winner_on_the_cold_floor_is_solved_again_without_it(paper100, monkeypatch):
+    """The cold starts search with T >= COLD_TIME_FLOOR times the estimate (10.88 s on
+    the paper mission); with the floor raised above the optimum (1.3: 14.1 s against
+    12.4552 s) the winner ends on it, and the starts are solved again without it: the
+    answer of the solve whose floor (5.4 s) was never in its way, to the polish's
+    tolerance, and said so."""
+    import auvplan.nlp.method as method
+
+    mission, reference = paper100
+    monkeypatch.setattr(method, "COLD_TIME_FLOOR", 1.3)
+    said = []
+    result = solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)), said.append)
+    assert any("cold floor" in m for m in said)
+    assert result.converged
+    assert result.final_time == pytest.approx(reference.final_time, rel=1e-6)
+    assert result.final_time == pytest.approx(PAPER_T100, abs=1e-4)
+
+
+def test_one_level_is_polished_to_tol(paper100):
+    """The cold starts stop at Ipopt's tol 1e-4 (COLD_TOL); a grid of one level is
+    then polished to tol: its iterations are counted on top of the starts', and its
+    status is the polish's."""
+    _, result = paper100
+    level = result.levels[0]
+    assert level.iterations_total > sum(s.iterations for s in level.starts)
+    assert level.iterations == level.iterations_total - sum(s.iterations
+                                                            for s in level.starts)
+    assert level.status == "optimal"

@@ -152,16 +152,21 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
     _assert_marked_unconverged(out, "not_converged")
     # an invalid number in the dynamics: every cold start evaluates NaN at one node
     # (at exactly theta = pi/2 the model still gives finite floats, tan = 1.6e16)
-    import auvplan.nlp.starts as method
+    import dataclasses
 
-    line = method.straight_line
+    import auvplan.nlp.method as method
 
-    def singular(problem, N):
-        chi = line(problem, N)
-        chi[len(chi) // 2, 4] = np.nan
-        return chi
+    starts = method.default_starts
 
-    monkeypatch.setattr(method, "straight_line", singular)
+    def singular(problem, N, T0):
+        out = []
+        for start in starts(problem, N, T0):
+            chi = start.state.copy()
+            chi[len(chi) // 2, 4] = np.nan
+            out.append(dataclasses.replace(start, state=chi))
+        return out
+
+    monkeypatch.setattr(method, "default_starts", singular)
     out = tmp_path / "nan.h5"
     res = runner.invoke(cli, ["nlp", "--nodes", "30", "-o", str(out), "-q"])
     assert res.exit_code == 3

@@ -235,7 +235,8 @@ def step_model(problem) -> _Step:
                 junction_bounds=np.array([[_bounds(model.chi[int(k), i]) for i in range(nx)]
                                           for k in ends[1:-1]]).reshape(legs - 1, nx, 2),
                 near=tuple(near))
-    _STEPS.clear()  # one problem at a time is enough (levels of one solve)
+    while len(_STEPS) >= 4:  # a few problems at a time are enough (one solve's levels,
+        del _STEPS[next(iter(_STEPS))]   # its cold starts' floored copy, a leg)
     _STEPS[key] = (problem, out)
     return out
 

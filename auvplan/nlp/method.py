@@ -25,11 +25,14 @@ diagonal, so the KKT matrix keeps the steps' pattern. The cold level is solved w
 it (on the cold grid a smoothing term steered the same mission into a local optimum
 0.8 % slower).
 
-Cold starts (:mod:`auvplan.nlp.starts`): the first level is solved from every
-candidate start on one compiled model, each capped at ``start_max_iter`` Ipopt
-iterations; the converged candidate with the smallest T wins (the first in order on a
-tie). Every further level is warm-started, primal and dual, from the previous one
-(:func:`~auvplan.nlp.transcription.interpolate`).
+Cold starts (:mod:`auvplan.nlp.starts`; :func:`_first_level`): the first level is
+solved from every candidate start on one compiled model, each capped at
+``start_max_iter`` Ipopt iterations, to Ipopt's tolerance :data:`COLD_TOL` and with T
+at least :data:`COLD_TIME_FLOOR` times its estimate; the converged candidate with the
+smallest T wins (the first in order on a tie). Every further level is warm-started,
+primal and dual, from the previous one
+(:func:`~auvplan.nlp.transcription.interpolate`) and solved to ``tol``; a grid of one
+level is polished to ``tol`` on itself the same way.
 """
 from __future__ import annotations
 
@@ -73,6 +76,16 @@ COLD_MARGIN = 0.5
 #: iteration (the straight line of a 40 m transit: minutes for 100 iterations); capped
 #: at 1e8, such a start simply fails its 300 iterations in seconds.
 COLD_OPTIONS = {"max_hessian_perturbation": 1e8}
+#: Ipopt's ``tol`` of the cold starts (the winner is then polished to ``tol``): where
+#: a start stands after the tolerance 1e-4 decides the basin, and the iterations from
+#: there to 1e-8 without the smoothing term wander along the singular arcs (40 m
+#: transit, the winning start: 104 against 228 iterations; docs/performance.md).
+COLD_TOL = 1e-4
+#: Lower bound on T of the cold starts, times the estimated T: without it the first
+#: iterations of a cold start shrink T to a fraction of any feasible value and the
+#: restoration phase then lands far above the optimum (40 m transit: T from 55 to 3 s,
+#: then 113 s; docs/performance.md). A winner on the floor is solved again without it.
+COLD_TIME_FLOOR = 0.5
 
 
 def ipopt_options(settings: NlpSettings) -> dict:
@@ -167,7 +180,8 @@ def leg_misses(problem, time, control, nodes=None) -> np.ndarray:
     the state's units."""
     segments = [(d, u, u) for d, u in zip(np.diff(time), control)]
     ends = np.cumsum(nodes) if nodes is not None else [len(segments)]
-    states = fly_legs(problem.model, segments, problem.chi0, ends, rtol=1e-9, atol=1e-10)
+    states = fly_legs(problem.model, segments, problem.chi0, ends, rtol=1e-9, atol=1e-10,
+                      compiled=hasattr(problem.model, "casadi_rhs"))
     terminal = float(np.max(np.abs(states[-1][:len(problem.chiT)] - problem.chiT)))
     inner = (problem.waypoint_miss(states[:-1]) if len(ends) > 1 else np.zeros(0))
     return np.append(inner, terminal)
@@ -274,23 +288,10 @@ def solve_problem(problem, settings: NlpSettings, progress=None, plan=None,
         N = sum(nodes)
         t_level = time.perf_counter()
         if previous is None:
-            cold = dict(COLD_OPTIONS, **options)
-            cold["max_iter"] = min(settings.max_iter, settings.start_max_iter)
-            compiled = backend.compile(problem, nodes, cold)
-            compiled.monitor = getattr(progress, "iteration", None)
-            starts = _candidates(problem, nodes, settings, T_legs, plan, default_starts_too)
-            # with waypoints the feasible starts first (a given plan, stop-and-go), the
-            # line and tilted ones only if none of them converges (docs/methods.md,
-            # "Waypoints")
-            feasible = ("plan", "stop-and-go")
-            first = ([s for s in starts if s.name in feasible]
-                     if any(s.name == "stop-and-go" for s in starts) else starts)
-            stats, previous = _cold_level(compiled, N, first, say, settings.jobs)
-            rest = [s for s in starts if all(s is not f for f in first)]
-            if stats.status not in CONVERGED and rest:
-                outcomes = stats.starts
-                stats, previous = _cold_level(compiled, N, rest, say, settings.jobs)
-                stats.starts = outcomes + stats.starts
+            stats, previous, compiled = _first_level(
+                problem, backend, nodes, options, settings, T_legs, plan,
+                default_starts_too, progress,
+                polish=not auto and len(settings.refine) == 1)
         else:
             rho = settings.smoothing * previous.final_time   # docs/model.md section 5
             compiled = backend.compile(problem, nodes, options, smoothing=rho)
@@ -474,6 +475,94 @@ def _candidates(problem, N, settings, T_legs, plan, default_starts_too):
                 starts = [dataclasses.replace(s, name=f"{s.name}@{T0:g}") for s in starts]
             out.extend(starts)
     return out
+
+
+def _time_floor(problem, T_est: float):
+    """The problem with T >= :data:`COLD_TIME_FLOOR` T_est for the cold starts (the
+    problem itself where a floor does not apply: waypoints, a cost other than T, a
+    bound of its own at least as high)."""
+    if (not dataclasses.is_dataclass(problem) or getattr(problem, "legs", 1) > 1
+            or not getattr(problem, "is_time_optimal", False)):
+        return problem
+    lo, hi = problem.final_time_bounds
+    floor = COLD_TIME_FLOOR * T_est
+    if not math.isfinite(T_est) or floor <= lo or floor >= hi:
+        return problem
+    return dataclasses.replace(problem, final_time_bounds=(floor, hi))
+
+
+def _first_level(problem, backend, nodes, options, settings, T_legs, plan,
+                 default_starts_too, progress, polish: bool = False):
+    """The first grid: every candidate start to Ipopt's tolerance :data:`COLD_TOL`
+    with T floored (:func:`_time_floor`); with ``polish`` (a grid of one level) the
+    winner is then solved to ``tol`` on the same grid, warm-started primal-dual,
+    without the floor (docs/methods.md, "Cold starts"). A winner that ends on the
+    floor means the floor was wrong for this mission: the starts are solved again
+    without it.
+
+    Returns
+    -------
+    stats : LevelStats
+        The starts' outcomes (at the loose tolerance) and the winner's name; the
+        status and iterations of the winner, or of the polish; ``iterations_total``
+        of all solves.
+    best : transcription.Iterate
+    compiled : Compiled
+        The NLP holding ``best``.
+    """
+    say = progress or (lambda msg: None)
+    N = sum(nodes)
+    cold = dict(COLD_OPTIONS, **options)
+    cold["max_iter"] = min(settings.max_iter, settings.start_max_iter)
+    cold["tol"] = max(float(options.get("tol", COLD_TOL)), COLD_TOL)
+    T_est = float(np.sum(T_legs))
+    floored = _time_floor(problem, T_est)
+    starts = _candidates(problem, nodes, settings, T_legs, plan, default_starts_too)
+    # with waypoints the feasible starts first (a given plan, stop-and-go), the line
+    # and tilted ones only if none of them converges (docs/methods.md, "Waypoints")
+    feasible = ("plan", "stop-and-go")
+    first = ([s for s in starts if s.name in feasible]
+             if any(s.name == "stop-and-go" for s in starts) else starts)
+    rest = [s for s in starts if all(s is not f for f in first)]
+    spent = 0   # iterations of starts solved again without the floor
+    while True:
+        compiled = backend.compile(floored, nodes, cold)
+        compiled.monitor = getattr(progress, "iteration", None)
+        stats, best = _cold_level(compiled, N, first, say, settings.jobs)
+        if stats.status not in CONVERGED and rest:
+            outcomes, spent_first = stats.starts, stats.iterations_total
+            stats, best = _cold_level(compiled, N, rest, say, settings.jobs)
+            stats.starts = outcomes + stats.starts
+            stats.iterations_total += spent_first
+        floor = floored.final_time_bounds[0] if floored is not problem else -math.inf
+        if floored is problem or best.final_time > floor * (1 + 1e-6) \
+                or stats.status not in CONVERGED:
+            break
+        say(f"N = {N}: the winner ends on the cold floor T >= {floor:.4g} s: the starts "
+            f"again without it")
+        spent += stats.iterations_total
+        floored = problem
+    stats.iterations_total += spent
+    if stats.status not in CONVERGED or not polish:
+        return stats, best, compiled
+    times = dict(stats.times)
+    for key, value in compiled.setup_times.items():  # the polish's are added by the caller
+        times[key] = times.get(key, 0.0) + value
+    compiled = backend.compile(problem, nodes, options)
+    compiled.monitor = getattr(progress, "iteration", None)
+    compiled.initialise(best.durations, best.state, best.control, costate=best.costate,
+                        bound_dual=best.bound_dual)
+    say(f"N = {N}: '{stats.winner}' polished from T = {best.final_time:.6f}")
+    report = compiled.solve(warm_start=True)
+    polished = compiled.extract()
+    for key, value in report.times.items():
+        times[key] = times.get(key, 0.0) + value
+    stats = dataclasses.replace(
+        stats, status=report.status, ipopt_status=report.ipopt_status,
+        iterations=report.iterations, final_time=polished.final_time,
+        constraint_violation=report.constraint_violation, times=times,
+        iterations_total=stats.iterations_total + report.iterations)
+    return stats, polished, compiled
 
 
 def stop_and_go(problem, N, settings: NlpSettings):

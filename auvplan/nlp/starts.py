@@ -1,8 +1,8 @@
 r"""Cold starts of the NLP: a physical estimate of the transfer time and the candidate
 initial guesses compared on the first grid (docs/methods.md, "Cold starts").
 
-The straight line between the boundary states with zero thrust is a poor start for
-most missions: it is symmetric (no roll, no pitch, no heading change), and Ipopt's
+The straight line between the boundary states is a poor start for most missions on
+its own: it is symmetric (no roll, no pitch, no heading change), and Ipopt's
 Newton steps keep a guess in the symmetric subspace when the problem is symmetric, so
 optima that tilt the vehicle (crabbing to add surge and sway thrust, rolling to bring
 heave thrust to bear, turning about several body axes at once) are never found from
@@ -15,7 +15,14 @@ So the first grid is solved from several deterministic candidates, all on the sa
 compiled model, and the converged one with the smallest T wins:
 
 ``line``
-    the straight line, zero thrust;
+    the straight line, flown: each leg's path the cubic Hermite curve between its
+    ends (at rest: the line retimed with the smoothstep 3 sigma^2 - 2 sigma^3), the
+    body velocities from the kinematics (eta' = J(eta) nu) and the thrust from the
+    dynamics (the least-squares tau of nu' = f_nu + G_nu tau, clipped to its bounds),
+    so that the start nearly meets the dynamics (:func:`flown_line`; a line at rest
+    with zero thrust shrank T to a fraction of any feasible value and then crept down
+    from far above the optimum: the 40 m transit's line ran to the iteration cap at
+    T = 80.7 s, the flown one converges at 59.69 s in 95 iterations);
 ``tilt+++``, ``tilt+-+``, ``tilt++0``
     the line with a half-sine bump of :data:`TILT` rad added to (phi, theta, psi)
     with those signs: the bump is zero at both ends, so the boundary states hold;
@@ -76,18 +83,95 @@ class Start:
                 else np.asarray(self.durations, float))
 
 
+def _ends(problem) -> np.ndarray:
+    """The legs' end states: :meth:`~auvplan.problem.Problem.junctions`, or chi_0 and
+    chi_T (a lagged thrust held at its start) for a problem without them, (legs + 1, n_x)."""
+    if hasattr(problem, "junctions"):
+        return problem.junctions()
+    return np.vstack([problem.chi0, np.concatenate([problem.chiT,
+                                                    problem.chi0[len(problem.chiT):]])])
+
+
 def straight_line(problem, N) -> np.ndarray:
     """The states on the straight lines from chi_0 through the waypoints to chi_T (the
     guesses of :meth:`~auvplan.problem.Problem.junctions`), N intervals (per leg),
     shape (N + 1, n_x). A lagged thrust is held at its start."""
     nodes = tr.leg_nodes(problem, N)
-    ends = problem.junctions() if hasattr(problem, "junctions") else np.vstack([
-        problem.chi0, np.concatenate([problem.chiT, problem.chi0[len(problem.chiT):]])])
+    ends = _ends(problem)
     parts = [ends[:1]]
     for l, n in enumerate(nodes):
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
         parts.append(ends[l] + s * (ends[l + 1] - ends[l]))
     return np.vstack(parts)
+
+
+def flown_line(problem, nodes, durations) -> tuple:
+    """The ``line`` start of the module docstring: (states (N + 1, 12), thrust (N, n_u)).
+
+    Parameters
+    ----------
+    nodes : tuple of int
+        Intervals per leg.
+    durations : ndarray, shape (legs,)
+        The legs' durations T0_l, s.
+
+    Each leg's eta(t) is the cubic Hermite curve between its end states with their
+    own rates eta' = J(eta) nu (at rest: the straight line retimed with the smoothstep
+    3 sigma^2 - 2 sigma^3); nu = J(eta)^-1 eta' on the grid, and the thrust of
+    interval k the least-squares tau of nu' = f_nu(chi) + G_nu tau at its middle,
+    clipped to its bounds. The model is affine in nu in its kinematics and in tau in
+    its dynamics, so J and G_nu are read from it by unit perturbations (any vehicle
+    model: still water, a current, thrusters). A thruster lag (more than 12 states)
+    keeps :func:`straight_line` at rest with zero thrust.
+    """
+    line = straight_line(problem, nodes)
+    n_u = len(problem.tau_min)
+    if line.shape[1] != 12:
+        return line, np.zeros((sum(nodes), n_u))
+    F = problem.model.rhs_array
+    ends = _ends(problem)
+    t = tr.grid_times(durations, nodes)
+    eta = np.empty((len(t), 6))
+    eta_dot = np.empty((len(t), 6))
+    for l, (a, b) in enumerate(zip(tr.junction_nodes(nodes)[:-1],
+                                   tr.junction_nodes(nodes)[1:])):
+        T_l = t[b] - t[a]
+        s = ((t[a:b + 1] - t[a]) / T_l)[:, None]
+        p0, p1 = ends[l, :6], ends[l + 1, :6]
+        m0, m1 = (T_l * F(end, np.zeros(n_u))[:6] for end in (ends[l], ends[l + 1]))
+        eta[a:b + 1] = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
+                        + (3 * s**2 - 2 * s**3) * p1 + (s**3 - s**2) * m1)
+        eta_dot[a:b + 1] = ((6 * s**2 - 6 * s) * (p0 - p1) + (3 * s**2 - 4 * s + 1) * m0
+                            + (3 * s**2 - 2 * s) * m1) / T_l
+    chi = line.copy()
+    chi[:, :6] = eta
+    X = chi.T.copy()
+    X[6:12] = 0.0
+    zero = np.zeros((n_u, len(t)))
+    f0 = F(X, zero)[:6]
+    J = np.empty((len(t), 6, 6))                                  # eta' = J nu + f0
+    for i in range(6):
+        Xi = X.copy()
+        Xi[6 + i] = 1.0
+        J[:, :, i] = (F(Xi, zero)[:6] - f0).T
+    try:
+        chi[:, 6:12] = np.linalg.solve(J, (eta_dot - f0.T)[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:    # J singular on the path (pitch at 90 degrees)
+        return line, np.zeros((sum(nodes), n_u))
+    for k, end in zip(tr.junction_nodes(nodes), ends):   # the given ends as they are
+        chi[k, np.isfinite(end)] = end[np.isfinite(end)]
+    chi[0], chi[-1] = problem.chi0, line[-1]
+    nu_dot = np.diff(chi[:, 6:12], axis=0) / np.diff(t)[:, None]
+    mid = (0.5 * (chi[:-1] + chi[1:])).T
+    zero = np.zeros((n_u, mid.shape[1]))
+    f_nu = F(mid, zero)[6:12]
+    G = np.empty((mid.shape[1], 6, n_u))                         # nu' = f_nu + G tau
+    for j in range(n_u):
+        U = zero.copy()
+        U[j] = 1.0
+        G[:, :, j] = (F(mid, U)[6:12] - f_nu).T
+    tau = (np.linalg.pinv(G) @ (nu_dot - f_nu.T)[:, :, None])[:, :, 0]   # least squares
+    return chi, np.clip(tau, problem.tau_min, problem.tau_max)
 
 
 def leg_times(problem) -> np.ndarray:
@@ -175,9 +259,9 @@ def default_starts(problem, N, T0) -> list:
     T0 = float(durations.sum())
     line = straight_line(problem, nodes)
     tau = np.zeros((sum(nodes), len(problem.tau_min)))
-    out = [Start("line", T0, line, tau, durations)]
     if len(problem.chiT) != 12:
-        return out
+        return [Start("line", T0, line, tau, durations)]
+    out = [Start("line", T0, *flown_line(problem, nodes, durations), durations)]
     bump = np.concatenate([[0.0]] + [np.sin(np.pi * np.linspace(0.0, 1.0, n + 1))[1:]
                                      for n in nodes])[:, None]
     for name, signs in TILT_SIGNS.items():
