@@ -147,31 +147,42 @@ def flown_line(problem, nodes, durations) -> tuple:
     chi[:, :6] = eta
     X = chi.T.copy()
     X[6:12] = 0.0
-    zero = np.zeros((n_u, len(t)))
-    f0 = F(X, zero)[:6]
-    J = np.empty((len(t), 6, 6))                                  # eta' = J nu + f0
-    for i in range(6):
-        Xi = X.copy()
-        Xi[6 + i] = 1.0
-        J[:, :, i] = (F(Xi, zero)[:6] - f0).T
-    try:
+    f0, J = _affine(F, X, np.zeros((n_u, len(t))), 6 + np.arange(6), slice(0, 6))
+    try:                                                          # eta' = f0 + J nu
         chi[:, 6:12] = np.linalg.solve(J, (eta_dot - f0.T)[:, :, None])[:, :, 0]
     except np.linalg.LinAlgError:    # J singular on the path (pitch at 90 degrees)
         return line, np.zeros((sum(nodes), n_u))
     for k, end in zip(tr.junction_nodes(nodes), ends):   # the given ends as they are
         chi[k, np.isfinite(end)] = end[np.isfinite(end)]
-    chi[0], chi[-1] = problem.chi0, line[-1]
     nu_dot = np.diff(chi[:, 6:12], axis=0) / np.diff(t)[:, None]
     mid = (0.5 * (chi[:-1] + chi[1:])).T
-    zero = np.zeros((n_u, mid.shape[1]))
-    f_nu = F(mid, zero)[6:12]
-    G = np.empty((mid.shape[1], 6, n_u))                         # nu' = f_nu + G tau
-    for j in range(n_u):
-        U = zero.copy()
-        U[j] = 1.0
-        G[:, :, j] = (F(mid, U)[6:12] - f_nu).T
-    tau = (np.linalg.pinv(G) @ (nu_dot - f_nu.T)[:, :, None])[:, :, 0]   # least squares
+    f_nu, G = _affine(F, mid, np.zeros((n_u, mid.shape[1])), None, slice(6, 12))
+    # nu' = f_nu + G tau, tau by least squares
+    tau = (np.linalg.pinv(G) @ (nu_dot - f_nu.T)[:, :, None])[:, :, 0]
     return chi, np.clip(tau, problem.tau_min, problem.tau_max)
+
+
+def _affine(F, X, U, states, rows):
+    """F(X, U)[rows] = f + A w at the grid's columns, for F affine in w: the states
+    ``states`` of X (indices), or the controls U when ``states`` is None; A read by unit
+    perturbations of w from 0 (its entries of X or U are zero).
+
+    Returns
+    -------
+    f : ndarray, shape (len(rows), K)
+    A : ndarray, shape (K, len(rows), len(w))
+    """
+    f = F(X, U)[rows]
+    columns = []
+    for i in (range(U.shape[0]) if states is None else states):
+        if states is None:
+            Xi, Ui = X, U.copy()
+            Ui[i] = 1.0
+        else:
+            Xi, Ui = X.copy(), U
+            Xi[i] = 1.0
+        columns.append((F(Xi, Ui)[rows] - f).T)
+    return f, np.stack(columns, axis=-1)
 
 
 def leg_times(problem) -> np.ndarray:
