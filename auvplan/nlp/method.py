@@ -534,10 +534,10 @@ def _first_level(problem, backend, nodes, options, settings, T_legs, plan,
             stats, best = _cold_level(compiled, N, rest, say, settings.jobs)
             stats.starts = outcomes + stats.starts
             stats.iterations_total += spent_first
-        floor = floored.final_time_bounds[0] if floored is not problem else -math.inf
-        if floored is problem or best.final_time > floor * (1 + 1e-6) \
-                or stats.status not in CONVERGED:
+        if (floored is problem or stats.status not in CONVERGED
+                or best.final_time > floored.final_time_bounds[0] * (1 + 1e-6)):
             break
+        floor = floored.final_time_bounds[0]
         say(f"N = {N}: the winner ends on the cold floor T >= {floor:.4g} s: the starts "
             f"again without it")
         spent += stats.iterations_total
