@@ -15,6 +15,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from .config import STATE_NAMES
+from .kernels import IntegrationError, dop853_function
 
 #: Default acceptance of ``auvplan verify``, max |chi(T) - chi_T| (m, rad, m/s, rad/s).
 DEFAULT_TOLERANCE = {"stpp": 1e-6, "nlp": 1e-2}
@@ -86,8 +87,6 @@ def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0,
         ua, ub = np.asarray(ua, float), np.asarray(ub, float)
         tt = np.linspace(0.0, dur, samples + 1) if samples else None
         if integrate is not None and np.array_equal(ua, ub):
-            from .kernels import IntegrationError
-
             try:
                 run = integrate(ua, y, dur, rtol, atol, at=None if tt is None else tt[1:])
             except IntegrationError:
@@ -137,8 +136,6 @@ def compiled_flight(model):
     if cached is not None and cached[0] is model:
         return cached[1]
     import casadi as ca
-
-    from .kernels import dop853_function
 
     F = model.casadi_rhs()
     y = ca.SX.sym("y", F.size1_in(0))
