@@ -19,8 +19,13 @@ WAYPOINTS = "../tests/data/waypoint_within.yaml"
 
 
 def nl_functions(compiled):
-    x, f, g = compiled._x, compiled._f, compiled._g
-    lam = ca.MX.sym("lam", g.shape[0])
+    """f, grad f, g, its Jacobian and the Hessian of the Lagrangian of the model read
+    by Pyomo's NL writer, differentiated by CasADi (the NL importer's MX graph expanded
+    to scalar SX first: the same expressions, its symbolic Hessian ten times cheaper)."""
+    nl = ca.Function("nl", [compiled._x], [compiled._f, compiled._g]).expand()
+    x = ca.SX.sym("x", compiled._x.shape[0])
+    f, g = nl(x)
+    lam = ca.SX.sym("lam", g.shape[0])
     L = ca.dot(lam, g) + f
     return (ca.Function("f", [x], [f, ca.gradient(f, x)]),
             ca.Function("g", [x], [g]), ca.Function("J", [x], [ca.jacobian(g, x)]),
