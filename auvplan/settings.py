@@ -38,6 +38,8 @@ _STATE_MEANING = ("north, earth frame", "east", "down", "roll", "pitch (off +-pi
 CONTROL_NAMES = ("X", "Y", "Z", "K", "M", "N")
 CONTROL_UNITS = ("N", "N", "N", "N m", "N m", "N m")
 SOLVERS = ("casadi", "casadi-map", "ipopt")
+#: Names of the NLP's default cold starts (docs/methods.md, "Cold starts").
+COLD_STARTS = ("line", "tilt+++", "tilt+-+", "tilt++0")
 #: The largest number of switching times of STPP_p (p + 1 arcs).
 MAX_SWITCHES = 50
 #: Default power coefficient of a thruster, W / N^1.5: ideal momentum theory,
@@ -302,6 +304,8 @@ class NlpSettings(Section):
     initial_times: tuple[Positive, ...] = setting(
         (), "final-time guesses of the cold starts on the first grid (empty: multiples of "
             "the vehicle's time scale)", "s")
+    starts: tuple[Literal[COLD_STARTS], ...] = setting(
+        (), "the default cold starts to solve on the first grid (empty: all four)")
     tol: Positive = setting(1e-8, "Ipopt's tol")
     max_iter: Annotated[Whole, Field(ge=0)] = setting(3000, "Ipopt's max_iter per grid "
                                                             "level")

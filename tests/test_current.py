@@ -84,12 +84,15 @@ def test_the_ground_velocity_model_is_the_relative_velocity_equation():
 def transits():
     """The paper mission (5 m x, 3 m y, rest to rest over ground) in still water, with
     a following and with a head current of 0.1 m/s along the transit; NLP at N = 80
-    and STPP_2 from it."""
+    from the two cold starts that converge in all three (nlp.starts; the line and
+    tilt+++ ran to their caps or to worse optima: 28 of the starts' 39 s) and
+    STPP_2 from it."""
     along = np.array([5.0, 3.0, 0.0]) / np.hypot(5.0, 3.0)
     out = {}
     for name, vc in (("still", 0 * along), ("following", 0.1 * along),
                      ("head", -0.1 * along)):
-        mission = _mission(vc, nlp={"nodes": 80}, stpp={"starts": 2})
+        mission = _mission(vc, nlp={"nodes": 80, "starts": ["tilt+-+", "tilt++0"]},
+                           stpp={"starts": 2})
         nlp = solve_nlp(mission)
         plan = solve_stpp(mission, with_overrides(mission.stpp, switches=2), nlp=nlp)
         out[name] = (mission, nlp, plan)

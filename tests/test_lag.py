@@ -19,7 +19,10 @@ from auvplan.nlp.method import solve_nlp
 from auvplan.stpp.method import solve_stpp
 from auvplan.verify import verify
 
-GRID = {"nodes": 100}
+#: N = 100, from two of the four cold starts (nlp.starts: those that converge on all
+#: four lags; the whole search is test_suite.py's): tilt+++ ran to its cap at T_c =
+#: 0.25 s and tilt+-+ wandered 273 iterations at 0.1 s: 34 of the starts' 39 s
+GRID = {"nodes": 100, "starts": ["line", "tilt++0"]}
 
 
 def _mission(time_constant=None, **keys):

@@ -317,3 +317,31 @@ def test_one_level_is_polished_to_tol(paper100):
     assert level.iterations == level.iterations_total - sum(s.iterations
                                                             for s in level.starts)
     assert level.status == "optimal"
+
+
+def test_nlp_starts_names_the_cold_starts(paper100):
+    """``nlp.starts`` (docs/methods.md, "Cold starts"): the first grid solves those
+    default starts only, in the order of COLD_STARTS; the paper mission at N = 100 from
+    ``tilt+-+`` and the line alone reaches the optimum of the four (docs/model.md
+    section 5); a problem without the 12 states of a vehicle, which has the line only,
+    keeps it."""
+    from types import SimpleNamespace
+
+    from auvplan.nlp.method import _candidates
+    from auvplan.nlp.starts import TILT_SIGNS
+    from auvplan.settings import COLD_STARTS, NlpSettings
+    from test_pmp_robust import DoubleIntegrator
+
+    assert COLD_STARTS == ("line", *TILT_SIGNS)
+    mission, reference = paper100
+    settings = with_overrides(mission.nlp, refine=(100,), starts=("tilt+-+", "line"))
+    result = solve_nlp(mission, settings)
+    assert [s.name for s in result.levels[0].starts] == ["line", "tilt+-+"]
+    assert result.converged
+    assert result.final_time == pytest.approx(reference.final_time, rel=1e-6)
+    model = DoubleIntegrator()
+    problem = SimpleNamespace(model=model, rhs=model.rhs, chi0=np.array([1.0, 0.0]),
+                              chiT=np.zeros(2), tau_min=-np.ones(1), tau_max=np.ones(1))
+    chosen = _candidates(problem, (20,), NlpSettings(starts=("tilt+++",)), np.array([2.0]),
+                         None, True)
+    assert [s.name for s in chosen] == ["line"]

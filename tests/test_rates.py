@@ -15,6 +15,10 @@ from auvplan.stpp.shooting import PathSamples, Shooting
 from auvplan.verify import verify
 
 RATE = [10.0, 10.0, 20.0, 5.0, 5.0, 5.0]   # N/s and N m/s
+#: N = 100, from the two cold starts that converge with and without the rate limit
+#: (nlp.starts; the whole search is test_suite.py's): the line of the limited mission
+#: and tilt+++ of the free one ran to their caps: 50 of the starts' 56 s
+GRID = {"nodes": 100, "starts": ["tilt+-+", "tilt++0"]}
 
 
 def _mission(rate=RATE, **keys):
@@ -22,7 +26,7 @@ def _mission(rate=RATE, **keys):
     if rate is not None:
         vehicle["rate_limit"] = rate
     data = {"name": "rate", "vehicle": vehicle, "final_state": {"x": 5, "y": 3},
-            "nlp": {"nodes": 100}, "stpp": {"starts": 2}, **keys}
+            "nlp": GRID, "stpp": {"starts": 2}, **keys}
     return load_mission_text(yaml.safe_dump(data), "rate.yaml")
 
 

@@ -471,6 +471,8 @@ def _candidates(problem, N, settings, T_legs, plan, default_starts_too):
         times = settings.initial_times or (T_est,)
         for T0 in times:
             starts = default_starts(problem, N, np.asarray(T_legs) * (T0 / T_est))
+            if settings.starts:  # those named in nlp.starts; the line where none applies
+                starts = [s for s in starts if s.name in settings.starts] or starts[:1]
             if len(times) > 1:  # name the start by its T0 too
                 starts = [dataclasses.replace(s, name=f"{s.name}@{T0:g}") for s in starts]
             out.extend(starts)
