@@ -137,6 +137,10 @@ def _grid_list(value: str) -> tuple:
     return _int_list(value, "grid sizes")
 
 
+def _name_list(value: str) -> tuple:
+    return tuple(v.strip() for v in value.split(","))
+
+
 class _Progress:
     """Progress on stderr: one line per stage; Ipopt iterations as one updating line
     when stderr is a terminal. Nothing of it goes to stdout."""
@@ -180,6 +184,9 @@ def _emit(payload: dict, as_json: bool, line: str):
 @click.option("--refine", cls=_Setting, setting="nlp.refine", parse=_grid_list,
               metavar="N1,N2,...", help="Refinement schedule, e.g. 100,400,1000,4000.")
 @click.option("--solver", cls=_Setting, setting="nlp.solver", help="Ipopt backend.")
+@click.option("--starts", cls=_Setting, setting="nlp.starts", parse=_name_list,
+              metavar="NAME,...", help="Cold starts to solve on the first grid (default: "
+                                      "all).")
 @click.option("--time-limit", type=float, cls=_Setting, setting="nlp.time_limit",
               help="Wall-clock limit per Ipopt solve, s.")
 @click.option("--from", "from_plan", type=click.Path(dir_okay=False),
@@ -188,7 +195,8 @@ def _emit(payload: dict, as_json: bool, line: str):
               help="Result file (default: <mission>-nlp.h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
-def nlp(mission, nodes, refine, solver, time_limit, from_plan, output, as_json, quiet):
+def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, as_json,
+        quiet):
     """Solve the discretised time-optimal NLP (Heun's scheme) with Ipopt.
 
     Without --nodes or --refine the grids are chosen from the vehicle (stable for
@@ -202,7 +210,7 @@ def nlp(mission, nodes, refine, solver, time_limit, from_plan, output, as_json, 
     plan = read_result(from_plan) if from_plan else None
     mission_ = _mission_and_source(mission, plan, from_plan)
     settings = with_overrides(mission_.nlp, refine=(nodes,) if nodes else refine,
-                              solver=solver, time_limit=time_limit)
+                              solver=solver, starts=starts, time_limit=time_limit)
     out = output or f"{mission_.name}-nlp.h5"
     result = solve_nlp(mission_, settings, progress=_progress(quiet), plan=plan)
     if quiet:  # warnings reach stderr even without progress

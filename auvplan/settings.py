@@ -656,6 +656,8 @@ def range_text(section: str, key: str) -> str:
     """The declared range of a key for help texts: ``2 to 100000``, ``at least 1``, or
     the choices."""
     tp, _ = _at(SECTIONS[section], (key,))
+    if typing.get_origin(tp) is tuple and typing.get_origin(typing.get_args(tp)[0]) is Literal:
+        return "any of " + ", ".join(map(str, typing.get_args(typing.get_args(tp)[0])))
     if typing.get_origin(tp) is Literal:
         return ", ".join(map(str, typing.get_args(tp)))
     lo, hi, above = field_range(section, key)

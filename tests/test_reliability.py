@@ -86,6 +86,8 @@ def test_ten_megabyte_file_is_refused(tmp_path, monkeypatch, no_solve):
     (["nlp", "--refine", "100,50"], "grid sizes must increase"),
     (["nlp", "--refine", "1,50"], "must be at least 2, not 1"),
     (["nlp", "--solver", "snopt"], "must be one of casadi, casadi-map, ipopt"),
+    (["nlp", "--starts", "line,tilt"], "must be one of line, tilt+++, tilt+-+, tilt++0, "
+                                       "not 'tilt'"),
     (["stpp", "-p", "2", "--ramp", "-1"], "must not be negative"),
     (["sweep", "--switches", "3-1"], "must be like 1-6"),
 ])

@@ -1,0 +1,5 @@
+name: bad-start
+vehicle: paper-auv
+final_state: {x: 5, y: 3}
+nlp:
+  starts: [line, tilt]
