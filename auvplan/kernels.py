@@ -48,6 +48,18 @@ def _compiler():
     return None
 
 
+#: Generated sources longer than this (characters) are compiled with ``-O1``, shorter
+#: ones with ``-O2``. CasADi writes a function as one straight-line C function, and
+#: GCC's register allocation grows faster than linearly with its length: the NLP
+#: step's Hessian kernel of the survey vehicle in a current (2.45 MB of C) took 112 s
+#: at ``-O2`` and 65 s at ``-O1``, and both run in 7.3 ms per call on N = 220 (its
+#: Jacobian kernel, 0.62 MB: 0.74 and 0.75 ms; docs/performance.md, "Compiled
+#: kernels").
+LARGE_SOURCE = 250_000
+#: Seconds a compilation may take before the CasADi fallback is used instead.
+COMPILE_TIMEOUT = 900
+
+
 def _build(fn, extra: str = "") -> Path | None:
     """Compile ``fn`` (and the C text ``extra`` appended to its code) to a shared
     library; None if that is not possible here."""
@@ -71,9 +83,10 @@ def _build(fn, extra: str = "") -> Path | None:
         lib.parent.mkdir(parents=True, exist_ok=True)
         part = lib.with_suffix(f".{os.getpid()}.tmp")
         try:
-            subprocess.run([cc, "-O2", "-fPIC", "-shared", "-o", str(part),
+            opt = "-O1" if len(source) > LARGE_SOURCE else "-O2"
+            subprocess.run([cc, opt, "-fPIC", "-shared", "-o", str(part),
                             str(Path(tmp) / name), "-lm"], check=True,
-                           capture_output=True, timeout=120)
+                           capture_output=True, timeout=COMPILE_TIMEOUT)
             os.replace(part, lib)
         except (OSError, subprocess.SubprocessError):
             if part.exists():

@@ -396,6 +396,40 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     np.testing.assert_array_equal(fallback(y, u, 0.0), reference)
 
 
+def test_long_kernels_are_compiled_at_O1(monkeypatch, tmp_path):
+    """A generated source longer than kernels.LARGE_SOURCE is compiled with -O1 (GCC's
+    register allocation on CasADi's one straight-line function takes minutes at -O2,
+    for no speed: docs/performance.md, "Compiled kernels"), a shorter one with -O2; the
+    -O1 kernel gives the CasADi call's numbers (1e-13 of the largest entry)."""
+    import subprocess
+
+    from auvplan import kernels
+
+    if kernels._compiler() is None:
+        pytest.skip("no C compiler")
+    seen = []
+    run = subprocess.run
+
+    def record(cmd, **kw):
+        seen.append(cmd[1])
+        return run(cmd, **kw)
+
+    monkeypatch.setattr(kernels.subprocess, "run", record)
+    system = auv_system(Problem.from_mission(load_mission()))
+    y = np.random.default_rng(7).normal(size=12 + 144 + 72)
+    u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
+    reference = system._arc(y, u, 0.0).full().ravel()
+    for limit, flag in ((10**9, "-O2"), (0, "-O1")):
+        monkeypatch.setattr(kernels, "LARGE_SOURCE", limit)
+        monkeypatch.setattr(kernels, "_LIBS", {})
+        monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / flag))  # built, not reused
+        compiled = kernels.fast_function(system._arc)
+        assert isinstance(compiled, kernels._CompiledFunction) and seen[-1] == flag
+        np.testing.assert_allclose(compiled(y, u, 0.0), reference, rtol=0,
+                                   atol=1e-13 * np.abs(reference).max())
+    assert seen == ["-O2", "-O1"]
+
+
 def test_jobs_one_solves_the_starts_in_this_process(monkeypatch):
     from auvplan import parallel
 
