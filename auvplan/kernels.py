@@ -23,6 +23,7 @@ import ctypes
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 from importlib.resources import files
@@ -59,6 +60,47 @@ LARGE_SOURCE = 250_000
 #: Seconds a compilation may take before the CasADi fallback is used instead.
 COMPILE_TIMEOUT = 900
 
+#: The shell around a compilation (:func:`_compile`): the compiler in the background,
+#: and a watcher reading the pipe from this process; at the pipe's end (this process is
+#: done with the compiler, or died: ``kill -9`` included) the watcher removes the
+#: partial library and the generated source and kills the session's group, the
+#: compiler's cc1, as and ld with it.
+_WATCHED = """exec 3<&0
+"$@" <&- &
+c=$!
+{ read -r _ <&3; rm -rf "$AUVPLAN_PART" "$AUVPLAN_SOURCE"; kill -KILL 0; } &
+wait "$c"
+"""
+
+
+def _compile(cmd: list, source: Path, part: Path, lib: Path, timeout: float):
+    """Run the compiler ``cmd``, which reads the directory ``source`` and writes
+    ``part``, and move ``part`` to ``lib``, so that none of it outlives this process:
+    the compiler in a session of its own, watched through a pipe (:data:`_WATCHED`); a
+    batch job killed at any moment leaves neither a compiler running nor a partial
+    library nor its source. Raises ``subprocess.CalledProcessError`` or
+    ``subprocess.TimeoutExpired``."""
+    if os.name != "posix":
+        subprocess.run(cmd, check=True, capture_output=True, timeout=timeout)
+        os.replace(part, lib)
+        return
+    proc = subprocess.Popen(["sh", "-c", _WATCHED, "sh", *cmd], stdin=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True,
+                            env=dict(os.environ, AUVPLAN_PART=str(part),
+                                     AUVPLAN_SOURCE=str(source)))
+    try:
+        code = proc.wait(timeout=timeout)
+        if code != 0:
+            raise subprocess.CalledProcessError(code, cmd)
+        os.replace(part, lib)   # before the watcher's end, which removes part
+    finally:
+        if proc.poll() is None:  # a time-out or an interrupt: end the compiler now
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            part.unlink(missing_ok=True)
+        proc.stdin.close()   # the watcher ends (and removes what is left)
+
 
 def _build(fn, extra: str = "") -> Path | None:
     """Compile ``fn`` (and the C text ``extra`` appended to its code) to a shared
@@ -84,10 +126,8 @@ def _build(fn, extra: str = "") -> Path | None:
         part = lib.with_suffix(f".{os.getpid()}.tmp")
         try:
             opt = "-O1" if len(source) > LARGE_SOURCE else "-O2"
-            subprocess.run([cc, opt, "-fPIC", "-shared", "-o", str(part),
-                            str(Path(tmp) / name), "-lm"], check=True,
-                           capture_output=True, timeout=COMPILE_TIMEOUT)
-            os.replace(part, lib)
+            _compile([cc, opt, "-fPIC", "-shared", "-o", str(part), str(Path(tmp) / name),
+                      "-lm"], Path(tmp), part, lib, COMPILE_TIMEOUT)
         except (OSError, subprocess.SubprocessError):
             if part.exists():
                 part.unlink()

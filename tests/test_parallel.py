@@ -92,3 +92,45 @@ def test_a_worker_dies_with_its_parent_in_the_library():
         proc.kill()
         proc.wait()
     _wait_for(lambda: not _running(workers), "the workers to end after their parent")
+
+
+#: A stand-in for the C compiler: writes its output file, starts a child of its own
+#: (as gcc starts cc1), tells its and the child's process ids, and waits.
+FAKE_CC = """#!/bin/sh
+while [ "$#" -gt 0 ]; do [ "$1" = "-o" ] && out="$2"; shift; done
+echo partial > "$out"
+sleep 600 &
+echo "$$ $!" > "$FAKE_PIDS.part" && mv "$FAKE_PIDS.part" "$FAKE_PIDS"
+wait
+"""
+
+
+def test_a_compiler_dies_with_its_parent(tmp_path):
+    """`kill -9` of a process while it compiles a kernel (auvplan/kernels.py,
+    ``_compile``): the compiler and its child end soon after, and neither the partial
+    library in the cache nor the generated source is left."""
+    cc = tmp_path / "fake-cc"
+    cc.write_text(FAKE_CC)
+    cc.chmod(0o755)
+    pids, cache, tmp = tmp_path / "pids", tmp_path / "cache", tmp_path / "tmp"
+    tmp.mkdir()
+    code = ("import casadi as ca\n"
+            "from auvplan import kernels\n"
+            "x = ca.SX.sym('x')\n"
+            "kernels._build(ca.Function('fake_kernel', [x], [2 * x]))\n")
+    env = {"CC": str(cc), "XDG_CACHE_HOME": str(cache), "TMPDIR": str(tmp),
+           "FAKE_PIDS": str(pids), "PATH": "/usr/bin:/bin"}
+    import os
+
+    proc = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ, **env))
+    try:
+        _wait_for(pids.exists, "the compiler to start")
+        compiler = [int(p) for p in pids.read_text().split()]
+        assert proc.poll() is None and len(_running(compiler)) == 2
+        assert list(cache.rglob("*.tmp")) and list(tmp.iterdir())  # it is at work
+    finally:
+        proc.kill()
+        proc.wait()
+    _wait_for(lambda: not _running(compiler), "the compiler to end after its parent")
+    _wait_for(lambda: not list(cache.rglob("*.tmp")), "the partial library to go")
+    assert not list(tmp.iterdir()) and not list(cache.rglob("*.so"))

@@ -401,20 +401,18 @@ def test_long_kernels_are_compiled_at_O1(monkeypatch, tmp_path):
     register allocation on CasADi's one straight-line function takes minutes at -O2,
     for no speed: docs/performance.md, "Compiled kernels"), a shorter one with -O2; the
     -O1 kernel gives the CasADi call's numbers (1e-13 of the largest entry)."""
-    import subprocess
-
     from auvplan import kernels
 
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
     seen = []
-    run = subprocess.run
+    compile_ = kernels._compile
 
-    def record(cmd, **kw):
+    def record(cmd, *args):
         seen.append(cmd[1])
-        return run(cmd, **kw)
+        return compile_(cmd, *args)
 
-    monkeypatch.setattr(kernels.subprocess, "run", record)
+    monkeypatch.setattr(kernels, "_compile", record)
     system = auv_system(Problem.from_mission(load_mission()))
     y = np.random.default_rng(7).normal(size=12 + 144 + 72)
     u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
