@@ -1,5 +1,7 @@
 """The one process pool (auvplan/parallel.py): its workers die with their parent, however
-the parent dies; a batch scheduler's `kill -9` leaves no process behind."""
+the parent dies; a batch scheduler's `kill -9` leaves no process behind, nor does it
+in the middle of a kernel's compilation (auvplan/kernels.py)."""
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -119,9 +121,7 @@ def test_a_compiler_dies_with_its_parent(tmp_path):
             "x = ca.SX.sym('x')\n"
             "kernels._build(ca.Function('fake_kernel', [x], [2 * x]))\n")
     env = {"CC": str(cc), "XDG_CACHE_HOME": str(cache), "TMPDIR": str(tmp),
-           "FAKE_PIDS": str(pids), "PATH": "/usr/bin:/bin"}
-    import os
-
+           "FAKE_PIDS": str(pids)}
     proc = subprocess.Popen([sys.executable, "-c", code], env=dict(os.environ, **env))
     try:
         _wait_for(pids.exists, "the compiler to start")
