@@ -379,7 +379,9 @@ class StppSettings(Section):
                                            ...], Len(1)]] = setting(
         None, "p of each leg of a mission with waypoints (instead of switches for every "
               "leg)")
-    starts: Annotated[Whole, Field(ge=1)] = setting(4, "deterministic multi-starts")
+    starts: Annotated[Whole, Field(ge=1)] = setting(
+        4, "deterministic multi-starts (continuing the plan of p - 1: the NLP's structure, "
+           "its bang-bang variant and that plan split at its starts - 1 best-ranked arcs)")
     ramp: NonNegative = setting(0.0, "duration of the linear thrust ramps at the "
                                      "junctions (0: jumps)", "s")
     hessian: Literal["limited-memory", "exact"] = setting(

@@ -10,7 +10,7 @@ from click.testing import CliRunner
 from auvplan.cli import cli
 from auvplan.config import StppSettings, load_mission, with_overrides
 from auvplan.problem import Problem
-from auvplan.stpp.method import auv_system, solve_shooting, solve_stpp
+from auvplan.stpp.method import auv_system, solve_shooting, solve_stpp, split_name
 from auvplan.stpp.shooting import ArcSystem, InvalidPoint, Shooting
 from auvplan.stpp import warmstart as ws
 
@@ -227,6 +227,45 @@ def test_long_grids_are_averaged_into_blocks_exactly_as_numpy_averages():
     np.testing.assert_array_equal(btau, expected)
 
 
+def test_the_continuation_splits_every_arc_of_the_previous_plan():
+    """docs/methods.md, "Continuation, dominated starts and the Hessian": the starts of
+    rank 0, 1, 2 split each arc of a three-arc plan once, in the order of how much
+    better two constants represent the NLP control on the arc than one (rank 0 is the
+    single from-p-1 start of before), each at the NLP's own switch inside it; the
+    total duration and the other arcs are kept, and the leg version has no rank past
+    the last arc."""
+    t = np.linspace(0, 10, 101)
+    tau = np.zeros((100, 6))
+    tau[:40, 0] = 20                                # arc 0: constant
+    tau[40:55, 0], tau[55:70, 0] = -20, 10          # arc 1: a jump of 30 at t = 5.5
+    tau[70:85, 0], tau[85:, 0] = 5, -5              # arc 2: a jump of 10 at t = 8.5
+    lo, hi = -20 * np.ones(6), 20 * np.ones(6)
+    durations = np.array([4.0, 3.0, 3.0])
+    thrusts = np.zeros((3, 6))
+    thrusts[:, 0] = [20, -5, 0]
+    split, cut = [], []
+    for rank in range(3):
+        d, th = ws.insert_switch(durations, thrusts, t, tau, lo, hi, rank=rank)
+        assert d.shape == (4,) and th.shape == (4, 6)
+        assert d.sum() == pytest.approx(10.0, rel=1e-14)
+        i = next(k for k in range(3) if not np.isclose(d[k], durations[k]))
+        split.append(i)
+        cut.append(d[:i].sum() + d[i])
+        kept = [k for k in range(3) if k != i]
+        np.testing.assert_array_equal(np.delete(d, [i, i + 1]), durations[kept])
+        np.testing.assert_array_equal(np.delete(th, [i, i + 1], axis=0), thrusts[kept])
+    assert split == [1, 2, 0]
+    assert cut[0] == pytest.approx(5.5) and cut[1] == pytest.approx(8.5)
+    ends = np.array([0, 100])
+    legs = [ws.insert_switch_legs(durations, thrusts, t, tau, lo, hi, (3,), ends, rank=k)
+            for k in range(4)]
+    for k in range(3):
+        d, th = ws.insert_switch(durations, thrusts, t, tau, lo, hi, rank=k)
+        np.testing.assert_array_equal(legs[k][0], d)
+        np.testing.assert_array_equal(legs[k][1], th)
+    assert legs[3] is None
+
+
 @pytest.fixture(scope="module")
 def paper_sweep(paper_nlp100):
     mission, nlp = paper_nlp100
@@ -310,7 +349,16 @@ def test_series_shares_the_workers_and_gives_what_one_solve_after_another_gives(
     assert [r.switches for r in series] == [1, 2, 3]
     for r in series:
         assert _outcome(r) == _outcome(res[r.switches])
-    assert "from-p-1" in [s.name for s in series[2].starts]
+    # after the NLP's structure and its bang-bang variant, the plan of p = 2 split at
+    # its starts - 1 best-ranked arcs (docs/methods.md, "The splits of the previous
+    # plan"); the perturbed variants fill in where that plan has fewer arcs
+    n_split = min(settings.starts - 1, int(np.count_nonzero(series[1].durations > 0)))
+    fill = ["perturbed-1"][: max(settings.starts - 2 - n_split, 0)]
+    assert [s.name for s in series[2].starts] == (
+        ["nlp-structure", "bang-bang"] + [split_name(k) for k in range(n_split)] + fill)
+    assert [s.name for s in series[0].starts] == ["nlp-structure", "bang-bang",
+                                                  "perturbed-1"]
+    assert split_name(0) == "from-p-1" and split_name(2) == "from-p-1:3"
     again = list(solve_series(mission, [1, 2, 3], settings, nlp=nlp,
                               known={1: res[1], 2: res[2]}))
     assert again[0] is res[1] and again[1] is res[2]

@@ -522,6 +522,18 @@ def _arcs(problem, p) -> tuple:
     return tuple(q + 1 for q in leg_switches(problem, p))
 
 
+#: Variants of the NLP's structure (the bang-bang one) kept among the starts of a
+#: continued STPP_p, before the splits of the plan of p - 1 (docs/methods.md, "The
+#: splits of the previous plan").
+CONTINUED_VARIANTS = 1
+
+
+def split_name(rank: int) -> str:
+    """The name of the continuation start that splits the arc of ``rank`` (0: the
+    best-ranked, ``from-p-1``; then ``from-p-1:2``, ``from-p-1:3``, ...)."""
+    return "from-p-1" if rank == 0 else f"from-p-1:{rank + 1}"
+
+
 def _solve_start(task, start):
     system, problem, p, settings, ramp, bound = task
     name, durations, thrusts = start
@@ -542,17 +554,27 @@ def _starts(nlp, problem, p, settings, previous, ramp, structure):
     durations and thrusts), computed once per p of a series."""
     lo, hi = problem.tau_min, problem.tau_max
     durations, thrusts = structure
-    base = [("nlp-structure", durations, thrusts)]
+    out = [("nlp-structure", durations, thrusts)] + ws.variants(
+        durations, thrusts, lo, hi, max(settings.starts - 1, 0), settings.seed)
+    out = out[: max(settings.starts, 1)]
     one_less = tuple(q - 1 for q in leg_switches(problem, p))
     if (previous is not None and previous.converged and min(one_less) >= 0
             and leg_switches(problem, previous.switches) == one_less):
-        d_prev, thrusts_prev = ws.insert_switch_legs(
-            previous.durations, previous.thrusts, nlp.time, nlp.control, lo, hi,
-            tuple(q + 1 for q in one_less), nlp_leg_ends(nlp))
-        base.append(("from-p-1", d_prev, thrusts_prev))
-    out = base + ws.variants(durations, thrusts, lo, hi,
-                             max(settings.starts - len(base), 0), settings.seed)
-    out = out[: max(settings.starts, 1)]
+        # the continuation (docs/methods.md, "The splits of the previous plan"): the
+        # NLP's structure and its bang-bang variant, then the plan of p - 1 with one
+        # arc split, the starts - 1 best-ranked arcs, one start each, in place of the
+        # perturbed variants (which fill in where that plan has fewer arcs)
+        splits = []
+        for rank in range(len(out) - 1):
+            start = ws.insert_switch_legs(
+                previous.durations, previous.thrusts, nlp.time, nlp.control, lo, hi,
+                tuple(q + 1 for q in one_less), nlp_leg_ends(nlp), rank=rank)
+            if start is None:
+                break
+            splits.append((split_name(rank), *start))
+        head = 1 + CONTINUED_VARIANTS
+        fill = max(len(out) - head - len(splits), 0)
+        out = out[:head] + splits + out[head:head + fill]
     if ramp > 0.0:  # make room for the ramps: each junction takes S from its arcs
         fixed = []
         for name, dd, thr in out:
@@ -628,9 +650,11 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
         it, the NLP is solved here on a ``settings.warm_nodes`` grid with the NLP
         method's default initialisation.
     previous : StppResult, optional
-        A solution with p - 1 switches, used as one more start. Without it (and p > 1
-        the same for every leg), STPP_1 ... STPP_p-1 are solved first, each the start
-        ``from-p-1`` of the next: the result is the one ``auvplan sweep`` gives for p.
+        A solution with p - 1 switches: after the NLP's structure, the starts are
+        that plan with one arc split (``from-p-1``, ``from-p-1:2``, ..., the arcs
+        ranked by :func:`.warmstart.insert_switch`). Without it (and p > 1 the same
+        for every leg), STPP_1 ... STPP_p-1 are solved first, each continued so by the
+        next: the result is the one ``auvplan sweep`` gives for p.
     progress : callable, optional
 
     Returns
@@ -675,12 +699,13 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
     """Solve STPP_p for several p, as :func:`solve_stpp` would one after the other,
     with the starts of every p sharing the workers.
 
-    The starts that do not depend on STPP_{p-1} (all but ``from-p-1``, see
-    :func:`solve_stpp`) are queued from the beginning; ``from-p-1`` is queued when
-    STPP_{p-1} is done, ahead of the starts of larger p. Each start is deterministic,
-    so every result is the one :func:`solve_stpp` gives with ``previous`` the
-    converged result for p - 1 (tested); the workers are just kept busy while the last
-    starts of one p run.
+    The starts from the NLP's structure of every p (and its bang-bang variant) are
+    queued from the beginning; the others (the ``from-p-1`` ones, see
+    :func:`solve_stpp`, or the perturbed variants where STPP_{p-1} did not converge)
+    when STPP_{p-1} is done, ahead of the starts of larger p. Each start is
+    deterministic, so every result is the one :func:`solve_stpp` gives with
+    ``previous`` the converged result for p - 1 (tested); the workers are just kept
+    busy while the last starts of one p run.
 
     Parameters
     ----------
@@ -728,7 +753,7 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
     bound = (DOMINATED_FACTOR * problem.time_weight * nlp.final_time
              if nlp.converged and problem.is_time_optimal else None)
     tasks = {p: (system, problem, p, c.settings, ramp, bound) for p, c in cases.items()}
-    queue = []   # (p, rank, name) -> start; rank 0 for from-p-1, then the list order
+    queue = []   # (p, 0 for the continuation's starts else 1, list position, name)
 
     def push(case, starts):
         for rank, start in enumerate(starts):
@@ -737,7 +762,7 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
                 continue
             case.submitted[name] = start
             case.records.pop(name, None)
-            queue.append(((case.p, 0 if name == "from-p-1" else rank + 1, name),
+            queue.append(((case.p, 0 if name.startswith("from-p-1") else 1, rank, name),
                           case, start))
         queue.sort(key=lambda q: q[0])
 
@@ -751,11 +776,14 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
     structures = {p: ws.segment_legs(nlp.time, nlp.control, problem.tau_min,
                                      problem.tau_max, _arcs(problem, p), nlp_leg_ends(nlp))
                   for p in todo}
-    # the starts of every p that do not depend on p - 1: the list without a previous
-    # result, less its last entry (replaced by from-p-1 when p - 1 converges)
+    # the starts of every p that do not depend on p - 1: the NLP's structure and its
+    # bang-bang variant (the rest of the list is the splits of the plan of p - 1 when
+    # it converges, the perturbed variants otherwise), and every start of a p that no
+    # plan of p - 1 can continue
     for c in cases.values():
         alone = _starts(nlp, problem, c.p, c.settings, None, ramp, structures[c.p])
-        push(c, alone[:-1] if len(alone) > 1 else alone)
+        continued = min(leg_switches(problem, c.p)) >= 1
+        push(c, alone[:1 + CONTINUED_VARIANTS] if continued else alone)
     n_starts = max(settings.starts, 1) * len(cases)
     prev = previous
     index = 0  # switches[index] is the next result to give

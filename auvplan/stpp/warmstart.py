@@ -111,47 +111,63 @@ def segment_legs(time, tau, lo, hi, arcs, ends):
     return (np.concatenate([d for d, _ in parts]), np.vstack([t for _, t in parts]))
 
 
-def insert_switch_legs(durations, thrusts, time, tau, lo, hi, arcs, ends):
+def insert_switch_legs(durations, thrusts, time, tau, lo, hi, arcs, ends, rank: int = 0):
     """:func:`insert_switch` in every leg: a start with one arc more per leg from a
-    solution with ``arcs`` arcs per leg."""
-    ds, ts = [], []
+    solution with ``arcs`` arcs per leg, each leg's arc of the given ``rank`` split (a
+    leg with fewer arcs splits its last-ranked one); None once ``rank`` is past every
+    leg's arcs."""
+    ds, ts, fresh = [], [], False
     for nodes, cut in _leg_slices(time, arcs, ends):
+        n = int(np.count_nonzero(np.asarray(durations)[cut] > 0))
         d, t = insert_switch(durations[cut], thrusts[cut], time[nodes],
-                             tau[nodes.start:nodes.stop - 1], lo, hi)
+                             tau[nodes.start:nodes.stop - 1], lo, hi,
+                             rank=min(rank, max(n - 1, 0)))
+        fresh |= rank < max(n, 1)
         ds.append(d)
         ts.append(t)
+    if not fresh:
+        return None
     return np.concatenate(ds), np.vstack(ts)
 
 
-def insert_switch(durations, thrusts, time, tau, lo, hi):
+def insert_switch(durations, thrusts, time, tau, lo, hi, rank: int = 0):
     """A p-switch start from a (p-1)-switch solution: one arc split in two.
 
-    The arc split is the one whose NLP control (on the same fraction of the time
-    axis) is worst represented by a constant, at the point that represents it best
-    by two constants; each half's thrust is halfway between the arc's and the NLP's
-    mean on that half (the start stays close to the (p-1) trajectory without a flat
-    direction in the new switching time).
+    Every arc of positive duration is a candidate, ranked by how much better its NLP
+    control (on the same fraction of the time axis) is represented by two constants
+    than by one; ``rank`` 0 splits the best candidate, ``rank`` k the (k+1)-th, each at
+    the point that represents its NLP control best by two constants (an arc without
+    grid intervals inside ranks last and is split in half). Each half's thrust is
+    halfway between the arc's and the NLP's mean on that half (the start stays close
+    to the (p-1) trajectory without a flat direction in the new switching time).
+    Solving the starts of every rank (docs/methods.md, "Continuation, dominated starts
+    and the Hessian") lets the new switch go where the NLP's structure does not point.
     """
     durations = np.asarray(durations, float)
     T = durations.sum()
     bounds = np.concatenate([[0.0], np.cumsum(durations)]) / T
     s_grid = (np.asarray(time) - time[0]) / (time[-1] - time[0])
-    best = None
+    ranked, bare = [], []
     for i in range(len(durations)):
+        if durations[i] <= 0:
+            continue
         mask = (s_grid[:-1] >= bounds[i] - 1e-12) & (s_grid[1:] <= bounds[i + 1] + 1e-12)
         idx = np.nonzero(mask)[0]
-        if idx.size < 2 or durations[i] <= 0:
+        if idx.size < 2:
+            bare.append((0.0, i, 0.5, np.vstack([thrusts[i], thrusts[i]])))
             continue
         sub_t = np.concatenate([time[idx], [time[idx[-1] + 1]]])
         _, _, one = segment(sub_t, tau[idx], lo, hi, 1)
         d2, t2, two = segment(sub_t, tau[idx], lo, hi, 2)
-        gain = one - two
-        if best is None or gain > best[0]:
-            best = (gain, i, d2[0] / d2.sum(), t2)
-    if best is None:  # no grid inside any arc: split the longest in half
+        ranked.append((one - two, i, d2[0] / d2.sum(), t2))
+    # the best gain first, ties (and the bare arcs, longest first) in arc order
+    ranked.sort(key=lambda c: -c[0])
+    bare.sort(key=lambda c: -durations[c[1]])
+    ranked += bare
+    if not ranked:  # no arc of positive duration: split the longest in half
         i = int(np.argmax(durations))
-        best = (0.0, i, 0.5, np.vstack([thrusts[i], thrusts[i]]))
-    _, i, frac, t2 = best
+        ranked = [(0.0, i, 0.5, np.vstack([thrusts[i], thrusts[i]]))]
+    _, i, frac, t2 = ranked[min(rank, len(ranked) - 1)]
     new_d = np.concatenate([durations[:i], [durations[i] * frac, durations[i] * (1 - frac)],
                             durations[i + 1:]])
     # the halves move halfway from the arc's thrust towards the NLP's on each sub-piece:
