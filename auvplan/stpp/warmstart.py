@@ -140,8 +140,8 @@ def insert_switch(durations, thrusts, time, tau, lo, hi, rank: int = 0):
     grid intervals inside ranks last and is split in half). Each half's thrust is
     halfway between the arc's and the NLP's mean on that half (the start stays close
     to the (p-1) trajectory without a flat direction in the new switching time).
-    Solving the starts of every rank (docs/methods.md, "Continuation, dominated starts
-    and the Hessian") lets the new switch go where the NLP's structure does not point.
+    Solving the starts of the first few ranks (docs/methods.md, "The splits of the
+    previous plan") lets the new switch go where the NLP's structure does not point.
     """
     durations = np.asarray(durations, float)
     T = durations.sum()
