@@ -228,7 +228,7 @@ def test_long_grids_are_averaged_into_blocks_exactly_as_numpy_averages():
 
 
 def test_the_continuation_splits_every_arc_of_the_previous_plan():
-    """docs/methods.md, "Continuation, dominated starts and the Hessian": the starts of
+    """docs/methods.md, "The splits of the previous plan": the starts of
     rank 0, 1, 2 split each arc of a three-arc plan once, in the order of how much
     better two constants represent the NLP control on the arc than one (rank 0 is the
     single from-p-1 start of before), each at the NLP's own switch inside it; the
@@ -243,9 +243,10 @@ def test_the_continuation_splits_every_arc_of_the_previous_plan():
     durations = np.array([4.0, 3.0, 3.0])
     thrusts = np.zeros((3, 6))
     thrusts[:, 0] = [20, -5, 0]
+    splits = ws.split_arcs(durations, thrusts, t, tau, lo, hi)
+    assert len(splits) == 3
     split, cut = [], []
-    for rank in range(3):
-        d, th = ws.insert_switch(durations, thrusts, t, tau, lo, hi, rank=rank)
+    for d, th in splits:
         assert d.shape == (4,) and th.shape == (4, 6)
         assert d.sum() == pytest.approx(10.0, rel=1e-14)
         i = next(k for k in range(3) if not np.isclose(d[k], durations[k]))
@@ -257,13 +258,11 @@ def test_the_continuation_splits_every_arc_of_the_previous_plan():
     assert split == [1, 2, 0]
     assert cut[0] == pytest.approx(5.5) and cut[1] == pytest.approx(8.5)
     ends = np.array([0, 100])
-    legs = [ws.insert_switch_legs(durations, thrusts, t, tau, lo, hi, (3,), ends, rank=k)
-            for k in range(4)]
-    for k in range(3):
-        d, th = ws.insert_switch(durations, thrusts, t, tau, lo, hi, rank=k)
+    legs = ws.split_arcs_legs(durations, thrusts, t, tau, lo, hi, (3,), ends, count=4)
+    assert len(legs) == 3                           # no rank past the last arc
+    for k, (d, th) in enumerate(splits):
         np.testing.assert_array_equal(legs[k][0], d)
         np.testing.assert_array_equal(legs[k][1], th)
-    assert legs[3] is None
 
 
 @pytest.fixture(scope="module")

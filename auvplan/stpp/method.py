@@ -564,14 +564,10 @@ def _starts(nlp, problem, p, settings, previous, ramp, structure):
         # NLP's structure and its bang-bang variant, then the plan of p - 1 with one
         # arc split, the starts - 1 best-ranked arcs, one start each, in place of the
         # perturbed variants (which fill in where that plan has fewer arcs)
-        splits = []
-        for rank in range(len(out) - 1):
-            start = ws.insert_switch_legs(
-                previous.durations, previous.thrusts, nlp.time, nlp.control, lo, hi,
-                tuple(q + 1 for q in one_less), nlp_leg_ends(nlp), rank=rank)
-            if start is None:
-                break
-            splits.append((split_name(rank), *start))
+        splits = [(split_name(rank), *start) for rank, start in enumerate(
+            ws.split_arcs_legs(previous.durations, previous.thrusts, nlp.time,
+                               nlp.control, lo, hi, tuple(q + 1 for q in one_less),
+                               nlp_leg_ends(nlp), len(out) - 1))]
         head = 1 + CONTINUED_VARIANTS
         fill = max(len(out) - head - len(splits), 0)
         out = out[:head] + splits + out[head:head + fill]
@@ -652,7 +648,7 @@ def solve_stpp(mission: Mission, settings: StppSettings | None = None, nlp=None,
     previous : StppResult, optional
         A solution with p - 1 switches: after the NLP's structure, the starts are
         that plan with one arc split (``from-p-1``, ``from-p-1:2``, ..., the arcs
-        ranked by :func:`.warmstart.insert_switch`). Without it (and p > 1 the same
+        ranked by :func:`.warmstart.split_arcs`). Without it (and p > 1 the same
         for every leg), STPP_1 ... STPP_p-1 are solved first, each continued so by the
         next: the result is the one ``auvplan sweep`` gives for p.
     progress : callable, optional

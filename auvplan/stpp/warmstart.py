@@ -111,37 +111,43 @@ def segment_legs(time, tau, lo, hi, arcs, ends):
     return (np.concatenate([d for d, _ in parts]), np.vstack([t for _, t in parts]))
 
 
-def insert_switch_legs(durations, thrusts, time, tau, lo, hi, arcs, ends, rank: int = 0):
-    """:func:`insert_switch` in every leg: a start with one arc more per leg from a
-    solution with ``arcs`` arcs per leg, each leg's arc of the given ``rank`` split (a
-    leg with fewer arcs splits its last-ranked one); None once ``rank`` is past every
-    leg's arcs."""
-    ds, ts, fresh = [], [], False
-    for nodes, cut in _leg_slices(time, arcs, ends):
-        n = int(np.count_nonzero(np.asarray(durations)[cut] > 0))
-        d, t = insert_switch(durations[cut], thrusts[cut], time[nodes],
-                             tau[nodes.start:nodes.stop - 1], lo, hi,
-                             rank=min(rank, max(n - 1, 0)))
-        fresh |= rank < max(n, 1)
-        ds.append(d)
-        ts.append(t)
-    if not fresh:
-        return None
-    return np.concatenate(ds), np.vstack(ts)
+def split_arcs_legs(durations, thrusts, time, tau, lo, hi, arcs, ends, count: int):
+    """:func:`split_arcs` in every leg: up to ``count`` starts with one arc more per leg
+    from a solution with ``arcs`` arcs per leg, the k-th splitting each leg's arc of
+    rank k (a leg with fewer arcs splits its last-ranked one), as long as some leg has
+    an arc of that rank.
+
+    Returns
+    -------
+    list of (durations, thrusts)
+    """
+    legs = [split_arcs(durations[cut], thrusts[cut], time[nodes],
+                       tau[nodes.start:nodes.stop - 1], lo, hi)
+            for nodes, cut in _leg_slices(time, arcs, ends)]
+    ranks = min(count, max(len(leg) for leg in legs))
+    return [(np.concatenate([leg[min(k, len(leg) - 1)][0] for leg in legs]),
+             np.vstack([leg[min(k, len(leg) - 1)][1] for leg in legs]))
+            for k in range(ranks)]
 
 
-def insert_switch(durations, thrusts, time, tau, lo, hi, rank: int = 0):
-    """A p-switch start from a (p-1)-switch solution: one arc split in two.
+def split_arcs(durations, thrusts, time, tau, lo, hi) -> list:
+    """Every p-switch start from a (p-1)-switch solution with one arc split in two.
 
     Every arc of positive duration is a candidate, ranked by how much better its NLP
     control (on the same fraction of the time axis) is represented by two constants
-    than by one; ``rank`` 0 splits the best candidate, ``rank`` k the (k+1)-th, each at
-    the point that represents its NLP control best by two constants (an arc without
-    grid intervals inside ranks last and is split in half). Each half's thrust is
-    halfway between the arc's and the NLP's mean on that half (the start stays close
-    to the (p-1) trajectory without a flat direction in the new switching time).
-    Solving the starts of the first few ranks (docs/methods.md, "The splits of the
-    previous plan") lets the new switch go where the NLP's structure does not point.
+    than by one, each split at the point that represents its NLP control best by two
+    constants (an arc without grid intervals inside ranks last and is split in half).
+    Each half's thrust is halfway between the arc's and the NLP's mean on that half
+    (the start stays close to the (p-1) trajectory without a flat direction in the new
+    switching time). Solving the starts of the first few ranks (docs/methods.md, "The
+    splits of the previous plan") lets the new switch go where the NLP's structure
+    does not point.
+
+    Returns
+    -------
+    list of (durations, thrusts)
+        Best-ranked first; shapes (p + 1,) and (p + 1, nu). One entry (the longest arc
+        split in half) when no arc has a positive duration.
     """
     durations = np.asarray(durations, float)
     T = durations.sum()
@@ -167,15 +173,18 @@ def insert_switch(durations, thrusts, time, tau, lo, hi, rank: int = 0):
     if not ranked:  # no arc of positive duration: split the longest in half
         i = int(np.argmax(durations))
         ranked = [(0.0, i, 0.5, np.vstack([thrusts[i], thrusts[i]]))]
-    _, i, frac, t2 = ranked[min(rank, len(ranked) - 1)]
-    new_d = np.concatenate([durations[:i], [durations[i] * frac, durations[i] * (1 - frac)],
-                            durations[i + 1:]])
-    # the halves move halfway from the arc's thrust towards the NLP's on each sub-piece:
-    # identical halves leave the new switching time undetermined (a flat direction
-    # that quasi-Newton steps wander along)
-    halves = 0.5 * (thrusts[i][None, :] + t2)
-    new_t = np.concatenate([thrusts[:i], halves, thrusts[i + 1:]], axis=0)
-    return new_d, np.clip(new_t, lo, hi)
+    out = []
+    for _, i, frac, t2 in ranked:
+        new_d = np.concatenate([durations[:i], [durations[i] * frac,
+                                                durations[i] * (1 - frac)],
+                                durations[i + 1:]])
+        # the halves move halfway from the arc's thrust towards the NLP's on each
+        # sub-piece: identical halves leave the new switching time undetermined (a
+        # flat direction that quasi-Newton steps wander along)
+        halves = 0.5 * (thrusts[i][None, :] + t2)
+        new_t = np.concatenate([thrusts[:i], halves, thrusts[i + 1:]], axis=0)
+        out.append((new_d, np.clip(new_t, lo, hi)))
+    return out
 
 
 def variants(durations, thrusts, lo, hi, count: int, seed: int = 0):
