@@ -323,8 +323,10 @@ def test_nlp_starts_names_the_cold_starts(paper100):
     """``nlp.starts`` (docs/methods.md, "Cold starts"): the first grid solves those
     default starts only, in the order of COLD_STARTS; the paper mission at N = 100 from
     ``tilt+-+`` and the line alone reaches the optimum of the four (docs/model.md
-    section 5); a problem without the 12 states of a vehicle, which has the line only,
-    keeps it."""
+    section 5) to 1e-5 (polished on this grid, the line and ``tilt+-+`` end at
+    12.455241 s, ``tilt+++`` at 12.455228 s: two optima 1.0e-6 apart along the
+    singular arcs); a problem without the 12 states of a vehicle, which has the line
+    only, keeps it."""
     from types import SimpleNamespace
 
     from auvplan.nlp.method import _candidates
@@ -338,7 +340,7 @@ def test_nlp_starts_names_the_cold_starts(paper100):
     result = solve_nlp(mission, settings)
     assert [s.name for s in result.levels[0].starts] == ["line", "tilt+-+"]
     assert result.converged
-    assert result.final_time == pytest.approx(reference.final_time, rel=1e-6)
+    assert result.final_time == pytest.approx(reference.final_time, rel=1e-5)
     model = DoubleIntegrator()
     problem = SimpleNamespace(model=model, rhs=model.rhs, chi0=np.array([1.0, 0.0]),
                               chiT=np.zeros(2), tau_min=-np.ones(1), tau_max=np.ones(1))

@@ -48,7 +48,9 @@ def test_double_integrator_costate_and_switching_function():
     np.testing.assert_allclose(report.switching[:, 0], report.costate[:, 1])
     assert report.consistency["u"] == 1.0
     assert report.hamiltonian_mean == pytest.approx(1.0, abs=1e-3)
-    assert report.hamiltonian_spread < 1e-2
+    # the multipliers estimate the costate to O(h) next to the switch, which falls
+    # inside an interval: the spread of H is of the order of h = T / N = 1e-2
+    assert report.hamiltonian_spread < 2 * res.final_time / 200
     assert report.singular_arcs["u"] == []
 
 

@@ -74,8 +74,13 @@ COLD_MARGIN = 0.5
 #: Ipopt options of the cold starts (user options override them). A degenerate start
 #: can drive Ipopt's Hessian regularisation up to 1e15 with many factorisations per
 #: iteration (the straight line of a 40 m transit: minutes for 100 iterations); capped
-#: at 1e8, such a start simply fails its 300 iterations in seconds.
-COLD_OPTIONS = {"max_hessian_perturbation": 1e8}
+#: at 1e8, such a start simply fails its 300 iterations in seconds. Ipopt's adaptive
+#: barrier lets mu fall to 1e-7 .. 1e-11 while a cold start is still far from
+#: stationary (dual infeasibility near 1e-3), and the steps along the bounds shrink to
+#: a tenth; Ipopt's safeguard keeps mu at least 0.1 times the primal and dual
+#: infeasibility relative to the start's own (docs/methods.md, "Cold starts"; the
+#: 180-degree turn's tilted starts 198 and 171 -> 87 and 145 iterations).
+COLD_OPTIONS = {"max_hessian_perturbation": 1e8, "adaptive_mu_safeguard_factor": 0.1}
 #: Ipopt's ``tol`` of the cold starts (the winner is then polished to ``tol``): where
 #: a start stands after the tolerance 1e-4 decides the basin, and the iterations from
 #: there to 1e-8 without the smoothing term wander along the singular arcs (40 m
