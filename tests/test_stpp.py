@@ -265,6 +265,27 @@ def test_the_continuation_splits_every_arc_of_the_previous_plan():
         np.testing.assert_array_equal(legs[k][1], th)
 
 
+def test_of_starts_at_the_same_optimum_the_best_converged_wins():
+    """docs/methods.md, "STPP_p": the smallest objective wins; within TIE of it (the
+    same optimum) an ``optimal`` start before an ``acceptable`` one, then the smallest
+    constraint violation; a start better by more than TIE wins whatever its status."""
+    from auvplan.stpp.method import TIE, best_converged
+
+    def rec(name, objective, status, violation):
+        return {"name": name, "objective": objective, "status": status,
+                "constraint_violation": violation}
+
+    T = 13.714970846
+    same = [rec("a", T, "acceptable", 4e-10), rec("b", T * (1 + 0.3 * TIE), "acceptable",
+                                                  9e-11),
+            rec("c", T * (1 + 0.6 * TIE), "acceptable", 2e-10)]
+    assert best_converged(same)["name"] == "b"
+    assert best_converged(same + [rec("d", T * (1 + 0.9 * TIE), "optimal", 5e-10)]
+                          )["name"] == "d"
+    apart = same + [rec("e", T * (1 - 10 * TIE), "acceptable", 8e-10)]
+    assert best_converged(apart)["name"] == "e"
+
+
 @pytest.fixture(scope="module")
 def paper_sweep(paper_nlp100):
     mission, nlp = paper_nlp100

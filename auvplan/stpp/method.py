@@ -870,6 +870,24 @@ def _legs(problem, sh: Shooting, z, arcs, terminal_error) -> list:
                 switches=int(arcs[l] - 1)) for l in range(len(arcs))]
 
 
+#: Starts whose objectives agree to this (relative) reached the same optimum: among
+#: them the best converged wins (:func:`best_converged`).
+TIE = 1e-9
+
+
+def best_converged(records: list) -> dict:
+    """The winner among converged start records: the smallest objective; of the
+    starts within :data:`TIE` of it (the same optimum, reached to the last digits
+    Ipopt resolves), one that ended ``optimal`` before one at the acceptable level, then
+    the smallest constraint violation (docs/methods.md, "STPP_p"). Measured on the
+    paper mission with a 0.5 s thruster lag, STPP_2: three starts at T = 13.7149708460 s
+    within 2e-12 of each other, the smallest T acceptable with a violation of 4.1e-10
+    (re-flown: 1.8e-9 m off the target), the tightest 9.2e-11."""
+    lowest = min(r["objective"] for r in records)
+    tied = [r for r in records if r["objective"] <= lowest + TIE * max(abs(lowest), 1.0)]
+    return min(tied, key=lambda r: (r["status"] != "optimal", r["constraint_violation"]))
+
+
 def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> StppResult:
     """STPP_p's result from its starts' records: the best, its limits checked on a
     dense re-flight (solved again with more path samples where they are broken), the
@@ -878,7 +896,7 @@ def _finish(mission, problem, nlp, system, settings, records, t_start, say) -> S
     arcs = _arcs(problem, p)
     converged = [r for r in records if r["status"] in CONVERGED]
     if converged:
-        best = min(converged, key=lambda r: r["objective"])
+        best = best_converged(converged)
     else:
         best = min(records, key=lambda r: r["constraint_violation"])
     rated = np.any(np.isfinite(problem.rate_limit))
