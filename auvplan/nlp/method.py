@@ -27,8 +27,9 @@ it (on the cold grid a smoothing term steered the same mission into a local opti
 
 Cold starts (:mod:`auvplan.nlp.starts`; :func:`_first_level`): the first level is
 solved from every candidate start on one compiled model, each capped at
-``start_max_iter`` Ipopt iterations, to Ipopt's tolerance :data:`COLD_TOL` and with T
-at least :data:`COLD_TIME_FLOOR` times its estimate; the converged candidate with the
+``start_max_iter`` Ipopt iterations, to Ipopt's tolerance :data:`COLD_TOL`, with T
+at least :data:`COLD_TIME_FLOOR` times its estimate and Ipopt's barrier kept above
+their infeasibility (:data:`COLD_OPTIONS`); the converged candidate with the
 smallest T wins (the first in order on a tie). Every further level is warm-started,
 primal and dual, from the previous one
 (:func:`~auvplan.nlp.transcription.interpolate`) and solved to ``tol``; a grid of one

@@ -876,13 +876,27 @@ TIE = 1e-9
 
 
 def best_converged(records: list) -> dict:
-    """The winner among converged start records: the smallest objective; of the
-    starts within :data:`TIE` of it (the same optimum, reached to the last digits
-    Ipopt resolves), one that ended ``optimal`` before one at the acceptable level, then
-    the smallest constraint violation (docs/methods.md, "STPP_p"). Measured on the
+    """The winner among converged start records (docs/methods.md, "STPP_p").
+
+    The smallest objective; of the starts within :data:`TIE` of it (the same optimum,
+    reached to the last digits Ipopt resolves), one that ended ``optimal`` before one
+    at the acceptable level, then the smallest constraint violation. Measured on the
     paper mission with a 0.5 s thruster lag, STPP_2: three starts at T = 13.7149708460 s
     within 2e-12 of each other, the smallest T acceptable with a violation of 4.1e-10
-    (re-flown: 1.8e-9 m off the target), the tightest 9.2e-11."""
+    (re-flown: 1.8e-9 m off the target), the tightest 9.2e-11.
+
+    Parameters
+    ----------
+    records : list of dict
+        The starts' records of :func:`solve_shooting` (``objective``, s for minimum
+        time; ``status``; ``constraint_violation``, in the constraints' units), at
+        least one.
+
+    Returns
+    -------
+    dict
+        The winning record.
+    """
     lowest = min(r["objective"] for r in records)
     tied = [r for r in records if r["objective"] <= lowest + TIE * max(abs(lowest), 1.0)]
     return min(tied, key=lambda r: (r["status"] != "optimal", r["constraint_violation"]))
