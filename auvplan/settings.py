@@ -572,6 +572,10 @@ def problem_of(model, error: dict) -> tuple:
         parent, _ = _at(model, loc[:-1])
         allowed = list(parent.model_fields) if isinstance(parent, type) else []
         close = difflib.get_close_matches(str(loc[-1]), allowed, n=1, cutoff=0.6)
+        if not close and "_" in str(loc[-1]):  # the same first word: state_limits
+            head = str(loc[-1]).split("_")[0] + "_"
+            close = difflib.get_close_matches(
+                str(loc[-1]), [a for a in allowed if a.startswith(head)], n=1, cutoff=0.0)
         return loc, "unknown key" + (f" (did you mean '{close[0]}'?)" if close else "")
     if kind_ in ("float_type", "float_parsing"):
         return loc, f"must be a number, not {kind(value)}"

@@ -131,6 +131,21 @@ def test_misspelled_key_suggests_the_right_one(tmp_path):
         load_mission(mpath)
 
 
+def test_a_key_named_in_other_words_suggests_the_one_of_the_same_first_word(tmp_path):
+    """``state_limits`` for ``state_bounds`` (a new user's guess, 2026-12-19): too far
+    apart for the spelling match, the same first word; a key without one gets none."""
+    path = tmp_path / "m.yaml"
+    path.write_text("vehicle: paper-auv\nfinal_state: {x: 5}\nstate_limits: {z: [0, 3]}\n")
+    with pytest.raises(ConfigError) as info:
+        load_mission(path)
+    assert str(info.value) == (f"{path}:3: state_limits: unknown key "
+                               "(did you mean 'state_bounds'?)")
+    path.write_text("vehicle: paper-auv\nfinal_state: {x: 5}\nlimits: {z: [0, 3]}\n")
+    with pytest.raises(ConfigError) as info:
+        load_mission(path)
+    assert str(info.value) == f"{path}:3: limits: unknown key"
+
+
 @pytest.mark.parametrize("text,problem", [
     ("mass: [1, 2\n", "YAML syntax error"),
     ("mass: 1\nmass: 2\n", "duplicate key"),
