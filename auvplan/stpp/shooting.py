@@ -574,12 +574,16 @@ class Shooting:
             # [S; e_xi; E_u]^T M [S; e_xi; E_u] with M's blocks (the docstring)
             own = slice(n + i * nu, n + (i + 1) * nu)
             Hxx, Hxu, Huu = Hw[:, :nx, :nx], Hw[:, :nx, nx:], Hw[:, nx:, nx:]
-            H += np.einsum("q,qai,qab,qbj->ij", wq, S, Hxx, S, optimize=True)
-            cross = np.einsum("q,qai,qab->ib", wq, S, Hxu, optimize=True)   # (nz, nu)
+            # the sums over the nodes q and the state components a as matrix products
+            # of (Q nx)-row blocks
+            S2 = S.reshape(Q * nx, -1)                                    # (Q nx, nz)
+            w3 = wq[:, None, None]
+            H += S2.T @ (w3 * (Hxx @ S)).reshape(Q * nx, -1)
+            cross = S2.T @ (w3 * Hxu).reshape(Q * nx, nu)                 # (nz, nu)
             H[:, own] += cross
             H[own, :] += cross.T
-            H[own, own] += np.einsum("q,qab->ab", wq, Huu)
-            gx = np.einsum("q,qa,qaj->j", wq, g[:, :nx], S) / d             # (nz,)
+            H[own, own] += np.tensordot(wq, Huu, axes=1)
+            gx = (wq[:, None] * g[:, :nx]).reshape(-1) @ S2 / d             # (nz,)
             gu = (wq @ g[:, nx:]) / d                                       # (nu,)
             H[i, :] += gx
             H[:, i] += gx
@@ -700,14 +704,15 @@ class _Steps(NamedTuple):
         """y at the times ts, all at once: SciPy's Dop853DenseOutput formula,
         vectorised over the times; (n_y, len(ts))."""
         k = self.containing(ts)
-        F = self.F[k]                                              # (Q, 7, n_y)
-        x = ((ts - self.t_old[k]) / self.h[k])[:, None]
-        y = np.zeros((len(ts), F.shape[2]))
-        for i in range(F.shape[1]):
-            y += F[:, F.shape[1] - 1 - i]
-            y *= x if i % 2 == 0 else 1 - x
-        y += self.y_old[k]
-        return y.T
+        x = (ts - self.t_old[k]) / self.h[k]
+        # SciPy's nested form y_old + x (F_0 + (1 - x) (F_1 + x (F_2 + ...))) as the
+        # sum of F_j times its product of the factors x, 1 - x, x, ... (j + 1 of them)
+        n = self.F.shape[1]
+        factors = np.where((np.arange(n) % 2 == 0)[None, :], x[:, None], 1.0 - x[:, None])
+        basis = np.cumprod(factors, axis=1)                        # (Q, 7)
+        y = np.einsum("qj,qjn->nq", basis, self.F[k])
+        y += self.y_old[k].T
+        return y
 
 
 def pitch_domain(margin: float = 1e-2) -> Domain:
