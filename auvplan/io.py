@@ -116,6 +116,26 @@ def _sha256(path) -> str:
         return "unreadable"
 
 
+#: The distributions that install each module whose version a result records.
+_DISTRIBUTIONS = {"numpy": ("numpy",), "scipy": ("scipy",), "pyomo": ("pyomo",),
+                  "casadi": ("casadi",), "cyipopt": ("cyipopt", "cyipopt-wheels")}
+
+
+def _installed_version(dists) -> str:
+    """The version of the first of ``dists`` that is installed, read from its metadata
+    without importing it (importing Pyomo for its version took 1.2 s of every STPP
+    command from an NLP file), or "unavailable": an optional piece missing is no reason
+    to lose a result."""
+    from importlib import metadata
+
+    for dist in dists:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+    return "unavailable"
+
+
 def provenance(result) -> dict:
     """Versions, command line, time, host and input hashes, as root attributes."""
     import platform
@@ -123,11 +143,8 @@ def provenance(result) -> dict:
 
     versions = {"auvplan_version": __version__, "python_version": platform.python_version(),
                 "hdf5_version": h5py.version.hdf5_version, "h5py_version": h5py.__version__}
-    for mod in ("numpy", "scipy", "pyomo", "casadi", "cyipopt"):
-        try:
-            versions[f"{mod}_version"] = __import__(mod).__version__
-        except Exception:  # an optional piece missing is no reason to lose a result
-            versions[f"{mod}_version"] = "unavailable"
+    for mod, dists in _DISTRIBUTIONS.items():
+        versions[f"{mod}_version"] = _installed_version(dists)
     try:
         import cyipopt
 

@@ -97,8 +97,17 @@ def test_the_detector_finds_a_cycle(tmp_path):
 
 
 def test_stpp_and_the_solver_layer_do_not_import_pyomo():
-    code = ("import sys, auvplan.stpp.method, auvplan.ipopt, auvplan.verify, "
-            "auvplan.io; print('pyomo' in sys.modules)")
+    """Neither on import nor where a plan from an NLP file uses the NLP's legs and
+    writes its provenance (Pyomo's import took 1.2 s of `auvplan stpp --from`)."""
+    code = ("import sys, types, numpy as np, auvplan.stpp.method as m, auvplan.ipopt, "
+            "auvplan.verify, auvplan.io as io\n"
+            "io.provenance(types.SimpleNamespace(inputs=[]))\n"
+            "leg = types.SimpleNamespace\n"
+            "assert list(m.nlp_leg_ends(leg(control=np.zeros((5, 2)), legs=()))) == [0, 5]\n"
+            "ends = m.nlp_leg_ends(leg(control=np.zeros((5, 2)), "
+            "legs=[leg(nodes=2), leg(nodes=3)]))\n"
+            "assert list(ends) == [0, 2, 5], ends\n"
+            "print('pyomo' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"

@@ -35,6 +35,7 @@ from typing import NamedTuple
 import numpy as np
 import pyomo.environ as pe
 
+from ..grid import junction_nodes, leg_of_interval  # noqa: F401 (the legs' grid)
 from ..problem import Problem
 
 #: Lower bound on the final time, s (keeps h = T/N away from zero).
@@ -92,16 +93,6 @@ def leg_nodes(problem, N) -> tuple:
     if min(nodes) < 1:
         raise ValueError("every leg needs at least one interval")
     return nodes
-
-
-def leg_of_interval(nodes) -> np.ndarray:
-    """The leg of every interval, shape (sum(nodes),)."""
-    return np.repeat(np.arange(len(nodes)), nodes)
-
-
-def junction_nodes(nodes) -> np.ndarray:
-    """The grid index of every leg's ends, shape (legs + 1,): 0, N_0, N_0 + N_1, ..., N."""
-    return np.concatenate([[0], np.cumsum(nodes)]).astype(int)
 
 
 def grid_times(durations, nodes) -> np.ndarray:

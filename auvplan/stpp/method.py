@@ -22,6 +22,7 @@ from ..ipopt import EvaluationError, load, merge_options, minimize, violation
 from ..parallel import ForkedPool
 from ..result import CONVERGED, Leg, StppResult, StppStartOutcome
 from ..flight import STATE_TOLERANCE, dense_violation, fly_legs
+from ..grid import junction_nodes
 from .shooting import ArcSystem, InvalidPoint, PathSamples, Shooting, pitch_domain
 from . import warmstart as ws
 
@@ -585,9 +586,6 @@ def _starts(nlp, problem, p, settings, previous, ramp, structure):
 def _setup(mission: Mission, settings: StppSettings, nlp, say):
     """The problem of a mission and the NLP that seeds the starts (solved here when
     not given; see :func:`solve_stpp`)."""
-    from ..config import with_overrides
-    from ..nlp.method import solve_nlp
-
     problem = Problem.from_mission(mission)
     rated = bool(np.any(np.isfinite(problem.rate_limit)))
     if rated and settings.ramp > 0:
@@ -607,7 +605,10 @@ def _setup(mission: Mission, settings: StppSettings, nlp, say):
 
         raise ConfigError("the energy objective is not implemented with ramps (use "
                           "ramp 0)", file=mission.source or None, key="stpp.ramp")
-    if nlp is None:
+    if nlp is None:   # Pyomo loads only here (1.2 s): not for a plan from an NLP file
+        from ..config import with_overrides
+        from ..nlp.method import solve_nlp
+
         if settings.warm_nodes is None:  # the first stable grid of the automatic NLP
             say("solving the NLP on its first stable grid for the switching structure")
             nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
@@ -836,8 +837,6 @@ def switches_of(settings: StppSettings):
 
 def nlp_leg_ends(nlp) -> np.ndarray:
     """The grid index of every leg's ends of an NLP result (0 and N for one leg)."""
-    from ..nlp.transcription import junction_nodes
-
     legs = getattr(nlp, "legs", None) or ()
     if len(legs) < 2:
         return np.array([0, len(nlp.control)])

@@ -91,7 +91,7 @@ def segment(time, tau, lo, hi, pieces: int):
 
 def _leg_slices(time, arcs, ends):
     """(node slice, arc slice) of every leg: ``ends`` the NLP grid's leg ends
-    (:func:`auvplan.nlp.transcription.junction_nodes`), ``arcs`` the arcs per leg."""
+    (:func:`auvplan.grid.junction_nodes`), ``arcs`` the arcs per leg."""
     a_arc = np.concatenate([[0], np.cumsum(arcs)]).astype(int)
     return [(slice(int(ends[l]), int(ends[l + 1]) + 1), slice(a_arc[l], a_arc[l + 1]))
             for l in range(len(arcs))]
