@@ -385,10 +385,11 @@ class StppSettings(Section):
     ramp: NonNegative = setting(0.0, "duration of the linear thrust ramps at the "
                                      "junctions (0: jumps)", "s")
     hessian: Literal["limited-memory", "exact"] = setting(
-        "limited-memory", "Ipopt's Hessian of the Lagrangian: its limited-memory "
-                          "approximation, or exact (a second-order adjoint over the arcs; "
-                          "minimum time without ramps): fewer iterations and better optima "
-                          "more often, about ten times slower")
+        "limited-memory", "Ipopt's Hessian of the Lagrangian in a start's search: its "
+                          "limited-memory approximation (the polish then takes Newton's "
+                          "steps with the exact one where it applies), or exact throughout "
+                          "(a second-order adjoint over the arcs; minimum time without "
+                          "ramps): fewer iterations, other optima, several times slower")
     rtol: Positive = setting(1e-11, "DOP853 rtol of every arc")
     atol: Positive = setting(1e-12, "DOP853 atol of every arc")
     tol: Positive = setting(1e-9, "Ipopt's tol")

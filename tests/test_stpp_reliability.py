@@ -2,14 +2,17 @@
 is the sweep's continuation, a wandering start is stopped as dominated with its reason,
 and the exact Hessian of the Lagrangian (the `hessian: exact` option) is checked
 against central differences of the exact Jacobian (Dymos' check_partials)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
 from auvplan.config import load_mission, with_overrides
 from auvplan.problem import Problem
 from auvplan.stpp import warmstart as ws
-from auvplan.stpp.method import (DOMINATED_FACTOR, _StppExactProblem, _path_samples,
-                                 auv_system, solve_series, solve_shooting, solve_stpp)
+from auvplan.stpp.method import (DOMINATED_FACTOR, POLISH_MAX_ITER, _StppExactProblem,
+                                 _path_samples, auv_system, solve_series, solve_shooting,
+                                 solve_stpp)
 from auvplan.stpp.shooting import Shooting
 from conftest import CONFIGS
 
@@ -74,20 +77,74 @@ def test_a_start_at_the_quasi_newton_cap_is_continued_with_the_exact_hessian(pap
     assert "continued exact" in short["reason"]
 
 
-def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
-    """A start that stops at Ipopt's acceptable level goes on with the exact Hessian
-    (docs/methods.md, "Continuation, dominated starts and the Hessian"): with tol
-    1e-13, below what arcs integrated to rtol 1e-11 allow, Newton's steps stop at the
-    acceptable level too, and the record says so; the plan is the default solve's."""
+def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nlp100,
+                                                                          monkeypatch):
+    """A search that Ipopt stops with Error_In_Step_Computation (seen on the moving
+    start's STPP_6, a split start, after 82 quasi-Newton iterations) goes on from its
+    last iterate with the exact Hessian, as one at the cap does, and its record says
+    so: here the search's first 5 iterations, reported as that failure, then Newton's
+    steps to the uncapped solve's T."""
+    import auvplan.stpp.method as method
+
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = solve_shooting(*common, mission.stpp, problem=problem)
-    tight = solve_shooting(*common, with_overrides(mission.stpp, tol=1e-13),
-                           problem=problem)
+    real, calls = method.minimize, []
+
+    def failing_search(problem_, x0, lb, ub, cl, cu, options, *args, **kw):
+        calls.append(options["hessian_approximation"])
+        if len(calls) > 1:
+            return real(problem_, x0, lb, ub, cl, cu, options, *args, **kw)
+        out = real(problem_, x0, lb, ub, cl, cu, dict(options, max_iter=5), *args, **kw)
+        return dataclasses.replace(out, ipopt_status="Error_In_Step_Computation",
+                                   status="error")
+
+    monkeypatch.setattr(method, "minimize", failing_search)
+    rec = solve_shooting(*common, mission.stpp, problem=problem)
+    assert calls == ["limited-memory", "exact"]
+    assert rec["status"] == "optimal"
+    assert rec["reason"] == ("limited-memory Hessian stopped by Error_In_Step_Computation,"
+                             " continued exact")
+    assert rec["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+
+
+def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
+    """A one-phase start (``search_rtol`` = ``rtol``) that stops at Ipopt's acceptable
+    level goes on with the exact Hessian (docs/methods.md, "Continuation, dominated
+    starts and the Hessian"): with tol 1e-13, below what arcs integrated to rtol 1e-11
+    allow, Newton's steps stop at the acceptable level too, and the record says so;
+    the plan is the default solve's."""
+    mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
+    free = solve_shooting(*common, mission.stpp, problem=problem)
+    one = with_overrides(mission.stpp, search_rtol=mission.stpp.rtol)
+    tight = solve_shooting(*common, with_overrides(one, tol=1e-13), problem=problem)
     assert free["status"] == "optimal"
     assert tight["status"] == "acceptable"
+    assert tight["search_iterations"] == 0
     assert "exact Hessian either" in tight["reason"]
-    assert tight["iterations"] > free["iterations"]
     assert tight["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+
+
+def test_the_polish_takes_newton_steps_from_the_search(paper_nlp100):
+    """docs/methods.md, "Search and polish": the polish at rtol is Newton's (the exact
+    Hessian) from the search's primal-dual point, so the plan is the KKT point next to
+    the search's whatever the polish's rtol: T at rtol 1e-10 and 1e-11 (atol scaled)
+    within 1e-9 relative, each in a few iterations after the search; and with tol
+    1e-13, which arcs integrated to 1e-11 do not allow, the record says the exact
+    Hessian stopped at Ipopt's acceptable level."""
+    mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
+    st = mission.stpp
+    out = {}
+    for rtol in (1e-10, 1e-11):
+        out[rtol] = solve_shooting(*common, with_overrides(
+            st, rtol=rtol, atol=st.atol * rtol / st.rtol), problem=problem)
+        rec = out[rtol]
+        assert rec["status"] == "optimal" and rec["reason"] == ""
+        assert 0 < rec["iterations"] - rec["search_iterations"] <= POLISH_MAX_ITER
+    assert out[1e-10]["final_time"] == pytest.approx(out[1e-11]["final_time"], rel=1e-9)
+    tight = solve_shooting(*common, with_overrides(st, tol=1e-13), problem=problem)
+    assert tight["status"] == "acceptable"
+    assert tight["reason"].endswith("tol not reached with the exact Hessian")
+    assert tight["final_time"] == pytest.approx(out[1e-11]["final_time"], rel=1e-8)
 
 
 @pytest.mark.parametrize("mission_file,p", [("paper_mission.yaml", 2),

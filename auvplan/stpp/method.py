@@ -278,6 +278,16 @@ def ipopt_options(settings: StppSettings, search: bool = False, exact: bool = Fa
 #: Pairs kept by the limited-memory Hessian of STPP (docs/methods.md, "STPP_p").
 LBFGS_HISTORY = 20
 
+#: How a quasi-Newton phase can fail where Newton's steps may go on (docs/methods.md,
+#: "Continuation, dominated starts and the Hessian"): from the last iterate, as at the
+#: iteration cap.
+QUASI_NEWTON_FAILURES = ("Error_In_Step_Computation", "Restoration_Failed",
+                         "Search_Direction_Becomes_Too_Small")
+
+#: Ipopt's max_iter of the exact-Hessian polish (docs/methods.md, "Search and polish":
+#: over the suite it converged in at most 10 iterations where it converged at all).
+POLISH_MAX_ITER = 15
+
 
 def _ramp_times(initial, thrusts, rate) -> np.ndarray:
     """The shortest ramps the rate limits allow, (p + 1,): from the initial thrust to
@@ -319,8 +329,10 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     two phases (docs/methods.md, "Search and polish"): Ipopt searches with every arc
     integrated to ``search_rtol`` and stops at ``search_tol``; from its primal-dual
     point (:data:`auvplan.ipopt.WARM_START_OPTIONS`) Ipopt polishes the plan with the
-    arcs integrated to ``rtol``, to ``tol``. A search that does not converge is the
-    start's outcome.
+    arcs integrated to ``rtol``, to ``tol``: with the exact Hessian where it applies
+    (:func:`exact_applies`; at most :data:`POLISH_MAX_ITER` iterations, else again
+    with the limited-memory one). A search that does not converge is the start's
+    outcome.
 
     Parameters
     ----------
@@ -414,28 +426,46 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                        ipopt_options(settings, search=search is not None, exact=exact),
                        x_scale=scale)
 
-        def go_on(q, last, exact_q):
+        def go_on(q, last, exact_q, max_iter=None):
             """Ipopt on phase q from the primal-dual point of ``last``."""
-            opts = merge_options({}, warm_start=True,
+            opts = merge_options({} if max_iter is None else {"max_iter": max_iter},
+                                 warm_start=True,
                                  defaults=ipopt_options(settings, exact=exact_q))
             return minimize(q, last.x, lb, ub, cl, cu, opts, last.mult_g, last.mult_x_L,
                             last.mult_x_U, x_scale=scale)
 
-        if search is not None and out.converged:  # polished at rtol from its point
+        newton = not exact and exact_applies(problem, ramp)
+        if search is not None and out.converged and newton:
+            # polished at rtol by Newton's steps from the search's primal-dual point
+            # (docs/methods.md, "Search and polish"): the KKT point next to the
+            # search's, whatever rtol; a polish not converged in POLISH_MAX_ITER
+            # exact iterations is done again with the limited-memory Hessian
+            polish = _StppExactProblem(sh, problem, time_row, linear)
+            polish.bound = bound
+            phases.append(polish)
+            more = go_on(polish, out, True, POLISH_MAX_ITER)
+            if more.converged or polish.dominated:
+                out, continued = more, "polished exact"
+            else:
+                out, continued = go_on(obj, out, exact), ""
+        elif search is not None and out.converged:  # polished at rtol from its point
             out = go_on(obj, out, exact)
         capped = out.ipopt_status == "Maximum_Iterations_Exceeded"
-        if ((capped or out.status == "acceptable") and not exact
-                and exact_applies(problem, ramp) and not any(q.dominated for q in phases)):
-            # a quasi-Newton start at the cap, or stopped at the acceptable level, goes
-            # on from its primal-dual point with the exact Hessian, at rtol
-            # (docs/methods.md, "Continuation, dominated starts and the Hessian"); an
-            # acceptable point is kept if Newton's steps do not converge from it
+        failed = out.ipopt_status in QUASI_NEWTON_FAILURES
+        stopped = out.ipopt_status
+        if ((capped or failed or out.status == "acceptable") and newton and not continued
+                and not any(q.dominated for q in phases)):
+            # a quasi-Newton start at the cap, stopped by a failed step, or stopped at
+            # the acceptable level, goes on from its primal-dual point with the exact
+            # Hessian, at rtol (docs/methods.md, "Continuation, dominated starts and
+            # the Hessian"); an acceptable point is kept if Newton's steps do not
+            # converge from it
             cont = _StppExactProblem(sh, problem, time_row, linear)
             cont.bound = bound
             phases.append(cont)
             more = go_on(cont, out, True)
-            continued = "cap" if capped else "acceptable"
-            if capped or more.converged or cont.dominated:
+            continued = "cap" if capped else "failed" if failed else "acceptable"
+            if capped or failed or more.converged or cont.dominated:
                 out = more
             else:
                 continued = "acceptable, not converged"
@@ -453,15 +483,22 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     status = "dominated" if reason else out.status
     if status == "acceptable":
         reason = ("Ipopt's acceptable level: tol not reached" if not continued else
+                  "Ipopt's acceptable level: tol not reached with the exact Hessian"
+                  if continued == "polished exact" else
                   "Ipopt's acceptable level: tol not reached with the exact Hessian either")
     if continued == "cap":
         reason = "; ".join(filter(None, [f"limited-memory Hessian at max_iter "
                                          f"{settings.max_iter}, continued exact", reason]))
+    elif continued == "failed":
+        reason = "; ".join(filter(None, [f"limited-memory Hessian stopped by {stopped}, "
+                                         "continued exact", reason]))
     elif continued == "acceptable" and status == "optimal":
         reason = "limited-memory Hessian at Ipopt's acceptable level, continued exact"
     elif continued == "acceptable, not converged":
         reason = ("Ipopt's acceptable level: tol not reached; continued exact, which did "
                   "not converge: the acceptable point kept")
+    if not reason and status not in CONVERGED:   # a record always says why
+        reason = f"Ipopt stopped: {out.ipopt_status}"
     return {"status": status, "ipopt_status": out.ipopt_status, "reason": reason,
             "ramps": sh.ramps(z) if sh.n_ramps else None,
             "final_time": sh.final_time(z), "objective": obj.objective(z),
