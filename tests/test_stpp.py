@@ -265,6 +265,43 @@ def test_the_continuation_splits_every_arc_of_the_previous_plan():
         np.testing.assert_array_equal(legs[k][1], th)
 
 
+def test_a_split_of_the_mirror_twin_moves_towards_the_mirrored_nlp():
+    """docs/methods.md, "Search and polish" (the transit's STPP_3): a plan of p - 1
+    whose Y and N are the NLP's with the other sign (the mirror twin a symmetric
+    mission has) is split towards the NLP's control reflected in those components, not
+    towards a mix of the twins; a plan that is not a twin sees the NLP as it is, and
+    Z, whose bounds are not centred on 0, is reflected about their middle if at all."""
+    t = np.linspace(0, 10, 101)
+    lo, hi = -20 * np.ones(6), 20 * np.ones(6)
+    lo[2], hi[2] = 0.0, 50.0
+    tau = np.zeros((100, 6))
+    tau[:, 0] = np.where(t[:-1] < 3, 20, np.where(t[:-1] < 6, -20, 20))  # X: jumps at 3
+    tau[:, 1] = np.where(t[:-1] < 6, 20, -20)        # Y: mirrored in the twin
+    tau[:, 5] = np.where(t[:-1] < 6, 5, -5)          # N: mirrored in the twin
+    tau[:, 2] = 40.0
+    durations = np.array([6.0, 4.0])
+    twin = np.array([[0, -20, 40, 0, 0, -5], [20, 20, 40, 0, 0, 5]], float)
+    s_grid = (t - t[0]) / (t[-1] - t[0])
+    bounds = np.array([0.0, 0.6, 1.0])
+    seen = ws.mirrored_to(tau, s_grid, bounds, twin, lo, hi)
+    np.testing.assert_array_equal(seen[:, [0, 2, 3, 4]], tau[:, [0, 2, 3, 4]])
+    np.testing.assert_array_equal(seen[:, [1, 5]], -tau[:, [1, 5]])
+    same = twin * np.array([1, -1, 1, 1, 1, -1])
+    np.testing.assert_array_equal(ws.mirrored_to(tau, s_grid, bounds, same, lo, hi), tau)
+    tau_z = tau.copy()
+    tau_z[60:, 2] = 20.0          # Z: the NLP's 40 (above the middle, 25), then 20
+    low_z = twin.copy()
+    low_z[:, 2] = [10, 40]        # the plan's the other way round: reflected about 25
+    flipped = ws.mirrored_to(tau_z, s_grid, bounds, low_z, lo, hi)
+    np.testing.assert_allclose(flipped[:, 2], 50.0 - tau_z[:, 2])
+    # the split of the twin's first arc at the NLP's jump of X (t = 3): Y and N of both
+    # halves stay the twin's (towards the reflected NLP, which agrees), not 0
+    d, th = ws.split_arcs(durations, twin, t, tau, lo, hi)[0]
+    assert d[0] == pytest.approx(3.0) and d[:2].sum() == pytest.approx(6.0)
+    np.testing.assert_allclose(th[:2, 1], [-20.0, -20.0])
+    np.testing.assert_allclose(th[:2, 5], [-5.0, -5.0])
+
+
 def test_of_starts_at_the_same_optimum_the_best_converged_wins():
     """docs/methods.md, "STPP_p": the smallest objective wins; within TIE of it (the
     same optimum) an ``optimal`` start before an ``acceptable`` one, then the smallest

@@ -130,6 +130,45 @@ def split_arcs_legs(durations, thrusts, time, tau, lo, hi, arcs, ends, count: in
             for k in range(ranks)]
 
 
+#: A thrust component whose correlation with the plan's over the horizon is below
+#: this is the NLP's mirror image of the plan's (:func:`mirrored_to`).
+MIRRORED = -0.5
+
+
+def mirrored_to(tau, s_grid, bounds, thrusts, lo, hi) -> np.ndarray:
+    """The NLP control ``tau`` (N, nu) with every component that mirrors the plan's
+    reflected about the middle of its bounds.
+
+    A mission symmetric about a plane of the vehicle (a straight transit, say) has
+    every plan in mirror twins of the same T, Y, K and N of the one the opposite of
+    the other's; the plan of p - 1 may be the twin of the NLP's solution (measured:
+    the 40 m transit's STPP_2). A split that moved its halves towards the NLP's thrust
+    would then mix the two twins (that start wandered to the iteration cap), so the
+    components whose time-weighted correlation between the scaled plan and NLP is
+    below :data:`MIRRORED` are taken from the reflected NLP control; the others, and
+    every component of a plan that is not a twin, as they are.
+
+    Parameters
+    ----------
+    tau : ndarray, shape (N, nu)
+    s_grid : ndarray, shape (N + 1,)
+        The NLP's grid on [0, 1].
+    bounds : ndarray, shape (p + 1,)
+        The plan's switching times on [0, 1], 0 and 1 included.
+    thrusts : ndarray, shape (p, nu)
+    lo, hi : ndarray, shape (nu,)
+    """
+    tau = np.asarray(tau, float)
+    mid = 0.5 * (s_grid[:-1] + s_grid[1:])
+    arc = np.clip(np.searchsorted(bounds, mid, side="right") - 1, 0, len(thrusts) - 1)
+    w = np.diff(s_grid)[:, None]
+    a, b = _scaled(np.asarray(thrusts, float)[arc], lo, hi), _scaled(tau, lo, hi)
+    norm = np.sqrt(np.sum(w * a * a, axis=0) * np.sum(w * b * b, axis=0))
+    corr = np.sum(w * a * b, axis=0) / np.where(norm > 0, norm, np.inf)
+    flip = corr < MIRRORED
+    return np.where(flip[None, :], lo + hi - tau, tau)
+
+
 def split_arcs(durations, thrusts, time, tau, lo, hi) -> list:
     """Every p-switch start from a (p-1)-switch solution with one arc split in two.
 
@@ -141,7 +180,8 @@ def split_arcs(durations, thrusts, time, tau, lo, hi) -> list:
     (the start stays close to the (p-1) trajectory without a flat direction in the new
     switching time). Solving the starts of the first few ranks (docs/methods.md, "The
     splits of the previous plan") lets the new switch go where the NLP's structure
-    does not point.
+    does not point. The NLP control is first reflected in the components where the
+    plan is its mirror twin (:func:`mirrored_to`).
 
     Returns
     -------
@@ -153,6 +193,7 @@ def split_arcs(durations, thrusts, time, tau, lo, hi) -> list:
     T = durations.sum()
     bounds = np.concatenate([[0.0], np.cumsum(durations)]) / T
     s_grid = (np.asarray(time) - time[0]) / (time[-1] - time[0])
+    tau = mirrored_to(tau, s_grid, bounds, thrusts, lo, hi)
     ranked, bare = [], []
     for i in range(len(durations)):
         if durations[i] <= 0:
