@@ -139,9 +139,9 @@ def mirrored_to(tau, s_grid, bounds, thrusts, lo, hi) -> np.ndarray:
     """The NLP control ``tau`` (N, nu) with every component that mirrors the plan's
     reflected about the middle of its bounds.
 
-    A mission symmetric about a plane of the vehicle (a straight transit, say) has
-    every plan in mirror twins of the same T, Y, K and N of the one the opposite of
-    the other's; the plan of p - 1 may be the twin of the NLP's solution (measured:
+    A mission symmetric about a plane of the vehicle (a straight transit, say) has its
+    plans in mirror twins of the same T, one twin's Y, K and N the other's with the
+    opposite sign; the plan of p - 1 may be the twin of the NLP's solution (measured:
     the 40 m transit's STPP_2). A split that moved its halves towards the NLP's thrust
     would then mix the two twins (that start wandered to the iteration cap), so the
     components whose time-weighted correlation between the scaled plan and NLP is
@@ -157,6 +157,11 @@ def mirrored_to(tau, s_grid, bounds, thrusts, lo, hi) -> np.ndarray:
         The plan's switching times on [0, 1], 0 and 1 included.
     thrusts : ndarray, shape (p, nu)
     lo, hi : ndarray, shape (nu,)
+
+    Returns
+    -------
+    ndarray, shape (N, nu)
+        ``tau``, its mirrored components replaced by ``lo + hi - tau``.
     """
     tau = np.asarray(tau, float)
     mid = 0.5 * (s_grid[:-1] + s_grid[1:])
