@@ -434,22 +434,28 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             return minimize(q, last.x, lb, ub, cl, cu, opts, last.mult_g, last.mult_x_L,
                             last.mult_x_U, x_scale=scale)
 
+        def exact_phase():
+            """A phase with the exact Hessian at rtol, counted with the others."""
+            q = _StppExactProblem(sh, problem, time_row, linear)
+            q.bound = bound
+            phases.append(q)
+            return q
+
         newton = not exact and exact_applies(problem, ramp)
-        if search is not None and out.converged and newton:
-            # polished at rtol by Newton's steps from the search's primal-dual point
-            # (docs/methods.md, "Search and polish"): the KKT point next to the
-            # search's, whatever rtol; a polish not converged in POLISH_MAX_ITER
-            # exact iterations is done again with the limited-memory Hessian
-            polish = _StppExactProblem(sh, problem, time_row, linear)
-            polish.bound = bound
-            phases.append(polish)
-            more = go_on(polish, out, True, POLISH_MAX_ITER)
-            if more.converged or polish.dominated:
-                out, continued = more, "polished exact"
+        if search is not None and out.converged:  # polished at rtol from its point
+            if newton:
+                # by Newton's steps from the search's primal-dual point (docs/methods.md,
+                # "Search and polish"): the KKT point next to the search's, whatever
+                # rtol; a polish not converged in POLISH_MAX_ITER exact iterations is
+                # done again with the limited-memory Hessian
+                polish = exact_phase()
+                more = go_on(polish, out, True, POLISH_MAX_ITER)
+                if more.converged or polish.dominated:
+                    out, continued = more, "polished exact"
+                else:
+                    out = go_on(obj, out, exact)
             else:
-                out, continued = go_on(obj, out, exact), ""
-        elif search is not None and out.converged:  # polished at rtol from its point
-            out = go_on(obj, out, exact)
+                out = go_on(obj, out, exact)
         capped = out.ipopt_status == "Maximum_Iterations_Exceeded"
         failed = out.ipopt_status in QUASI_NEWTON_FAILURES
         stopped = out.ipopt_status
@@ -460,9 +466,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             # Hessian, at rtol (docs/methods.md, "Continuation, dominated starts and
             # the Hessian"); an acceptable point is kept if Newton's steps do not
             # converge from it
-            cont = _StppExactProblem(sh, problem, time_row, linear)
-            cont.bound = bound
-            phases.append(cont)
+            cont = exact_phase()
             more = go_on(cont, out, True)
             continued = "cap" if capped else "failed" if failed else "acceptable"
             if capped or failed or more.converged or cont.dominated:
