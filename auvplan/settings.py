@@ -399,8 +399,9 @@ class StppSettings(Section):
     search_tol: Positive = setting(1e-6, "Ipopt's tol and constr_viol_tol of the search "
                                          "phase")
     max_iter: Annotated[Whole, Field(ge=0)] = setting(
-        100, "Ipopt's max_iter per start and phase; a limited-memory start at it goes on "
-             "with the exact Hessian for as many more (minimum time, constant arcs)")
+        100, "Ipopt's max_iter per start and phase; a limited-memory start at it, or "
+             "stalled before it, goes on with the exact Hessian for as many more "
+             "(minimum time, constant arcs)")
     seed: Annotated[Whole, Field(ge=0)] = setting(0, "seed of the perturbed starts")
     warm_nodes: Optional[Annotated[Whole, Field(ge=2)]] = setting(
         None, "grid of the internal NLP when no NLP result is given (default: its first "

@@ -10,9 +10,9 @@ import pytest
 from auvplan.config import load_mission, with_overrides
 from auvplan.problem import Problem
 from auvplan.stpp import warmstart as ws
-from auvplan.stpp.method import (DOMINATED_FACTOR, POLISH_MAX_ITER, _StppExactProblem,
-                                 _path_samples, auv_system, solve_series, solve_shooting,
-                                 solve_stpp)
+from auvplan.stpp.method import (DOMINATED_FACTOR, POLISH_MAX_ITER, STALL_WINDOW,
+                                 _StppExactProblem, _path_samples, auv_system,
+                                 search_stalled, solve_series, solve_shooting, solve_stpp)
 from auvplan.stpp.shooting import Shooting
 from conftest import CONFIGS
 
@@ -104,6 +104,53 @@ def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nl
     assert rec["status"] == "optimal"
     assert rec["reason"] == ("limited-memory Hessian stopped by Error_In_Step_Computation,"
                              " continued exact")
+    assert rec["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+
+
+def _first_stall(history, feasible=1e-5):
+    """The iteration at which :func:`search_stalled` first stops ``history``, or None."""
+    return next((k for k in range(len(history)) if search_stalled(history[:k + 1], feasible)),
+                None)
+
+
+def test_a_search_is_stalled_when_feasible_and_no_longer_converging():
+    """docs/methods.md, "Continuation, dominated starts and the Hessian", on made-up (inf_pr, inf_du) histories: a
+    search converging linearly (du x 0.8 per iteration: halved every 3.1) never stalls;
+    one whose du stays at 5e-3 from iteration 12 on (the 180-degree turn's STPP_5 seen
+    on the suite) stalls STALL_WINDOW feasible iterations after its best; one that keeps
+    leaving the feasible set (inf_pr 1e-2 every 7th iteration) does not; nor does a
+    search before its first window is full."""
+    W = STALL_WINDOW
+    assert _first_stall([(1e-7, 0.8 ** k) for k in range(100)]) is None
+    flat = [(1e-1 * 0.5 ** k, 0.5 ** k) for k in range(8)] + [(1e-6, 5e-3)] * 60
+    assert flat[7][1] < 5e-3 * 2   # the best before the plateau: 7.8e-3
+    # the plateau is not below half the best before it (3.9e-3 < 5e-3) once the window
+    # holds only plateau iterations: at iteration 8 + W - 1
+    assert _first_stall(flat) == 8 + W - 1
+    # the same plateau with an infeasible iterate in every window
+    leaving = [(1e-2 if k % 7 == 0 else pr, du) for k, (pr, du) in enumerate(flat)]
+    assert _first_stall(leaving) is None
+    # the tolerance of a feasible iterate is the caller's
+    assert _first_stall(flat, feasible=1e-7) is None
+    assert _first_stall([(0.0, 1.0)] * W) is None
+
+
+def test_a_stalled_search_is_continued_with_the_exact_hessian(paper_nlp100, monkeypatch):
+    """A search that :func:`search_stalled` stops goes on from its iterate with Newton's
+    steps, as one at the cap does, and its record names the stall: here a rule that
+    stops the paper mission's STPP_2 at iteration 4, then the exact Hessian to the
+    uninterrupted solve's T (tol 1e-8)."""
+    import auvplan.stpp.method as method
+
+    mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
+    free = solve_shooting(*common, mission.stpp, problem=problem)
+    assert free["iterations"] > 4 and "stalled" not in free["reason"]
+    monkeypatch.setattr(method, "search_stalled", lambda history, feasible: len(history) == 5)
+    rec = solve_shooting(*common, mission.stpp, problem=problem)
+    assert rec["status"] == "optimal"
+    assert rec["search_iterations"] == 4
+    assert rec["reason"].startswith("limited-memory Hessian stalled at iteration 4 ")
+    assert rec["reason"].endswith(", continued exact")
     assert rec["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
 
 

@@ -143,14 +143,62 @@ class _StppProblem:
     dominated = ""
     #: Stop a start whose objective exceeds this (s; None: never), see DOMINATED_FACTOR.
     bound = None
+    #: With a number here (the largest primal infeasibility of a feasible iterate), the
+    #: phase is stopped where it stalls (:func:`search_stalled`); None: never.
+    stall_feasible = None
+    #: Set by :meth:`intermediate` when the phase is stopped as stalled (the reason).
+    stalled = ""
 
-    def intermediate(self, alg_mod, iter_count, obj_value, *args):
+    def intermediate(self, alg_mod, iter_count, obj_value, inf_pr=0.0, inf_du=0.0,
+                     *args):
         self.iterations = iter_count
         if self.bound is not None and obj_value > self.bound:
             self.dominated = (f"T {obj_value:.4g} s > {DOMINATED_FACTOR:g} T_NLP "
                               f"at iteration {iter_count}")
             return False
+        if self.stall_feasible is not None:
+            if iter_count == 0:
+                self._history = []
+            self._history.append((inf_pr, inf_du))
+            if search_stalled(self._history, self.stall_feasible):
+                self.stalled = (f"stalled at iteration {iter_count} (dual infeasibility "
+                                f"{min(d for _, d in self._history[-STALL_WINDOW:]):.1e}, "
+                                f"not halved in {STALL_WINDOW} feasible iterations)")
+                return False
         return True
+
+
+#: The iterations over which a stalled quasi-Newton search has not halved its dual
+#: infeasibility (:func:`search_stalled`).
+STALL_WINDOW = 10
+
+
+def search_stalled(history, feasible: float) -> bool:
+    """Whether a quasi-Newton search has stalled (docs/methods.md, "Continuation,
+    dominated starts and the Hessian"):
+    its last :data:`STALL_WINDOW` iterates are feasible and the smallest of their dual
+    infeasibilities is above half the smallest before them.
+
+    Parameters
+    ----------
+    history : list of (float, float)
+        Ipopt's (inf_pr, inf_du) of every iteration so far, the last the current one.
+    feasible : float
+        The largest inf_pr of a feasible iterate.
+
+    Measured: a limited-memory search creeps along a curved valley of the 180-degree
+    turn's STPP_5 (its T down by 4e-5 s per iteration, the dual infeasibility at 5e-3
+    from iteration 12 to the cap) or circles an optimum it cannot resolve at the
+    search's rtol (the moving start's STPP_6: T fixed to 1e-7, the dual infeasibility
+    between 2e-6 and 8e-5 for 60 iterations, then 20 line-search trials per iteration);
+    Newton's steps finish both from where they stalled.
+    """
+    if len(history) <= STALL_WINDOW:
+        return False
+    recent = history[-STALL_WINDOW:]
+    if any(pr > feasible for pr, _ in recent):
+        return False
+    return min(d for _, d in recent) > 0.5 * min(d for _, d in history[:-STALL_WINDOW])
 
 
 #: A start whose objective exceeds this multiple of the NLP's T is stopped as dominated
@@ -331,7 +379,10 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     point (:data:`auvplan.ipopt.WARM_START_OPTIONS`) Ipopt polishes the plan with the
     arcs integrated to ``rtol``, to ``tol``: with the exact Hessian where it applies
     (:func:`exact_applies`; at most :data:`POLISH_MAX_ITER` iterations, else again
-    with the limited-memory one). A search that does not converge is the start's
+    with the limited-memory one). A limited-memory search at ``max_iter``, stalled
+    (:func:`search_stalled`) or stopped by a failed step
+    (:data:`QUASI_NEWTON_FAILURES`) goes on from its primal-dual point with the exact
+    Hessian where it applies; any other search that does not converge is the start's
     outcome.
 
     Parameters
@@ -398,6 +449,10 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     phases = [obj] if search is None else [search, obj]
     for q in phases:
         q.bound = bound
+    newton = not exact and exact_applies(problem, ramp)
+    if newton:  # a quasi-Newton search that stalls goes on with Newton's steps
+        phases[0].stall_feasible = (ipopt_options(settings, search=search is not None)
+                                    ["acceptable_constr_viol_tol"])
     xT = np.asarray(xT, float)
     nx = len(xT)
     free = system.nx - nx   # lagged thrusts after the 12 components: free at t_f
@@ -441,7 +496,6 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             phases.append(q)
             return q
 
-        newton = not exact and exact_applies(problem, ramp)
         if search is not None and out.converged:  # polished at rtol from its point
             if newton:
                 # by Newton's steps from the search's primal-dual point (docs/methods.md,
@@ -457,7 +511,8 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             else:
                 out = go_on(obj, out, exact)
         capped = out.ipopt_status == "Maximum_Iterations_Exceeded"
-        failed = out.ipopt_status in QUASI_NEWTON_FAILURES
+        failed = (out.ipopt_status in QUASI_NEWTON_FAILURES
+                  or (out.ipopt_status == "User_Requested_Stop" and bool(phases[0].stalled)))
         stopped = out.ipopt_status
         if ((capped or failed or out.status == "acceptable") and newton and not continued
                 and not any(q.dominated for q in phases)):
@@ -494,8 +549,9 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
         reason = "; ".join(filter(None, [f"limited-memory Hessian at max_iter "
                                          f"{settings.max_iter}, continued exact", reason]))
     elif continued == "failed":
-        reason = "; ".join(filter(None, [f"limited-memory Hessian stopped by {stopped}, "
-                                         "continued exact", reason]))
+        why = phases[0].stalled or f"stopped by {stopped}"
+        reason = "; ".join(filter(None, [f"limited-memory Hessian {why}, continued exact",
+                                         reason]))
     elif continued == "acceptable" and status == "optimal":
         reason = "limited-memory Hessian at Ipopt's acceptable level, continued exact"
     elif continued == "acceptable, not converged":
