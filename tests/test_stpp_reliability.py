@@ -171,6 +171,37 @@ def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
     assert tight["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
 
 
+def test_after_a_failed_newton_polish_an_acceptable_point_is_kept(paper_nlp100,
+                                                                  monkeypatch):
+    """A Newton polish that does not converge in POLISH_MAX_ITER iterations is done
+    again with the limited-memory Hessian; where that stops at the acceptable level the
+    point is kept, not continued with Newton's steps a second time (they were tried
+    from next to it; at rtol 1e-10 on the suite such continuations ran to the cap), and
+    the record says why. Here tol 1e-13, below what the arcs allow, and the polish cut
+    to one Newton iteration: the calls are search, Newton's polish, quasi-Newton polish,
+    and the plan is the default solve's (tol 1e-8)."""
+    import auvplan.stpp.method as method
+
+    mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
+    free = solve_shooting(*common, mission.stpp, problem=problem)
+    real, calls = method.minimize, []
+
+    def short_polish(problem_, x0, lb, ub, cl, cu, options, *args, **kw):
+        calls.append(options["hessian_approximation"])
+        if options["max_iter"] == POLISH_MAX_ITER:
+            options = dict(options, max_iter=1)
+        return real(problem_, x0, lb, ub, cl, cu, options, *args, **kw)
+
+    monkeypatch.setattr(method, "minimize", short_polish)
+    rec = solve_shooting(*common, with_overrides(mission.stpp, tol=1e-13), problem=problem)
+    assert calls == ["limited-memory", "exact", "limited-memory"]
+    assert rec["status"] == "acceptable"
+    assert rec["reason"] == (f"Ipopt's acceptable level: tol not reached (the exact "
+                             f"Hessian's polish did not converge in {POLISH_MAX_ITER} "
+                             "iterations)")
+    assert rec["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+
+
 def test_the_polish_takes_newton_steps_from_the_search(paper_nlp100):
     """docs/methods.md, "Search and polish": the polish at rtol is Newton's (the exact
     Hessian) from the search's primal-dual point, so the plan is the KKT point next to

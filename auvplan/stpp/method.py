@@ -379,7 +379,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     point (:data:`auvplan.ipopt.WARM_START_OPTIONS`) Ipopt polishes the plan with the
     arcs integrated to ``rtol``, to ``tol``: with the exact Hessian where it applies
     (:func:`exact_applies`; at most :data:`POLISH_MAX_ITER` iterations, else again
-    with the limited-memory one). A limited-memory search at ``max_iter``, stalled
+    with the limited-memory one, whose acceptable point is then kept). A limited-memory search at ``max_iter``, stalled
     (:func:`search_stalled`) or stopped by a failed step
     (:data:`QUASI_NEWTON_FAILURES`) goes on from its primal-dual point with the exact
     Hessian where it applies; any other search that does not converge is the start's
@@ -508,6 +508,10 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
                     out, continued = more, "polished exact"
                 else:
                     out = go_on(obj, out, exact)
+                    if out.status == "acceptable":
+                        # kept: Newton's steps were just tried from next to it
+                        # (docs/methods.md, "After a failed Newton polish")
+                        continued = "newton polish failed"
             else:
                 out = go_on(obj, out, exact)
         capped = out.ipopt_status == "Maximum_Iterations_Exceeded"
@@ -540,7 +544,10 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     durations, thrusts = sh.split(z)
     reason = next((q.dominated for q in phases if q.dominated), "")
     status = "dominated" if reason else out.status
-    if status == "acceptable":
+    if status == "acceptable" and continued == "newton polish failed":
+        reason = (f"Ipopt's acceptable level: tol not reached (the exact Hessian's polish "
+                  f"did not converge in {POLISH_MAX_ITER} iterations)")
+    elif status == "acceptable":
         reason = ("Ipopt's acceptable level: tol not reached" if not continued else
                   "Ipopt's acceptable level: tol not reached with the exact Hessian"
                   if continued == "polished exact" else
