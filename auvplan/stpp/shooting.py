@@ -564,26 +564,33 @@ class Shooting:
             ls, lam_start = self._adjoint(table, u, lam_end, a_, b_, ts, jumps,
                                           w_path[i] if M else None)
             Psi = ys[nx + nx * nx:].T.reshape(Q, nx, nu, order="F")
-            S = Phi @ J_i                                                # (Q, nx, nz)
-            S[:, :, n + i * nu:n + (i + 1) * nu] += Psi
             f_q = sysm.f_many(ys[:nx], u)                                # (nx, Q)
-            S[:, :, i] += ((ts / d)[:, None] * f_q.T)
+            own = slice(n + i * nu, n + (i + 1) * nu)
+            # S(t) = A(t) B on the arc: A = [Phi, Psi, (t / xi_i) f] (nx, r), and
+            # B = [J_i; E_own; e_i] (r, nz) fixed, r = nx + nu + 1; the quadrature
+            # runs in A's r columns and B multiplies its sums once per arc
+            A = np.concatenate([Phi, Psi, ((ts / d)[:, None] * f_q.T)[:, :, None]],
+                               axis=2)                                   # (Q, nx, r)
+            r = nx + nu + 1
+            B = np.zeros((r, self.nz))
+            B[:nx] = J_i
+            B[nx:nx + nu, own] = np.eye(nu)
+            B[nx + nu, i] = 1.0
             out = sysm.curvature_many(ys[:nx], u, ls)                    # (nw*nw+nw, Q)
             Hw = out[:nw * nw].T.reshape(Q, nw, nw, order="F")
             g = out[nw * nw:].T                                          # (Q, nw)
             # [S; e_xi; E_u]^T M [S; e_xi; E_u] with M's blocks (the docstring)
-            own = slice(n + i * nu, n + (i + 1) * nu)
             Hxx, Hxu, Huu = Hw[:, :nx, :nx], Hw[:, :nx, nx:], Hw[:, nx:, nx:]
             # the sums over the nodes q and the state components a as matrix products
             # of (Q nx)-row blocks
-            S2 = S.reshape(Q * nx, -1)                                    # (Q nx, nz)
+            A2 = A.reshape(Q * nx, r)                                     # (Q nx, r)
             w3 = wq[:, None, None]
-            H += S2.T @ (w3 * (Hxx @ S)).reshape(Q * nx, -1)
-            cross = S2.T @ (w3 * Hxu).reshape(Q * nx, nu)                 # (nz, nu)
+            H += B.T @ (A2.T @ (w3 * (Hxx @ A)).reshape(Q * nx, r)) @ B
+            cross = B.T @ (A2.T @ (w3 * Hxu).reshape(Q * nx, nu))          # (nz, nu)
             H[:, own] += cross
             H[own, :] += cross.T
             H[own, own] += np.tensordot(wq, Huu, axes=1)
-            gx = (wq[:, None] * g[:, :nx]).reshape(-1) @ S2 / d             # (nz,)
+            gx = ((wq[:, None] * g[:, :nx]).reshape(-1) @ A2) @ B / d      # (nz,)
             gu = (wq @ g[:, nx:]) / d                                       # (nu,)
             H[i, :] += gx
             H[:, i] += gx
