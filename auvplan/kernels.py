@@ -317,6 +317,48 @@ class Domain(NamedTuple):
         return self.limit - abs(y[self.index])
 
 
+class Steps(NamedTuple):
+    """The accepted steps of one DOP853 integration as arrays: step k goes from
+    ``t_old[k]`` to ``t[k]``, and its interpolant is SciPy's
+    ``Dop853DenseOutput(t_old[k], t[k], y_old[k], F[k])``.
+
+    Attributes
+    ----------
+    t_old, t : ndarray, shape (S,)
+    y_old : ndarray, shape (S, n)
+    F : ndarray, shape (S, 7, n)
+        The dense output's coefficients.
+    """
+
+    t_old: np.ndarray
+    t: np.ndarray
+    y_old: np.ndarray
+    F: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int) -> "Steps":
+        return cls(np.zeros(0), np.zeros(0), np.zeros((0, n)), np.zeros((0, 7, n)))
+
+    @classmethod
+    def of(cls, dense, n: int) -> "Steps":
+        """From a list of SciPy ``Dop853DenseOutput`` (one per step, in order)."""
+        if not dense:
+            return cls.empty(n)
+        return cls(np.array([d.t_old for d in dense]), np.array([d.t for d in dense]),
+                   np.stack([d.y_old for d in dense]), np.stack([d.F for d in dense]))
+
+    @property
+    def count(self) -> int:
+        return len(self.t_old)
+
+    def interpolants(self) -> list:
+        """[(t_old, t, Dop853DenseOutput), ...], one per step."""
+        from scipy.integrate._ivp.rk import Dop853DenseOutput
+
+        return [(float(a), float(b), Dop853DenseOutput(a, b, y, F))
+                for a, b, y, F in zip(self.t_old, self.t, self.y_old, self.F)]
+
+
 class Integration(NamedTuple):
     """What one DOP853 integration from t = 0 gives (:func:`dop853_function`).
 
@@ -326,22 +368,23 @@ class Integration(NamedTuple):
         The state at ``t_bound``.
     samples : ndarray, shape (len(at), n)
         The state at the times ``at``, from the dense output (empty without them).
-    steps : list of (float, float, Dop853DenseOutput) or None
-        Every accepted step (t_old, t, its interpolant), with ``keep``.
+    steps : Steps or None
+        Every accepted step and its interpolant, with ``keep``.
     n_steps : int
         Accepted steps.
     """
 
     y: np.ndarray
     samples: np.ndarray
-    steps: list | None
+    steps: Steps | None
     n_steps: int
 
     @classmethod
     def standing(cls, y0, at=None, keep=False) -> "Integration":
         """The integration over no time: y0 at the end and at every sample."""
         n_at = 0 if at is None else len(at)
-        return cls(y0.copy(), np.repeat(y0[None], n_at, axis=0), [] if keep else None, 0)
+        return cls(y0.copy(), np.repeat(y0[None], n_at, axis=0),
+                   Steps.empty(len(y0)) if keep else None, 0)
 
 
 class IntegrationError(Exception):
@@ -387,7 +430,7 @@ def _reference_dop853(fun, y0, t_bound, rtol, atol, at=None, domain=None, keep=F
             raise IntegrationError("failed", f"integration failed: {message}")
         n_steps += 1
         if keep:
-            steps.append((t_old, solver.t, solver.dense_output()))
+            steps.append(solver.dense_output())
         if domain is not None and domain(solver.y) <= 0.0:
             raise IntegrationError("domain", "the state left the model's valid domain")
         if at is not None and k < len(at) and at[k] <= solver.t:
@@ -399,7 +442,7 @@ def _reference_dop853(fun, y0, t_bound, rtol, atol, at=None, domain=None, keep=F
         raise IntegrationError("non-finite", "integration failed: a non-finite state")
     n_at = 0 if at is None else len(at)
     out = np.vstack(samples) if samples else np.zeros((n_at, y.size))
-    return Integration(y, out, steps, n_steps)
+    return Integration(y, out, Steps.of(steps, y.size) if keep else None, n_steps)
 
 
 class _Dop853Compiled:
@@ -469,14 +512,9 @@ class _Dop853Compiled:
             raise IntegrationError(*self._CODES[code])
         n_steps = int(self._counts[0])
         steps = None
-        if keep:
-            from scipy.integrate._ivp.rk import Dop853DenseOutput
-
-            steps = []
-            for r in self._rec[: int(self._counts[1])]:
-                t_old, t = float(r[0]), float(r[1])
-                steps.append((t_old, t, Dop853DenseOutput(
-                    t_old, t, r[2:2 + n].copy(), r[2 + n:].reshape(7, n).copy())))
+        if keep:   # the records (t_old, t, y_old[n], F[7 n]), copied out of the buffer
+            r = self._rec[: int(self._counts[1])].copy()
+            steps = Steps(r[:, 0], r[:, 1], r[:, 2:2 + n], r[:, 2 + n:].reshape(-1, 7, n))
         return Integration(y_end, y_at, steps, n_steps)
 
 

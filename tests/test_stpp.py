@@ -115,12 +115,12 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
     err_c = np.abs(c.y - ref.y[:, -1]).max()
     err_s = np.abs(s.y - ref.y[:, -1]).max()
     assert err_c <= 2 * err_s + units and err_s <= 2 * err_c + units
-    assert abs(c.n_steps - s.n_steps) <= 1 and c.n_steps == len(c.steps)
+    assert abs(c.n_steps - s.n_steps) <= 1 and c.n_steps == c.steps.count
     err_at = np.abs(c.samples - ref.sol(at).T).max()
     assert err_at <= 2 * np.abs(s.samples - ref.sol(at).T).max() + units
     # every recorded step's interpolant, at its midpoint, against the reference
     dense = [max(np.abs(d(0.5 * (a + b)) - ref.sol(0.5 * (a + b))).max()
-                 for a, b, d in run.steps) for run in (c, s)]
+                 for a, b, d in run.steps.interpolants()) for run in (c, s)]
     assert dense[0] <= 2 * dense[1] + units
     # without a compiler: SciPy's own DOP853 steps it, the same numbers
     monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")

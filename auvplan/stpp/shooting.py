@@ -371,7 +371,7 @@ class Shooting:
                 path.append(path_value)
                 path_J.append(path_jac)
             if self.keep_dense:
-                self._dense[i] = (J_start, self._steps or [])
+                self._dense[i] = (J_start, self._steps)
             x = y[:nx]
             Phi = y[nx:nx + nx * nx].reshape((nx, nx), order="F")
             Psi = y[nx + nx * nx:].reshape((nx, nu), order="F")
@@ -536,10 +536,11 @@ class Shooting:
         for i in reversed(range(n)):
             if i in inner_at and w_inner is not None:     # a checkpoint after arc i
                 lam_end = lam_end + np.asarray(w_inner[inner_at[i]], float)
-            J_i, steps = self._dense.get(i, (None, []))
+            J_i, steps = self._dense.get(i, (None, None))
             d = float(xi[i])
             u = taus[i]
-            if d <= 0.0 or not steps:   # the limit xi -> 0: only the xi cross terms stay
+            if d <= 0.0 or steps is None or not steps.count:
+                # the limit xi -> 0: only the xi cross terms stay
                 x_i = self.trace[i][0]
                 g = curvature(x_i, u, lam_end)[nw * nw:]
                 S = J_i.copy()
@@ -550,7 +551,7 @@ class Shooting:
                 continue
             jumps = (self.path.fractions * d) if M else np.zeros(0)
             # quadrature on every forward step, cut at the path samples
-            edges = np.unique(np.concatenate([[0.0, d], [a for a, _, _ in steps], jumps]))
+            edges = np.unique(np.concatenate([[0.0, d], steps.t_old, jumps]))
             edges = edges[(edges >= 0.0) & (edges <= d)]
             a_, b_ = edges[:-1], edges[1:]
             keep = b_ > a_
@@ -687,20 +688,18 @@ class Shooting:
 
 
 class _Steps(NamedTuple):
-    """The accepted steps of one arc's integration as arrays (from its list of
-    (t_old, t, Dop853DenseOutput)), built once per arc for the Hessian's quadrature
-    nodes and its adjoint."""
+    """The accepted steps of one arc's integration with their lengths (from its
+    :class:`auvplan.kernels.Steps`), once per arc for the Hessian's quadrature nodes
+    and its adjoint."""
 
     t_old: np.ndarray   # (S,)
-    h: np.ndarray       # (S,)
+    h: np.ndarray       # (S,), t - t_old as Dop853DenseOutput's
     y_old: np.ndarray   # (S, n_y)
     F: np.ndarray       # (S, 7, n_y), Dop853DenseOutput's coefficients
 
     @classmethod
     def of(cls, steps) -> "_Steps":
-        dense = [d for _, _, d in steps]
-        return cls(np.array([d.t_old for d in dense]), np.array([d.h for d in dense]),
-                   np.stack([d.y_old for d in dense]), np.stack([d.F for d in dense]))
+        return cls(steps.t_old, steps.t - steps.t_old, steps.y_old, steps.F)
 
     def containing(self, t) -> np.ndarray:
         """Index of the step that contains each time t."""
