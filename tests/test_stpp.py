@@ -209,6 +209,12 @@ def test_segmentation_is_the_best_of_every_choice_of_cuts(pieces):
                for inner in itertools.combinations(range(1, 9), pieces - 1))
     assert cost == pytest.approx(best, rel=1e-12, abs=1e-12)
     assert d.sum() == pytest.approx(t[-1], rel=1e-14) and np.all(d > 0)
+    # one programme for several counts (a series' p = 1..6): each count's row is the
+    # segmentation alone, to the bit
+    table = ws.segmentations(t, tau, lo, hi, [4, pieces, 1])
+    assert set(table) == {1, pieces, 4}
+    np.testing.assert_array_equal(table[pieces][0], d)
+    assert table[pieces][2] == cost
 
 
 def test_long_grids_are_averaged_into_blocks_exactly_as_numpy_averages():

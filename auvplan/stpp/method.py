@@ -874,9 +874,10 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
         case.order = [s[0] for s in final]
         push(case, final)
 
-    structures = {p: ws.segment_legs(nlp.time, nlp.control, problem.tau_min,
-                                     problem.tau_max, _arcs(problem, p), nlp_leg_ends(nlp))
-                  for p in todo}
+    # the NLP's switching structure in p + 1 pieces for every p, one dynamic programme
+    structures = ws.segment_legs_for(nlp.time, nlp.control, problem.tau_min,
+                                     problem.tau_max, {p: _arcs(problem, p) for p in todo},
+                                     nlp_leg_ends(nlp))
     # the starts of every p that do not depend on p - 1: the NLP's structure and its
     # bang-bang variant (the rest of the list is the splits of the plan of p - 1 when
     # it converges, the perturbed variants otherwise), and every start of a p that no

@@ -55,9 +55,23 @@ def segment(time, tau, lo, hi, pieces: int):
     cost : float
         The time-weighted squared error of the scaled approximation.
     """
+    return segmentations(time, tau, lo, hi, [pieces])[pieces]
+
+
+def segmentations(time, tau, lo, hi, counts) -> dict:
+    """:func:`segment` for several piece counts at once: one dynamic programme up to
+    the largest count, whose row for j pieces is the whole programme of a call with j
+    (the same numbers as one call per count, at the cost of the largest).
+
+    Returns
+    -------
+    dict
+        count -> (durations, thrusts, cost) as :func:`segment` returns them.
+    """
     time, tau = _blocks(np.asarray(time, float), np.asarray(tau, float))
     N = tau.shape[0]
-    pieces = int(min(pieces, N))
+    counts = sorted({int(c) for c in counts})
+    top = int(min(max(counts), N))
     w = np.diff(time)
     s = _scaled(tau, lo, hi)
     W = np.concatenate([[0.0], np.cumsum(w)])
@@ -71,22 +85,26 @@ def segment(time, tau, lo, hi, pieces: int):
     with np.errstate(invalid="ignore", divide="ignore"):
         C = S2[None, :] - S2[:, None] - np.sum(d1 * d1, axis=-1) / ww
     C = np.where(ww > 0, C, np.inf)
-    D = np.full((pieces + 1, N + 1), np.inf)
-    arg = np.zeros((pieces + 1, N + 1), dtype=int)
+    D = np.full((top + 1, N + 1), np.inf)
+    arg = np.zeros((top + 1, N + 1), dtype=int)
     D[0, 0] = 0.0
-    for j in range(1, pieces + 1):   # D[j, b] = min_a D[j-1, a] + C[a, b]
+    for j in range(1, top + 1):   # D[j, b] = min_a D[j-1, a] + C[a, b]
         total = D[j - 1][:, None] + C
         best = np.argmin(total, axis=0)
         D[j, j:] = total[best, np.arange(N + 1)][j:]
         arg[j, j:] = np.where(np.isfinite(D[j, j:]), best[j:], j - 1)
-    cuts = [N]
-    for j in range(pieces, 0, -1):
-        cuts.append(arg[j, cuts[-1]])
-    cuts = cuts[::-1]
-    durations = np.array([time[b] - time[a] for a, b in zip(cuts[:-1], cuts[1:])])
-    thrusts = np.array([np.average(tau[a:b], axis=0, weights=w[a:b])
-                        for a, b in zip(cuts[:-1], cuts[1:])])
-    return durations, np.clip(thrusts, lo, hi), float(D[pieces, N])
+    out = {}
+    for count in counts:
+        pieces = int(min(count, N))
+        cuts = [N]
+        for j in range(pieces, 0, -1):
+            cuts.append(arg[j, cuts[-1]])
+        cuts = cuts[::-1]
+        durations = np.array([time[b] - time[a] for a, b in zip(cuts[:-1], cuts[1:])])
+        thrusts = np.array([np.average(tau[a:b], axis=0, weights=w[a:b])
+                            for a, b in zip(cuts[:-1], cuts[1:])])
+        out[count] = (durations, np.clip(thrusts, lo, hi), float(D[pieces, N]))
+    return out
 
 
 def _leg_slices(time, arcs, ends):
@@ -106,9 +124,26 @@ def segment_legs(time, tau, lo, hi, arcs, ends):
     durations : ndarray, shape (sum(arcs),)
     thrusts : ndarray, shape (sum(arcs), n_u)
     """
-    parts = [segment(time[nodes], tau[nodes.start:nodes.stop - 1], lo, hi, arcs[l])[:2]
-             for l, (nodes, _) in enumerate(_leg_slices(time, arcs, ends))]
-    return (np.concatenate([d for d, _ in parts]), np.vstack([t for _, t in parts]))
+    return segment_legs_for(time, tau, lo, hi, {0: arcs}, ends)[0]
+
+
+def segment_legs_for(time, tau, lo, hi, arcs_of: dict, ends) -> dict:
+    """:func:`segment_legs` for several arc counts at once (key -> arcs per leg, e.g.
+    one per p of a series): each leg's dynamic programme once
+    (:func:`segmentations`).
+
+    Returns
+    -------
+    dict
+        key -> (durations, thrusts) as :func:`segment_legs` returns them.
+    """
+    legs = len(next(iter(arcs_of.values())))
+    tables = [segmentations(time[nodes], tau[nodes.start:nodes.stop - 1], lo, hi,
+                            [arcs[l] for arcs in arcs_of.values()])
+              for l, (nodes, _) in enumerate(_leg_slices(time, [1] * legs, ends))]
+    return {key: (np.concatenate([tables[l][arcs[l]][0] for l in range(legs)]),
+                  np.vstack([tables[l][arcs[l]][1] for l in range(legs)]))
+            for key, arcs in arcs_of.items()}
 
 
 def split_arcs_legs(durations, thrusts, time, tau, lo, hi, arcs, ends, count: int):
@@ -209,8 +244,8 @@ def split_arcs(durations, thrusts, time, tau, lo, hi) -> list:
             bare.append((0.0, i, 0.5, np.vstack([thrusts[i], thrusts[i]])))
             continue
         sub_t = np.concatenate([time[idx], [time[idx[-1] + 1]]])
-        _, _, one = segment(sub_t, tau[idx], lo, hi, 1)
-        d2, t2, two = segment(sub_t, tau[idx], lo, hi, 2)
+        both = segmentations(sub_t, tau[idx], lo, hi, [1, 2])
+        one, (d2, t2, two) = both[1][2], both[2]
         ranked.append((one - two, i, d2[0] / d2.sum(), t2))
     # the best gain first, ties (and the bare arcs, longest first) in arc order
     ranked.sort(key=lambda c: -c[0])
