@@ -53,6 +53,7 @@ class _StppProblem:
         self.b = float(getattr(problem, "energy_weight", 0.0))
         self.problem = problem
         self.time_row = time_row      # the final-time bounds as one more constraint row
+        self._history = []            # Ipopt's (inf_pr, inf_du) per iteration
 
     def objective(self, z):
         J = self.a * self.sh.final_time(z)
@@ -174,10 +175,10 @@ STALL_WINDOW = 10
 
 
 def search_stalled(history, feasible: float) -> bool:
-    """Whether a quasi-Newton search has stalled (docs/methods.md, "Continuation,
-    dominated starts and the Hessian"):
-    its last :data:`STALL_WINDOW` iterates are feasible and the smallest of their dual
-    infeasibilities is above half the smallest before them.
+    """Whether a quasi-Newton search has stalled: its last :data:`STALL_WINDOW`
+    iterates are feasible and the smallest of their dual infeasibilities is above half
+    the smallest before them (docs/methods.md, "Continuation, dominated starts and the
+    Hessian").
 
     Parameters
     ----------
@@ -379,11 +380,11 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
     point (:data:`auvplan.ipopt.WARM_START_OPTIONS`) Ipopt polishes the plan with the
     arcs integrated to ``rtol``, to ``tol``: with the exact Hessian where it applies
     (:func:`exact_applies`; at most :data:`POLISH_MAX_ITER` iterations, else again
-    with the limited-memory one, whose acceptable point is then kept). A limited-memory search at ``max_iter``, stalled
-    (:func:`search_stalled`) or stopped by a failed step
-    (:data:`QUASI_NEWTON_FAILURES`) goes on from its primal-dual point with the exact
-    Hessian where it applies; any other search that does not converge is the start's
-    outcome.
+    with the limited-memory one, whose acceptable point is then kept). A
+    limited-memory search at ``max_iter``, stalled (:func:`search_stalled`) or
+    stopped by a failed step (:data:`QUASI_NEWTON_FAILURES`) goes on from its
+    primal-dual point with the exact Hessian where it applies; any other search that
+    does not converge is the start's outcome.
 
     Parameters
     ----------
@@ -515,6 +516,7 @@ def solve_shooting(system: ArcSystem, x0, xT, lo, hi, switches: int, start,
             else:
                 out = go_on(obj, out, exact)
         capped = out.ipopt_status == "Maximum_Iterations_Exceeded"
+        # stopped by a failed step, or by the intermediate callback where it stalled
         failed = (out.ipopt_status in QUASI_NEWTON_FAILURES
                   or (out.ipopt_status == "User_Requested_Stop" and bool(phases[0].stalled)))
         stopped = out.ipopt_status
