@@ -109,17 +109,18 @@ def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nl
 
 def _first_stall(history, feasible=1e-5):
     """The iteration at which :func:`search_stalled` first stops ``history``, or None."""
-    return next((k for k in range(len(history)) if search_stalled(history[:k + 1], feasible)),
-                None)
+    return next((k for k in range(len(history))
+                 if search_stalled(history[:k + 1], feasible)), None)
 
 
 def test_a_search_is_stalled_when_feasible_and_no_longer_converging():
-    """docs/methods.md, "Continuation, dominated starts and the Hessian", on made-up (inf_pr, inf_du) histories: a
-    search converging linearly (du x 0.8 per iteration: halved every 3.1) never stalls;
-    one whose du stays at 5e-3 from iteration 12 on (the 180-degree turn's STPP_5 seen
-    on the suite) stalls STALL_WINDOW feasible iterations after its best; one that keeps
-    leaving the feasible set (inf_pr 1e-2 every 7th iteration) does not; nor does a
-    search before its first window is full."""
+    """docs/methods.md, "Continuation, dominated starts and the Hessian", on made-up
+    (inf_pr, inf_du) histories: a search converging linearly (du x 0.8 per
+    iteration: halved every 3.1) never stalls; one whose du stays at 5e-3 from
+    iteration 8 on (as the 180-degree turn's STPP_5 did from its 12th on the suite)
+    stalls STALL_WINDOW feasible iterations into the plateau; one that keeps leaving
+    the feasible set (inf_pr 1e-2 every 7th iteration) does not; nor does a search
+    before its first window is full."""
     W = STALL_WINDOW
     assert _first_stall([(1e-7, 0.8 ** k) for k in range(100)]) is None
     flat = [(1e-1 * 0.5 ** k, 0.5 ** k) for k in range(8)] + [(1e-6, 5e-3)] * 60
@@ -145,7 +146,8 @@ def test_a_stalled_search_is_continued_with_the_exact_hessian(paper_nlp100, monk
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = solve_shooting(*common, mission.stpp, problem=problem)
     assert free["iterations"] > 4 and "stalled" not in free["reason"]
-    monkeypatch.setattr(method, "search_stalled", lambda history, feasible: len(history) == 5)
+    monkeypatch.setattr(method, "search_stalled",
+                        lambda history, feasible: len(history) == 5)
     rec = solve_shooting(*common, mission.stpp, problem=problem)
     assert rec["status"] == "optimal"
     assert rec["search_iterations"] == 4
