@@ -865,7 +865,12 @@ def solve_series(mission: Mission, switches, settings: StppSettings | None = Non
                 continue
             case.submitted[name] = start
             case.records.pop(name, None)
-            queue.append(((case.p, 0 if name.startswith("from-p-1") else 1, rank, name),
+            # a p's splits of the previous plan first, best-ranked first; its other
+            # starts farthest from a solution first (perturbed variants, the
+            # bang-bang one, the NLP's structure: the long ones do not start last;
+            # docs/performance.md, "The order of the starts")
+            split = name.startswith("from-p-1")
+            queue.append(((case.p, 0 if split else 1, rank if split else -rank, name),
                           case, start))
         queue.sort(key=lambda q: q[0])
 
