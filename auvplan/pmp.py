@@ -175,10 +175,10 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
                   atol=result.options.get("atol", 1e-12))
     sh._evaluate(sh.join(d, u))
     lam = -np.asarray(result.terminal_multipliers, float)
-    lams = []
-    for x_end, Phi in reversed(sh.trace):          # lambda at the end of each piece
+    lams = [lam]                                   # lambda at the end of each piece,
+    for x_end, Phi in reversed(sh.trace[1:]):      # carried back over the later ones
+        lam = Phi.T @ lam                          # (the first piece's Phi: not needed)
         lams.append(lam)
-        lam = Phi.T @ lam
     lams = np.array(lams[::-1])
     xs = np.array([x for x, _ in sh.trace])                     # states at piece ends
     t_end = np.cumsum(d)

@@ -11,7 +11,8 @@ from auvplan.cli import cli
 from auvplan.config import StppSettings, load_mission, with_overrides
 from auvplan.problem import Problem
 from auvplan.stpp.method import auv_system, solve_shooting, solve_stpp, split_name
-from auvplan.stpp.shooting import ArcSystem, InvalidPoint, Shooting
+from auvplan.stpp.shooting import (SENSITIVITY_ATOL_FACTOR, ArcSystem, InvalidPoint,
+                                   Shooting)
 from auvplan.stpp import warmstart as ws
 
 #: docs/model.md section 5: the paper's N = 4000 optimum, the best known value of the
@@ -47,6 +48,41 @@ def test_sensitivity_jacobian_matches_finite_differences(ramp):
     scale = np.abs(J).max(axis=0)            # per column: durations and thrusts differ
     np.testing.assert_allclose(J, J_fd, rtol=1e-6, atol=1e-6 * scale.max())
     assert np.all(np.abs(J - J_fd) <= 1e-6 * scale + 1e-9)
+
+
+@pytest.mark.parametrize("T, rtol", [(5.0, 1e-8), (20.0, 1e-11), (56.0, 1e-8)])
+def test_the_leading_arc_without_phi_is_as_accurate_as_the_full_variational_arc(T, rtol):
+    """The first arc (its start moves with no unknown) is integrated without Phi
+    (auvplan/stpp/shooting.py; docs/performance.md, "The first arc without its
+    transition matrix"): on arcs of the paper vehicle its state and Psi are as close
+    to an rtol 1e-13 reference as those of the full variational equations (x, Phi,
+    Psi) in tolerance units (at most 8 x their error plus rtol |y|; measured 0.06 to
+    0.8 x here, up to 5.3 x on Psi of other arcs), in as many steps within 15 %
+    (measured: 0 to 8 % more), and its duration column is f at the arc's end."""
+    problem = Problem.from_mission(load_mission())
+    system = auv_system(problem)
+    atol = rtol / 10
+    sh = Shooting(system, problem.chi0, switches=0, rtol=rtol, atol=atol)
+    u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
+    sh.keep_dense = True
+    value = sh.evaluate(sh.join([T], [u]))
+    leading = sh._dense[0][1]
+    assert leading.y_old.shape[1] == 12 + 12 * 6      # no Phi integrated
+    assert sh.trace[0][1] is None
+    y0 = _variational_start(problem, 6)
+    tol = np.full(y0.size, atol * SENSITIVITY_ATOL_FACTOR)
+    tol[:12] = atol
+    full = system.integrate_arc(u, y0, T, rtol, tol, keep=True)
+    ref = system.integrate_arc(u, y0, T, 1e-13, tol * 1e-3).y
+    x_ref, Psi_ref = ref[:12], ref[12 + 144:].reshape((12, 6), order="F")
+    x_full, Psi_full = full.y[:12], full.y[12 + 144:].reshape((12, 6), order="F")
+    Psi = value.jacobian[:, 1:]
+    for got, fl, rf in ((value.final_state, x_full, x_ref), (Psi, Psi_full, Psi_ref)):
+        assert (np.abs(got - rf).max()
+                <= 8 * np.abs(fl - rf).max() + rtol * np.abs(rf).max())
+    np.testing.assert_allclose(value.jacobian[:, 0], system.f(value.final_state, u),
+                               rtol=1e-12, atol=1e-14)
+    assert abs(leading.count - full.steps.count) <= 0.15 * full.steps.count
 
 
 def test_minimum_time_double_integrator():

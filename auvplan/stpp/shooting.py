@@ -19,6 +19,10 @@ with A = dF/dx and B = dF/du from CasADi (one symbolic differentiation of the mo
 final state follows by the chain rule: J <- Phi J, then the arc's own columns get Psi
 (thrust) and F(x_end, tau^i) (duration). One integration gives the final state and
 its Jacobian; :class:`Shooting` caches it, since Ipopt asks for them separately.
+An arc whose initial state no unknown moves (the first, J_0 = 0, without an initial
+ramp) needs no Phi: it is integrated with x and Psi alone, 12 + 72 instead of
+12 + 144 + 72 components (docs/performance.md, "The first arc without its transition
+matrix").
 
 State limits (docs/methods.md, "State limits") are sampled: with ``path`` set, the
 limited components are also returned at M interior points t = s_m xi_i,
@@ -145,12 +149,17 @@ class ArcSystem:
         self._ramp = ca.Function("ramp", [yr, ca.vertcat(ua, u, inv_S), t], [ca.densify(
             ca.vertcat(fr, ca.vec(Ar @ Phi), ca.vec(Ar @ Psi + (1 - s) * Br),
                        ca.vec(Ar @ Psib + s * Br)))])
+        # the same without Phi, for an arc from a state no unknown moves (J_i = 0)
+        self._leading = ca.Function("arc_leading", [ca.vertcat(x, ca.vec(Psi)), u, t],
+                                    [ca.densify(ca.vertcat(f, ca.vec(A @ Psi + B)))])
         self._f = ca.Function("f", [x, u], [ca.densify(f)])
         self._f_call = fast_function(self._f)
         self._f_grid = grid_function(self._f)
         #: ``integrate(p, y0, duration, rtol, atol, at, domain, keep)`` of the arcs' and
         #: the ramps' variational equations (:func:`auvplan.kernels.dop853_function`)
         self.integrate_arc = dop853_function(self._arc)
+        #: the same for y = (x, vec(Psi)): an arc whose transition matrix is not needed
+        self.integrate_leading_arc = dop853_function(self._leading)
         self.integrate_ramp = dop853_function(self._ramp)
         self.rhs = rhs or (lambda xx, uu: np.asarray(self._f(xx, uu)).ravel())
         self.domain = domain
@@ -293,10 +302,11 @@ class Shooting:
 
     def _integrate(self, integrate, p, y0, duration, at=None):
         """y(duration) of the variational equations ``integrate`` (an
-        :attr:`ArcSystem.integrate_arc` or ``integrate_ramp``) with parameters p from
-        y(0) = y0; with ``at`` (increasing times in (0, duration)) also y at those
-        times from the dense output: (y_end, (len(at), y.size)). With
-        :attr:`keep_dense` the steps' interpolants are left in ``self._steps``."""
+        :attr:`ArcSystem.integrate_arc`, ``integrate_leading_arc`` or
+        ``integrate_ramp``) with parameters p from y(0) = y0; with ``at`` (increasing
+        times in (0, duration)) also y at those times from the dense output: (y_end,
+        (len(at), y.size)). With :attr:`keep_dense` the steps' interpolants are left in
+        ``self._steps``."""
         # step control led by the state: the sensitivities ride on the same steps with
         # an absolute tolerance SENSITIVITY_ATOL_FACTOR times looser (measured with the
         # defaults: 40 instead of 55 steps on a 5.5 s arc, state and sensitivities
@@ -347,7 +357,9 @@ class Shooting:
         variable = self.initial is not None
         self.integrations += 1
         self._dense = {}
-        self.trace = []  # (state at the end, transition matrix) of each constant arc
+        # (state at the end, transition matrix or None where not integrated: a leading
+        # arc) of each constant arc
+        self.trace = []
         x = self.x0.copy()
         J = np.zeros((nx, self.nz))
         eye = np.eye(nx).ravel(order="F")
@@ -357,25 +369,31 @@ class Shooting:
             x, J = self._ramp(x, J, self.initial, taus[0], S[0], None, 0,
                               self.nz - self.n_ramps, path, path_J)
         for i in range(n):
-            # constant arc i
-            y0 = np.concatenate([x, eye, np.zeros(nx * nu)])
+            # constant arc i; from a state that no unknown moves (J_i = 0: the first
+            # arc without an initial ramp) without Phi, which would multiply zeros
+            leading = not J.any()
+            if leading:
+                y0 = np.concatenate([x, np.zeros(nx * nu)])
+                integrate = sysm.integrate_leading_arc
+            else:
+                y0 = np.concatenate([x, eye, np.zeros(nx * nu)])
+                integrate = sysm.integrate_arc
             J_start = J.copy()
             self._steps = None
             if self.path is None:
-                y = self._integrate(sysm.integrate_arc, taus[i], y0, xi[i])
+                y = self._integrate(integrate, taus[i], y0, xi[i])
             else:
                 s = self.path.fractions
-                y, ys = self._integrate(sysm.integrate_arc, taus[i], y0, xi[i],
-                                        at=s * xi[i])
+                y, ys = self._integrate(integrate, taus[i], y0, xi[i], at=s * xi[i])
                 path_value, path_jac = self._path_rows(ys, s, J, i, taus[i])
                 path.append(path_value)
                 path_J.append(path_jac)
             if self.keep_dense:
                 self._dense[i] = (J_start, self._steps)
             x = y[:nx]
-            Phi = y[nx:nx + nx * nx].reshape((nx, nx), order="F")
-            Psi = y[nx + nx * nx:].reshape((nx, nu), order="F")
-            J = Phi @ J
+            Phi = None if leading else y[nx:nx + nx * nx].reshape((nx, nx), order="F")
+            Psi = y[y.size - nx * nu:].reshape((nx, nu), order="F")
+            J = J.copy() if leading else Phi @ J
             J[:, n + i * nu:n + (i + 1) * nu] += Psi
             J[:, i] += sysm.f(x, taus[i])      # d x_end / d xi_i = F(x_end, tau^i)
             self.trace.append((x.copy(), Phi))
@@ -459,16 +477,21 @@ class Shooting:
 
     def _path_rows(self, ys, s, J_start, i, tau):
         """Values and Jacobian rows of the path samples of constant arc i from the dense
-        states ys (M, 12 + 144 + 72) at t = s xi_i (module docstring)."""
+        states ys (M, 12 + 144 + 72, or 12 + 72 on a leading arc) at t = s xi_i (module
+        docstring)."""
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         comps = self.path.components
+        leading = ys.shape[1] == nx + nx * nu      # no Phi: J_start is zero
         values, rows = [], []
         for m in range(len(s)):
             x_m = ys[m, :nx]
-            Phi = ys[m, nx:nx + nx * nx].reshape((nx, nx), order="F")
-            Psi = ys[m, nx + nx * nx:].reshape((nx, nu), order="F")
-            Jm = Phi @ J_start
+            Psi = ys[m, ys.shape[1] - nx * nu:].reshape((nx, nu), order="F")
+            if leading:
+                Jm = np.zeros_like(J_start)
+            else:
+                Phi = ys[m, nx:nx + nx * nx].reshape((nx, nx), order="F")
+                Jm = Phi @ J_start
             Jm[:, n + i * nu:n + (i + 1) * nu] += Psi
             Jm[:, i] += s[m] * sysm.f(x_m, tau)
             values.append(x_m[comps])
@@ -561,22 +584,25 @@ class Shooting:
             table = _Steps.of(steps)
             ys = table.at(ts)                                      # (n_y, Q)
             Q = len(ts)
-            Phi = ys[nx:nx + nx * nx].T.reshape(Q, nx, nx, order="F")   # (Q, nx, nx)
+            # a leading arc (J_i = 0) was integrated without Phi: no Phi columns
+            k = 0 if ys.shape[0] == nx + nx * nu else nx
+            Phi = ys[nx:nx + k * nx].T.reshape(Q, nx, k, order="F")     # (Q, nx, k)
             ls, lam_start = self._adjoint(table, u, lam_end, a_, b_, ts, jumps,
                                           w_path[i] if M else None)
-            Psi = ys[nx + nx * nx:].T.reshape(Q, nx, nu, order="F")
+            Psi = ys[nx + k * nx:].T.reshape(Q, nx, nu, order="F")
             f_q = sysm.f_many(ys[:nx], u)                                # (nx, Q)
             own = slice(n + i * nu, n + (i + 1) * nu)
             # S(t) = A(t) B on the arc: A = [Phi, Psi, (t / xi_i) f] (nx, r), and
-            # B = [J_i; E_own; e_i] (r, nz) fixed, r = nx + nu + 1; the quadrature
+            # B = [J_i; E_own; e_i] (r, nz) fixed, r = k + nu + 1; the quadrature
             # runs in A's r columns and B multiplies its sums once per arc
             A = np.concatenate([Phi, Psi, ((ts / d)[:, None] * f_q.T)[:, :, None]],
                                axis=2)                                   # (Q, nx, r)
-            r = nx + nu + 1
+            r = k + nu + 1
             B = np.zeros((r, self.nz))
-            B[:nx] = J_i
-            B[nx:nx + nu, own] = np.eye(nu)
-            B[nx + nu, i] = 1.0
+            if k:
+                B[:k] = J_i
+            B[k:k + nu, own] = np.eye(nu)
+            B[k + nu, i] = 1.0
             out = sysm.curvature_many(ys[:nx], u, ls)                    # (nw*nw+nw, Q)
             Hw = out[:nw * nw].T.reshape(Q, nw, nw, order="F")
             g = out[nw * nw:].T                                          # (Q, nw)
