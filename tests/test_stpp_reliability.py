@@ -208,8 +208,10 @@ def test_the_polish_takes_newton_steps_from_the_search(paper_nlp100):
     """docs/methods.md, "Search and polish": the polish at rtol is Newton's (the exact
     Hessian) from the search's primal-dual point, so the plan is the KKT point next to
     the search's whatever the polish's rtol: T at rtol 1e-10 and 1e-11 (atol scaled)
-    within 1e-9 relative, each in a few iterations after the search; and with tol
-    1e-13, which arcs integrated to 1e-11 do not allow, the record says the exact
+    within 1e-9 relative, each in a few iterations after the search (optimal at the
+    default 1e-11; at 1e-10 the arcs' error is about tol 1e-9 itself, and the polish
+    ends optimal or at the acceptable level, saying so, as rounding decides); and with
+    tol 1e-13, which arcs integrated to 1e-11 do not allow, the record says the exact
     Hessian stopped at Ipopt's acceptable level."""
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     st = mission.stpp
@@ -218,7 +220,11 @@ def test_the_polish_takes_newton_steps_from_the_search(paper_nlp100):
         out[rtol] = solve_shooting(*common, with_overrides(
             st, rtol=rtol, atol=st.atol * rtol / st.rtol), problem=problem)
         rec = out[rtol]
-        assert rec["status"] == "optimal" and rec["reason"] == ""
+        if rtol == st.rtol or rec["status"] == "optimal":
+            assert rec["status"] == "optimal" and rec["reason"] == ""
+        else:
+            assert rec["status"] == "acceptable"
+            assert rec["reason"].endswith("tol not reached with the exact Hessian")
         assert 0 < rec["iterations"] - rec["search_iterations"] <= POLISH_MAX_ITER
     assert out[1e-10]["final_time"] == pytest.approx(out[1e-11]["final_time"], rel=1e-9)
     tight = solve_shooting(*common, with_overrides(st, tol=1e-13), problem=problem)

@@ -321,6 +321,11 @@ def ipopt_options(settings: StppSettings, search: bool = False, exact: bool = Fa
         # a longer quasi-Newton memory than Ipopt's 6 pairs: z has at most a few dozen
         # entries (measured over the suite: iterations -8 %, starts at the cap 17 -> 8)
         opts["limited_memory_max_history"] = LBFGS_HISTORY
+        # the low-rank Hessian as extra rows of one augmented system, factorised once,
+        # instead of Sherman-Morrison's 2 x LBFGS_HISTORY back-solves per factorisation:
+        # Ipopt's own time 2.5 -> 1.1 ms per iteration, the same algorithm
+        # (docs/performance.md, "The quasi-Newton Hessian as an extended system")
+        opts["limited_memory_aug_solver"] = "extended"
     return opts
 
 
