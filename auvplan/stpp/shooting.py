@@ -357,8 +357,8 @@ class Shooting:
         variable = self.initial is not None
         self.integrations += 1
         self._dense = {}
-        # (state at the end, transition matrix or None where not integrated: a leading
-        # arc) of each constant arc
+        # (state at the end, transition matrix) of each constant arc; None for the
+        # first where it is integrated without (a leading arc)
         self.trace = []
         x = self.x0.copy()
         J = np.zeros((nx, self.nz))
@@ -369,9 +369,10 @@ class Shooting:
             x, J = self._ramp(x, J, self.initial, taus[0], S[0], None, 0,
                               self.nz - self.n_ramps, path, path_J)
         for i in range(n):
-            # constant arc i; from a state that no unknown moves (J_i = 0: the first
-            # arc without an initial ramp) without Phi, which would multiply zeros
-            leading = not J.any()
+            # constant arc i; the first, from a state that no unknown moves (J_0 = 0:
+            # no initial ramp), without Phi, which would multiply zeros (the later
+            # arcs keep theirs: Shooting.trace gives every one after the first)
+            leading = i == 0 and not J.any()
             if leading:
                 y0 = np.concatenate([x, np.zeros(nx * nu)])
                 integrate = sysm.integrate_leading_arc
