@@ -197,6 +197,16 @@ def _worker(args):
     return mission_cases(*args, inner_jobs=1)  # missions in parallel: one process each
 
 
+def _complete(mission, switches, outdir) -> bool:
+    """Whether every case of a mission has a reusable result in ``outdir`` (its NLP
+    and every STPP_p; ``--resume``)."""
+    outdir = Path(outdir)
+    cases = [(outdir / f"{mission.name}-nlp.h5", "nlp")] + [
+        (outdir / f"{mission.name}-stpp{p}.h5", p) for p in switches]
+    return all(_reusable(path, case_hash(mission, case)) is not None
+               for path, case in cases)
+
+
 def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
               progress=None):
     """Run every mission's cases; returns all summary rows (missions in order).
@@ -226,11 +236,21 @@ def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
         with Client(scheduler) as client:
             futures = client.map(_worker, tasks, pure=False)
             results = client.gather(futures)
-    elif jobs > 1 and len(tasks) > 1:
-        results = map_forked(_worker, tasks, jobs)
     else:
+        # with --resume a mission whose every case is reusable takes no process, and
+        # a single mission left to solve runs here with its own workers for the
+        # starts (not one process of a pool that has nothing else to do)
+        pending = [i for i, t in enumerate(tasks)
+                   if not (resume and _complete(t[0], switches, outdir))]
+        solved = {}
+        if jobs > 1 and len(pending) > 1:
+            solved = dict(zip(pending, map_forked(_worker, [tasks[i] for i in pending],
+                                                  jobs)))
         results = []
         for i, t in enumerate(tasks, 1):
+            if i - 1 in solved:
+                results.append(solved[i - 1])
+                continue
             say = None if progress is None else (
                 lambda msg, i=i: progress(f"[mission {i}/{len(tasks)}] {msg}"))
             results.append(mission_cases(*t, progress=say))

@@ -324,6 +324,31 @@ def test_sweep_resume_solves_only_what_is_missing(sweeps):
     assert all(after[k] == v for k, v in before.items())
 
 
+def test_a_resumed_sweep_gives_the_one_mission_left_its_own_workers(sweeps, monkeypatch):
+    """``sweep --jobs 2 --resume`` with one mission complete: that one takes no process,
+    and the other is solved in this process with its own workers for the starts
+    (inner_jobs None), not as one process of a pool; the rows are the serial sweep's."""
+    from auvplan import sweep as sw
+    from auvplan.config import load_mission
+
+    tmp, missions, serial, _ = sweeps
+    out = tmp / "a"
+    (out / "m-paper-stpp2.h5").unlink()
+    calls, real = [], sw.mission_cases
+
+    def recorded(mission, *args, inner_jobs=None, **kw):
+        calls.append((mission.name, inner_jobs))
+        return real(mission, *args, inner_jobs=inner_jobs, **kw)
+
+    monkeypatch.setattr(sw, "mission_cases", recorded)
+    rows = sw.run_sweep([load_mission(m) for m in missions], [1, 2], out, jobs=2,
+                        resume=True)
+    assert calls == [("m-survey", None), ("m-paper", None)]
+    assert [r["message"] for r in rows].count("reused") == 5
+    key = lambda r: (r["mission"], str(r["p"]), r["final_time"], r["status"])
+    assert [key(r) for r in rows] == [key(json.loads(l)) for l in serial.stdout.splitlines()]
+
+
 def test_sweep_with_a_failing_case_finishes_the_others(tmp_path):
     missions = _sweep_missions(tmp_path)
     bad = yaml.safe_load(Path(missions[0]).read_text())
