@@ -351,6 +351,30 @@ class Steps(NamedTuple):
     def count(self) -> int:
         return len(self.t_old)
 
+    @property
+    def h(self) -> np.ndarray:
+        """The step lengths t - t_old, (S,), as Dop853DenseOutput's."""
+        return self.t - self.t_old
+
+    def containing(self, t) -> np.ndarray:
+        """Index of the step that contains each time t."""
+        k = np.searchsorted(self.t_old, t, side="right") - 1
+        return np.clip(k, 0, len(self.t_old) - 1)
+
+    def at(self, ts) -> np.ndarray:
+        """y at the times ts, all at once: SciPy's Dop853DenseOutput formula,
+        vectorised over the times; (n, len(ts))."""
+        k = self.containing(ts)
+        x = (ts - self.t_old[k]) / self.h[k]
+        # SciPy's nested form y_old + x (F_0 + (1 - x) (F_1 + x (F_2 + ...))) as the
+        # sum of F_j times its product of the factors x, 1 - x, x, ... (j + 1 of them)
+        n = self.F.shape[1]
+        factors = np.where((np.arange(n) % 2 == 0)[None, :], x[:, None], 1.0 - x[:, None])
+        basis = np.cumprod(factors, axis=1)                        # (Q, 7)
+        y = np.einsum("qj,qjn->nq", basis, self.F[k])
+        y += self.y_old[k].T
+        return y
+
     def interpolants(self) -> list:
         """[(t_old, t, Dop853DenseOutput), ...], one per step."""
         from scipy.integrate._ivp.rk import Dop853DenseOutput

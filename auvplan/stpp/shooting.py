@@ -476,6 +476,12 @@ class Shooting:
             rows.append(Jm[comps])
         return np.concatenate(values), np.vstack(rows)
 
+    def _transition_columns(self, n_y: int) -> int:
+        """The columns of Phi in a constant arc's variational state of n_y components:
+        nx, or 0 on a leading arc (integrated without Phi, :meth:`_evaluate`)."""
+        nx, nu = self.system.nx, self.system.nu
+        return 0 if n_y == nx + nx * nu else nx
+
     def _path_rows(self, ys, s, J_start, i, tau):
         """Values and Jacobian rows of the path samples of constant arc i from the dense
         states ys (M, 12 + 144 + 72, or 12 + 72 on a leading arc) at t = s xi_i (module
@@ -483,16 +489,16 @@ class Shooting:
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         comps = self.path.components
-        leading = ys.shape[1] == nx + nx * nu      # no Phi: J_start is zero
+        k = self._transition_columns(ys.shape[1])   # 0: no Phi, J_start is zero
         values, rows = [], []
         for m in range(len(s)):
             x_m = ys[m, :nx]
-            Psi = ys[m, ys.shape[1] - nx * nu:].reshape((nx, nu), order="F")
-            if leading:
-                Jm = np.zeros_like(J_start)
-            else:
+            Psi = ys[m, nx + k * nx:].reshape((nx, nu), order="F")
+            if k:
                 Phi = ys[m, nx:nx + nx * nx].reshape((nx, nx), order="F")
                 Jm = Phi @ J_start
+            else:
+                Jm = np.zeros_like(J_start)
             Jm[:, n + i * nu:n + (i + 1) * nu] += Psi
             Jm[:, i] += s[m] * sysm.f(x_m, tau)
             values.append(x_m[comps])
@@ -582,13 +588,12 @@ class Shooting:
             a_, b_ = a_[keep], b_[keep]
             ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
             wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
-            table = _Steps.of(steps)
-            ys = table.at(ts)                                      # (n_y, Q)
+            ys = steps.at(ts)                                      # (n_y, Q)
             Q = len(ts)
             # a leading arc (J_i = 0) was integrated without Phi: no Phi columns
-            k = 0 if ys.shape[0] == nx + nx * nu else nx
+            k = self._transition_columns(ys.shape[0])
             Phi = ys[nx:nx + k * nx].T.reshape(Q, nx, k, order="F")     # (Q, nx, k)
-            ls, lam_start = self._adjoint(table, u, lam_end, a_, b_, ts, jumps,
+            ls, lam_start = self._adjoint(steps, u, lam_end, a_, b_, ts, jumps,
                                           w_path[i] if M else None)
             Psi = ys[nx + k * nx:].T.reshape(Q, nx, nu, order="F")
             f_q = sysm.f_many(ys[:nx], u)                                # (nx, Q)
@@ -634,7 +639,7 @@ class Shooting:
 
     def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps_t, w_samples):
         """The adjoint lambda' = -f_x^T lambda of one constant arc (``steps``, its
-        :class:`_Steps`), backward from lambda_end over the quadrature's pieces
+        :class:`auvplan.kernels.Steps`), backward from lambda_end over the quadrature's pieces
         [lo_k, hi_k] (forward steps cut at the path samples), each piece a DOP853
         integration on its forward step's interpolant of x, all in one call
         (:meth:`auvplan.kernels._Dop853Compiled.chain`), jumping by a sample's weights
@@ -712,40 +717,6 @@ class Shooting:
         if flight is None:
             raise InvalidPoint("re-integration failed")
         return flight.time, flight.state, flight.control
-
-
-class _Steps(NamedTuple):
-    """The accepted steps of one arc's integration with their lengths (from its
-    :class:`auvplan.kernels.Steps`), once per arc for the Hessian's quadrature nodes
-    and its adjoint."""
-
-    t_old: np.ndarray   # (S,)
-    h: np.ndarray       # (S,), t - t_old as Dop853DenseOutput's
-    y_old: np.ndarray   # (S, n_y)
-    F: np.ndarray       # (S, 7, n_y), Dop853DenseOutput's coefficients
-
-    @classmethod
-    def of(cls, steps) -> "_Steps":
-        return cls(steps.t_old, steps.t - steps.t_old, steps.y_old, steps.F)
-
-    def containing(self, t) -> np.ndarray:
-        """Index of the step that contains each time t."""
-        k = np.searchsorted(self.t_old, t, side="right") - 1
-        return np.clip(k, 0, len(self.t_old) - 1)
-
-    def at(self, ts) -> np.ndarray:
-        """y at the times ts, all at once: SciPy's Dop853DenseOutput formula,
-        vectorised over the times; (n_y, len(ts))."""
-        k = self.containing(ts)
-        x = (ts - self.t_old[k]) / self.h[k]
-        # SciPy's nested form y_old + x (F_0 + (1 - x) (F_1 + x (F_2 + ...))) as the
-        # sum of F_j times its product of the factors x, 1 - x, x, ... (j + 1 of them)
-        n = self.F.shape[1]
-        factors = np.where((np.arange(n) % 2 == 0)[None, :], x[:, None], 1.0 - x[:, None])
-        basis = np.cumprod(factors, axis=1)                        # (Q, 7)
-        y = np.einsum("qj,qjn->nq", basis, self.F[k])
-        y += self.y_old[k].T
-        return y
 
 
 def pitch_domain(margin: float = 1e-2) -> Domain:

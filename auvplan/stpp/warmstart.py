@@ -137,10 +137,11 @@ def segment_legs_for(time, tau, lo, hi, arcs_of: dict, ends) -> dict:
     dict
         key -> (durations, thrusts) as :func:`segment_legs` returns them.
     """
-    legs = len(next(iter(arcs_of.values())))
+    some = next(iter(arcs_of.values()))     # the legs' node slices do not depend on it
+    legs = len(some)
     tables = [segmentations(time[nodes], tau[nodes.start:nodes.stop - 1], lo, hi,
                             [arcs[l] for arcs in arcs_of.values()])
-              for l, (nodes, _) in enumerate(_leg_slices(time, [1] * legs, ends))]
+              for l, (nodes, _) in enumerate(_leg_slices(time, some, ends))]
     return {key: (np.concatenate([tables[l][arcs[l]][0] for l in range(legs)]),
                   np.vstack([tables[l][arcs[l]][1] for l in range(legs)]))
             for key, arcs in arcs_of.items()}
