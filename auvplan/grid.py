@@ -30,7 +30,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import eigh
 
 from .problem import body_thrust_range
 
@@ -129,8 +128,13 @@ def stiffness(problem) -> Stiffness:
                         np.maximum(np.abs(problem.chi0[6:12]), np.abs(problem.chiT[6:12])))
     quad = np.where(c2 > 0, 2.0 * c2 * np.where(np.isfinite(speeds), speeds, 0.0), 0.0)
 
+    # the largest lambda of D x = lambda M x: with M = L L^T, of L^-1 D L^-T (LAPACK's
+    # sygv does the same; numpy's, so that planning an NLP does not import SciPy)
+    L_inv = np.linalg.inv(np.linalg.cholesky(0.5 * (M + M.T)))
+
     def largest(d):
-        return float(max(eigh(np.diag(d), 0.5 * (M + M.T), eigvals_only=True).max(), 0.0))
+        A = L_inv @ np.diag(d) @ L_inv.T
+        return float(max(np.linalg.eigvalsh(0.5 * (A + A.T)).max(), 0.0))
 
     # a thruster lag u' = (c - u) / T_c is a mode of rate 1 / T_c (docs/model.md s. 2b)
     tc = np.asarray(getattr(v, "time_constant", np.zeros(1)), float)

@@ -136,6 +136,22 @@ def _installed_version(dists) -> str:
     return "unavailable"
 
 
+def _ipopt_version() -> str:
+    """The version of the Ipopt that solves: the C library's own (``GetIpoptVersion``),
+    or cyipopt's where Ipopt is called through it; "unavailable" if neither loads."""
+    from . import ipopt_c
+
+    try:
+        found = ipopt_c.version()
+        if found is None:
+            import cyipopt
+
+            found = cyipopt.IPOPT_VERSION
+        return ".".join(map(str, found))
+    except Exception:
+        return "unavailable"
+
+
 def provenance(result) -> dict:
     """Versions, command line, time, host and input hashes, as root attributes."""
     import platform
@@ -145,12 +161,7 @@ def provenance(result) -> dict:
                 "hdf5_version": h5py.version.hdf5_version, "h5py_version": h5py.__version__}
     for mod, dists in _DISTRIBUTIONS.items():
         versions[f"{mod}_version"] = _installed_version(dists)
-    try:
-        import cyipopt
-
-        versions["ipopt_version"] = ".".join(map(str, cyipopt.IPOPT_VERSION))
-    except Exception:
-        versions["ipopt_version"] = "unavailable"
+    versions["ipopt_version"] = _ipopt_version()
     versions.update({
         "command": " ".join(sys.argv),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),

@@ -56,30 +56,75 @@ _EVAL_JAC_G = ctypes.CFUNCTYPE(_B, _I, _P, _B, _I, _I, _P, _P, _P, _P)
 _EVAL_H = ctypes.CFUNCTYPE(_B, _I, _P, _B, _D, _I, _P, _B, _I, _P, _P, _P, _P)
 _INTERMEDIATE = ctypes.CFUNCTYPE(_B, _I, _I, _D, _D, _D, _D, _D, _D, _D, _D, _I, _P)
 _LIB = []
+_VERSION = []   # (major, minor, release) of the loaded library
 
 
-def _check_version(path: str):
-    """The Ipopt version of ``path`` (cyipopt's ``IPOPT_VERSION``, the library of the
-    same wheel; a library given by ``AUVPLAN_IPOPT_LIBRARY``: the version in its file
-    name) against :data:`MIN_VERSION`, with a one-line error."""
-    version = None
-    try:  # cyipopt's extension also loads the library's dependencies (MUMPS, BLAS)
-        import cyipopt
+def _version_in_name(path: str):
+    """The Ipopt version in a library's file name (``libipopt.so.3.14.11``), or None."""
+    found = re.search(r"\.so\.(\d+)\.(\d+)(?:\.(\d+))?$|(\d+)\.(\d+)\.(\d+)\.dylib$", path)
+    return tuple(int(v) for v in found.groups() if v) if found else None
 
-        version = tuple(getattr(cyipopt, "IPOPT_VERSION", ()) or ()) or None
-    except ImportError:
-        pass
-    if os.environ.get("AUVPLAN_IPOPT_LIBRARY") or version is None:
-        found = re.search(r"\.so\.(\d+)\.(\d+)(?:\.(\d+))?$|(\d+)\.(\d+)\.(\d+)\.dylib$", path)
-        version = tuple(int(v) for v in found.groups() if v) if found else None
+
+def _refuse(path: str, version):
+    """A one-line error for a library these prototypes do not fit (or cannot tell)."""
+    need = ".".join(map(str, MIN_VERSION))
     if version is None:
         raise SolverError(f"cannot tell the Ipopt version of {path}; auvplan's C binding "
-                          f"needs Ipopt >= {'.'.join(map(str, MIN_VERSION))} (set "
-                          "AUVPLAN_USE_CYIPOPT=1 to call Ipopt through cyipopt)")
-    if version[:2] < MIN_VERSION:
-        raise SolverError(f"{path} is Ipopt {'.'.join(map(str, version))}; auvplan's C "
-                          f"binding needs Ipopt >= {'.'.join(map(str, MIN_VERSION))} "
-                          "(pip install -U cyipopt-wheels, or set AUVPLAN_USE_CYIPOPT=1)")
+                          f"needs Ipopt >= {need} (set AUVPLAN_USE_CYIPOPT=1 to call "
+                          "Ipopt through cyipopt)")
+    raise SolverError(f"{path} is Ipopt {'.'.join(map(str, version))}; auvplan's C "
+                      f"binding needs Ipopt >= {need} (pip install -U cyipopt-wheels, or "
+                      "set AUVPLAN_USE_CYIPOPT=1)")
+
+
+def _open(path: str):
+    """``ctypes.CDLL(path)``. A repaired wheel's libipopt finds its MUMPS, BLAS and
+    Fortran runtime beside it only through the extension module that links it, so
+    where it does not load alone the other libraries of its folder are loaded first
+    (each once its own dependencies are there), and where that fails too cyipopt is
+    imported, which loads them. Not importing cyipopt saves a command the 0.7 s of its
+    import (SciPy's with it, measured 2026-12-21)."""
+    try:
+        return ctypes.CDLL(path)
+    except OSError:
+        pass
+    folder = os.path.dirname(os.path.abspath(path))
+    pending = [f for f in sorted(glob.glob(os.path.join(folder, "*.so*")))
+               if os.path.abspath(f) != os.path.abspath(path)]
+    while pending:
+        loaded = []
+        for other in pending:
+            try:
+                ctypes.CDLL(other, mode=ctypes.RTLD_GLOBAL)
+                loaded.append(other)
+            except OSError:
+                continue
+        if not loaded:
+            break
+        pending = [f for f in pending if f not in loaded]
+    try:
+        return ctypes.CDLL(path)
+    except OSError:
+        pass
+    try:
+        import cyipopt  # noqa: F401  (its extension loads the library's dependencies)
+    except ImportError:
+        pass
+    return ctypes.CDLL(path)
+
+
+def _loaded_version(lib):
+    """``GetIpoptVersion`` of a loaded library (the C interface has it from Ipopt 3.14
+    on), or None where the library lacks it."""
+    try:
+        get = lib.GetIpoptVersion
+    except AttributeError:
+        return None
+    get.argtypes = [ctypes.POINTER(_I)] * 3
+    get.restype = None
+    parts = [_I(), _I(), _I()]
+    get(*(ctypes.byref(v) for v in parts))
+    return tuple(int(v.value) for v in parts)
 
 
 def _library_path() -> str | None:
@@ -99,6 +144,31 @@ def _library_path() -> str | None:
     return None
 
 
+def _declare(lib):
+    """The prototypes of the C interface's functions this module calls."""
+    lib.CreateIpoptProblem.restype = _P
+    lib.CreateIpoptProblem.argtypes = [_I, _P, _P, _I, _P, _P, _I, _I, _I, _EVAL_F,
+                                       _EVAL_G, _EVAL_GRAD_F, _EVAL_JAC_G, _EVAL_H]
+    lib.FreeIpoptProblem.argtypes = [_P]
+    lib.FreeIpoptProblem.restype = None
+    for name, kind in (("AddIpoptStrOption", ctypes.c_char_p), ("AddIpoptNumOption", _D),
+                       ("AddIpoptIntOption", _I)):
+        fn = getattr(lib, name)
+        fn.argtypes = [_P, ctypes.c_char_p, kind]
+        fn.restype = _B
+    lib.SetIntermediateCallback.argtypes = [_P, _INTERMEDIATE]
+    lib.SetIntermediateCallback.restype = _B
+    lib.IpoptSolve.argtypes = [_P, _P, _P, _P, _P, _P, _P, _P]
+    lib.IpoptSolve.restype = _I
+
+
+def version():
+    """The (major, minor, release) of the Ipopt library this module calls, or None
+    where it is not used (cyipopt then tells its own)."""
+    library()
+    return tuple(_VERSION) or None
+
+
 def library():
     """The loaded Ipopt C library with its prototypes declared, or None where it is not
     found (or ``AUVPLAN_USE_CYIPOPT`` is set).
@@ -114,26 +184,27 @@ def library():
     lib = None
     path = _library_path()
     if path is not None and not os.environ.get("AUVPLAN_USE_CYIPOPT"):
-        _check_version(path)
+        # the version in the file name refuses an older library before it is loaded;
+        # the loaded library's own GetIpoptVersion has the last word
+        found = _version_in_name(path)
+        if found is not None and found[:2] < MIN_VERSION:
+            _refuse(path, found)
         try:
-            lib = ctypes.CDLL(path)
-            lib.CreateIpoptProblem.restype = _P
-            lib.CreateIpoptProblem.argtypes = [_I, _P, _P, _I, _P, _P, _I, _I, _I,
-                                               _EVAL_F, _EVAL_G, _EVAL_GRAD_F,
-                                               _EVAL_JAC_G, _EVAL_H]
-            lib.FreeIpoptProblem.argtypes = [_P]
-            lib.FreeIpoptProblem.restype = None
-            for name, kind in (("AddIpoptStrOption", ctypes.c_char_p),
-                               ("AddIpoptNumOption", _D), ("AddIpoptIntOption", _I)):
-                fn = getattr(lib, name)
-                fn.argtypes = [_P, ctypes.c_char_p, kind]
-                fn.restype = _B
-            lib.SetIntermediateCallback.argtypes = [_P, _INTERMEDIATE]
-            lib.SetIntermediateCallback.restype = _B
-            lib.IpoptSolve.argtypes = [_P, _P, _P, _P, _P, _P, _P, _P]
-            lib.IpoptSolve.restype = _I
-        except (OSError, AttributeError):
+            lib = _open(path)
+        except OSError:
+            if found is None:
+                _refuse(path, None)
             lib = None
+        if lib is not None:
+            found = _loaded_version(lib) or found
+            if found is None or found[:2] < MIN_VERSION:
+                _refuse(path, found)
+            _VERSION[:] = found
+        if lib is not None:
+            try:
+                _declare(lib)
+            except AttributeError:   # not an Ipopt C interface after all
+                lib = None
     _LIB.append(lib)
     return lib
 

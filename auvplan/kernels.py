@@ -419,11 +419,33 @@ class IntegrationError(Exception):
         self.reason = reason
 
 
+def _scipy_dop853_coefficients():
+    """SciPy's module of DOP853 coefficients (``scipy.integrate._ivp.
+    dop853_coefficients``, which imports numpy alone), read from SciPy's own file
+    without importing ``scipy.integrate``: that package's import (0.6 s, and with
+    Pyomo loaded another 0.5 s for the SciPy modules Pyomo then imports, measured
+    2026-12-21) would otherwise be a quarter of an ``auvplan nlp`` command on a small
+    mission. Where the file is not where it is expected, the module is imported."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("scipy")
+    for folder in (spec.submodule_search_locations or []) if spec else []:
+        path = Path(folder) / "integrate" / "_ivp" / "dop853_coefficients.py"
+        if path.is_file():
+            here = importlib.util.spec_from_file_location(
+                "auvplan._scipy_dop853_coefficients", path)
+            module = importlib.util.module_from_spec(here)
+            here.loader.exec_module(module)
+            return module
+    from scipy.integrate._ivp import dop853_coefficients
+
+    return dop853_coefficients
+
+
 def _tableau() -> np.ndarray:
     """SciPy's DOP853 tableau, packed as dop853.c reads it: A (16 x 16), C, B, E3, E5,
     D (4 x 16)."""
-    from scipy.integrate._ivp import dop853_coefficients as c
-
+    c = _scipy_dop853_coefficients()
     parts = [c.A, c.C, c.B, c.E3, c.E5, c.D]
     shapes = [(16, 16), (16,), (12,), (13,), (13,), (4, 16)]
     for part, shape in zip(parts, shapes):

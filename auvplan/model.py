@@ -38,7 +38,7 @@ _NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, abs=np.abs, name="n
 
 
 def _pyomo_ops():
-    import pyomo.environ as pe
+    import pyomo.core as pe
 
     return SimpleNamespace(sin=pe.sin, cos=pe.cos, tan=pe.tan, abs=abs, name="pyomo")
 

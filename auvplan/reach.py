@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from .problem import body_thrust_range
 
@@ -73,9 +72,29 @@ def energy_bound(problem) -> float:
         return math.inf
     k = int(np.argmin(values))
     lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    best = minimize_scalar(dual, bounds=(lo, hi), method="bounded",
-                           options={"xatol": 1e-6})
-    return float(min(values[k], best.fun))
+    return float(min(values[k], _golden_minimum(dual, lo, hi, 1e-6)))
+
+
+def _golden_minimum(f, lo: float, hi: float, xtol: float) -> float:
+    """The smallest value of f found by a golden-section search on [lo, hi] to xtol
+    (any mu gives a valid bound, so the search only tightens it; numpy's and the
+    standard library's, so that the check before a solve does not import SciPy)."""
+    r = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    c, d = b - r * (b - a), a + r * (b - a)
+    fc, fd = f(c), f(d)
+    best = min(fc, fd)
+    while b - a > xtol:
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - r * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + r * (b - a)
+            fd = f(d)
+        best = min(best, fc, fd)
+    return best
 
 
 def kinetic_energy(problem, chi) -> float:

@@ -197,7 +197,10 @@ def test_a_library_of_another_ipopt_is_refused_in_one_line(monkeypatch, tmp_path
 
 
 def test_the_wheel_library_is_of_a_fitting_ipopt():
+    """The library loaded without cyipopt (its folder's MUMPS and BLAS first) tells the
+    version cyipopt's extension was built against (GetIpoptVersion)."""
     import cyipopt
 
     assert tuple(cyipopt.IPOPT_VERSION)[:2] >= ipopt_c.MIN_VERSION
     assert ipopt_c.library() is not None
+    assert ipopt_c.version() == tuple(cyipopt.IPOPT_VERSION)[:3]

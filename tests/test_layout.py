@@ -111,3 +111,27 @@ def test_stpp_and_the_solver_layer_do_not_import_pyomo():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_an_nlp_command_does_not_import_scipy(tmp_path):
+    """Pyomo imports SciPy's stats, sparse, spatial and integrate as soon as anything
+    imports SciPy (its import hook), 1.2 s of a 3 s `auvplan nlp` on the paper mission
+    (docs/performance.md, "The command's own start"): the NLP's path (the checks before
+    the solve, the stiffness, the cold starts, the flight check of every level, the
+    result file with its provenance) uses numpy alone, SciPy's DOP853 tableau read
+    from its file."""
+    code = ("import sys, pathlib\n"
+            "from auvplan.config import load_mission\n"
+            "from auvplan.nlp.method import solve_nlp\n"
+            "from auvplan.problem import Problem\n"
+            "from auvplan.reach import energy_bound\n"
+            "from auvplan.io import write_nlp\n"
+            f"m = load_mission(pathlib.Path({str(PACKAGE.parent / 'configs/paper_mission.yaml')!r}))\n"
+            "energy_bound(Problem.from_mission(m))\n"
+            "r = solve_nlp(m)\n"
+            "assert r.converged and r.levels[-1].flight_error > 0, r.status\n"
+            f"write_nlp(pathlib.Path({str(tmp_path / 'nlp.h5')!r}), r)\n"
+            "print(sorted(k for k in sys.modules if k.split('.')[0] == 'scipy'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"

@@ -32,7 +32,7 @@ import tempfile
 import time
 
 import numpy as np
-import pyomo.environ as pe
+import pyomo.core as pe
 
 from .. import interrupt
 from ..errors import SolverError
@@ -89,6 +89,7 @@ class CasadiBackend(_PyomoBackend):
 
     def compile_model(self, model, options):
         import casadi
+        import pyomo.environ  # noqa: F401  (Pyomo's plugins, before a model is written)
         from pyomo.repn.plugins.nl_writer import NLWriter
 
         times = {}
@@ -215,8 +216,10 @@ class _ExecutableCompiled(_PyomoCompiled):
         self.model, self.options = model, options
 
     def solve(self, warm_start=False, feasible=False):
+        import pyomo.environ  # noqa: F401  (Pyomo's plugins: its solvers, the NL writer)
+
         m = self.model
-        opt = pe.SolverFactory("ipopt")
+        opt = pyomo.environ.SolverFactory("ipopt")
         opts = merge_options(self.options, warm_start, drop=("sb",), feasible=feasible)
         if warm_start:
             for v, z in m.bound_dual.items():

@@ -31,7 +31,7 @@ import time
 from typing import NamedTuple
 
 import numpy as np
-import pyomo.environ as pe
+import pyomo.core as pe
 from pyomo.core.expr.numvalue import native_numeric_types
 
 from ..errors import SolverError

@@ -33,7 +33,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import pyomo.environ as pe
+import pyomo.core as pe   # the modelling layer; the backends that write or solve
+#                           a full model import pyomo.environ (docs/performance.md)
 
 from ..grid import junction_nodes, leg_of_interval  # noqa: F401 (the legs' grid)
 from ..problem import Problem
