@@ -113,6 +113,27 @@ def test_smoothing_term_keeps_the_hessian_pattern_of_the_steps():
     assert sorted(smooth.hess_rows[-added:]) == sorted(tau)
 
 
+def test_a_problem_with_other_time_bounds_shares_the_step_kernels():
+    """The cold starts' copy with T floored (the same problem but final_time_bounds)
+    reuses the step's kernels, with its own bounds of T read from its model; a problem
+    with other boundary states reads its own step, and both give the same residuals."""
+    import dataclasses
+
+    from auvplan.nlp.mapped import step_model
+
+    problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
+    floored = dataclasses.replace(problem, final_time_bounds=(6.0, np.inf))
+    other = dataclasses.replace(problem, chiT=problem.chiT + 0.5)
+    a, b, c = (step_model(p) for p in (problem, floored, other))
+    assert b.kernels is a.kernels and b.grids is a.grids
+    assert b.T_bounds == (6.0, np.inf) and a.T_bounds[0] < 1.0
+    assert c.kernels is not a.kernels
+    np.testing.assert_array_equal(c.chiN_bounds[:, 0], problem.chiT + 0.5)
+    z = np.random.default_rng(3).normal(size=(1, a.kernels["g"].nnz_in(0)))
+    np.testing.assert_allclose(np.array(c.kernels["g"](z[0])).ravel(),
+                               np.array(a.kernels["g"](z[0])).ravel(), rtol=1e-15)
+
+
 def test_map_backend_solves_like_the_nl_backend():
     mission = load_mission(CONFIGS / "survey_dive_turn.yaml")
     settings = with_overrides(mission.nlp, refine=(40,))

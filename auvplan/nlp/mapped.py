@@ -26,6 +26,7 @@ Lagrangian with the NL path at a random point.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from typing import NamedTuple
@@ -185,6 +186,7 @@ class _Step(NamedTuple):
     """What the mapped backend reads from the two-interval Pyomo model."""
 
     kernels: dict
+    grids: dict                 # the kernels' grid loops, "g", "jac", "hess"
     T_bounds: tuple
     tau_bounds: np.ndarray      # (n_u, 2)
     chi0_bounds: np.ndarray     # (n_x, 2), the first node's
@@ -199,17 +201,11 @@ def _bounds(var) -> tuple:
             np.inf if var.ub is None else float(var.ub))
 
 
-def step_model(problem) -> _Step:
-    """Build the problem's Pyomo model on two intervals (cached per problem) and read
-    the step, its derivative kernels and the variables' bounds from it (with
-    waypoints: one interval more per leg, whose end nodes give the waypoints' bounds)."""
-    key = id(problem)
-    cached = _STEPS.get(key)
-    if cached is not None and cached[0] is problem:
-        return cached[1]
-    legs = getattr(problem, "legs", 1)
-    model = tr.build_model(problem, (2,) + (1,) * (legs - 1))
-    ends = tr.junction_nodes(model.nodes)
+def _kernels(model) -> tuple:
+    """The step read from a two-interval model, checked to be a repeated block, its
+    derivative kernels (:func:`_step_derivatives`) and their grid loops."""
+    from ..kernels import grid_function
+
     nx, nu = model.nx, model.nu
     step = _step_function(model, 1)
     # the repeated block: interval 0, read from the model with its own variables, must
@@ -220,6 +216,39 @@ def step_model(problem) -> _Step:
     if not np.allclose(np.array(probe(*args)), np.array(step(*args)), rtol=1e-14,
                        atol=1e-14):
         raise SolverError("interval 0 of the model is not the same block as interval 1")
+    kernels = _step_derivatives(step, nx, nu)
+    return kernels, {name: grid_function(kernels[name]) for name in ("g", "jac", "hess")}
+
+
+def _differ_in_time_bounds_only(a, b) -> bool:
+    """Whether problem b is problem a with other bounds on T (``dataclasses.replace``
+    of ``final_time_bounds``): every other field the same object."""
+    if not (dataclasses.is_dataclass(a) and type(a) is type(b)):
+        return False
+    return all(getattr(a, f.name) is getattr(b, f.name) for f in dataclasses.fields(a)
+               if f.name != "final_time_bounds")
+
+
+def step_model(problem) -> _Step:
+    """Build the problem's Pyomo model on two intervals (cached per problem) and read
+    the step, its derivative kernels and the variables' bounds from it (with
+    waypoints: one interval more per leg, whose end nodes give the waypoints' bounds).
+    A problem that differs from a cached one in the bounds of T alone shares its
+    kernels and their grid loops (measured: 0.13 s of a cold-start copy's 0.14 s)."""
+    key = id(problem)
+    cached = _STEPS.get(key)
+    if cached is not None and cached[0] is problem:
+        return cached[1]
+    legs = getattr(problem, "legs", 1)
+    model = tr.build_model(problem, (2,) + (1,) * (legs - 1))
+    ends = tr.junction_nodes(model.nodes)
+    nx, nu = model.nx, model.nu
+    # the cold starts' copy with T floored differs from the problem in the bounds of
+    # T alone: its step is the same function, so its kernels are reused (docs/
+    # performance.md, "The command's own start"); the bounds are read from its model
+    twin = next((c for p, c in _STEPS.values() if _differ_in_time_bounds_only(p, problem)),
+                None)
+    kernels, grids = (twin.kernels, twin.grids) if twin is not None else _kernels(model)
     # the within rows sum_i (chi_i - w_i)^2 <= r^2, read from the model's constraints
     near = []
     if hasattr(model, "near"):
@@ -227,7 +256,7 @@ def step_model(problem) -> _Step:
             w = problem.waypoints[q]
             near.append((q, w.near.copy(), w.state[w.near].copy(),
                          float(pe.value(model.near[q].upper))))
-    out = _Step(kernels=_step_derivatives(step, nx, nu), T_bounds=_bounds(model.T[0]),
+    out = _Step(kernels=kernels, grids=grids, T_bounds=_bounds(model.T[0]),
                 tau_bounds=np.array([_bounds(model.tau[0, j]) for j in range(nu)]),
                 chi0_bounds=np.array([_bounds(model.chi[0, i]) for i in range(nx)]),
                 chi_bounds=np.array([_bounds(model.chi[1, i]) for i in range(nx)]),
@@ -295,8 +324,6 @@ class _MapCompiled(Compiled):
     rate limits (linear), the waypoints' ``within`` rows (quadratic)."""
 
     def __init__(self, problem, nodes, step: _Step, options, smoothing=0.0):
-        from ..kernels import grid_function
-
         kernels = step.kernels
         N = sum(nodes)
         L = len(nodes)
@@ -322,9 +349,8 @@ class _MapCompiled(Compiled):
         self._xbuf[n:] = self._inv_N
         self._rate_rows(problem, n_chi)
         self._near_rows(step.near)
-        self.g_grid = grid_function(kernels["g"])
-        self.jac_grid = grid_function(kernels["jac"])
-        self.hess_grid = grid_function(kernels["hess"])
+        self.g_grid, self.jac_grid, self.hess_grid = (step.grids[name] for name in
+                                                      ("g", "jac", "hess"))
         Jr, Jc = kernels["jac_pattern"]
         self.jac_rows = (nx * k[:, None] + Jr[None, :]).ravel()
         self.jac_cols = self.idx[:, Jc].ravel()
