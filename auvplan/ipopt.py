@@ -20,6 +20,7 @@ This module does not import Pyomo.
 """
 from __future__ import annotations
 
+import ctypes
 import importlib
 from dataclasses import dataclass, field, replace
 
@@ -279,6 +280,33 @@ class IpoptOutcome:
         return self.status in CONVERGED
 
 
+#: Bytes of freed memory that glibc keeps at the top of the heap (``M_TOP_PAD``) in a
+#: process that uses Ipopt: MUMPS allocates its workspace for every factorisation and
+#: frees it after, glibc returned the heap's top to the kernel each time, and the next
+#: factorisation page-faulted it back, zeroed (584 000 page faults in one cold start of
+#: the 180-degree turn at N = 370; docs/performance.md, "Memory kept between
+#: factorisations"). None: glibc's default (128 kB).
+HEAP_TOP_PAD = 256 * 2**20
+_HEAP = []
+
+
+def keep_heap_top() -> bool:
+    """Set glibc's ``M_TOP_PAD`` to :data:`HEAP_TOP_PAD`, once per process (forked
+    workers inherit it); False where there is no glibc ``mallopt`` or it is not set.
+    Only how much freed memory stays with the process changes, not a result."""
+    if not _HEAP:
+        done = False
+        if HEAP_TOP_PAD is not None:
+            try:
+                mallopt = ctypes.CDLL(None).mallopt
+                mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+                done = bool(mallopt(-2, int(HEAP_TOP_PAD)))   # -2: M_TOP_PAD (malloc.h)
+            except (AttributeError, OSError):
+                done = False
+        _HEAP.append(done)
+    return _HEAP[0]
+
+
 def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=None,
              mult_x_U=None, x_scale=None) -> IpoptOutcome:
     """Solve ``min f(x)  s.t.  cl <= g(x) <= cu,  lb <= x <= ub`` with Ipopt.
@@ -318,6 +346,7 @@ def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=N
         return _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L,
                                 mult_x_U, np.asarray(x_scale, float))
     lib = ipopt_c.library()
+    keep_heap_top()
     with interrupt.deferred():  # raises Interrupted after Ipopt stopped, if signalled
         if lib is None:
             return _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g,
@@ -424,6 +453,7 @@ def load() -> bool:
     bool
         True where the C interface is used, False for cyipopt.
     """
+    keep_heap_top()
     if ipopt_c.library() is not None:
         return True
     importlib.import_module("cyipopt")

@@ -204,3 +204,40 @@ def test_the_wheel_library_is_of_a_fitting_ipopt():
     assert tuple(cyipopt.IPOPT_VERSION)[:2] >= ipopt_c.MIN_VERSION
     assert ipopt_c.library() is not None
     assert ipopt_c.version() == tuple(cyipopt.IPOPT_VERSION)[:3]
+
+
+def test_the_factor_workspace_stays_with_the_process(tmp_path):
+    """MUMPS allocates its workspace for every factorisation and frees it after; with
+    glibc's top pad (ipopt.HEAP_TOP_PAD) the next factorisation reuses that memory
+    instead of page-faulting it back from the kernel. Counted, not timed: the minor
+    page faults of a second solve of the paper's NLP at N = 600, 20 iterations from one
+    start (one process each; the whole solve: 1.5 thousand against 254 thousand), with
+    the pad and with glibc's default; the same iterate either way."""
+    import ctypes
+    import subprocess
+    import sys
+
+    if not hasattr(ctypes.CDLL(None), "mallopt"):
+        pytest.skip("no glibc mallopt here")
+    code = ("import sys, resource\n"
+            "import auvplan.ipopt as ip\n"
+            "if sys.argv[1] == 'off':\n"
+            "    ip.HEAP_TOP_PAD = None\n"
+            "from auvplan.config import load_mission, with_overrides\n"
+            "from auvplan.nlp.method import solve_nlp\n"
+            "m = load_mission('paper')\n"
+            "st = with_overrides(m.nlp, refine=(600,), jobs=1, starts=('tilt+-+',),\n"
+            "                    ipopt={'max_iter': 20})\n"
+            "solve_nlp(m, st)\n"
+            "f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+            "r = solve_nlp(m, st)\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0, "
+            "repr(r.final_time), r.levels[0].iterations)\n")
+    out = {}
+    for mode in ("on", "off"):
+        run = subprocess.run([sys.executable, "-c", code, mode], capture_output=True,
+                             text=True, check=True, cwd=tmp_path)
+        faults, T, iterations = run.stdout.split()
+        out[mode] = (int(faults), T, iterations)
+    assert out["on"][1:] == out["off"][1:]
+    assert out["on"][0] * 20 < out["off"][0], out
