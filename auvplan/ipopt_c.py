@@ -78,19 +78,21 @@ def _refuse(path: str, version):
 
 
 def _open(path: str):
-    """``ctypes.CDLL(path)``. A repaired wheel's libipopt finds its MUMPS, BLAS and
-    Fortran runtime beside it only through the extension module that links it, so
-    where it does not load alone the other libraries of its folder are loaded first
-    (each once its own dependencies are there), and where that fails too cyipopt is
-    imported, which loads them. Not importing cyipopt saves a command the 0.7 s of its
-    import (SciPy's with it, measured 2026-12-21)."""
+    """``ctypes.CDLL(path)``. A repaired wheel's libipopt (in its ``<name>.libs``
+    folder) finds its MUMPS, BLAS and Fortran runtime beside it only through the
+    extension module that links it, so where it does not load alone the other
+    libraries of that folder are loaded first (each once its own dependencies are
+    there), and where that fails too cyipopt is imported, which loads them. Not
+    importing cyipopt saves a command the 0.7 s of its import (SciPy's with it,
+    measured 2026-12-21)."""
     try:
         return ctypes.CDLL(path)
     except OSError:
         pass
     folder = os.path.dirname(os.path.abspath(path))
-    pending = [f for f in sorted(glob.glob(os.path.join(folder, "*.so*")))
-               if os.path.abspath(f) != os.path.abspath(path)]
+    pending = ([f for f in sorted(glob.glob(os.path.join(folder, "*.so*")))
+                if os.path.abspath(f) != os.path.abspath(path)]
+               if folder.endswith(".libs") else [])   # a wheel's folder, not a system one
     while pending:
         loaded = []
         for other in pending:
@@ -199,10 +201,9 @@ def library():
             found = _loaded_version(lib) or found
             if found is None or found[:2] < MIN_VERSION:
                 _refuse(path, found)
-            _VERSION[:] = found
-        if lib is not None:
             try:
                 _declare(lib)
+                _VERSION[:] = found
             except AttributeError:   # not an Ipopt C interface after all
                 lib = None
     _LIB.append(lib)

@@ -1,5 +1,5 @@
-"""The package's layout: no import cycle, and STPP without Pyomo (docs/index.md,
-"Layout"). Imports inside functions count as well: a late import that closes a cycle
+"""The package's layout: no import cycle, STPP without Pyomo (docs/index.md,
+"Layout") and the NLP's path without SciPy (docs/performance.md). Imports inside functions count as well: a late import that closes a cycle
 is a cycle in the design, whenever it runs."""
 import ast
 import subprocess
