@@ -36,6 +36,13 @@ def case_hash(mission: Mission, p) -> str:
     return hashlib.sha256(f"{mission.to_yaml()}|case={p}".encode()).hexdigest()
 
 
+def case_path(outdir, mission: Mission, p) -> Path:
+    """The result file of a case in ``outdir``: ``<mission>-nlp.h5`` for the NLP (p =
+    "nlp"), ``<mission>-stpp<p>.h5`` for STPP_p."""
+    name = "nlp" if p == "nlp" else f"stpp{p}"
+    return Path(outdir) / f"{mission.name}-{name}.h5"
+
+
 def _reusable(path: Path, digest: str):
     if not path.exists():
         return None
@@ -69,7 +76,7 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
     say = progress or (lambda msg: None)
     outdir = Path(outdir)
     rows = []
-    path = outdir / f"{mission.name}-nlp.h5"
+    path = case_path(outdir, mission, "nlp")
     digest = case_hash(mission, "nlp")
     t0 = time.perf_counter()
     nlp = _reusable(path, digest) if resume else None
@@ -108,7 +115,7 @@ def _stpp_cases(mission, switches, nlp, nlp_T, outdir, resume, inner_jobs, plans
 
     known, paths, digests = {}, {}, {}
     for p in switches:
-        paths[p] = outdir / f"{mission.name}-stpp{p}.h5"
+        paths[p] = case_path(outdir, mission, p)
         digests[p] = case_hash(mission, p)
         result = _reusable(paths[p], digests[p]) if resume else None
         if result is not None:
@@ -167,7 +174,7 @@ def _resolve_from_plan(mission, nlp, plan, rows, outdir, say):
     t0 = time.perf_counter()
     again = solve_nlp(mission, plan=plan, default_starts_too=False)
     wall = time.perf_counter() - t0
-    path = Path(outdir) / f"{mission.name}-nlp.h5"
+    path = case_path(outdir, mission, "nlp")
     note = (f"re-solved from the STPP_{plan.switches} plan: T {nlp.final_time:.6f} -> "
             f"{again.final_time:.6f}" if again.converged else
             f"re-solve from the STPP_{plan.switches} plan did not converge "
@@ -200,11 +207,8 @@ def _worker(args):
 def _complete(mission, switches, outdir) -> bool:
     """Whether every case of a mission has a reusable result in ``outdir`` (its NLP
     and every STPP_p; ``--resume``)."""
-    outdir = Path(outdir)
-    cases = [(outdir / f"{mission.name}-nlp.h5", "nlp")] + [
-        (outdir / f"{mission.name}-stpp{p}.h5", p) for p in switches]
-    return all(_reusable(path, case_hash(mission, case)) is not None
-               for path, case in cases)
+    return all(_reusable(case_path(outdir, mission, case), case_hash(mission, case))
+               is not None for case in ["nlp", *switches])
 
 
 def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
