@@ -1,6 +1,6 @@
 """auvplan: time-optimal trajectories for autonomous underwater vehicles.
 
-The pipeline: :mod:`auvplan.config` (YAML in) -> :mod:`auvplan.model` (Fossen's
+The pipeline: :mod:`auvplan.config.loader` (YAML in) -> :mod:`auvplan.model.vehicle` (Fossen's
 6-DOF model) -> the methods -> the result -> output files.
 """
 from importlib.metadata import PackageNotFoundError, version

@@ -1,4 +1,4 @@
 """``python -m auvplan`` runs the command line."""
-from .cli import main
+from auvplan.cli import main
 
 main()

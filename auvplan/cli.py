@@ -14,9 +14,10 @@ import traceback
 import click
 import numpy as np
 
-from . import __version__, interrupt
-from .result import CONVERGED
-from .errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
+from auvplan import __version__
+from auvplan.numerics import interrupt
+from auvplan.methods.result import CONVERGED
+from auvplan.config.errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
 
 REPORT_URL = "the auvplan issue tracker"
 
@@ -96,7 +97,7 @@ _UNSET = getattr(getattr(click, "_utils", None), "UNSET", None)  # click >= 8.3:
 
 class _Setting(click.Option):
     """An option that sets a declared key (``setting="nlp.nodes"``): its value is checked
-    by the declaration in :mod:`auvplan.settings`, and its help shows the declared range.
+    by the declaration in :mod:`auvplan.config.settings`, and its help shows the declared range.
     The declaration is read only when the option is given or its help shown, so that
     ``auvplan --help`` does not import pydantic."""
 
@@ -108,7 +109,7 @@ class _Setting(click.Option):
         value = super().process_value(ctx, value)
         if value is None or value is _UNSET:
             return value
-        from .settings import check_value
+        from auvplan.config.settings import check_value
 
         try:
             if self.parse is not None:
@@ -119,7 +120,7 @@ class _Setting(click.Option):
         return value
 
     def get_help_record(self, ctx):
-        from .settings import range_text
+        from auvplan.config.settings import range_text
 
         record = super().get_help_record(ctx)
         allowed = range_text(*self.setting)
@@ -201,9 +202,9 @@ def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, a
 
     Without --nodes or --refine the grids are chosen from the vehicle (stable for
     Heun's scheme) and refined until T and the flown control have converged."""
-    from .config import with_overrides
-    from .io import read_result, write_nlp
-    from .nlp.method import solve_nlp
+    from auvplan.config.loader import with_overrides
+    from auvplan.outputs.hdf5 import read_result, write_nlp
+    from auvplan.methods.nlp.method import solve_nlp
 
     if nodes is not None and refine is not None:
         raise click.UsageError("give either --nodes or --refine, not both")
@@ -246,11 +247,11 @@ def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, a
 def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     """Solve STPP_p, the switching-time parameterisation: p switching times, constant
     thrust on each arc, arcs integrated with DOP853."""
-    from .config import with_overrides
+    from auvplan.config.loader import with_overrides
     import numpy as np
 
-    from .io import read_nlp, write_stpp
-    from .stpp.method import leg_switches, solve_stpp, switches_of
+    from auvplan.outputs.hdf5 import read_nlp, write_stpp
+    from auvplan.methods.stpp.method import leg_switches, solve_stpp, switches_of
 
     nlp_result = read_nlp(from_nlp) if from_nlp else None
     mission_ = _mission_and_source(mission, nlp_result, from_nlp)
@@ -280,7 +281,7 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
 def _mission_and_source(mission, result, path):
     """The mission to solve: the MISSION argument, or with only ``--from`` the one stored
     in that result; a ``--from`` result must be of the same mission and converged."""
-    from .config import load_mission
+    from auvplan.config.loader import load_mission
 
     if result is not None and mission is None:
         mission_ = result.mission
@@ -312,7 +313,7 @@ def _check_same_problem(mission, nlp_result, path):
 
 
 def _summary(path) -> dict:
-    from .io import read_attrs, read_result
+    from auvplan.outputs.hdf5 import read_attrs, read_result
 
     result = read_result(path)
     attrs = read_attrs(path)
@@ -401,8 +402,8 @@ def show(result, as_json):
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 def verify(result, tol, state_tol, as_json):
     """Re-fly the stored control with DOP853 and report the terminal error."""
-    from .io import read_result
-    from .verify import DEFAULT_TOLERANCE, STATE_TOLERANCE, verify as _verify
+    from auvplan.outputs.hdf5 import read_result
+    from auvplan.analysis.verify import DEFAULT_TOLERANCE, STATE_TOLERANCE, verify as _verify
 
     res = read_result(result)
     if not res.converged:
@@ -443,15 +444,15 @@ def plot(result, compare, output, pmp):
     """Plot states and thrust of a result (and others, overlaid)."""
     from pathlib import Path
 
-    from .io import read_result
-    from .plots import plot_results
+    from auvplan.outputs.hdf5 import read_result
+    from auvplan.outputs.plots import plot_results
 
     results = [read_result(p) for p in (result, *compare)]
     out = output or str(Path(result).with_suffix(".png"))
     if Path(out).suffix.lower() not in (".png", ".pdf", ".svg"):
         raise click.BadParameter("the figure must be .png, .pdf or .svg", param_hint="'-o'")
     if pmp:
-        from .pmp import check, plot as plot_pmp
+        from auvplan.analysis.pmp import check, plot as plot_pmp
 
         if results[0].method != "nlp" or not results[0].converged:
             raise ConfigError("--pmp needs a converged NLP result", file=result)
@@ -459,7 +460,7 @@ def plot(result, compare, output, pmp):
     else:
         plot_results(results, out)
         if results[0].mission is not None and results[0].mission.waypoints:
-            from .plots import plot_route
+            from auvplan.outputs.plots import plot_route
 
             route = str(Path(out).with_name(f"{Path(out).stem}-route{Path(out).suffix}"))
             plot_route(results, route)
@@ -482,9 +483,9 @@ def plot(result, compare, output, pmp):
 @click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
 def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
     """One NLP per mission, then STPP_p for each p; a file per case and a summary."""
-    from .config import load_mission
-    from .settings import range_text
-    from .sweep import format_table, parse_switches, run_sweep
+    from auvplan.config.loader import load_mission
+    from auvplan.config.settings import range_text
+    from auvplan.batch.sweep import format_table, parse_switches, run_sweep
 
     try:
         ps = parse_switches(switches)
@@ -522,8 +523,8 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
 def pareto(mission, points, max_factor, outdir, quiet):
     """The time-energy front: minimum time, then minimum energy at fixed final times
     up to MAX_FACTOR times it; a file per point, summary.csv and pareto.png."""
-    from .config import load_mission
-    from .pareto import front
+    from auvplan.config.loader import load_mission
+    from auvplan.analysis.pareto import front
 
     if not max_factor > 1.0:
         raise click.BadParameter(f"must be above 1, not {max_factor:g}",
@@ -545,10 +546,10 @@ def check_cmd(result, as_json):
     """Pontryagin check: costate, switching functions, Hamiltonian; written into the
     file under /pmp. NLP: costate from the defect multipliers; STPP: carried back from
     the terminal multipliers through the arcs' transition matrices."""
-    from .io import read_result
-    from .pmp import check, write
+    from auvplan.outputs.hdf5 import read_result
+    from auvplan.analysis.pmp import check, write
 
-    from .pmp import check_stpp
+    from auvplan.analysis.pmp import check_stpp
 
     res = read_result(result)
     if not res.converged:
@@ -578,7 +579,7 @@ def check_cmd(result, as_json):
 
 
 def _converged_plans(paths) -> list:
-    from .io import read_result
+    from auvplan.outputs.hdf5 import read_result
 
     loaded = [read_result(p) for p in paths]
     for p, r in zip(paths, loaded):
@@ -593,8 +594,8 @@ def _converged_plans(paths) -> list:
 def track(plan, as_json):
     """Compute the time-varying LQR that holds PLAN (its mission's tracking weights)
     and store its gains in the file under /tracking."""
-    from .io import write_tracking
-    from .tracking import lqr
+    from auvplan.outputs.hdf5 import write_tracking
+    from auvplan.analysis.tracking import lqr
 
     result = _converged_plans([plan])[0]
     tracker = lqr(result)
@@ -627,8 +628,8 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
         scheduler, output, as_json):
     """Fly plans on sampled vehicles (coefficients, current and lag off the model),
     open loop and with the tracking feedback; the misses' median, p90 and p99."""
-    from .io import read_tracking
-    from .montecarlo import Perturbation, fly as fly_plans, plot as plot_flights
+    from auvplan.outputs.hdf5 import read_tracking
+    from auvplan.analysis.montecarlo import Perturbation, fly as fly_plans, plot as plot_flights
 
     for name, value in (("--spread", spread), ("--lag-spread", lag_spread)):
         if not 0 <= value < 1:
@@ -680,7 +681,7 @@ def export(plan, rate, output):
     second file where the plan is tracked (docs/format.md, "Schedule")."""
     from pathlib import Path
 
-    from .io import read_tracking, write_schedule
+    from auvplan.outputs.hdf5 import read_tracking, write_schedule
 
     if not rate > 0:
         raise click.BadParameter("must be positive", param_hint="'--rate'")
@@ -695,7 +696,7 @@ def export(plan, rate, output):
 @click.argument("mission", required=False)
 def validate(mission):
     """Load and validate a mission (and its vehicle), then print it resolved."""
-    from .config import load_mission
+    from auvplan.config.loader import load_mission
 
     click.echo(load_mission(mission).to_yaml(), nl=False)
 
@@ -705,7 +706,7 @@ def validate(mission):
 def schema(kind):
     """Print the JSON Schema of a vehicle or mission file (for editors), or the
     configuration reference page (Markdown, docs/configuration.md)."""
-    from .schema import reference_markdown, schema_text
+    from auvplan.config.schema import reference_markdown, schema_text
 
     click.echo(reference_markdown() if kind == "reference" else schema_text(kind), nl=False)
 

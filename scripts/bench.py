@@ -44,9 +44,9 @@ def run_auvplan(refine, solver, out, ipopt=None, plain=True):
     """auvplan's chain on the paper mission: ``plain`` the Heun NLP with objective T (no
     smoothing term), the problem the peers solve; else with the smoothing term of the
     settings, the chain users run."""
-    from auvplan.config import load_mission, with_overrides
-    from auvplan.io import write_nlp
-    from auvplan.nlp.method import solve_nlp
+    from auvplan.config.loader import load_mission, with_overrides
+    from auvplan.outputs.hdf5 import write_nlp
+    from auvplan.methods.nlp.method import solve_nlp
 
     t0 = time.perf_counter()
     mission = load_mission()
@@ -65,9 +65,9 @@ def run_auvplan(refine, solver, out, ipopt=None, plain=True):
                         "T": lv.final_time, "times": lv.times} for lv in result.levels]}
 
 
-#: auvplan's warm-start options (auvplan.ipopt.WARM_START_OPTIONS), for the fair peer.
+#: auvplan's warm-start options (auvplan.solvers.ipopt.WARM_START_OPTIONS), for the fair peer.
 def _warm_options():
-    from auvplan.ipopt import WARM_START_OPTIONS
+    from auvplan.solvers.ipopt import WARM_START_OPTIONS
 
     return dict(WARM_START_OPTIONS)
 
@@ -79,8 +79,8 @@ def run_opti(refine, limit, dual=False):
     ``warm_start_init_point`` options); otherwise primal only."""
     import casadi as ca
 
-    from auvplan.config import load_mission
-    from auvplan.problem import Problem
+    from auvplan.config.loader import load_mission
+    from auvplan.model.problem import Problem
 
     t_all = time.perf_counter()
     problem = Problem.from_mission(load_mission())
@@ -198,8 +198,8 @@ def run_sweep(max_p):
 
 def _timed_stpp(mission, p, nlp, previous=None):
     """One ``solve_stpp`` of STPP_p, timed: (result, its row of the tables)."""
-    from auvplan.config import with_overrides
-    from auvplan.stpp.method import solve_stpp
+    from auvplan.config.loader import with_overrides
+    from auvplan.methods.stpp.method import solve_stpp
 
     t0 = time.perf_counter()
     res = solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp,
@@ -214,8 +214,8 @@ def run_stpp(nlp_file, max_p):
     """STPP_p, p = 1..max_p, from the N = 4000 result: one solve after another (STPP_{p-1}
     one more start, as in a sweep without the shared queue) and each alone (what
     ``auvplan stpp --from NLP.h5 --switches P`` does)."""
-    from auvplan.config import load_mission
-    from auvplan.io import read_nlp
+    from auvplan.config.loader import load_mission
+    from auvplan.outputs.hdf5 import read_nlp
 
     mission = load_mission()
     nlp = read_nlp(nlp_file)
@@ -232,8 +232,8 @@ def run_stpp(nlp_file, max_p):
 def run_stpp_default(max_p):
     """STPP_p, p = 1..max_p, each alone from the NLP that ``auvplan stpp MISSION -p P``
     solves without ``--from`` (the automatic NLP's first stable grid), solved once."""
-    from auvplan.config import load_mission
-    from auvplan.nlp.method import solve_nlp
+    from auvplan.config.loader import load_mission
+    from auvplan.methods.nlp.method import solve_nlp
 
     mission = load_mission()
     t0 = time.perf_counter()
@@ -246,12 +246,12 @@ def run_stpp_default(max_p):
 def run_flights(samples=200):
     """The paper mission's STPP_3 (from the default command's NLP): the LQR along it,
     then ``samples`` vehicles (spread 0.2) flown closed loop and open loop, each in one
-    batched integration (auvplan.montecarlo.fly_batch), timed apart."""
-    from auvplan.config import load_mission, with_overrides
-    from auvplan.montecarlo import Perturbation, fly_batch, sample, summarise
-    from auvplan.nlp.method import solve_nlp
-    from auvplan.stpp.method import solve_stpp
-    from auvplan.tracking import lqr
+    batched integration (auvplan.analysis.montecarlo.fly_batch), timed apart."""
+    from auvplan.config.loader import load_mission, with_overrides
+    from auvplan.analysis.montecarlo import Perturbation, fly_batch, sample, summarise
+    from auvplan.methods.nlp.method import solve_nlp
+    from auvplan.methods.stpp.method import solve_stpp
+    from auvplan.analysis.tracking import lqr
 
     mission = load_mission()
     nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
@@ -363,8 +363,8 @@ def kernel_figures(all_configs: bool = False) -> str:
                      f"{rows[2][1] / rows[1][1]:.2f}x (X_uu), {rows[3][1] / rows[1][1]:.2f}x "
                      f"(current)")
         if all_configs:
-            from auvplan.config import load_mission
-            from auvplan.problem import Problem
+            from auvplan.config.loader import load_mission
+            from auvplan.model.problem import Problem
 
             root = os.path.join(os.path.dirname(__file__), "..", "configs")
             missions = sorted(glob.glob(os.path.join(root, "*.yaml"))

@@ -18,16 +18,16 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def plan(mission, p=3):
-    from auvplan.config import with_overrides
-    from auvplan.nlp.method import solve_nlp
-    from auvplan.stpp.method import solve_stpp
+    from auvplan.config.loader import with_overrides
+    from auvplan.methods.nlp.method import solve_nlp
+    from auvplan.methods.stpp.method import solve_stpp
 
     nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
     return solve_stpp(mission, with_overrides(mission.stpp, switches=p), nlp=nlp)
 
 
 def row(name, result, samples, how):
-    from auvplan.montecarlo import fly
+    from auvplan.analysis.montecarlo import fly
 
     t0 = time.perf_counter()
     r = fly([result], samples, how)[0]
@@ -39,8 +39,8 @@ def row(name, result, samples, how):
 
 
 def main():
-    from auvplan.config import load_mission
-    from auvplan.montecarlo import Perturbation
+    from auvplan.config.loader import load_mission
+    from auvplan.analysis.montecarlo import Perturbation
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=200)

@@ -10,8 +10,8 @@ import json
 import resource
 import time
 
-from auvplan.config import load_mission, with_overrides
-from auvplan.nlp.method import solve_nlp
+from auvplan.config.loader import load_mission, with_overrides
+from auvplan.methods.nlp.method import solve_nlp
 
 
 def main():

@@ -28,8 +28,8 @@ def main():
     for cmd in COMMANDS:
         print(f"$ auvplan {' '.join(cmd)}", flush=True)
         subprocess.run([sys.executable, "-m", "auvplan", *cmd], cwd=out, check=True)
-    from auvplan.io import read_result
-    from auvplan.plots import plot_results
+    from auvplan.outputs.hdf5 import read_result
+    from auvplan.outputs.plots import plot_results
 
     fig = plot_results([read_result(out / "paper-stpp3.h5"),
                         read_result(out / "paper-nlp.h5")], None)

@@ -18,15 +18,15 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from auvplan import kernels  # noqa: E402
-from auvplan.config import load_mission, with_overrides  # noqa: E402
-from auvplan.nlp.method import solve_nlp  # noqa: E402
-from auvplan.stpp import method as M  # noqa: E402
-from auvplan.stpp import warmstart as ws  # noqa: E402
+from auvplan.numerics import kernels  # noqa: E402
+from auvplan.config.loader import load_mission, with_overrides  # noqa: E402
+from auvplan.methods.nlp.method import solve_nlp  # noqa: E402
+from auvplan.methods.stpp import method as M  # noqa: E402
+from auvplan.methods.stpp import warmstart as ws  # noqa: E402
 
 
 def starts_of(mission, nlp, p):
-    """(task, starts) of STPP_p as :func:`auvplan.stpp.method.solve_stpp` builds them
+    """(task, starts) of STPP_p as :func:`auvplan.methods.stpp.method.solve_stpp` builds them
     without a previous plan."""
     settings = M.case_settings(with_overrides(mission.stpp, jobs=1), p)
     problem, nlp = M._setup(mission, settings, nlp, lambda msg: None)

@@ -8,10 +8,10 @@ per solve (all starts) and the re-integrated terminal error.
 import argparse
 import time
 
-from auvplan.config import load_mission, with_overrides
-from auvplan.io import read_nlp
-from auvplan.nlp.method import solve_nlp
-from auvplan.stpp.method import solve_stpp
+from auvplan.config.loader import load_mission, with_overrides
+from auvplan.outputs.hdf5 import read_nlp
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.methods.stpp.method import solve_stpp
 
 
 def sweep(mission, nlp, label, max_p):

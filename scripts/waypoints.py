@@ -6,7 +6,7 @@ MISSION (default ``configs/survey_lawnmower.yaml``) is planned in one NLP over i
 legs (``auvplan nlp``, the default command, timed) and with STPP_P per leg from it;
 then each leg alone, from rest at one waypoint to rest at the next (what chaining
 single missions gives: the waypoint's free components as the plan's junction guesses,
-:meth:`auvplan.problem.Problem.junctions`), each by the default NLP. Prints T per leg,
+:meth:`auvplan.model.problem.Problem.junctions`), each by the default NLP. Prints T per leg,
 the totals and the saving; ``--figure`` writes the route figure (``auvplan plot``'s
 plan view and depth profile) of the NLP and the STPP plan.
 """
@@ -29,11 +29,11 @@ def main():
     parser.add_argument("--out", help="directory of the result files")
     parser.add_argument("--figure", help="route figure (PNG)")
     args = parser.parse_args()
-    from auvplan.config import load_mission
-    from auvplan.io import write_nlp, write_stpp
-    from auvplan.nlp.method import solve_nlp
-    from auvplan.problem import Problem
-    from auvplan.stpp.method import solve_stpp
+    from auvplan.config.loader import load_mission
+    from auvplan.outputs.hdf5 import write_nlp, write_stpp
+    from auvplan.methods.nlp.method import solve_nlp
+    from auvplan.model.problem import Problem
+    from auvplan.methods.stpp.method import solve_stpp
 
     out = Path(args.out or tempfile.mkdtemp(prefix="auvplan-waypoints-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -71,7 +71,7 @@ def main():
     print(f"saving against stop and go: NLP {100 * (1 - nlp.final_time / total):.1f} %, "
           f"STPP {100 * (1 - stpp.final_time / total):.1f} %")
     if args.figure:
-        from auvplan.plots import plot_route
+        from auvplan.outputs.plots import plot_route
 
         fig = plot_route([nlp, stpp], None)
         fig.savefig(args.figure, dpi=60)

@@ -12,8 +12,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 def paper_nlp100():
     """The paper mission's NLP on N = 100 (default starts), solved once per session:
     (mission, NlpResult). Reference T = 12.4552 s (docs/model.md section 5)."""
-    from auvplan.config import load_mission, with_overrides
-    from auvplan.nlp.method import solve_nlp
+    from auvplan.config.loader import load_mission, with_overrides
+    from auvplan.methods.nlp.method import solve_nlp
 
     mission = load_mission()
     return mission, solve_nlp(mission, with_overrides(mission.nlp, refine=(100,)))

@@ -6,12 +6,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from auvplan.config import load_mission, with_overrides
-from auvplan.nlp import transcription as tr
-from auvplan.nlp.backends import get_backend
-from auvplan.nlp.mapped import pyomo_order
-from auvplan.nlp.method import solve_nlp, straight_line
-from auvplan.problem import Problem
+from auvplan.config.loader import load_mission, with_overrides
+from auvplan.methods.nlp import transcription as tr
+from auvplan.methods.nlp.backends import get_backend
+from auvplan.methods.nlp.mapped import pyomo_order
+from auvplan.methods.nlp.method import solve_nlp, straight_line
+from auvplan.model.problem import Problem
 from conftest import CONFIGS
 
 #: two waypoints, one passed within a distance (its row sum (x - w)^2 <= r^2 is checked)
@@ -120,8 +120,8 @@ def test_problems_of_one_structure_share_the_step_kernels():
     loops: the same residuals where the numbers agree, other ones where they do not."""
     import dataclasses
 
-    from auvplan.model import VehicleModel
-    from auvplan.nlp.mapped import step_model
+    from auvplan.model.vehicle import VehicleModel
+    from auvplan.methods.nlp.mapped import step_model
 
     problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
     floored = dataclasses.replace(problem, final_time_bounds=(6.0, np.inf))
@@ -152,7 +152,7 @@ def test_map_backend_round_trip_of_point_and_multipliers():
     problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
     N = 7
     fast = get_backend("casadi-map").compile(problem, N, {})
-    from auvplan import kernels
+    from auvplan.numerics import kernels
 
     if kernels._compiler() is not None:  # where a compiler exists, the C loops run
         for grid in (fast.g_grid, fast.jac_grid, fast.hess_grid):

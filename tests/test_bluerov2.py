@@ -9,11 +9,11 @@ import yaml
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, load_vehicle, with_overrides
-from auvplan.io import write_result
-from auvplan.model import VehicleModel
-from auvplan.nlp.method import solve_nlp
-from auvplan.stpp.method import solve_stpp
+from auvplan.config.loader import load_mission, load_vehicle, with_overrides
+from auvplan.outputs.hdf5 import write_result
+from auvplan.model.vehicle import VehicleModel
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.methods.stpp.method import solve_stpp
 from conftest import CONFIGS
 
 

@@ -7,8 +7,8 @@ import yaml
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import (PAPER_VEHICLE, builtin_vehicle, load_mission, load_vehicle)
-from auvplan.errors import ConfigError
+from auvplan.config.loader import (PAPER_VEHICLE, builtin_vehicle, load_mission, load_vehicle)
+from auvplan.config.errors import ConfigError
 from conftest import CONFIGS
 
 GOOD_VEHICLE = yaml.safe_load((CONFIGS / "paper_auv.yaml").read_text())

@@ -10,14 +10,14 @@ from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, load_mission_text, with_overrides
-from auvplan.flight import fly
-from auvplan.io import read_result, write_result
-from auvplan.model import VehicleModel, rotation
-from auvplan.nlp.method import solve_nlp
-from auvplan.result import NOT_SOLVED
-from auvplan.stpp.method import solve_stpp
-from auvplan.verify import verify
+from auvplan.config.loader import load_mission, load_mission_text, with_overrides
+from auvplan.numerics.flight import fly
+from auvplan.outputs.hdf5 import read_result, write_result
+from auvplan.model.vehicle import VehicleModel, rotation
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.methods.result import NOT_SOLVED
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.analysis.verify import verify
 
 RTOL, ATOL = 1e-10, 1e-12
 

@@ -9,10 +9,10 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import Objective, load_mission, with_overrides
-from auvplan.nlp.method import solve_nlp
-from auvplan.problem import Problem, power_terms
-from auvplan.stpp.method import solve_stpp
+from auvplan.config.loader import Objective, load_mission, with_overrides
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.model.problem import Problem, power_terms
+from auvplan.methods.stpp.method import solve_stpp
 
 GRID = (100, 200)
 
@@ -90,7 +90,7 @@ def test_pareto_front_is_monotone(tmp_path):
     assert all(b <= a * (1 + 1e-6) for a, b in zip(E, E[1:]))     # no more energy
     assert E[-1] < E[0]
     assert len(list(out.glob("*.h5"))) == 3
-    from auvplan.pareto import write_summary
+    from auvplan.analysis.pareto import write_summary
 
     done = [dict(r, final_time=t, energy=e) for r, t, e in zip(rows, T, E)]
     line = write_summary(done, tmp_path / "again", "paper").axes[0].get_lines()[0]
@@ -101,12 +101,12 @@ def test_pareto_front_is_monotone(tmp_path):
 def test_pareto_writes_its_summary_when_point_0_fails(tmp_path, monkeypatch):
     """A front whose first point (minimum time) does not converge: summary.csv is still
     written, with that point's row and status, and the command exits 3."""
-    import auvplan.pareto as pareto
+    import auvplan.analysis.pareto as pareto
 
     real = pareto.solve_nlp
 
     def capped(mission, *args, **kw):
-        from auvplan.config import with_overrides
+        from auvplan.config.loader import with_overrides
 
         capped_mission = dataclasses.replace(mission, nlp=with_overrides(
             mission.nlp, refine=(40,), max_iter=2, start_max_iter=2))

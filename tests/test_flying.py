@@ -9,14 +9,14 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, load_mission_text, with_overrides
-from auvplan.flight import fly_segments
-from auvplan.io import read_result, read_tracking, write_result
-from auvplan.montecarlo import Perturbation, fly
-from auvplan.problem import Problem
-from auvplan.stpp.method import solve_stpp
-from auvplan.tracking import lqr, weights
-from auvplan.verify import verify
+from auvplan.config.loader import load_mission, load_mission_text, with_overrides
+from auvplan.numerics.flight import fly_segments
+from auvplan.outputs.hdf5 import read_result, read_tracking, write_result
+from auvplan.analysis.montecarlo import Perturbation, fly
+from auvplan.model.problem import Problem
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.analysis.tracking import lqr, weights
+from auvplan.analysis.verify import verify
 from conftest import CONFIGS
 
 
@@ -106,7 +106,7 @@ def test_track_stores_the_gains_and_fly_reports_both_modes(plan, tracker, tmp_pa
 
 
 def test_the_flight_figure_draws_the_flown_paths(plan):
-    from auvplan.montecarlo import plot
+    from auvplan.analysis.montecarlo import plot
 
     rows = fly([plan], 4, Perturbation(spread=0.1, seed=2))
     fig = plot(rows, None, Perturbation(spread=0.1))
@@ -178,12 +178,12 @@ def test_fly_on_a_local_dask_cluster(plan):
                                     "octo_survey_limited.yaml"])
 def test_the_compiled_flight_is_the_numpy_flight(config):
     """The NLP's flight check flies its constant segments with SciPy's DOP853 method
-    stepped in C on the CasADi evaluator (auvplan.flight.compiled_flight), everything
+    stepped in C on the CasADi evaluator (auvplan.numerics.flight.compiled_flight), everything
     else with solve_ivp on the numpy one: the same method and physics, so the two
     land within one tolerance unit of each other (rtol 1e-9, atol 1e-10 as the flight
     check uses them; measured 0.009 to 0.16 units). A ramp segment is flown by
     solve_ivp on both sides."""
-    from auvplan.flight import fly_legs
+    from auvplan.numerics.flight import fly_legs
 
     problem = Problem.from_mission(load_mission(CONFIGS / config))
     rng = np.random.default_rng(1)

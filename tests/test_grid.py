@@ -13,11 +13,11 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, load_mission_text
-from auvplan.grid import HEUN_BOUND, stiffness
-from auvplan.problem import Problem
-from auvplan.reach import energy_bound, kinetic_energy, unreachable
-from auvplan.flight import fly
+from auvplan.config.loader import load_mission, load_mission_text
+from auvplan.model.stability import HEUN_BOUND, stiffness
+from auvplan.model.problem import Problem
+from auvplan.model.reach import energy_bound, kinetic_energy, unreachable
+from auvplan.numerics.flight import fly
 
 #: The paper's optimum, N = 4000 (docs/model.md section 4); our own N = 4000 chain
 #: gives 12.441129.

@@ -1,10 +1,11 @@
-"""The solver layer (auvplan/ipopt.py): Ipopt's C interface against cyipopt on the same
+"""The solver layer (auvplan/solvers/ipopt.py): Ipopt's C interface against cyipopt on the same
 problem, warm starts, evaluation errors, option merging; cold starts in parallel."""
 import numpy as np
 import pytest
 
-from auvplan import ipopt, ipopt_c
-from auvplan.errors import SolverError
+from auvplan.solvers import ipopt
+from auvplan.solvers import ipopt_c
+from auvplan.config.errors import SolverError
 
 
 class HS071:
@@ -163,9 +164,9 @@ def test_option_merge_order_and_bad_options():
 
 
 def test_cold_starts_in_parallel_end_as_in_one_process():
-    from auvplan import parallel
-    from auvplan.config import load_mission, with_overrides
-    from auvplan.nlp.method import solve_nlp
+    from auvplan.numerics import parallel
+    from auvplan.config.loader import load_mission, with_overrides
+    from auvplan.methods.nlp.method import solve_nlp
     from conftest import CONFIGS
 
     if parallel.workers(2, 4) < 2:
@@ -220,11 +221,11 @@ def test_the_factor_workspace_stays_with_the_process(tmp_path):
     if not hasattr(ctypes.CDLL(None), "mallopt"):
         pytest.skip("no glibc mallopt here")
     code = ("import sys, resource\n"
-            "import auvplan.ipopt as ip\n"
+            "import auvplan.solvers.ipopt as ip\n"
             "if sys.argv[1] == 'off':\n"
             "    ip.HEAP_TOP_PAD = None\n"
-            "from auvplan.config import load_mission, with_overrides\n"
-            "from auvplan.nlp.method import solve_nlp\n"
+            "from auvplan.config.loader import load_mission, with_overrides\n"
+            "from auvplan.methods.nlp.method import solve_nlp\n"
             "m = load_mission('paper')\n"
             "st = with_overrides(m.nlp, refine=(600,), jobs=1, starts=('tilt+-+',),\n"
             "                    ipopt={'max_iter': 20})\n"

@@ -11,13 +11,13 @@ from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
 from auvplan.cli import cli
-from auvplan.config import PAPER_VEHICLE, load_mission_text, with_overrides
-from auvplan.flight import fly
-from auvplan.io import read_result, write_result
-from auvplan.model import VehicleModel
-from auvplan.nlp.method import solve_nlp
-from auvplan.stpp.method import solve_stpp
-from auvplan.verify import verify
+from auvplan.config.loader import PAPER_VEHICLE, load_mission_text, with_overrides
+from auvplan.numerics.flight import fly
+from auvplan.outputs.hdf5 import read_result, write_result
+from auvplan.model.vehicle import VehicleModel
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.analysis.verify import verify
 
 #: N = 100, from two of the four cold starts (nlp.starts: those that converge on all
 #: four lags; the whole search is test_suite.py's): tilt+++ ran to its cap at T_c =

@@ -76,14 +76,14 @@ def _cycles(graph: dict) -> list:
     for node in sorted(graph):
         if node not in state:
             visit(node, [node])
-    # a package imports its own submodules (auvplan.nlp -> auvplan.nlp.method), and
+    # a package imports its own submodules (auvplan.methods.nlp -> auvplan.methods.nlp.method), and
     # they import the package's siblings through it: not a cycle between modules
     return [c for c in cycles if not all(x == c[0] or x.startswith(c[0] + ".") for x in c)]
 
 
 def test_no_import_cycle():
     graph = _graph()
-    assert "auvplan.ipopt" in graph and "auvplan.nlp.mapped" in graph
+    assert "auvplan.solvers.ipopt" in graph and "auvplan.methods.nlp.mapped" in graph
     assert _cycles(graph) == []
 
 
@@ -99,8 +99,8 @@ def test_the_detector_finds_a_cycle(tmp_path):
 def test_stpp_and_the_solver_layer_do_not_import_pyomo():
     """Neither on import nor where a plan from an NLP file uses the NLP's legs and
     writes its provenance (Pyomo's import took 1.2 s of `auvplan stpp --from`)."""
-    code = ("import sys, types, numpy as np, auvplan.stpp.method as m, auvplan.ipopt, "
-            "auvplan.verify, auvplan.io as io\n"
+    code = ("import sys, types, numpy as np, auvplan.methods.stpp.method as m, auvplan.solvers.ipopt, "
+            "auvplan.analysis.verify, auvplan.outputs.hdf5 as io\n"
             "io.provenance(types.SimpleNamespace(inputs=[]))\n"
             "leg = types.SimpleNamespace\n"
             "assert list(m.nlp_leg_ends(leg(control=np.zeros((5, 2)), legs=()))) == [0, 5]\n"
@@ -121,11 +121,11 @@ def test_an_nlp_command_does_not_import_scipy(tmp_path):
     result file with its provenance) uses numpy alone, SciPy's DOP853 tableau read
     from its file."""
     code = ("import sys, pathlib\n"
-            "from auvplan.config import load_mission\n"
-            "from auvplan.nlp.method import solve_nlp\n"
-            "from auvplan.problem import Problem\n"
-            "from auvplan.reach import energy_bound\n"
-            "from auvplan.io import write_nlp\n"
+            "from auvplan.config.loader import load_mission\n"
+            "from auvplan.methods.nlp.method import solve_nlp\n"
+            "from auvplan.model.problem import Problem\n"
+            "from auvplan.model.reach import energy_bound\n"
+            "from auvplan.outputs.hdf5 import write_nlp\n"
             f"m = load_mission(pathlib.Path({str(PACKAGE.parent / 'configs/paper_mission.yaml')!r}))\n"
             "energy_bound(Problem.from_mission(m))\n"
             "r = solve_nlp(m)\n"

@@ -8,13 +8,13 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import load_mission_text, with_overrides
-from auvplan.io import write_result
-from auvplan.nlp.method import solve_nlp
-from auvplan.problem import Problem
-from auvplan.stpp.method import auv_system, solve_stpp
-from auvplan.stpp.shooting import PathSamples, Shooting
-from auvplan.verify import STATE_TOLERANCE, verify
+from auvplan.config.loader import load_mission_text, with_overrides
+from auvplan.outputs.hdf5 import write_result
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.model.problem import Problem
+from auvplan.methods.stpp.method import auv_system, solve_stpp
+from auvplan.methods.stpp.shooting import PathSamples, Shooting
+from auvplan.analysis.verify import STATE_TOLERANCE, verify
 
 #: The paper's mission; its time-optimal surge speed peaks above 0.4 m/s (measured
 #: 0.475 m/s at N = 200), so a limit of 0.4 m/s binds.

@@ -4,8 +4,8 @@ import pyomo.environ as pe
 import pytest
 from scipy.integrate import solve_ivp
 
-from auvplan.config import builtin_vehicle, load_vehicle
-from auvplan.model import VehicleModel, rotation, skew
+from auvplan.config.loader import builtin_vehicle, load_vehicle
+from auvplan.model.vehicle import VehicleModel, rotation, skew
 from conftest import CONFIGS
 
 VEHICLES = {

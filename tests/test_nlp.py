@@ -12,11 +12,11 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, with_overrides
-from auvplan.nlp import transcription as tr
-from auvplan.nlp.backends import IpoptExecutableBackend, get_backend
-from auvplan.nlp.method import solve_nlp, straight_line
-from auvplan.problem import Problem
+from auvplan.config.loader import load_mission, with_overrides
+from auvplan.methods.nlp import transcription as tr
+from auvplan.methods.nlp.backends import IpoptExecutableBackend, get_backend
+from auvplan.methods.nlp.method import solve_nlp, straight_line
+from auvplan.model.problem import Problem
 from conftest import CONFIGS
 
 PAPER_T100 = 12.4552   # docs/model.md section 5
@@ -174,7 +174,7 @@ def test_switching_structure_of_paper_solution(paper100):
 def test_chattering_is_a_singular_arc_not_a_bang_arc():
     """A stretch that alternates between the bounds every interval (each piece shorter
     than min_duration) is interior, between a true upper and a true lower arc."""
-    from auvplan.structure import switching_structure
+    from auvplan.model.structure import switching_structure
 
     N = 200                                 # h = 0.05 s, min_duration 1 % of T = 0.1 s
     tau = np.zeros((N, 6))
@@ -269,7 +269,7 @@ def test_the_flown_line_nearly_meets_the_dynamics(config):
     to 0.55 on these missions: still water, a moving start, a current, waypoints, a
     thruster vehicle), it keeps the boundary states and waypoints, and its thrust is
     within its bounds."""
-    from auvplan.nlp.starts import default_starts, leg_times
+    from auvplan.methods.nlp.starts import default_starts, leg_times
 
     problem = Problem.from_mission(load_mission(CONFIGS / config))
     T0 = leg_times(problem)
@@ -295,7 +295,7 @@ def test_a_winner_on_the_cold_floor_is_solved_again_without_it(paper100, monkeyp
     12.4552 s) the winner ends on it, and the starts are solved again without it: the
     answer of the solve whose floor (5.4 s) was never in its way, to the polish's
     tolerance, and said so."""
-    import auvplan.nlp.method as method
+    import auvplan.methods.nlp.method as method
 
     mission, reference = paper100
     monkeypatch.setattr(method, "COLD_TIME_FLOOR", 1.3)
@@ -329,9 +329,9 @@ def test_nlp_starts_names_the_cold_starts(paper100):
     only, keeps it."""
     from types import SimpleNamespace
 
-    from auvplan.nlp.method import _candidates
-    from auvplan.nlp.starts import TILT_SIGNS
-    from auvplan.settings import COLD_STARTS, NlpSettings
+    from auvplan.methods.nlp.method import _candidates
+    from auvplan.methods.nlp.starts import TILT_SIGNS
+    from auvplan.config.settings import COLD_STARTS, NlpSettings
     from test_pmp_robust import DoubleIntegrator
 
     assert COLD_STARTS == ("line", *TILT_SIGNS)

@@ -13,10 +13,10 @@ import yaml
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, with_overrides
-from auvplan.io import read_result, write_result
-from auvplan.nlp.method import solve_nlp
-from auvplan.stpp.method import solve_stpp
+from auvplan.config.loader import load_mission, with_overrides
+from auvplan.outputs.hdf5 import read_result, write_result
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.methods.stpp.method import solve_stpp
 from conftest import CONFIGS
 
 SURVEY = CONFIGS / "survey_dive_turn.yaml"
@@ -112,7 +112,7 @@ def test_plot_draws_the_stored_trajectories(results, tmp_path):
     import matplotlib.image
     import matplotlib.pyplot as plt
 
-    from auvplan.plots import plot_results
+    from auvplan.outputs.plots import plot_results
 
     _, nlp, stpp = results
     backend, figures = matplotlib.get_backend(), plt.get_fignums()
@@ -146,7 +146,7 @@ def test_results_open_in_xarray_with_named_dimensions(results, tmp_path):
     with "mixing of labeled and unlabeled dimensions"; now every axis is labelled."""
     xr = pytest.importorskip("xarray")
     pytest.importorskip("h5netcdf")
-    from auvplan.config import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
+    from auvplan.config.loader import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
 
     _, nlp, stpp = results
     for res in (nlp, stpp):
@@ -177,7 +177,7 @@ def test_results_open_in_xarray_with_named_dimensions(results, tmp_path):
 WRITER = """
 import os, pickle, signal, sys
 import h5py
-from auvplan.io import write_result
+from auvplan.outputs.hdf5 import write_result
 res = pickle.load(open(sys.argv[1], "rb"))
 at = int(sys.argv[3])
 write_result(sys.argv[2], res)       # a complete file
@@ -297,7 +297,7 @@ def test_sweep_serial_and_parallel_are_identical(sweeps):
         np.testing.assert_array_equal(a[k][0], b[k][0])
         np.testing.assert_array_equal(a[k][1], b[k][1])
     assert (tmp / "a" / "summary.csv").read_text().count("\n") == 7
-    from auvplan.sweep import write_summary
+    from auvplan.batch.sweep import write_summary
 
     fig = write_summary(rows_a, tmp / "again")       # the summary figure: T against p
     for line in fig.axes[0].get_lines():
@@ -328,8 +328,8 @@ def test_a_resumed_sweep_gives_the_one_mission_left_its_own_workers(sweeps, monk
     """``sweep --jobs 2 --resume`` with one mission complete: that one takes no process,
     and the other is solved in this process with its own workers for the starts
     (inner_jobs None), not as one process of a pool; the rows are the serial sweep's."""
-    from auvplan import sweep as sw
-    from auvplan.config import load_mission
+    from auvplan.batch import sweep as sw
+    from auvplan.config.loader import load_mission
 
     tmp, missions, serial, _ = sweeps
     out = tmp / "a"

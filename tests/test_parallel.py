@@ -1,6 +1,6 @@
-"""The one process pool (auvplan/parallel.py): its workers die with their parent, however
+"""The one process pool (auvplan/numerics/parallel.py): its workers die with their parent, however
 the parent dies; a batch scheduler's `kill -9` leaves no process behind, nor does it
-in the middle of a kernel's compilation (auvplan/kernels.py)."""
+in the middle of a kernel's compilation (auvplan/numerics/kernels.py)."""
 import os
 import subprocess
 import sys
@@ -78,7 +78,7 @@ def test_a_worker_dies_with_its_parent_in_the_library():
     """The same through the library: a parent process that forks a ForkedPool and is
     then SIGKILLed leaves no worker (the pool's workers block in their task)."""
     code = ("import os, sys, threading\n"
-            "from auvplan.parallel import ForkedPool\n"
+            "from auvplan.numerics.parallel import ForkedPool\n"
             "def task(i):\n"
             "    threading.Event().wait(600)\n"
             "with ForkedPool(task, 2, 2) as pool:\n"
@@ -108,7 +108,7 @@ wait
 
 
 def test_a_compiler_dies_with_its_parent(tmp_path):
-    """`kill -9` of a process while it compiles a kernel (auvplan/kernels.py,
+    """`kill -9` of a process while it compiles a kernel (auvplan/numerics/kernels.py,
     ``_compile``): the compiler and its child end soon after, and neither the partial
     library in the cache nor the generated source is left."""
     cc = tmp_path / "fake-cc"
@@ -117,7 +117,7 @@ def test_a_compiler_dies_with_its_parent(tmp_path):
     pids, cache, tmp = tmp_path / "pids", tmp_path / "cache", tmp_path / "tmp"
     tmp.mkdir()
     code = ("import casadi as ca\n"
-            "from auvplan import kernels\n"
+            "from auvplan.numerics import kernels\n"
             "x = ca.SX.sym('x')\n"
             "kernels._build(ca.Function('fake_kernel', [x], [2 * x]))\n")
     env = {"CC": str(cc), "XDG_CACHE_HOME": str(cache), "TMPDIR": str(tmp),
@@ -156,14 +156,14 @@ def test_a_real_compiler_killed_with_its_parent_leaves_no_file(tmp_path):
     """`kill -9` of a process while the system's C compiler compiles a kernel: the
     compiler's passes end, and neither the partial library, the generated source nor
     the compiler's own temporary files (its assembly, its objects) are left."""
-    from auvplan import kernels
+    from auvplan.numerics import kernels
 
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
     cache, tmp = tmp_path / "cache", tmp_path / "tmp"
     tmp.mkdir()
     code = ("import casadi as ca\n"
-            "from auvplan import kernels\n"
+            "from auvplan.numerics import kernels\n"
             "x = ca.SX.sym('x', 12)\n"
             "y = x\n"
             "for k in range(40):\n"

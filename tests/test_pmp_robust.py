@@ -7,12 +7,12 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import NlpSettings, load_mission, with_overrides
-from auvplan.io import read_result, write_result
-from auvplan.nlp.method import solve_nlp, solve_problem
-from auvplan import pmp
-from auvplan.stpp.method import solve_stpp
-from auvplan.verify import verify
+from auvplan.config.loader import NlpSettings, load_mission, with_overrides
+from auvplan.outputs.hdf5 import read_result, write_result
+from auvplan.methods.nlp.method import solve_nlp, solve_problem
+from auvplan.analysis import pmp
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.analysis.verify import verify
 
 
 class DoubleIntegrator:

@@ -7,12 +7,12 @@ import yaml
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import PAPER_VEHICLE, load_mission_text, with_overrides
-from auvplan.nlp.method import solve_nlp
-from auvplan.problem import Problem
-from auvplan.stpp.method import auv_system, solve_stpp
-from auvplan.stpp.shooting import PathSamples, Shooting
-from auvplan.verify import verify
+from auvplan.config.loader import PAPER_VEHICLE, load_mission_text, with_overrides
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.model.problem import Problem
+from auvplan.methods.stpp.method import auv_system, solve_stpp
+from auvplan.methods.stpp.shooting import PathSamples, Shooting
+from auvplan.analysis.verify import verify
 
 RATE = [10.0, 10.0, 20.0, 5.0, 5.0, 5.0]   # N/s and N m/s
 #: N = 100, from the two cold starts that converge with and without the rate limit

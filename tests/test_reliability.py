@@ -17,8 +17,8 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, load_mission_text
-from auvplan.errors import ConfigError
+from auvplan.config.loader import load_mission, load_mission_text
+from auvplan.config.errors import ConfigError
 from conftest import CONFIGS
 
 DATA = Path(__file__).parent / "data"
@@ -38,8 +38,8 @@ def test_corpus_is_large_enough():
 def no_solve(monkeypatch):
     """Bad input must be refused before any solve: a solve that starts fails the test
     (instead of a wall-clock limit on the command)."""
-    from auvplan.nlp import method as nlp_method
-    from auvplan.stpp import method as stpp_method
+    from auvplan.methods.nlp import method as nlp_method
+    from auvplan.methods.stpp import method as stpp_method
 
     def refuse(*args, **kwargs):
         raise AssertionError("a solve started on input that should have been refused")
@@ -156,7 +156,7 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
     # (at exactly theta = pi/2 the model still gives finite floats, tan = 1.6e16)
     import dataclasses
 
-    import auvplan.nlp.method as method
+    import auvplan.methods.nlp.method as method
 
     starts = method.default_starts
 
@@ -178,9 +178,9 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
 
 
 def test_stpp_start_outside_the_domain_is_an_answer_not_a_crash():
-    from auvplan.config import StppSettings
-    from auvplan.problem import Problem
-    from auvplan.stpp.method import auv_system, solve_shooting
+    from auvplan.config.loader import StppSettings
+    from auvplan.model.problem import Problem
+    from auvplan.methods.stpp.method import auv_system, solve_shooting
 
     problem = Problem.from_mission(load_mission())
     rec = solve_shooting(auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
@@ -193,8 +193,8 @@ def test_stpp_start_outside_the_domain_is_an_answer_not_a_crash():
 WRITER = """
 import os, pickle, signal, sys
 import h5py
-from auvplan import interrupt
-from auvplan.io import write_result
+from auvplan.numerics import interrupt
+from auvplan.outputs.hdf5 import write_result
 interrupt.install()
 res = pickle.load(open(sys.argv[1], "rb"))
 sig, at, keep = int(sys.argv[3]), int(sys.argv[4]), sys.argv[5] == "keep"
@@ -224,16 +224,16 @@ def test_signals_during_the_write_leave_no_partial_or_temporary_file(tmp_path, m
     dataset (the writer sends it to itself from h5py's create_dataset, so where it
     lands does not depend on timing): the writer exits 128 + signal, no temporary is
     left, and the target is either absent or the complete earlier file."""
-    from auvplan.config import with_overrides
-    from auvplan.io import read_result
-    from auvplan.nlp.method import solve_nlp
+    from auvplan.config.loader import with_overrides
+    from auvplan.outputs.hdf5 import read_result
+    from auvplan.methods.nlp.method import solve_nlp
     from conftest import pickled_large_copy
 
     mission = load_mission()
     pkl = tmp_path / "r.pkl"
     res = pickled_large_copy(solve_nlp(mission, with_overrides(mission.nlp, refine=(30,))),
                              10, pkl)
-    from auvplan.io import write_result
+    from auvplan.outputs.hdf5 import write_result
 
     counted = []
     original = h5py.Group.create_dataset

@@ -1,4 +1,4 @@
-"""The JSON Schemas of vehicle and mission files (auvplan/schema.py): every shipped
+"""The JSON Schemas of vehicle and mission files (auvplan/config/schema.py): every shipped
 config validates, the committed schema files are what `auvplan schema` prints, the key
 lists agree with the validator's, and bad files are rejected by both."""
 import json
@@ -8,10 +8,10 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from auvplan import config as c
+from auvplan.config import loader as c
 from auvplan.cli import cli
-from auvplan.errors import ConfigError
-from auvplan.schema import mission_schema, schema_text, vehicle_schema
+from auvplan.config.errors import ConfigError
+from auvplan.config.schema import mission_schema, schema_text, vehicle_schema
 from conftest import CONFIGS
 
 jsonschema = pytest.importorskip("jsonschema")
@@ -48,9 +48,9 @@ def test_committed_schema_files_are_what_the_command_prints(kind):
 
 
 def test_schema_keys_are_the_declarations():
-    """The schemas are generated from auvplan.settings: every declared key is there,
+    """The schemas are generated from auvplan.config.settings: every declared key is there,
     with the declared range (nlp.nodes: 2..100000, declared once)."""
-    from auvplan import settings
+    from auvplan.config import settings
 
     assert set(vehicle_schema()["properties"]) == set(settings.VehicleFile.model_fields)
     m = mission_schema()
@@ -64,7 +64,7 @@ def test_schema_keys_are_the_declarations():
 def test_reference_page_is_generated():
     """docs/configuration.md is what `auvplan schema reference` prints, and names every
     key of every section."""
-    from auvplan import settings
+    from auvplan.config import settings
 
     res = CliRunner().invoke(cli, ["schema", "reference"])
     assert res.exit_code == 0

@@ -8,12 +8,12 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import StppSettings, load_mission, with_overrides
-from auvplan.problem import Problem
-from auvplan.stpp.method import auv_system, solve_shooting, solve_stpp, split_name
-from auvplan.stpp.shooting import (SENSITIVITY_ATOL_FACTOR, ArcSystem, InvalidPoint,
+from auvplan.config.loader import StppSettings, load_mission, with_overrides
+from auvplan.model.problem import Problem
+from auvplan.methods.stpp.method import auv_system, solve_shooting, solve_stpp, split_name
+from auvplan.methods.stpp.shooting import (SENSITIVITY_ATOL_FACTOR, ArcSystem, InvalidPoint,
                                    Shooting)
-from auvplan.stpp import warmstart as ws
+from auvplan.methods.stpp import warmstart as ws
 
 #: docs/model.md section 5: the paper's N = 4000 optimum, the best known value of the
 #: continuous problem (STPP integrates the continuous dynamics).
@@ -53,7 +53,7 @@ def test_sensitivity_jacobian_matches_finite_differences(ramp):
 @pytest.mark.parametrize("T, rtol", [(5.0, 1e-8), (20.0, 1e-11), (56.0, 1e-8)])
 def test_the_leading_arc_without_phi_is_as_accurate_as_the_full_variational_arc(T, rtol):
     """The first arc (its start moves with no unknown) is integrated without Phi
-    (auvplan/stpp/shooting.py; docs/performance.md, "The first arc without its
+    (auvplan/methods/stpp/shooting.py; docs/performance.md, "The first arc without its
     transition matrix"): on arcs of the paper vehicle its state and Psi are as close
     to an rtol 1e-13 reference as those of the full variational equations (x, Phi,
     Psi) in tolerance units (at most 8 x their error plus rtol |y|; measured 0.06 to
@@ -124,7 +124,7 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
     recorded step's interpolant as close to the reference as SciPy's."""
     from scipy.integrate import solve_ivp
 
-    from auvplan import kernels
+    from auvplan.numerics import kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -172,7 +172,7 @@ def test_chained_pieces_are_the_pieces_one_after_another():
     jumps between them, samples in each, in one C call) against the same pieces
     integrated one call after another: equal to the bit (the same stepper, the same
     inputs)."""
-    from auvplan import kernels
+    from auvplan.numerics import kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -194,7 +194,7 @@ def test_chained_pieces_are_the_pieces_one_after_another():
 def test_compiled_dop853_stops_where_scipy_stops():
     """Leaving the domain (|theta| >= pi/2 - 0.01, full pitch moment for 30 s) stops
     both steppers with the same reason."""
-    from auvplan import kernels
+    from auvplan.numerics import kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -350,7 +350,7 @@ def test_of_starts_at_the_same_optimum_the_best_converged_wins():
     """docs/methods.md, "STPP_p": the smallest objective wins; within TIE of it (the
     same optimum) an ``optimal`` start before an ``acceptable`` one, then the smallest
     constraint violation; a start better by more than TIE wins whatever its status."""
-    from auvplan.stpp.method import TIE, best_converged
+    from auvplan.methods.stpp.method import TIE, best_converged
 
     def rec(name, objective, status, violation):
         return {"name": name, "objective": objective, "status": status,
@@ -441,7 +441,7 @@ def test_series_shares_the_workers_and_gives_what_one_solve_after_another_gives(
     together) against solve_stpp called for each p with the previous result (the
     fixture): the same starts, iterations and plans, to the bit. Given the results of
     p = 1, 2 as known, only p = 3 is solved, from the known p = 2."""
-    from auvplan.stpp.method import solve_series
+    from auvplan.methods.stpp.method import solve_series
 
     mission, nlp = paper_nlp100
     _, res = paper_sweep
@@ -526,7 +526,7 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     to rounding: a compiler may fuse multiply-adds (FMA) and so round differently from
     CasADi's virtual machine, by a few units in the last place (tolerance: 1e-13 of the
     largest entry). The fallback is CasADi's own call: equal to the bit."""
-    from auvplan import kernels
+    from auvplan.numerics import kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -550,7 +550,7 @@ def test_long_kernels_are_compiled_at_O1(monkeypatch, tmp_path):
     register allocation on CasADi's one straight-line function takes minutes at -O2,
     for no speed: docs/performance.md, "Compiled kernels"), a shorter one with -O2; the
     -O1 kernel gives the CasADi call's numbers (1e-13 of the largest entry)."""
-    from auvplan import kernels
+    from auvplan.numerics import kernels
 
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
@@ -578,7 +578,7 @@ def test_long_kernels_are_compiled_at_O1(monkeypatch, tmp_path):
 
 
 def test_jobs_one_solves_the_starts_in_this_process(monkeypatch):
-    from auvplan import parallel
+    from auvplan.numerics import parallel
 
     monkeypatch.setattr(parallel, "ProcessPoolExecutor", None)   # any pool use would fail
     assert parallel.map_forked(lambda start: start * 2, [1, 2, 3], jobs=1) == [2, 4, 6]
@@ -587,7 +587,7 @@ def test_jobs_one_solves_the_starts_in_this_process(monkeypatch):
 def test_forked_map_keeps_the_order_and_runs_in_workers():
     import os
 
-    from auvplan import parallel
+    from auvplan.numerics import parallel
 
     if parallel.workers(2, 3) < 2:
         pytest.skip("no fork here")

@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from auvplan.config import load_mission, with_overrides
-from auvplan.problem import Problem
-from auvplan.stpp import warmstart as ws
-from auvplan.stpp.method import (DOMINATED_FACTOR, POLISH_MAX_ITER, STALL_WINDOW,
+from auvplan.config.loader import load_mission, with_overrides
+from auvplan.model.problem import Problem
+from auvplan.methods.stpp import warmstart as ws
+from auvplan.methods.stpp.method import (DOMINATED_FACTOR, POLISH_MAX_ITER, STALL_WINDOW,
                                  _StppExactProblem, _path_samples, auv_system,
                                  search_stalled, solve_series, solve_shooting, solve_stpp)
-from auvplan.stpp.shooting import Shooting
+from auvplan.methods.stpp.shooting import Shooting
 from conftest import CONFIGS
 
 
@@ -84,7 +84,7 @@ def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nl
     last iterate with the exact Hessian, as one at the cap does, and its record says
     so: here the search's first 5 iterations, reported as that failure, then Newton's
     steps to the uncapped solve's T."""
-    import auvplan.stpp.method as method
+    import auvplan.methods.stpp.method as method
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = solve_shooting(*common, mission.stpp, problem=problem)
@@ -141,7 +141,7 @@ def test_a_stalled_search_is_continued_with_the_exact_hessian(paper_nlp100, monk
     steps, as one at the cap does, and its record names the stall: here a rule that
     stops the paper mission's STPP_2 at iteration 4, then the exact Hessian to the
     uninterrupted solve's T (tol 1e-8)."""
-    import auvplan.stpp.method as method
+    import auvplan.methods.stpp.method as method
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = solve_shooting(*common, mission.stpp, problem=problem)
@@ -182,7 +182,7 @@ def test_after_a_failed_newton_polish_an_acceptable_point_is_kept(paper_nlp100,
     the record says why. Here tol 1e-13, below what the arcs allow, and the polish cut
     to one Newton iteration: the calls are search, Newton's polish, quasi-Newton polish,
     and the plan is the default solve's (tol 1e-8)."""
-    import auvplan.stpp.method as method
+    import auvplan.methods.stpp.method as method
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = solve_shooting(*common, mission.stpp, problem=problem)

@@ -1,4 +1,4 @@
-"""Kernels compiled once per model structure (docs/model.md section 2c; auvplan/kernels.py):
+"""Kernels compiled once per model structure (docs/model.md section 2c; auvplan/numerics/kernels.py):
 the vehicle's numbers and the current are parameters of the generated code, the
 library cache is keyed by the structure alone and cannot hurt (a truncated or foreign
 library is rebuilt, two processes compiling at once leave one good library, a cache
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import yaml
 
-from auvplan import kernels
-from auvplan.config import load_mission, load_vehicle
-from auvplan.model import VehicleModel
-from auvplan.problem import Problem
+from auvplan.numerics import kernels
+from auvplan.config.loader import load_mission, load_vehicle
+from auvplan.model.vehicle import VehicleModel
+from auvplan.model.problem import Problem
 from conftest import CONFIGS
 
 
@@ -87,7 +87,7 @@ def test_one_compiled_step_serves_another_vehicle_and_current(tmp_path, monkeypa
     """The NLP step's kernels, read and compiled for one vehicle in one current, give
     another vehicle's numbers in another current exactly as its own numpy model does
     (Heun's defect, 1e-12 of its size), without compiling or reading the step again."""
-    from auvplan.nlp import mapped
+    from auvplan.methods.nlp import mapped
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.setattr(kernels, "_LIBS", {})
@@ -126,7 +126,7 @@ def test_the_arc_kernels_take_the_vehicle_as_data(tmp_path, monkeypatch):
     vehicle's numpy model (the state within 1e-9), with no compilation."""
     from scipy.integrate import solve_ivp
 
-    from auvplan.stpp.method import auv_system
+    from auvplan.methods.stpp.method import auv_system
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     monkeypatch.setattr(kernels, "_LIBS", {})
@@ -152,7 +152,7 @@ PROBE = """
 import sys
 import casadi as ca
 import numpy as np
-from auvplan import kernels
+from auvplan.numerics import kernels
 x = ca.SX.sym("x", 3)
 name = sys.argv[1] if len(sys.argv) > 1 else "probe_kernel"
 fn = ca.Function(name, [x], [ca.vertcat(ca.sin(x[0]), x[1] * x[2], 2 * x[0])])
@@ -213,7 +213,7 @@ CONCURRENT = """
 import sys
 import casadi as ca
 import numpy as np
-from auvplan import kernels
+from auvplan.numerics import kernels
 built = []
 compile_ = kernels._compile
 kernels._compile = lambda *a, **k: (built.append(1), compile_(*a, **k))[1]
@@ -285,7 +285,7 @@ def test_a_kernel_that_cannot_be_compiled_is_said_once_and_evaluated_by_casadi(t
     cc.write_text("#!/bin/sh\necho 'cc1: internal compiler error' >&2\nexit 1\n")
     cc.chmod(0o755)
     code = ("import casadi as ca, numpy as np\n"
-            "from auvplan import kernels\n"
+            "from auvplan.numerics import kernels\n"
             "x = ca.SX.sym('x', 2)\n"
             "for k in range(3):\n"
             "    f = ca.Function(f'failing_{k}', [x], [x * (k + 1)])\n"

@@ -9,12 +9,12 @@ import yaml
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import (PAPER_VEHICLE, Thruster, load_mission, load_mission_text,
+from auvplan.config.loader import (PAPER_VEHICLE, Thruster, load_mission, load_mission_text,
                             with_overrides)
-from auvplan.nlp.method import solve_nlp
-from auvplan.problem import Problem
-from auvplan.stpp.method import solve_stpp
-from auvplan.verify import verify
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.model.problem import Problem
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.analysis.verify import verify
 from conftest import CONFIGS
 
 AXES = ("X", "Y", "Z", "K", "M", "N")
@@ -91,7 +91,7 @@ def test_eight_thrusters_end_to_end(tmp_path):
     assert nlp.final_time <= plan.final_time
     check = verify(plan)
     assert check.terminal_error <= 1e-6 and check.state_violation <= 1e-3
-    from auvplan.io import write_result
+    from auvplan.outputs.hdf5 import write_result
 
     path = write_result(tmp_path / "octo.h5", plan)
     runner = CliRunner()
@@ -120,6 +120,6 @@ def test_blind_direction_named_before_any_solve(tmp_path):
     assert lines and "no Z force and no K or M moment" in lines[0]
     assert "depth by 3 m" in lines[0]
     level = load_mission_text(mission_text(paper_with(thrusters), "{x: 5}"))
-    from auvplan.reach import unreachable
+    from auvplan.model.reach import unreachable
 
     assert unreachable(Problem.from_mission(level)) == ""

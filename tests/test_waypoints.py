@@ -13,14 +13,14 @@ import pytest
 from click.testing import CliRunner
 
 from auvplan.cli import cli
-from auvplan.config import load_mission, load_mission_text
-from auvplan.flight import fly_legs, leg_ends, plan_segments
-from auvplan.io import read_result, write_nlp, write_stpp
-from auvplan.nlp.method import solve_nlp
-from auvplan.plots import plot_route
-from auvplan.problem import Problem
-from auvplan.stpp.method import solve_stpp
-from auvplan.verify import verify
+from auvplan.config.loader import load_mission, load_mission_text
+from auvplan.numerics.flight import fly_legs, leg_ends, plan_segments
+from auvplan.outputs.hdf5 import read_result, write_nlp, write_stpp
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.outputs.plots import plot_route
+from auvplan.model.problem import Problem
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.analysis.verify import verify
 from conftest import CONFIGS
 
 LEG_A = "vehicle: paper-auv\nfinal_state: {x: 3}\n"
@@ -183,7 +183,7 @@ def test_lawnmower_on_the_octo_vehicle_by_the_default_command(tmp_path, monkeypa
 def test_flights_report_the_waypoint_miss(stpp_free):
     """Flown on the model itself the plan meets its waypoint; on vehicles 20 % off,
     open loop, it does not (auvplan fly's ``waypoint`` column)."""
-    from auvplan.montecarlo import Perturbation, fly
+    from auvplan.analysis.montecarlo import Perturbation, fly
 
     exact, = fly([stpp_free], 2, Perturbation(spread=0.0), controller="none")
     assert exact["open_loop"]["waypoint"]["p99"] < 1e-5
@@ -199,7 +199,7 @@ def test_legs_carry_the_lag_and_the_limits():
     for a minute, so it is left to the single-leg tests of tests/test_current.py.)"""
     import yaml
 
-    from auvplan.config import PAPER_VEHICLE
+    from auvplan.config.loader import PAPER_VEHICLE
 
     vehicle = dict(PAPER_VEHICLE, time_constant=0.2)
     m = load_mission_text(yaml.safe_dump({

@@ -1,0 +1,256 @@
+"""Flying plans on vehicles that are not the model: open loop and with the tracking
+feedback, side by side (docs/methods.md, "Flying the plan").
+
+K vehicles are sampled once per seed and flown with every plan (paired samples): each
+added-mass, linear-damping, quadratic-damping and inertia coefficient is multiplied by
+an independent factor drawn uniformly from [1 - spread, 1 + spread] (zero coefficients
+stay zero); the current is the mission's plus a uniform [-current_spread,
+current_spread] m/s on each component; a thruster lag's time constants are multiplied
+by a factor from [1 - lag_spread, 1 + lag_spread]. All K vehicles are flown in one
+DOP853 integration through the batched vehicle model (the one physics), open loop (the
+plan's command) or closed loop (:mod:`auvplan.analysis.tracking`'s saturated LQR), segment by
+segment of the plan. Reported per plan and mode: the terminal position miss (m) and
+attitude miss (max |angle error|, rad), the largest miss of a waypoint (a mission with
+waypoints), the largest distance from the reference path (m), the fraction of time some thruster saturates, and the energy used (J), each as
+median, p90 and p99 over the vehicles.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from auvplan.numerics.flight import command_at, leg_ends, plan_segments
+from auvplan.model.vehicle import VehicleModel
+from auvplan.numerics.parallel import map_forked
+from auvplan.model.problem import Problem
+
+#: DOP853 tolerances of the flights (the misses of interest are >= 1e-4 m; measured on
+#: the paper mission's STPP_3, 200 vehicles: the closed-loop misses move by < 1e-6 m
+#: between rtol 1e-8 and 1e-7, and the flights take 5.0 s instead of 11.1 s).
+RTOL, ATOL = 1e-7, 1e-9
+#: Samples of each flight (uniform in time) for the path, saturation and energy.
+SAMPLES = 400
+QUANTILES = {"median": 50, "p90": 90, "p99": 99}
+#: A command beyond a bound by more than this fraction of the range saturates.
+SATURATION = 0.01
+
+
+@dataclasses.dataclass(frozen=True)
+class Perturbation:
+    """How the sampled vehicles differ from the model (module docstring)."""
+
+    spread: float = 0.2
+    current_spread: float = 0.0
+    lag_spread: float = 0.0
+    seed: int = 0
+
+
+def sample(mission, samples: int, how: Perturbation) -> tuple:
+    """(vehicles (K,), currents (K, 3)) of the module docstring; the same ``seed`` gives
+    the same samples."""
+    rng = np.random.default_rng(how.seed)
+    base = mission.vehicle
+    vehicles, currents = [], []
+    for _ in range(samples):
+        f = rng.uniform(1.0 - how.spread, 1.0 + how.spread, size=(3, 6))
+        g = rng.uniform(1.0 - how.spread, 1.0 + how.spread, size=3)
+        c = rng.uniform(-how.current_spread, how.current_spread, size=3)
+        lag = rng.uniform(1.0 - how.lag_spread, 1.0 + how.lag_spread)
+        vehicles.append(dataclasses.replace(
+            base, added_mass=base.added_mass * f[0], damping_linear=base.damping_linear * f[1],
+            damping_quadratic=base.damping_quadratic * f[2],
+            inertia=base.inertia * np.sqrt(np.outer(g, g)),
+            time_constant=base.time_constant * lag))
+        currents.append(np.asarray(mission.current, float) + c)
+    return vehicles, np.array(currents)
+
+
+def fly_batch(result, vehicles, currents, tracker=None) -> dict:
+    """Fly one plan on every sampled vehicle; per-vehicle outcomes.
+
+    Parameters
+    ----------
+    result : NlpResult or StppResult
+    vehicles : list of Vehicle
+    currents : ndarray, shape (K, 3)
+    tracker : Tracker, optional
+        The feedback (closed loop); None: the plan's command alone (open loop).
+
+    Returns
+    -------
+    dict
+        ``position``, ``attitude``, ``path`` (m, rad, m; (K,) each), ``saturation``
+        (fraction of the samples at which the feedback asks some thruster for more than
+        :data:`SATURATION` of its range beyond a bound, (K,); 0 open loop),
+        ``energy`` (J, (K,)), ``waypoint`` (the largest miss of the mission's
+        waypoints, :meth:`auvplan.config.loader.Waypoint.miss`, (K,); 0 without waypoints)
+        and ``paths`` ((SAMPLES, 3, K) positions over time).
+    """
+    problem = Problem.from_mission(result.mission)
+    model = VehicleModel.batch(vehicles, currents)
+    K, nx = len(vehicles), len(problem.chi0)
+    segments = plan_segments(result)
+    T = float(sum(d for d, _, _ in segments))
+    t_eval = np.linspace(0.0, T, SAMPLES)
+    lo = np.asarray(result.mission.vehicle.thrust_min, float)[:, None]
+    hi = np.asarray(result.mission.vehicle.thrust_max, float)[:, None]
+    y = np.repeat(np.asarray(problem.chi0, float)[:, None], K, axis=1).ravel()
+    ts, ys = [], []
+    t0 = 0.0
+    ends = set(int(e) for e in leg_ends(result)[:-1])   # the waypoints' segments
+    at_waypoints = []
+    for i, (dur, ua, ub) in enumerate(segments):
+        if i in ends:   # the state where a leg ends (before segment i)
+            at_waypoints.append(y.reshape(nx, K).copy())
+        if dur <= 0:
+            continue
+        ua, ub = np.asarray(ua, float), np.asarray(ub, float)
+
+        def command(t, X, t0=t0, dur=dur, ua=ua, ub=ub):
+            u = ua + (t - t0) / dur * (ub - ua)          # the plan's command, exact
+            if tracker is not None:
+                return tracker.command(t, X, u)
+            return np.repeat(u[:, None], K, axis=1)
+
+        def rhs(t, yy, command=command):
+            X = yy.reshape(nx, K)
+            return model.rhs_array(X, command(t, X)).ravel()
+
+        inside = t_eval[(t_eval >= t0) & (t_eval < t0 + dur)]
+        sol = solve_ivp(rhs, (t0, t0 + dur), y, method="DOP853", rtol=RTOL, atol=ATOL,
+                        t_eval=np.append(inside, t0 + dur))
+        if not sol.success:
+            y = np.full_like(y, np.nan)
+            break
+        ts.append(sol.t[:-1])       # the segment's end is the next one's start
+        ys.append(sol.y[:, :-1])
+        y = sol.y[:, -1]
+        t0 += dur
+    final = y.reshape(nx, K)
+    misses = [[w.miss(X[:, k]) for k in range(K)]
+              for w, X in zip(problem.waypoints, at_waypoints)]
+    waypoint = np.max(misses, axis=0) if misses else np.zeros(K)
+    d = final[: len(problem.chiT)] - problem.chiT[:, None]
+    tt = np.concatenate(ts) if ts else np.zeros(0)
+    states = (np.concatenate(ys, axis=1) if ys else np.zeros((nx * K, 0))).reshape(nx, K, -1)
+    ref = np.column_stack([np.interp(tt, result.time, result.state[:, i]) for i in range(3)])
+    path = np.linalg.norm(states[:3].transpose(2, 1, 0) - ref[:, None, :], axis=2)
+    planned = command_at(segments, tt) if tt.size else np.zeros((0, len(lo)))
+    raw = np.stack([tracker.unsaturated(t, states[:, :, k], planned[k])
+                    if tracker is not None else np.repeat(planned[k][:, None], K, axis=1)
+                    for k, t in enumerate(tt)]) if tt.size else np.zeros((0, len(lo), K))
+    u = np.clip(raw, lo[None], hi[None])
+    if nx > 12:  # a thruster lag: the thrust given is the state, the command is u
+        thrust = states[12:].transpose(2, 0, 1)
+    else:
+        thrust = u
+    # a thruster saturates where the feedback asks it for more than it has: beyond a
+    # bound by more than SATURATION of its range (a plan that rides a bound is at it
+    # by design, and the slightest correction would count otherwise)
+    tol = SATURATION * (hi - lo)[None]
+    saturated = np.any((raw < lo[None] - tol) | (raw > hi[None] + tol), axis=1)
+    power = problem.energy_rate(np.moveaxis(thrust, 1, 2))            # (M, K)
+    energy = np.trapezoid(power, tt, axis=0) if tt.size > 1 else np.zeros(K)
+    return {"position": np.linalg.norm(d[:3], axis=0), "attitude": np.abs(d[3:6]).max(axis=0),
+            "path": path.max(axis=0) if tt.size else np.full(K, np.nan),
+            "saturation": saturated.mean(axis=0) if tt.size else np.zeros(K),
+            "energy": energy, "waypoint": waypoint, "paths": states[:3].transpose(2, 0, 1)}
+
+
+def summarise(values) -> dict:
+    """median, p90 and p99 of per-vehicle values (NaN, a failed flight, counts as the
+    worst)."""
+    v = np.where(np.isfinite(values), values, np.inf)
+    return {k: float(np.percentile(v, q)) for k, q in QUANTILES.items()}
+
+
+def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs: int = 1,
+        scheduler: str | None = None) -> list:
+    """Fly every plan on the same sampled vehicles, open loop and (with ``controller
+    == "lqr"``) closed loop.
+
+    Returns
+    -------
+    list of dict
+        One row per plan: ``plan``, ``final_time``, ``open_loop`` and ``closed_loop``
+        (None without a controller), each ``{"position": {median, p90, p99},
+        "attitude": ..., "path": ..., "saturation": ..., "energy": ...}``, and the raw
+        per-vehicle outcomes under ``raw``.
+    """
+    from auvplan.analysis.tracking import lqr
+
+    vehicles, currents = sample(results[0].mission, samples, how)
+    chunks = [c for c in np.array_split(np.arange(samples), max(1, jobs)) if len(c)]
+    rows = []
+    for res in results:
+        tracker = getattr(res, "tracker", None) or (lqr(res) if controller == "lqr" else None)
+        modes = {"open_loop": None}
+        if controller == "lqr":
+            modes["closed_loop"] = tracker
+        row = {"plan": _label(res), "final_time": res.final_time, "raw": {},
+               "reference": np.asarray(res.state, float)[:, :3]}
+        for mode, trk in modes.items():
+            def flights(chunk, trk=trk):
+                return fly_batch(res, [vehicles[i] for i in chunk], currents[chunk], trk)
+
+            parts = _map(flights, chunks, jobs, scheduler)
+            raw = {k: np.concatenate([p[k] for p in parts], axis=-1) for k in parts[0]}
+            row["raw"][mode] = raw
+            row[mode] = {k: summarise(raw[k]) for k in ("position", "attitude", "path",
+                                                         "saturation", "energy",
+                                                         "waypoint")}
+        row.setdefault("closed_loop", None)
+        rows.append(row)
+    return rows
+
+
+def _map(fn, chunks, jobs, scheduler):
+    if scheduler:
+        from dask.distributed import Client
+
+        with Client(scheduler) as client:
+            return client.gather(client.map(fn, chunks, pure=False))
+    return map_forked(fn, chunks, jobs)
+
+
+def _label(res) -> str:
+    return f"NLP N={res.nodes}" if res.method == "nlp" else f"STPP_{res.switches_text}"
+
+
+def plot(rows, path, how: Perturbation):
+    """The flown paths around each plan (plan view, closed loop where there is one) and
+    histograms of the terminal position miss; returns the Figure (saved to ``path``
+    unless None)."""
+    from auvplan.outputs.plots import figure
+
+    fig = figure(figsize=(12, 4.5))
+    axes = fig.subplots(1, 2)
+    for row in rows:
+        mode = "closed_loop" if row["closed_loop"] is not None else "open_loop"
+        paths = row["raw"][mode]["paths"]
+        for k in range(min(paths.shape[2], 50)):
+            axes[0].plot(paths[:, 1, k], paths[:, 0, k], lw=0.5, alpha=0.4)
+        axes[0].plot(row["reference"][:, 1], row["reference"][:, 0], color="k", lw=1.5,
+                     label=f"{row['plan']}, T = {row['final_time']:.2f} s (plan)")
+        for m in ("open_loop", "closed_loop"):
+            if row[m] is None:
+                continue
+            miss = row["raw"][m]["position"]
+            axes[1].hist(np.log10(np.maximum(miss, 1e-6)), bins=30, alpha=0.5,
+                         label=f"{row['plan']}, T = {row['final_time']:.2f} s, "
+                               f"{m.replace('_', ' ')}")
+    axes[0].set_xlabel("y (m, east)")
+    axes[0].set_ylabel("x (m, north)")
+    axes[0].set_title("flown paths (plan view)")
+    axes[0].set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("log10 terminal position miss (m)")
+    axes[1].set_ylabel("vehicles")
+    axes[1].legend(fontsize=8)
+    fig.suptitle(f"plans flown on vehicles within ±{100 * how.spread:g} % (current "
+                 f"±{how.current_spread:g} m/s, lag ±{100 * how.lag_spread:g} %)")
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig

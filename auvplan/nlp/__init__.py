@@ -1,4 +1,0 @@
-"""Method 1: the discretised time-optimal NLP (Heun's scheme, Pyomo, Ipopt)."""
-from .method import solve_nlp
-
-__all__ = ["solve_nlp"]

@@ -1,0 +1,201 @@
+"""The paper's figures: 12 state panels and 6 thrust panels, several results overlaid."""
+from __future__ import annotations
+
+import numpy as np
+
+from auvplan.config.loader import STATE_NAMES, STATE_UNITS
+
+_GREEK = {"phi": r"$\phi$", "theta": r"$\theta$", "psi": r"$\psi$"}
+
+
+def _label(result) -> str:
+    if result.method == "nlp":
+        return f"NLP N={result.nodes} (T={result.final_time:.3f} s)"
+    ramp = f", ramp {result.ramp:g} s" if result.ramp else ""
+    return f"STPP$_{{{result.switches_text}}}$ (T={result.final_time:.3f} s{ramp})"
+
+
+def _control_steps(result):
+    """(t, u) for a step plot: NLP intervals as steps, STPP samples as they are."""
+    if result.method == "nlp":
+        t = np.repeat(result.time, 2)[1:-1]
+        u = np.repeat(result.control, 2, axis=0)
+        return t, u
+    return result.time, result.control
+
+
+def figure(**kw):
+    """A :class:`matplotlib.figure.Figure` of its own: no pyplot, so the caller's backend
+    and open figures are not touched (``fig.savefig`` renders it)."""
+    from matplotlib.figure import Figure
+
+    return Figure(layout="constrained", **kw)
+
+
+def summary_axes(figsize=(7, 4.5)):
+    """(figure, axes) of one summary panel."""
+    fig = figure(figsize=figsize)
+    return fig, fig.subplots()
+
+
+def plot_results(results, path, title=None):
+    """Draw states and controls of one or more results and save to ``path``.
+
+    Parameters
+    ----------
+    results : list of NlpResult or StppResult
+        The first one's vehicle gives the thrust bounds drawn.
+    path : str or Path or None
+        PNG, PDF or SVG, by extension (None: not saved).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        With 12 state axes and one per control (6 for body forces and moments).
+    """
+    mission = results[0].mission
+    vehicle = mission.vehicle
+    lo, hi = vehicle.thrust_min, vehicle.thrust_max
+    names, units = vehicle.control_names, vehicle.control_units
+    rows = 4 + -(-len(names) // 3)
+    fig = figure(figsize=(14, 16 * rows / 6))
+    axes = fig.subplots(rows, 3, sharex=True)
+    # rows 0-1: eta, rows 2-3: nu, then the controls (tau, or the thruster forces)
+    state_axes = [axes[r, c] for r in range(4) for c in range(3)]
+    control_axes = [axes[r, c] for r in range(4, rows) for c in range(3)][:len(names)]
+    for ax in [axes[r, c] for r in range(4, rows) for c in range(3)][len(names):]:
+        ax.set_visible(False)
+    for result in results:
+        label = _label(result)
+        for i, ax in enumerate(state_axes):
+            ax.plot(result.time, result.state[:, i], label=label, lw=1.3)
+        t, u = _control_steps(result)
+        actual = np.asarray(result.state)[:, 12:]   # a thruster lag: the actual thrust
+        for j, ax in enumerate(control_axes):
+            line = ax.plot(t, u[:, j], label=label, lw=1.3)[0]
+            if actual.shape[1] == len(control_axes):
+                ax.plot(result.time, actual[:, j], color=line.get_color(), lw=0.9, ls="-.",
+                        label=f"{label}: actual thrust (lag)")
+    vc = np.asarray(mission.current, float)
+    if np.any(vc):  # the current on the path: where the water carries the start point
+        t = np.array([0.0, max(float(r.time[-1]) for r in results)])
+        for i, ax in enumerate(state_axes[:3]):
+            ax.plot(t, results[0].state[0, i] + vc[i] * t, color="0.5", ls=":", lw=1.2,
+                    label=f"drift with the current ({vc[0]:g}, {vc[1]:g}, {vc[2]:g}) m/s")
+    _mark_waypoints(results[0], state_axes)
+    for i, ax in enumerate(state_axes):
+        name = _GREEK.get(STATE_NAMES[i], STATE_NAMES[i])
+        ax.set_ylabel(f"{name} ({STATE_UNITS[i]})")
+        ax.grid(alpha=0.3)
+        for limit in mission.state_bounds[i]:     # the mission's state limits, dashed
+            if np.isfinite(limit):
+                ax.axhline(limit, color="k", ls="--", lw=0.8)
+    for j, ax in enumerate(control_axes):
+        ax.axhline(lo[j], color="k", ls="--", lw=0.8)
+        ax.axhline(hi[j], color="k", ls="--", lw=0.8)
+        label = f"$\\tau_{{{names[j]}}}$" if not vehicle.thrusters else names[j]
+        ax.set_ylabel(f"{label} ({units[j]})")
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    axes[0, 0].legend(fontsize=8, loc="best")
+    water = (f"; current ({vc[0]:g}, {vc[1]:g}, {vc[2]:g}) m/s, its drift dotted"
+             if np.any(vc) else "")
+    fig.suptitle(title or f"mission {mission.name}: states over ground (rows 1-4) and "
+                          f"controls (below, bounds and state limits dashed{water})")
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def _mark_waypoints(result, state_axes):
+    """The legs' ends as dotted vertical lines, and each waypoint's given components
+    as black diamonds at the time the plan reaches it."""
+    legs = getattr(result, "legs", None) or ()
+    waypoints = result.mission.waypoints if result.mission is not None else ()
+    for leg, w in zip(legs[:-1], waypoints):
+        t = leg.start + leg.duration
+        for i, ax in enumerate(state_axes):
+            ax.axvline(t, color="0.6", ls=":", lw=0.8)
+            if np.isfinite(w.state[i]):
+                ax.plot([t], [w.state[i]], "kD", ms=4)
+
+
+#: How a waypoint that gives one horizontal coordinate is drawn in the plan view.
+_GIVEN = {"color": "k", "ls": "--", "lw": 0.8}
+
+
+def plot_route(results, path, title=None):
+    """The route of one or more results: a plan view (east y across, north x up) and
+    the depth profile z(t) (down is down), the waypoints marked (a circle of radius r
+    for one passed ``within`` r), and each leg's duration.
+
+    Parameters
+    ----------
+    results : list of NlpResult or StppResult
+        Of one mission (the first one's waypoints are drawn).
+    path : str or Path or None
+        PNG, PDF or SVG, by extension (None: not saved).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two axes: the plan view and the depth profile.
+    """
+    mission = results[0].mission
+    fig = figure(figsize=(12, 5.5))
+    plan, depth = fig.subplots(1, 2, width_ratios=(1.1, 1.0))
+    for result in results:
+        label = _label(result)
+        line = plan.plot(result.state[:, 1], result.state[:, 0], lw=1.4, label=label)[0]
+        depth.plot(result.time, result.state[:, 2], lw=1.4, color=line.get_color(),
+                   label=label)
+        for leg in (getattr(result, "legs", None) or ())[:-1]:
+            depth.axvline(leg.start + leg.duration, color=line.get_color(), ls=":", lw=0.8)
+    ends = [mission.initial_state, *[w.state for w in mission.waypoints],
+            mission.final_state]
+    legs = getattr(results[0], "legs", None) or ()
+    for k, state in enumerate(ends):
+        x, y = state[0], state[1]
+        inner = 0 < k < len(ends) - 1
+        name = "start" if k == 0 else "end" if not inner else f"W{k}"
+        r = mission.waypoints[k - 1].within if inner else 0.0
+        if np.isfinite(x) and np.isfinite(y):
+            plan.plot([y], [x], "kD" if inner else "ks", ms=6)
+            plan.annotate(name, (y, x), textcoords="offset points", xytext=(6, 6),
+                          fontsize=9)
+            if r > 0:
+                from matplotlib.patches import Circle
+
+                plan.add_patch(Circle((y, x), r, fill=False, ls="--", color="k", lw=0.8))
+        elif np.isfinite(x) or np.isfinite(y):   # one coordinate given: a line
+            line = plan.axhline(x, **_GIVEN) if np.isfinite(x) else plan.axvline(y, **_GIVEN)
+            line.set_label(f"{name}: {'x' if np.isfinite(x) else 'y'} = "
+                           f"{x if np.isfinite(x) else y:g} m" + (f" (within {r:g} m)"
+                                                                    if r else ""))
+        if inner and np.isfinite(state[2]) and len(legs) == len(ends) - 1:
+            t = legs[k - 1].start + legs[k - 1].duration   # the depth given, when reached
+            depth.errorbar([t], [state[2]], yerr=[[r], [r]] if r else None, fmt="kD",
+                           ms=5, capsize=3)
+            depth.annotate(name, (t, state[2]), textcoords="offset points", xytext=(6, 6),
+                           fontsize=9)
+    for i, limit in enumerate(mission.state_bounds[2]):
+        if np.isfinite(limit):
+            depth.axhline(limit, color="k", ls="--", lw=0.8)
+    if len(legs) > 1:
+        plan.set_title("legs: " + ", ".join(f"{leg.duration:.1f}" for leg in legs) + " s",
+                       fontsize=9)
+    plan.set_xlabel("y, east (m)")
+    plan.set_ylabel("x, north (m)")
+    plan.set_aspect("equal", adjustable="datalim")
+    plan.grid(alpha=0.3)
+    plan.legend(fontsize=8, loc="best")
+    depth.set_xlabel("time (s)")
+    depth.set_ylabel("z, depth (m)")
+    depth.invert_yaxis()
+    depth.grid(alpha=0.3)
+    fig.suptitle(title or f"mission {mission.name}: plan view (waypoints W1...) and depth "
+                          f"profile (legs' ends dotted)")
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
