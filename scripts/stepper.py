@@ -23,24 +23,26 @@ from auvplan.config.loader import load_mission, with_overrides  # noqa: E402
 from auvplan.methods.nlp.method import solve_nlp  # noqa: E402
 from auvplan.methods.stpp import method as M  # noqa: E402
 from auvplan.methods.stpp import warmstart as ws  # noqa: E402
+from auvplan.model.legs import arcs_per_leg  # noqa: E402
+from auvplan.model.problem import Problem  # noqa: E402
 
 
 def starts_of(mission, nlp, p):
-    """(task, starts) of STPP_p as :func:`auvplan.methods.stpp.method.solve_stpp` builds them
-    without a previous plan."""
+    """(problem, settings, bound, starts) of STPP_p as
+    :class:`auvplan.methods.stpp.method.StppMethod` builds them without a previous plan."""
     settings = M.case_settings(with_overrides(mission.stpp, jobs=1), p)
-    problem, nlp = M._setup(mission, settings, nlp, lambda msg: None)
+    problem = Problem.from_mission(mission)
     structure = ws.segment_legs(nlp.time, nlp.control, problem.tau_min, problem.tau_max,
-                                M._arcs(problem, p), M.nlp_leg_ends(nlp))
-    starts = M._starts(nlp, problem, p, settings, None, settings.ramp, structure)
+                                arcs_per_leg(problem, p), M.nlp_leg_ends(nlp))
+    starts = M.starts_of(nlp, problem, p, settings, None, structure)
     bound = M.DOMINATED_FACTOR * problem.time_weight * nlp.final_time
     return problem, settings, bound, starts
 
 
 def run(system, problem, settings, bound, p, starts):
-    task = (system, problem, p, settings, settings.ramp, bound)
+    task = M.StartTask(system, problem, p, settings, settings.ramp, bound)
     t0 = time.perf_counter()
-    records = [M._solve_start(task, s) for s in starts]
+    records = [M.solve_start(task, s) for s in starts]
     return time.perf_counter() - t0, records
 
 
@@ -66,14 +68,13 @@ def main():
         for name, system in (("scipy", scipy_side), ("c", compiled)):
             out[name] = run(system, problem, settings, bound, args.p, starts)
             totals[name] += out[name][0]
-        change = max(abs(a["final_time"] - b["final_time"]) / b["final_time"]
-                     for a, b in zip(out["c"][1], out["scipy"][1]))
+        change = max(abs(a.final_time - b.final_time) / b.final_time
+                     for a, b in zip(out["c"][1], out["scipy"][1], strict=True))
         for name in ("scipy", "c"):
             wall, recs = out[name]
-            best = min(r["final_time"] for r in recs if r["status"] in ("optimal",
-                                                                       "acceptable"))
+            best = min(r.final_time for r in recs if r.converged)
             print(f"| {mission.name} | {name} | {wall:.2f} | "
-                  f"{sum(r['iterations'] for r in recs)} | {best:.6f} | "
+                  f"{sum(r.iterations for r in recs)} | {best:.6f} | "
                   f"{change:.1e} |", flush=True)
     print(f"\ntotal: SciPy-stepped {totals['scipy']:.1f} s, C-stepped {totals['c']:.1f} s "
           f"({totals['c'] / totals['scipy']:.2f} x)")

@@ -3,7 +3,6 @@ it, the paired Monte-Carlo flights open and closed loop, the reserve, the schedu
 import csv
 import json
 
-import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner

@@ -102,10 +102,11 @@ def test_stpp_and_the_solver_layer_do_not_import_pyomo():
     code = ("import sys, types, numpy as np, auvplan.methods.stpp.method as m, auvplan.solvers.ipopt, "
             "auvplan.analysis.verify, auvplan.outputs.hdf5 as io\n"
             "io.provenance(types.SimpleNamespace(inputs=[]))\n"
+            "from auvplan.methods.result import Leg\n"
             "leg = types.SimpleNamespace\n"
             "assert list(m.nlp_leg_ends(leg(control=np.zeros((5, 2)), legs=()))) == [0, 5]\n"
             "ends = m.nlp_leg_ends(leg(control=np.zeros((5, 2)), "
-            "legs=[leg(nodes=2), leg(nodes=3)]))\n"
+            "legs=[Leg(0.0, 1.0, nodes=2), Leg(1.0, 1.0, nodes=3)]))\n"
             "assert list(ends) == [0, 2, 5], ends\n"
             "print('pyomo' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -295,7 +295,7 @@ def test_a_winner_on_the_cold_floor_is_solved_again_without_it(paper100, monkeyp
     12.4552 s) the winner ends on it, and the starts are solved again without it: the
     answer of the solve whose floor (5.4 s) was never in its way, to the polish's
     tolerance, and said so."""
-    import auvplan.methods.nlp.method as method
+    import auvplan.methods.nlp.cold as method
 
     mission, reference = paper100
     monkeypatch.setattr(method, "COLD_TIME_FLOOR", 1.3)
@@ -327,9 +327,9 @@ def test_nlp_starts_names_the_cold_starts(paper100):
     12.455241 s, ``tilt+++`` at 12.455228 s: two optima 1.0e-6 apart along the
     singular arcs); a problem without the 12 states of a vehicle, which has the line
     only, keeps it."""
-    from types import SimpleNamespace
-
-    from auvplan.methods.nlp.method import _candidates
+    from auvplan.methods.base import quiet
+    from auvplan.methods.nlp.cold import ColdContext, candidates
+    from auvplan.model.problem import Problem
     from auvplan.methods.nlp.starts import TILT_SIGNS
     from auvplan.config.settings import COLD_STARTS, NlpSettings
     from test_pmp_robust import DoubleIntegrator
@@ -342,8 +342,11 @@ def test_nlp_starts_names_the_cold_starts(paper100):
     assert result.converged
     assert result.final_time == pytest.approx(reference.final_time, rel=1e-5)
     model = DoubleIntegrator()
-    problem = SimpleNamespace(model=model, rhs=model.rhs, chi0=np.array([1.0, 0.0]),
-                              chiT=np.zeros(2), tau_min=-np.ones(1), tau_max=np.ones(1))
-    chosen = _candidates(problem, (20,), NlpSettings(starts=("tilt+++",)), np.array([2.0]),
-                         None, True)
+    problem = Problem(model=model, chi0=np.array([1.0, 0.0]), chiT=np.zeros(2),
+                      tau_min=-np.ones(1), tau_max=np.ones(1))
+    ctx = ColdContext(problem, backend=None, options={},
+                      settings=NlpSettings(starts=("tilt+++",)), T_legs=np.array([2.0]),
+                      plan=None, default_starts_too=True, say=quiet, monitor=None,
+                      solve_leg=None)
+    chosen = candidates(ctx, (20,))
     assert [s.name for s in chosen] == ["line"]

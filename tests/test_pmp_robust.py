@@ -1,7 +1,5 @@
 """Pontryagin check of NLP and STPP solutions (flying plans on uncertain vehicles:
 tests/test_flying.py)."""
-from types import SimpleNamespace
-
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -9,10 +7,9 @@ from click.testing import CliRunner
 from auvplan.cli import cli
 from auvplan.config.loader import NlpSettings, load_mission, with_overrides
 from auvplan.outputs.hdf5 import read_result, write_result
-from auvplan.methods.nlp.method import solve_nlp, solve_problem
+from auvplan.methods.nlp.method import NlpMethod, solve_nlp
+from auvplan.model.problem import Problem
 from auvplan.analysis import pmp
-from auvplan.methods.stpp.method import solve_stpp
-from auvplan.analysis.verify import verify
 
 
 class DoubleIntegrator:
@@ -33,11 +30,10 @@ def test_double_integrator_costate_and_switching_function():
     costate (H = 1) is lambda_x = -1/t_s, lambda_v(t) = -1 + t/t_s = phi(t)."""
     x0 = 1.0
     model = DoubleIntegrator()
-    problem = SimpleNamespace(model=model, rhs=model.rhs, chi0=np.array([x0, 0.0]),
-                              chiT=np.zeros(2), tau_min=np.array([-1.0]),
-                              tau_max=np.array([1.0]))
-    res = solve_problem(problem, NlpSettings(refine=(200,), solver="casadi",
-                                             initial_times=(2.5,)))
+    problem = Problem(model=model, chi0=np.array([x0, 0.0]), chiT=np.zeros(2),
+                      tau_min=np.array([-1.0]), tau_max=np.array([1.0]))
+    res = NlpMethod().solve(problem, NlpSettings(refine=(200,), solver="casadi",
+                                                 initial_times=(2.5,)))
     assert res.converged and res.final_time == pytest.approx(2.0, abs=1e-3)
     report = pmp.check(res, problem, names=("u",))
     ts = np.sqrt(x0)

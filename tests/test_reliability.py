@@ -38,14 +38,14 @@ def test_corpus_is_large_enough():
 def no_solve(monkeypatch):
     """Bad input must be refused before any solve: a solve that starts fails the test
     (instead of a wall-clock limit on the command)."""
-    from auvplan.methods.nlp import method as nlp_method
+    from auvplan.methods.nlp.method import NlpMethod
     from auvplan.methods.stpp import method as stpp_method
 
     def refuse(*args, **kwargs):
         raise AssertionError("a solve started on input that should have been refused")
 
-    monkeypatch.setattr(nlp_method, "solve_problem", refuse)
-    monkeypatch.setattr(stpp_method, "solve_shooting", refuse)
+    monkeypatch.setattr(NlpMethod, "solve", refuse)
+    monkeypatch.setattr(stpp_method, "solve_start", refuse)
 
 
 @pytest.fixture
@@ -156,7 +156,7 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
     # (at exactly theta = pi/2 the model still gives finite floats, tan = 1.6e16)
     import dataclasses
 
-    import auvplan.methods.nlp.method as method
+    import auvplan.methods.nlp.cold as method
 
     starts = method.default_starts
 
@@ -180,14 +180,14 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
 def test_stpp_start_outside_the_domain_is_an_answer_not_a_crash():
     from auvplan.config.loader import StppSettings
     from auvplan.model.problem import Problem
-    from auvplan.methods.stpp.method import auv_system, solve_shooting
+    from auvplan.methods.stpp.method import StartTask, auv_system, solve_start
+    from auvplan.methods.stpp.warmstart import StppStart
 
     problem = Problem.from_mission(load_mission())
-    rec = solve_shooting(auv_system(problem), problem.chi0, problem.chiT, problem.tau_min,
-                         problem.tau_max, 0, (np.array([30.0]),
-                                              np.array([[0, 0, 0, 0, 5.0, 0]])),
-                         StppSettings(max_iter=20))
-    assert rec["status"] in ("error", "not_converged", "infeasible")
+    rec = solve_start(StartTask(auv_system(problem), problem, 0, StppSettings(max_iter=20),
+                                0.0),
+                      StppStart("pitched", np.array([30.0]), np.array([[0, 0, 0, 0, 5.0, 0]])))
+    assert rec.status in ("error", "not_converged", "infeasible")
 
 
 WRITER = """

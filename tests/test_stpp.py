@@ -10,7 +10,9 @@ from click.testing import CliRunner
 from auvplan.cli import cli
 from auvplan.config.loader import StppSettings, load_mission, with_overrides
 from auvplan.model.problem import Problem
-from auvplan.methods.stpp.method import auv_system, solve_shooting, solve_stpp, split_name
+from auvplan.methods.stpp.method import (StartTask, auv_system, solve_start, solve_stpp,
+                                         split_name)
+from auvplan.methods.stpp.warmstart import StppStart
 from auvplan.methods.stpp.shooting import (SENSITIVITY_ATOL_FACTOR, ArcSystem, InvalidPoint,
                                    Shooting)
 from auvplan.methods.stpp import warmstart as ws
@@ -90,13 +92,14 @@ def test_minimum_time_double_integrator():
     midpoint, t* = 2 sqrt(x0)."""
     x0 = 2.25
     settings = StppSettings(tol=1e-10)
-    rec = solve_shooting(double_integrator(), np.array([x0, 0.0]), np.zeros(2),
-                         np.array([-1.0]), np.array([1.0]), 1,
-                         (np.array([1.0, 1.0]), np.array([[-0.5], [0.5]])), settings)
-    assert rec["status"] == "optimal"
-    assert rec["final_time"] == pytest.approx(2 * np.sqrt(x0), abs=1e-7)
-    np.testing.assert_allclose(rec["durations"], [np.sqrt(x0)] * 2, atol=1e-6)
-    np.testing.assert_allclose(rec["thrusts"].ravel(), [-1.0, 1.0], atol=1e-6)
+    problem = Problem(model=None, chi0=np.array([x0, 0.0]), chiT=np.zeros(2),
+                      tau_min=np.array([-1.0]), tau_max=np.array([1.0]))
+    rec = solve_start(StartTask(double_integrator(), problem, 1, settings, 0.0),
+                      StppStart("guess", np.array([1.0, 1.0]), np.array([[-0.5], [0.5]])))
+    assert rec.status == "optimal"
+    assert rec.final_time == pytest.approx(2 * np.sqrt(x0), abs=1e-7)
+    np.testing.assert_allclose(rec.durations, [np.sqrt(x0)] * 2, atol=1e-6)
+    np.testing.assert_allclose(rec.thrusts.ravel(), [-1.0, 1.0], atol=1e-6)
 
 
 def test_invalid_domain_stops_the_arc():
@@ -352,19 +355,24 @@ def test_of_starts_at_the_same_optimum_the_best_converged_wins():
     constraint violation; a start better by more than TIE wins whatever its status."""
     from auvplan.methods.stpp.method import TIE, best_converged
 
+    from auvplan.methods.stpp.start import StartRecord
+
     def rec(name, objective, status, violation):
-        return {"name": name, "objective": objective, "status": status,
-                "constraint_violation": violation}
+        return StartRecord(name=name, status=status, ipopt_status="", reason="",
+                           final_time=objective, objective=objective,
+                           durations=np.zeros(1), thrusts=np.zeros((1, 6)), ramps=None,
+                           iterations=0, search_iterations=0, multipliers=np.zeros(12),
+                           constraint_violation=violation, integrations=0)
 
     T = 13.714970846
     same = [rec("a", T, "acceptable", 4e-10), rec("b", T * (1 + 0.3 * TIE), "acceptable",
                                                   9e-11),
             rec("c", T * (1 + 0.6 * TIE), "acceptable", 2e-10)]
-    assert best_converged(same)["name"] == "b"
+    assert best_converged(same).name == "b"
     assert best_converged(same + [rec("d", T * (1 + 0.9 * TIE), "optimal", 5e-10)]
-                          )["name"] == "d"
+                          ).name == "d"
     apart = same + [rec("e", T * (1 - 10 * TIE), "acceptable", 8e-10)]
-    assert best_converged(apart)["name"] == "e"
+    assert best_converged(apart).name == "e"
 
 
 @pytest.fixture(scope="module")
@@ -406,25 +414,24 @@ def test_search_then_polish_meets_the_terminal_state_as_one_phase_does(paper_swe
     _, res = paper_sweep
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
-    start = (res[2].durations * 1.05, res[2].thrusts)
+    start = StppStart("stretched", res[2].durations * 1.05, res[2].thrusts)
 
     def solve(**kw):
-        return solve_shooting(system, problem.chi0, problem.chiT, problem.tau_min,
-                              problem.tau_max, 2, start, StppSettings(**kw))
+        return solve_start(StartTask(system, problem, 2, StppSettings(**kw), 0.0), start)
 
     def terminal_error(rec):
         sh = Shooting(system, problem.chi0, 2, rtol=1e-13, atol=1e-14)
-        x = sh.evaluate(sh.join(rec["durations"], rec["thrusts"])).final_state
+        x = sh.evaluate(sh.join(rec.durations, rec.thrusts)).final_state
         return float(np.abs(x - problem.chiT).max())
 
     one = solve(search_rtol=StppSettings().rtol)          # not above rtol: one phase
     two = solve(search_rtol=1e-6)
     loose = solve(rtol=1e-6, atol=1e-7, search_rtol=1e-6)
-    assert one["search_iterations"] == 0 and loose["search_iterations"] == 0
-    assert one["status"] in ("optimal", "acceptable")
-    assert two["status"] in ("optimal", "acceptable")
-    assert 0 < two["search_iterations"] < two["iterations"]     # both phases ran
-    assert two["final_time"] == pytest.approx(one["final_time"], rel=1e-8)
+    assert one.search_iterations == 0 and loose.search_iterations == 0
+    assert one.status in ("optimal", "acceptable")
+    assert two.status in ("optimal", "acceptable")
+    assert 0 < two.search_iterations < two.iterations     # both phases ran
+    assert two.final_time == pytest.approx(one.final_time, rel=1e-8)
     assert terminal_error(one) < 1e-8 and terminal_error(two) < 1e-8
     assert terminal_error(loose) > 1e-8
 

@@ -11,8 +11,10 @@ from auvplan.config.loader import load_mission, with_overrides
 from auvplan.model.problem import Problem
 from auvplan.methods.stpp import warmstart as ws
 from auvplan.methods.stpp.method import (DOMINATED_FACTOR, POLISH_MAX_ITER, STALL_WINDOW,
-                                 _StppExactProblem, _path_samples, auv_system,
-                                 search_stalled, solve_series, solve_shooting, solve_stpp)
+                                         StartTask, _StppExactProblem, auv_system,
+                                         path_samples, search_stalled, solve_series,
+                                         solve_start, solve_stpp)
+from auvplan.methods.stpp.warmstart import StppStart
 from auvplan.methods.stpp.shooting import Shooting
 from conftest import CONFIGS
 
@@ -34,26 +36,30 @@ def test_stpp_p_is_the_sweeps_continuation(paper_nlp100):
 
 
 def _stpp2_from_the_nlp(paper_nlp100):
-    """(mission, problem, the positional arguments of solve_shooting up to its settings)
-    of the paper mission's STPP_2 from the NLP structure."""
+    """(mission, problem, a function of the settings and the dominated bound solving
+    the paper mission's STPP_2 from the NLP structure)."""
     mission, nlp = paper_nlp100
     problem = Problem.from_mission(mission)
     d, t = ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max, 3)[:2]
-    return mission, problem, (auv_system(problem), problem.chi0, problem.chiT,
-                              problem.tau_min, problem.tau_max, 2, (d, t))
+    system = auv_system(problem)
+
+    def solve(settings, bound=None):
+        return solve_start(StartTask(system, problem, 2, settings, 0.0, bound),
+                           StppStart("nlp-structure", d, t))
+
+    return mission, problem, solve
 
 
 def test_a_start_above_the_bound_is_stopped_as_dominated(paper_nlp100):
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
-    common = common + (mission.stpp,)
-    free = solve_shooting(*common, problem=problem)
-    assert free["status"] == "optimal" and free["reason"] == ""
+    free = common(mission.stpp)
+    assert free.status == "optimal" and free.reason == ""
     # a bound below the plan's own T: the start is stopped, and says why
-    rec = solve_shooting(*common, problem=problem, bound=0.9 * free["final_time"])
-    assert rec["status"] == "dominated"
-    assert rec["ipopt_status"] == "User_Requested_Stop"
-    assert f"> {DOMINATED_FACTOR:g} T_NLP" in rec["reason"]
-    assert rec["iterations"] < free["iterations"]
+    rec = common(mission.stpp, bound=0.9 * free.final_time)
+    assert rec.status == "dominated"
+    assert rec.ipopt_status == "User_Requested_Stop"
+    assert f"> {DOMINATED_FACTOR:g} T_NLP" in rec.reason
+    assert rec.iterations < free.iterations
 
 
 def test_a_start_at_the_quasi_newton_cap_is_continued_with_the_exact_hessian(paper_nlp100):
@@ -62,19 +68,17 @@ def test_a_start_at_the_quasi_newton_cap_is_continued_with_the_exact_hessian(pap
     Hessian"): with a cap of 8 the paper mission's STPP_2 still ends optimal, at the T
     of the uncapped solve (tol 1e-9), and its record says it was continued."""
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
-    free = solve_shooting(*common, mission.stpp, problem=problem)
-    assert free["status"] == "optimal" and free["iterations"] > 8 and free["reason"] == ""
-    capped = solve_shooting(*common, with_overrides(mission.stpp, max_iter=8),
-                            problem=problem)
-    assert capped["status"] == "optimal"
-    assert "continued exact" in capped["reason"]
-    assert capped["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+    free = common(mission.stpp)
+    assert free.status == "optimal" and free.iterations > 8 and free.reason == ""
+    capped = common(with_overrides(mission.stpp, max_iter=8))
+    assert capped.status == "optimal"
+    assert "continued exact" in capped.reason
+    assert capped.final_time == pytest.approx(free.final_time, rel=1e-8)
     # a continuation that reaches the cap too is reported as not converged
-    short = solve_shooting(*common, with_overrides(mission.stpp, max_iter=5),
-                           problem=problem)
-    assert short["status"] == "not_converged"
-    assert short["ipopt_status"] == "Maximum_Iterations_Exceeded"
-    assert "continued exact" in short["reason"]
+    short = common(with_overrides(mission.stpp, max_iter=5))
+    assert short.status == "not_converged"
+    assert short.ipopt_status == "Maximum_Iterations_Exceeded"
+    assert "continued exact" in short.reason
 
 
 def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nlp100,
@@ -84,10 +88,10 @@ def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nl
     last iterate with the exact Hessian, as one at the cap does, and its record says
     so: here the search's first 5 iterations, reported as that failure, then Newton's
     steps to the uncapped solve's T."""
-    import auvplan.methods.stpp.method as method
+    import auvplan.methods.stpp.start as method
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
-    free = solve_shooting(*common, mission.stpp, problem=problem)
+    free = common(mission.stpp)
     real, calls = method.minimize, []
 
     def failing_search(problem_, x0, lb, ub, cl, cu, options, *args, **kw):
@@ -99,12 +103,12 @@ def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nl
                                    status="error")
 
     monkeypatch.setattr(method, "minimize", failing_search)
-    rec = solve_shooting(*common, mission.stpp, problem=problem)
+    rec = common(mission.stpp)
     assert calls == ["limited-memory", "exact"]
-    assert rec["status"] == "optimal"
-    assert rec["reason"] == ("limited-memory Hessian stopped by Error_In_Step_Computation,"
+    assert rec.status == "optimal"
+    assert rec.reason == ("limited-memory Hessian stopped by Error_In_Step_Computation,"
                              " continued exact")
-    assert rec["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+    assert rec.final_time == pytest.approx(free.final_time, rel=1e-8)
 
 
 def _first_stall(history, feasible=1e-5):
@@ -141,19 +145,19 @@ def test_a_stalled_search_is_continued_with_the_exact_hessian(paper_nlp100, monk
     steps, as one at the cap does, and its record names the stall: here a rule that
     stops the paper mission's STPP_2 at iteration 4, then the exact Hessian to the
     uninterrupted solve's T (tol 1e-8)."""
-    import auvplan.methods.stpp.method as method
+    import auvplan.methods.stpp.program as program
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
-    free = solve_shooting(*common, mission.stpp, problem=problem)
-    assert free["iterations"] > 4 and "stalled" not in free["reason"]
-    monkeypatch.setattr(method, "search_stalled",
+    free = common(mission.stpp)
+    assert free.iterations > 4 and "stalled" not in free.reason
+    monkeypatch.setattr(program, "search_stalled",
                         lambda history, feasible: len(history) == 5)
-    rec = solve_shooting(*common, mission.stpp, problem=problem)
-    assert rec["status"] == "optimal"
-    assert rec["search_iterations"] == 4
-    assert rec["reason"].startswith("limited-memory Hessian stalled at iteration 4 ")
-    assert rec["reason"].endswith(", continued exact")
-    assert rec["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+    rec = common(mission.stpp)
+    assert rec.status == "optimal"
+    assert rec.search_iterations == 4
+    assert rec.reason.startswith("limited-memory Hessian stalled at iteration 4 ")
+    assert rec.reason.endswith(", continued exact")
+    assert rec.final_time == pytest.approx(free.final_time, rel=1e-8)
 
 
 def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
@@ -163,14 +167,14 @@ def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
     allow, Newton's steps stop at the acceptable level too, and the record says so;
     the plan is the default solve's."""
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
-    free = solve_shooting(*common, mission.stpp, problem=problem)
+    free = common(mission.stpp)
     one = with_overrides(mission.stpp, search_rtol=mission.stpp.rtol)
-    tight = solve_shooting(*common, with_overrides(one, tol=1e-13), problem=problem)
-    assert free["status"] == "optimal"
-    assert tight["status"] == "acceptable"
-    assert tight["search_iterations"] == 0
-    assert "exact Hessian either" in tight["reason"]
-    assert tight["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+    tight = common(with_overrides(one, tol=1e-13))
+    assert free.status == "optimal"
+    assert tight.status == "acceptable"
+    assert tight.search_iterations == 0
+    assert "exact Hessian either" in tight.reason
+    assert tight.final_time == pytest.approx(free.final_time, rel=1e-8)
 
 
 def test_after_a_failed_newton_polish_an_acceptable_point_is_kept(paper_nlp100,
@@ -182,10 +186,10 @@ def test_after_a_failed_newton_polish_an_acceptable_point_is_kept(paper_nlp100,
     the record says why. Here tol 1e-13, below what the arcs allow, and the polish cut
     to one Newton iteration: the calls are search, Newton's polish, quasi-Newton polish,
     and the plan is the default solve's (tol 1e-8)."""
-    import auvplan.methods.stpp.method as method
+    import auvplan.methods.stpp.start as method
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
-    free = solve_shooting(*common, mission.stpp, problem=problem)
+    free = common(mission.stpp)
     real, calls = method.minimize, []
 
     def short_polish(problem_, x0, lb, ub, cl, cu, options, *args, **kw):
@@ -195,13 +199,13 @@ def test_after_a_failed_newton_polish_an_acceptable_point_is_kept(paper_nlp100,
         return real(problem_, x0, lb, ub, cl, cu, options, *args, **kw)
 
     monkeypatch.setattr(method, "minimize", short_polish)
-    rec = solve_shooting(*common, with_overrides(mission.stpp, tol=1e-13), problem=problem)
+    rec = common(with_overrides(mission.stpp, tol=1e-13))
     assert calls == ["limited-memory", "exact", "limited-memory"]
-    assert rec["status"] == "acceptable"
-    assert rec["reason"] == (f"Ipopt's acceptable level: tol not reached (the exact "
+    assert rec.status == "acceptable"
+    assert rec.reason == (f"Ipopt's acceptable level: tol not reached (the exact "
                              f"Hessian's polish did not converge in {POLISH_MAX_ITER} "
                              "iterations)")
-    assert rec["final_time"] == pytest.approx(free["final_time"], rel=1e-8)
+    assert rec.final_time == pytest.approx(free.final_time, rel=1e-8)
 
 
 def test_the_polish_takes_newton_steps_from_the_search(paper_nlp100):
@@ -217,20 +221,19 @@ def test_the_polish_takes_newton_steps_from_the_search(paper_nlp100):
     st = mission.stpp
     out = {}
     for rtol in (1e-10, 1e-11):
-        out[rtol] = solve_shooting(*common, with_overrides(
-            st, rtol=rtol, atol=st.atol * rtol / st.rtol), problem=problem)
+        out[rtol] = common(with_overrides(st, rtol=rtol, atol=st.atol * rtol / st.rtol))
         rec = out[rtol]
-        if rtol == st.rtol or rec["status"] == "optimal":
-            assert rec["status"] == "optimal" and rec["reason"] == ""
+        if rtol == st.rtol or rec.status == "optimal":
+            assert rec.status == "optimal" and rec.reason == ""
         else:
-            assert rec["status"] == "acceptable"
-            assert rec["reason"].endswith("tol not reached with the exact Hessian")
-        assert 0 < rec["iterations"] - rec["search_iterations"] <= POLISH_MAX_ITER
-    assert out[1e-10]["final_time"] == pytest.approx(out[1e-11]["final_time"], rel=1e-9)
-    tight = solve_shooting(*common, with_overrides(st, tol=1e-13), problem=problem)
-    assert tight["status"] == "acceptable"
-    assert tight["reason"].endswith("tol not reached with the exact Hessian")
-    assert tight["final_time"] == pytest.approx(out[1e-11]["final_time"], rel=1e-8)
+            assert rec.status == "acceptable"
+            assert rec.reason.endswith("tol not reached with the exact Hessian")
+        assert 0 < rec.iterations - rec.search_iterations <= POLISH_MAX_ITER
+    assert out[1e-10].final_time == pytest.approx(out[1e-11].final_time, rel=1e-9)
+    tight = common(with_overrides(st, tol=1e-13))
+    assert tight.status == "acceptable"
+    assert tight.reason.endswith("tol not reached with the exact Hessian")
+    assert tight.final_time == pytest.approx(out[1e-11].final_time, rel=1e-8)
 
 
 @pytest.mark.parametrize("mission_file,p", [("paper_mission.yaml", 2),
@@ -247,7 +250,7 @@ def test_exact_hessian_matches_central_differences_of_the_jacobian(mission_file,
     arcs = (p + 1,) * legs
     checkpoints = np.cumsum(arcs)[:-1] - 1
     sh = Shooting(auv_system(problem), problem.chi0, sum(arcs) - 1, 0.0, 1e-12, 1e-13,
-                  path=_path_samples((problem.chi_min, problem.chi_max), 3),
+                  path=path_samples((problem.chi_min, problem.chi_max), 3),
                   checkpoints=checkpoints)
     n = sh.n_arcs
     rng = np.random.default_rng(7)

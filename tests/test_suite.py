@@ -66,7 +66,7 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     the re-solve with Ipopt's own barrier start, mu_init 0.1 and bound_push 1e-2,
     pushed the thrust off its bounds, wandered to T = 62 s and stopped at its iteration
     cap; as a feasible start, auvplan.solvers.ipopt.FEASIBLE_START_OPTIONS, it converges.)"""
-    import auvplan.methods.nlp.method as method
+    import auvplan.methods.nlp.cold as method
     import auvplan.methods.stpp.method as stpp_method
     from auvplan.methods.nlp.starts import default_starts
     from auvplan.batch.sweep import mission_cases

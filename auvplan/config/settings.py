@@ -24,7 +24,7 @@ from typing import Annotated, Any, Literal, Optional
 
 from annotated_types import Len
 from pydantic import (AllowInfNan, BaseModel, ConfigDict, Field, Strict, StringConstraints,
-                      TypeAdapter, ValidationError, field_validator, model_validator)
+                      ValidationError, field_validator, model_validator)
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 

@@ -6,11 +6,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from auvplan.solvers.status import CONVERGED
+
 if TYPE_CHECKING:
     from auvplan.config.loader import Mission
 
-#: Statuses that count as a solution.
-CONVERGED = ("optimal", "acceptable")
 #: Ipopt status of a level that was never solved (the mission failed a necessary
 #: condition of :mod:`auvplan.model.reach` first).
 NOT_SOLVED = "Not_Solved"

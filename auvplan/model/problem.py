@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from auvplan.config.loader import Mission
+from auvplan.config.loader import Mission, Objective
 from auvplan.model.vehicle import VehicleModel
 
 
@@ -40,8 +40,8 @@ class Problem:
     chiT: np.ndarray
     tau_min: np.ndarray
     tau_max: np.ndarray
-    chi_min: np.ndarray = field(default_factory=lambda: np.full(12, -np.inf))
-    chi_max: np.ndarray = field(default_factory=lambda: np.full(12, np.inf))
+    chi_min: np.ndarray = None          # (n_x,), -inf where open (the default)
+    chi_max: np.ndarray = None          # (n_x,), inf where open (the default)
     time_weight: float = 1.0
     energy_weight: float = 0.0
     final_time_bounds: tuple = (-np.inf, np.inf)
@@ -49,8 +49,14 @@ class Problem:
     rate_limit: np.ndarray = None       # (n_u,), inf: none; the commands' fastest change
     initial_thrust: np.ndarray = None   # (n_u,): where the lag and the rates start
     waypoints: tuple = ()               # config.Waypoint, passed in order: one leg each
+    #: The mission the problem was built from (None for a problem built by hand).
+    mission: Mission | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
+        if self.chi_min is None:
+            object.__setattr__(self, "chi_min", np.full(len(self.chi0), -np.inf))
+        if self.chi_max is None:
+            object.__setattr__(self, "chi_max", np.full(len(self.chi0), np.inf))
         if self.power is None:
             from auvplan.config.loader import DEFAULT_POWER_COEFFICIENT
 
@@ -96,6 +102,20 @@ class Problem:
         """How far the states at the legs' inner ends (legs - 1, n_x) miss the
         waypoints (:meth:`auvplan.config.loader.Waypoint.miss`), shape (legs - 1,)."""
         return np.array([w.miss(x) for w, x in zip(self.waypoints, states)], float)
+
+    def minimum_time(self) -> Problem:
+        """The same transfer with the objective T and the final time free."""
+        mission = (dataclasses.replace(self.mission, objective=Objective())
+                   if self.mission is not None else None)
+        return dataclasses.replace(self, time_weight=1.0, energy_weight=0.0,
+                                   final_time_bounds=(-np.inf, np.inf), mission=mission)
+
+    def require_mission(self) -> Mission:
+        """The mission the problem was built from (a method's result records it)."""
+        if self.mission is None:
+            raise ValueError("this problem was not built from a mission "
+                             "(Problem.from_mission)")
+        return self.mission
 
     @property
     def is_time_optimal(self) -> bool:
@@ -163,7 +183,7 @@ class Problem:
                    power=np.asarray(v.power_coefficient, float),
                    rate_limit=np.asarray(v.rate_limit, float),
                    initial_thrust=np.asarray(mission.initial_thrust, float),
-                   waypoints=tuple(getattr(mission, "waypoints", ())))
+                   waypoints=tuple(mission.waypoints), mission=mission)
 
     def rhs(self, chi, tau):
         """chi' = f(chi) + G tau, on any argument type the model accepts."""

@@ -141,14 +141,3 @@ def stiffness(problem) -> Stiffness:
     lag = float(1.0 / tc[tc > 0].min()) if np.any(tc > 0) else 0.0
     return Stiffness(rate=max(largest(c1 + quad), lag), rate_at_rest=max(largest(c1), lag),
                      speeds=speeds)
-
-
-def leg_of_interval(nodes) -> np.ndarray:
-    """The leg of every interval of a grid of legs with ``nodes`` intervals each, shape
-    (sum(nodes),)."""
-    return np.repeat(np.arange(len(nodes)), nodes)
-
-
-def junction_nodes(nodes) -> np.ndarray:
-    """The grid index of every leg's ends, shape (legs + 1,): 0, N_0, N_0 + N_1, ..., N."""
-    return np.concatenate([[0], np.cumsum(nodes)]).astype(int)

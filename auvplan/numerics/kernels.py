@@ -617,7 +617,6 @@ def _reference_dop853(fun, y0, t_bound, rtol, atol, at=None, domain=None, keep=F
     samples, k, n_steps = [], 0, 0
     steps = [] if keep else None
     while solver.status == "running":
-        t_old = solver.t
         message = solver.step()
         if solver.status == "failed":
             raise IntegrationError("failed", f"integration failed: {message}")

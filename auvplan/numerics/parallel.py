@@ -26,7 +26,7 @@ import os
 import signal
 import sys
 import threading
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 
 _TASK = None  # the task function of the pool being run, inherited by the forked workers
@@ -218,3 +218,37 @@ class ForkedPool:
             self._pool = None
             _TASK = None
         return False
+
+
+class Scheduler:
+    """A work queue on a :class:`ForkedPool`: items run in the order of their keys, and
+    items may be added while others run (the STPP starts of a series over p, whose
+    continuation starts are known only once the plan of p - 1 is,
+    :class:`auvplan.methods.stpp.method.StppMethod`).
+
+    Parameters
+    ----------
+    pool : ForkedPool
+        An entered pool.
+    """
+
+    def __init__(self, pool: ForkedPool):
+        self.pool = pool
+        self._queue: list = []      # (key, item, tag), sorted by key
+        self._running: dict = {}    # future -> tag
+
+    def put(self, key, item, tag) -> None:
+        """Queue ``item`` (given to the pool's function) under a sortable ``key``;
+        ``tag`` comes back with its result."""
+        self._queue.append((key, item, tag))
+        self._queue.sort(key=lambda q: q[0])
+
+    def finished(self) -> list:
+        """Start the queued items of lowest key on the free workers, wait until at
+        least one running item is done, and give back ``[(tag, result), ...]`` of those
+        done."""
+        while self._queue and len(self._running) < self.pool.size:
+            _, item, tag = self._queue.pop(0)
+            self._running[self.pool.submit(item)] = tag
+        done, _ = wait(list(self._running), return_when=FIRST_COMPLETED)
+        return [(self._running.pop(future), future.result()) for future in done]

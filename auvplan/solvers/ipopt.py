@@ -29,7 +29,7 @@ import numpy as np
 from auvplan.numerics import interrupt
 from auvplan.solvers import ipopt_c
 from auvplan.solvers.ipopt_c import EvaluationError, Solution
-from auvplan.methods.result import CONVERGED
+from auvplan.solvers.status import CONVERGED
 
 #: Ipopt return status -> auvplan status.
 STATUS = {
@@ -195,53 +195,6 @@ class SolveReport:
     @property
     def converged(self) -> bool:
         return self.status in CONVERGED
-
-
-class Compiled:
-    """The NLP of a problem on one grid, compiled for a backend.
-
-    Subclass contract: :meth:`initialise` sets the start (T, states (N + 1, 12),
-    thrusts (N, 6)) and, for a warm start, the defect multipliers (N, 12) and the
-    thrust-bound multipliers z_U - z_L (N, 6); :meth:`solve` solves from it (with
-    :func:`merge_options`' options of a warm start, or of a ``feasible`` cold start)
-    and returns a :class:`SolveReport`, after which :meth:`extract` gives the point and
-    the multipliers (an :class:`auvplan.methods.nlp.transcription.Iterate`) and the next
-    :meth:`solve` starts from them. ``monitor``, if set, is called as ``monitor(label,
-    iteration, objective, infeasibility)`` by backends that see Ipopt's iterations.
-    ``setup_times`` holds the wall times of the compilation (s, by stage), which a
-    report's ``times`` do not repeat.
-    """
-
-    monitor = None
-    setup_times: dict = {}
-
-    def initialise(self, T, chi, tau, costate=None, bound_dual=None):  # pragma: no cover
-        raise NotImplementedError
-
-    def solve(self, warm_start: bool = False,
-              feasible: bool = False) -> SolveReport:  # pragma: no cover
-        raise NotImplementedError
-
-    def extract(self):  # pragma: no cover
-        raise NotImplementedError
-
-
-class Backend:
-    """An Ipopt backend of the Pyomo model. Subclasses implement :meth:`compile`."""
-
-    name = "?"
-
-    def compile(self, problem, N: int, options: dict,
-                smoothing: float = 0.0) -> Compiled:  # pragma: no cover
-        """The NLP of ``problem`` on N intervals, compiled (``setup_times`` says what it
-        took: ``build``, ``nl_write``, ``import``, ``setup``); ``smoothing`` is rho
-        (s), the weight of the objective's thrust-effort term (docs/model.md
-        section 5; 0: the objective is T)."""
-        raise NotImplementedError
-
-    @staticmethod
-    def available() -> bool:
-        return True
 
 
 # --------------------------------------------------------------------------- minimize

@@ -36,7 +36,8 @@ import pyomo.core as pe
 
 from auvplan.numerics import interrupt
 from auvplan.config.errors import SolverError
-from auvplan.solvers.ipopt import MESSAGES, Backend, Compiled, SolveReport, merge_options, status_of, violation
+from auvplan.methods.nlp.interface import Backend, Compiled
+from auvplan.solvers.ipopt import MESSAGES, SolveReport, merge_options, status_of, violation
 from auvplan.methods.nlp import transcription as tr
 from auvplan.methods.nlp.mapped import MapBackend
 

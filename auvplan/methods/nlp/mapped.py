@@ -35,7 +35,8 @@ import pyomo.core as pe
 from pyomo.core.expr.numvalue import native_numeric_types
 
 from auvplan.config.errors import SolverError
-from auvplan.solvers.ipopt import Backend, Compiled, SolveReport, merge_options, minimize, violation
+from auvplan.methods.nlp.interface import Backend, Compiled
+from auvplan.solvers.ipopt import SolveReport, merge_options, minimize, violation
 from auvplan.methods.nlp import transcription as tr
 
 _FUNCTIONS = {"sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan",
@@ -249,7 +250,7 @@ def step_model(problem) -> _Step:
     cached = _STEPS.get(key)
     if cached is not None and cached[0] is problem:
         return cached[1]
-    legs = getattr(problem, "legs", 1)
+    legs = problem.legs
     model = tr.build_model(problem, (2,) + (1,) * (legs - 1))
     ends = tr.junction_nodes(model.nodes)
     nx, nu = model.nx, model.nu
@@ -384,8 +385,8 @@ class _MapCompiled(Compiled):
             self.hess_cols = np.concatenate([self.hess_cols, tau_idx.ravel()])
         # the energy term b E = b sum_k (T_l / N_l) sum_j k_j phi(u_kj) of the objective
         # (docs/model.md section 4): Hessian on each u_kj and between u_kj and T_l
-        self._a = float(getattr(problem, "time_weight", 1.0))
-        self._b = float(getattr(problem, "energy_weight", 0.0))
+        self._a = float(problem.time_weight)
+        self._b = float(problem.energy_weight)
         if self._b > 0:
             from auvplan.model.problem import power_terms
 
@@ -422,8 +423,8 @@ class _MapCompiled(Compiled):
         "Thruster rate limits"): for each rated control j and interval k of leg l,
         +-(tau_k,j - tau_k-1,j) - r_j T_l / N_l <= 0, tau_-1 the mission's initial
         thrust."""
-        rate = np.asarray(getattr(problem, "rate_limit", np.full(self.nu, np.inf)), float)
-        u0 = np.asarray(getattr(problem, "initial_thrust", np.zeros(self.nu)), float)
+        rate = np.asarray(problem.rate_limit, float)
+        u0 = np.asarray(problem.initial_thrust, float)
         self.n_defects = self.m
         rated = np.flatnonzero(np.isfinite(rate))
         rows, cols, vals, upper = [], [], [], []

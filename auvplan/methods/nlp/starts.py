@@ -42,6 +42,7 @@ import numpy as np
 from auvplan.numerics.flight import command_at, plan_segments
 from auvplan.model.stability import steady_speed
 from auvplan.model.problem import body_thrust_range
+from auvplan.model.vehicle import VehicleModel
 from auvplan.methods.nlp import transcription as tr
 
 #: Amplitude of the attitude bumps of the tilted starts, rad.
@@ -84,12 +85,9 @@ class Start:
 
 
 def _ends(problem) -> np.ndarray:
-    """The legs' end states: :meth:`~auvplan.model.problem.Problem.junctions`, or chi_0 and
-    chi_T (a lagged thrust held at its start) for a problem without them, (legs + 1, n_x)."""
-    if hasattr(problem, "junctions"):
-        return problem.junctions()
-    return np.vstack([problem.chi0, np.concatenate([problem.chiT,
-                                                    problem.chi0[len(problem.chiT):]])])
+    """The legs' end states (:meth:`~auvplan.model.problem.Problem.junctions`),
+    (legs + 1, n_x)."""
+    return problem.junctions()
 
 
 def straight_line(problem, N) -> np.ndarray:
@@ -188,7 +186,7 @@ def _affine(F, X, U, states, rows):
 def leg_times(problem) -> np.ndarray:
     """:func:`time_scale` of every leg between the guesses of
     :meth:`~auvplan.model.problem.Problem.junctions`, shape (legs,), s."""
-    if getattr(problem, "legs", 1) == 1:
+    if problem.legs == 1:
         return np.array([time_scale(problem)])
     ends = problem.junctions()
     return np.array([time_scale(problem.leg(a, b)) for a, b in zip(ends[:-1], ends[1:])])
@@ -225,9 +223,9 @@ def time_scale(problem) -> float:
     cold starts and of the first grid, whose step is checked again for the solved T.
     """
     model = problem.model
-    vehicle = getattr(model, "vehicle", None)
-    if vehicle is None or len(problem.chiT) != 12:
+    if not isinstance(model, VehicleModel) or len(problem.chiT) != 12:
         return 1.0
+    vehicle = model.vehicle
     delta = problem.chiT[:6] - problem.chi0[:6]
     c1 = np.abs(np.asarray(vehicle.damping_linear, float))
     c2 = np.abs(np.asarray(vehicle.damping_quadratic, float))
@@ -293,7 +291,7 @@ def plan_start(problem, plan, N) -> Start:
     """
 
     nodes = tr.leg_nodes(problem, N)
-    legs = getattr(plan, "legs", None) or ()
+    legs = plan.legs
     durations = (np.array([leg.duration for leg in legs], float) if len(legs) == len(nodes)
                  else tr.leg_durations(float(plan.final_time), nodes))
     T = float(durations.sum())
@@ -306,6 +304,6 @@ def plan_start(problem, plan, N) -> Start:
     if chi.shape[1] < nx:  # a plan without the lagged thrusts: the commands stand in
         chi = np.column_stack([chi, np.vstack([tau, tau[-1:]])])
     chi[0], chi[-1, :len(problem.chiT)] = problem.chi0, problem.chiT
-    for w, k in zip(getattr(problem, "waypoints", ()), tr.junction_nodes(nodes)[1:-1]):
+    for w, k in zip(problem.waypoints, tr.junction_nodes(nodes)[1:-1]):
         chi[k, w.equal] = w.state[w.equal]
     return Start("plan", T, chi, tau, durations, feasible=True)

@@ -36,7 +36,7 @@ import numpy as np
 import pyomo.core as pe   # the modelling layer; the backends that write or solve
 #                           a full model import pyomo.environ (docs/performance.md)
 
-from auvplan.model.stability import junction_nodes, leg_of_interval  # noqa: F401 (the legs' grid)
+from auvplan.model.legs import junction_nodes, leg_nodes, leg_of_interval  # noqa: F401 (the legs' grid)
 from auvplan.model.problem import Problem
 
 #: Lower bound on the final time, s (keeps h = T/N away from zero).
@@ -82,18 +82,6 @@ class Effort(NamedTuple):
     def curvature(self, N: int) -> np.ndarray:
         """d2E/dtau_k,j^2, the same on every interval, shape (n_u,)."""
         return 2.0 / (self.scale ** 2 * N)
-
-
-def leg_nodes(problem, N) -> tuple:
-    """N as one interval count per leg: an int for a one-leg problem, or a sequence of
-    ``problem.legs`` counts."""
-    legs = getattr(problem, "legs", 1)
-    nodes = (int(N),) if np.ndim(N) == 0 else tuple(int(n) for n in N)
-    if len(nodes) != legs:
-        raise ValueError(f"give one grid size per leg ({legs}), not {len(nodes)}")
-    if min(nodes) < 1:
-        raise ValueError("every leg needs at least one interval")
-    return nodes
 
 
 def grid_times(durations, nodes) -> np.ndarray:
@@ -145,7 +133,7 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     m.I = pe.RangeSet(0, nx - 1)
     m.J = pe.RangeSet(0, nu - 1)
     lo, hi = problem.tau_min, problem.tau_max
-    T_lo, T_hi = getattr(problem, "final_time_bounds", (-np.inf, np.inf))
+    T_lo, T_hi = problem.final_time_bounds
     if legs > 1 and (np.isfinite(T_lo) or np.isfinite(T_hi)):
         raise ValueError("final-time bounds are not implemented with waypoints")
     T_lb = max(T_MIN, float(T_lo)) if np.isfinite(T_lo) else T_MIN
@@ -156,8 +144,8 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     m.tau = pe.Var(m.Kint, m.J, bounds=lambda m, k, j: (float(lo[j]), float(hi[j])),
                    initialize=0.0)
     # state limits on every interior node (docs/model.md section 4)
-    lo_x = getattr(problem, "chi_min", None)
-    hi_x = getattr(problem, "chi_max", None)
+    lo_x = problem.chi_min
+    hi_x = problem.chi_max
     for i in range(nx):
         lo_i = None if lo_x is None or not np.isfinite(lo_x[i]) else float(lo_x[i])
         hi_i = None if hi_x is None or not np.isfinite(hi_x[i]) else float(hi_x[i])
@@ -173,7 +161,7 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
         m.chi[N, i].setub(float(problem.chiT[i]))
     # the waypoints at the legs' inner ends (docs/methods.md, "Waypoints")
     ends = junction_nodes(nodes)
-    waypoints = tuple(getattr(problem, "waypoints", ()))
+    waypoints = tuple(problem.waypoints)
     for w, k in zip(waypoints, ends[1:-1]):
         for i in w.equal:
             m.chi[k, i].setlb(float(w.state[i]))
@@ -214,8 +202,8 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
             m.defect[k, i] = (m.chi[k + 1, i] - m.chi[k, i]
                               - (h[k] / 2) * (m.k1[k, i] + k2[i]) == 0)
     m.smoothing = float(smoothing)
-    a = float(getattr(problem, "time_weight", 1.0))
-    b = float(getattr(problem, "energy_weight", 0.0))
+    a = float(problem.time_weight)
+    b = float(problem.energy_weight)
     total = sum(m.T[l] for l in range(legs)) if legs > 1 else m.T[0]
     objective = a * total if a != 1.0 else total
     if b > 0:  # + b E, E = sum_k h_k sum_j k_j phi(u_kj) (docs/model.md section 4)
@@ -233,8 +221,8 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
             for k in range(N) for j in range(nu))
     # thrust-rate limits |tau_k - tau_k-1| <= r_j h_k, tau_-1 the initial thrust
     # (docs/methods.md, "Thruster rate limits"); linear in tau and T
-    rate = np.asarray(getattr(problem, "rate_limit", np.full(nu, np.inf)), float)
-    u0 = np.asarray(getattr(problem, "initial_thrust", np.zeros(nu)), float)
+    rate = np.asarray(problem.rate_limit, float)
+    u0 = np.asarray(problem.initial_thrust, float)
     rated = [j for j in range(nu) if np.isfinite(rate[j])]
     if rated:
         m.rate_up = pe.Constraint(m.Kint, rated)

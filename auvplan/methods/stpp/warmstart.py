@@ -8,7 +8,23 @@ thrust of each arc is the mean NLP thrust on its piece.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+
+@dataclass
+class StppStart:
+    """A start of STPP_p: a name, the arc durations (s) and the thrust on each arc."""
+
+    name: str
+    durations: np.ndarray     # (p + 1,), s
+    thrusts: np.ndarray       # (p + 1, n_u), N or N m
+
+    def same_as(self, other: StppStart) -> bool:
+        """The same name, durations and thrusts."""
+        return (self.name == other.name and np.array_equal(self.durations, other.durations)
+                and np.array_equal(self.thrusts, other.thrusts))
+
 
 #: The NLP grid is averaged down to at most this many intervals before the DP (O(p N^2)).
 MAX_DP_INTERVALS = 400
@@ -274,18 +290,18 @@ def variants(durations, thrusts, lo, hi, count: int, seed: int = 0):
 
     Returns
     -------
-    list of (name, durations, thrusts)
+    list of StppStart
     """
     rng = np.random.default_rng(seed)
     out = []
     mid, half = (hi + lo) / 2, (hi - lo) / 2
     s = (thrusts - mid) / half
     bang = np.where(np.abs(s) > 0.5, np.where(s > 0, hi, lo), thrusts)
-    out.append(("bang-bang", durations.copy(), bang))
+    out.append(StppStart("bang-bang", durations.copy(), bang))
     k = 0
     while len(out) < count:
         k += 1
         d = durations * rng.uniform(0.85, 1.15, size=durations.shape)
         t = np.clip(thrusts + rng.normal(scale=0.15, size=thrusts.shape) * half, lo, hi)
-        out.append((f"perturbed-{k}", d, t))
+        out.append(StppStart(f"perturbed-{k}", d, t))
     return out[:count]
