@@ -324,27 +324,12 @@ def _summary(path) -> dict:
            "provenance": {k: attrs.get(k) for k in (
                "auvplan_version", "created", "host", "command", "ipopt_version",
                "inputs", "inputs_sha256") if k in attrs}}
+    grid = {"N": "nodes", "p": "switches"}[result.leg_grid_label]
     if len(result.legs) > 1:
         out["legs"] = [{"start": leg.start, "duration": leg.duration, "miss": leg.miss,
-                        **({"nodes": leg.nodes} if result.method == "nlp"
-                           else {"switches": leg.switches})} for leg in result.legs]
-    if result.method == "nlp":
-        out.update(nodes=result.nodes, solver=result.solver, start=result.start,
-                   warnings=result.warnings, levels=[
-            {"nodes": lv.nodes, "status": lv.status, "iterations": lv.iterations,
-             "final_time": lv.final_time, "wall_time": lv.times.get("total")}
-            for lv in result.levels],
-            switches={k: len(v) - 1 for k, v in result.structure.items()})
-    else:
-        out.update(switches=(result.switches if isinstance(result.switches, int)
-                             else list(result.switches)), ramp=result.ramp,
-                   terminal_error=result.terminal_error,
-                   nlp_final_time=result.nlp_final_time,
-                   arcs=[{"duration": float(d), "thrust": [float(x) for x in t]}
-                         for d, t in zip(result.durations, result.thrusts)],
-                   controls=list(result.mission.vehicle.control_names),
-                   starts_converged=result.starts_converged, starts=len(result.starts))
-    return out
+                        grid: result.leg_grid(leg)} for leg in result.legs]
+    out.update(result.summary())
+    return out, result
 
 
 @cli.command()
@@ -352,39 +337,19 @@ def _summary(path) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 def show(result, as_json):
     """Summarise a result file: method, status, T, arcs, solver statistics, provenance."""
-    info = _summary(result)
+    info, res = _summary(result)
     if as_json:
         click.echo(json.dumps(info, sort_keys=True, default=str))
         return EXIT_OK
     T = f"{info['final_time']:.6f} s" if info["final_time"] is not None else "none (not converged)"
     lines = [f"{info['file']}: {info['method'].upper()} result for mission '{info['mission']}'",
              f"  status      {info['status']}", f"  final time  {T}"]
-    if info["method"] == "nlp":
-        lines.append(f"  grid        N = {info['nodes']}, backend {info['solver']}")
-        for lv in info["levels"]:
-            lines.append(f"  level N={lv['nodes']:<5} {lv['status']:<12} T={lv['final_time']:.6f}"
-                         f"  {lv['iterations']} iterations  {lv['wall_time']:.1f} s")
-        if info["start"]:
-            lines.append(f"  cold start  '{info['start']}' won on the first grid")
-        lines.extend(f"  warning     {w}" for w in info["warnings"])
-        lines.append("  switchings per thrust: " + ", ".join(
-            f"{k} {v}" for k, v in info["switches"].items()))
-    else:
-        p = info["switches"]
-        p = p if isinstance(p, int) else ",".join(map(str, p))
-        lines.append(f"  switches    p = {p}, ramp {info['ramp']:g} s, "
-                     f"terminal error {info['terminal_error']:.1e}")
-        lines.append(f"  starts      {info['starts_converged']}/{info['starts']} converged")
-        lines.append("  arc  duration (s) " + " ".join(f"{c:>6}" for c in info["controls"]))
-        for i, arc in enumerate(info["arcs"]):
-            lines.append(f"  {i:<4} {arc['duration']:10.4f}  " + " ".join(
-                f"{x:6.2f}" for x in arc["thrust"]))
-    if "legs" in info:
-        grid = "N" if info["method"] == "nlp" else "p"
-        lines.append(f"  leg  start (s)  duration (s)  {grid:>5}  miss at its end")
-        for k, leg in enumerate(info["legs"]):
-            lines.append(f"  {k + 1:<4} {leg['start']:9.3f}  {leg['duration']:12.3f}  "
-                         f"{leg.get('nodes', leg.get('switches')):>5}  {leg['miss']:.1e}")
+    lines.extend(res.report_lines())
+    if len(res.legs) > 1:
+        lines.append(f"  leg  start (s)  duration (s)  {res.leg_grid_label:>5}  miss at its end")
+        for k, leg in enumerate(res.legs):
+            lines.append(f"  {k + 1:<4} {leg.start:9.3f}  {leg.duration:12.3f}  "
+                         f"{res.leg_grid(leg):>5}  {leg.miss:.1e}")
     prov = info["provenance"]
     lines.append(f"  made by     auvplan {prov.get('auvplan_version')} on {prov.get('host')} "
                  f"at {prov.get('created')} (Ipopt {prov.get('ipopt_version')})")
@@ -452,9 +417,10 @@ def plot(result, compare, output, pmp):
     if Path(out).suffix.lower() not in (".png", ".pdf", ".svg"):
         raise click.BadParameter("the figure must be .png, .pdf or .svg", param_hint="'-o'")
     if pmp:
-        from auvplan.analysis.pmp import check, plot as plot_pmp
+        from auvplan.analysis.pmp import check
+        from auvplan.outputs.plots import plot_pmp
 
-        if results[0].method != "nlp" or not results[0].converged:
+        if not results[0].has_costate or not results[0].converged:
             raise ConfigError("--pmp needs a converged NLP result", file=result)
         plot_pmp(results[0], check(results[0]), out)
     else:
@@ -524,7 +490,7 @@ def pareto(mission, points, max_factor, outdir, quiet):
     """The time-energy front: minimum time, then minimum energy at fixed final times
     up to MAX_FACTOR times it; a file per point, summary.csv and pareto.png."""
     from auvplan.config.loader import load_mission
-    from auvplan.analysis.pareto import front
+    from auvplan.batch.pareto import front
 
     if not max_factor > 1.0:
         raise click.BadParameter(f"must be above 1, not {max_factor:g}",
@@ -547,26 +513,22 @@ def check_cmd(result, as_json):
     file under /pmp. NLP: costate from the defect multipliers; STPP: carried back from
     the terminal multipliers through the arcs' transition matrices."""
     from auvplan.outputs.hdf5 import read_result
-    from auvplan.analysis.pmp import check, write
-
-    from auvplan.analysis.pmp import check_stpp
+    from auvplan.analysis.pmp import check
+    from auvplan.outputs.hdf5 import write_pmp
 
     res = read_result(result)
     if not res.converged:
         raise ConfigError(f"holds no solution to check (status {res.status})", file=result)
-    if res.method == "nlp":
+    try:
         report = check(res)
-    else:
-        try:
-            report = check_stpp(res)
-        except ValueError as exc:
-            raise ConfigError(str(exc), file=result) from None
-    write(result, report)
+    except ValueError as exc:
+        raise ConfigError(str(exc), file=result) from None
+    write_pmp(result, report)
     info = {"file": result, **report.summary()}
     if as_json:
         click.echo(json.dumps(info, sort_keys=True))
         return EXIT_OK
-    what = f"N = {res.nodes}" if res.method == "nlp" else f"STPP_{res.switches_text}"
+    what = res.grid_text()
     lines = [f"{result}: Pontryagin check ({what})",
              f"  Hamiltonian  mean {report.hamiltonian_mean:.6f}, relative spread "
              f"{report.hamiltonian_spread:.2e} (constant along an extremal)",
@@ -629,7 +591,8 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
     """Fly plans on sampled vehicles (coefficients, current and lag off the model),
     open loop and with the tracking feedback; the misses' median, p90 and p99."""
     from auvplan.outputs.hdf5 import read_tracking
-    from auvplan.analysis.montecarlo import Perturbation, fly as fly_plans, plot as plot_flights
+    from auvplan.analysis.montecarlo import Perturbation, fly as fly_plans
+    from auvplan.outputs.plots import plot_flights
 
     for name, value in (("--spread", spread), ("--lag-spread", lag_spread)):
         if not 0 <= value < 1:
@@ -681,7 +644,8 @@ def export(plan, rate, output):
     second file where the plan is tracked (docs/format.md, "Schedule")."""
     from pathlib import Path
 
-    from auvplan.outputs.hdf5 import read_tracking, write_schedule
+    from auvplan.outputs.hdf5 import read_tracking
+    from auvplan.outputs.schedule import write_schedule
 
     if not rate > 0:
         raise click.BadParameter("must be positive", param_hint="'--rate'")

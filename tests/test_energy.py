@@ -90,7 +90,7 @@ def test_pareto_front_is_monotone(tmp_path):
     assert all(b <= a * (1 + 1e-6) for a, b in zip(E, E[1:]))     # no more energy
     assert E[-1] < E[0]
     assert len(list(out.glob("*.h5"))) == 3
-    from auvplan.analysis.pareto import write_summary
+    from auvplan.batch.pareto import write_summary
 
     done = [dict(r, final_time=t, energy=e) for r, t, e in zip(rows, T, E)]
     line = write_summary(done, tmp_path / "again", "paper").axes[0].get_lines()[0]
@@ -101,7 +101,7 @@ def test_pareto_front_is_monotone(tmp_path):
 def test_pareto_writes_its_summary_when_point_0_fails(tmp_path, monkeypatch):
     """A front whose first point (minimum time) does not converge: summary.csv is still
     written, with that point's row and status, and the command exits 3."""
-    import auvplan.analysis.pareto as pareto
+    import auvplan.batch.pareto as pareto
 
     real = pareto.solve_nlp
 

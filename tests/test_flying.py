@@ -105,7 +105,7 @@ def test_track_stores_the_gains_and_fly_reports_both_modes(plan, tracker, tmp_pa
 
 
 def test_the_flight_figure_draws_the_flown_paths(plan):
-    from auvplan.analysis.montecarlo import plot
+    from auvplan.outputs.plots import plot_flights as plot
 
     rows = fly([plan], 4, Perturbation(spread=0.1, seed=2))
     fig = plot(rows, None, Perturbation(spread=0.1))

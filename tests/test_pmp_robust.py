@@ -10,6 +10,7 @@ from auvplan.outputs.hdf5 import read_result, write_result
 from auvplan.methods.nlp.method import NlpMethod, solve_nlp
 from auvplan.model.problem import Problem
 from auvplan.analysis import pmp
+from auvplan.outputs.plots import plot_pmp
 
 
 class DoubleIntegrator:
@@ -96,7 +97,7 @@ def test_paper_mission_is_a_pontryagin_extremal(paper_chain, tmp_path):
     out = tmp_path / "pmp.png"
     res = CliRunner().invoke(cli, ["plot", str(path), "--pmp", "-o", str(out)])
     assert res.exit_code == 0 and out.exists()
-    fig = pmp.plot(paper_chain, report, None)   # each panel: the thrust, and its phi
+    fig = plot_pmp(paper_chain, report, None)   # each panel: the thrust, and its phi
     for j, ax in enumerate(fig.axes[:6]):
         np.testing.assert_array_equal(ax.get_lines()[0].get_ydata(),
                                       paper_chain.control[:, j])

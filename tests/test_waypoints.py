@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission, load_mission_text
-from auvplan.numerics.flight import fly_legs, leg_ends, plan_segments
+from auvplan.numerics.flight import fly_legs
 from auvplan.outputs.hdf5 import read_result, write_nlp, write_stpp
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.outputs.plots import plot_route
@@ -64,7 +64,7 @@ def test_passing_at_speed_is_faster_than_stopping_and_within_faster_still(solved
     for name, r in (("free", 0.0), ("within", 0.5)):
         res = solved[name]
         problem = Problem.from_mission(res.mission)
-        states = fly_legs(problem.model, plan_segments(res), problem.chi0, leg_ends(res))
+        states = fly_legs(problem.model, res.segments(), problem.chi0, res.segment_leg_ends())
         dist = np.linalg.norm(states[0][:3] - [3.0, 0.0, 0.0])
         assert dist <= r + 5e-3
         assert np.linalg.norm(states[0][6:9]) > 0.2   # it does not stop there

@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from auvplan.numerics.flight import command_at, leg_ends, plan_segments
+from auvplan.numerics.flight import command_at
 from auvplan.model.vehicle import VehicleModel
 from auvplan.numerics.parallel import map_forked
 from auvplan.model.problem import Problem
@@ -91,7 +91,7 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
     problem = Problem.from_mission(result.mission)
     model = VehicleModel.batch(vehicles, currents)
     K, nx = len(vehicles), len(problem.chi0)
-    segments = plan_segments(result)
+    segments = result.segments()
     T = float(sum(d for d, _, _ in segments))
     t_eval = np.linspace(0.0, T, SAMPLES)
     lo = np.asarray(result.mission.vehicle.thrust_min, float)[:, None]
@@ -99,7 +99,7 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
     y = np.repeat(np.asarray(problem.chi0, float)[:, None], K, axis=1).ravel()
     ts, ys = [], []
     t0 = 0.0
-    ends = set(int(e) for e in leg_ends(result)[:-1])   # the waypoints' segments
+    ends = set(int(e) for e in result.segment_leg_ends()[:-1])   # the waypoints' segments
     at_waypoints = []
     for i, (dur, ua, ub) in enumerate(segments):
         if i in ends:   # the state where a leg ends (before segment i)
@@ -189,7 +189,7 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
         modes = {"open_loop": None}
         if controller == "lqr":
             modes["closed_loop"] = tracker
-        row = {"plan": _label(res), "final_time": res.final_time, "raw": {},
+        row = {"plan": res.label(), "final_time": res.final_time, "raw": {},
                "reference": np.asarray(res.state, float)[:, :3]}
         for mode, trk in modes.items():
             def flights(chunk, trk=trk):
@@ -213,44 +213,3 @@ def _map(fn, chunks, jobs, scheduler):
         with Client(scheduler) as client:
             return client.gather(client.map(fn, chunks, pure=False))
     return map_forked(fn, chunks, jobs)
-
-
-def _label(res) -> str:
-    return f"NLP N={res.nodes}" if res.method == "nlp" else f"STPP_{res.switches_text}"
-
-
-def plot(rows, path, how: Perturbation):
-    """The flown paths around each plan (plan view, closed loop where there is one) and
-    histograms of the terminal position miss; returns the Figure (saved to ``path``
-    unless None)."""
-    from auvplan.outputs.plots import figure
-
-    fig = figure(figsize=(12, 4.5))
-    axes = fig.subplots(1, 2)
-    for row in rows:
-        mode = "closed_loop" if row["closed_loop"] is not None else "open_loop"
-        paths = row["raw"][mode]["paths"]
-        for k in range(min(paths.shape[2], 50)):
-            axes[0].plot(paths[:, 1, k], paths[:, 0, k], lw=0.5, alpha=0.4)
-        axes[0].plot(row["reference"][:, 1], row["reference"][:, 0], color="k", lw=1.5,
-                     label=f"{row['plan']}, T = {row['final_time']:.2f} s (plan)")
-        for m in ("open_loop", "closed_loop"):
-            if row[m] is None:
-                continue
-            miss = row["raw"][m]["position"]
-            axes[1].hist(np.log10(np.maximum(miss, 1e-6)), bins=30, alpha=0.5,
-                         label=f"{row['plan']}, T = {row['final_time']:.2f} s, "
-                               f"{m.replace('_', ' ')}")
-    axes[0].set_xlabel("y (m, east)")
-    axes[0].set_ylabel("x (m, north)")
-    axes[0].set_title("flown paths (plan view)")
-    axes[0].set_aspect("equal", adjustable="datalim")
-    axes[0].legend(fontsize=8)
-    axes[1].set_xlabel("log10 terminal position miss (m)")
-    axes[1].set_ylabel("vehicles")
-    axes[1].legend(fontsize=8)
-    fig.suptitle(f"plans flown on vehicles within ±{100 * how.spread:g} % (current "
-                 f"±{how.current_spread:g} m/s, lag ±{100 * how.lag_spread:g} %)")
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig

@@ -15,11 +15,12 @@ stays near zero the arc is singular. Stationarity in T normalises the Hamiltonia
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from auvplan.config.loader import CONTROL_NAMES
+from auvplan.methods.result import NlpResult, StppResult
 from auvplan.model.problem import Problem
 
 #: |phi_i| below this fraction of max |phi_i| does not prescribe a bound.
@@ -76,7 +77,7 @@ class PmpReport:
                 "singular_arcs": self.singular_arcs}
 
 
-def check(result, problem=None, names=None, bound_tol=1e-3) -> PmpReport:
+def check_nlp(result, problem=None, names=None, bound_tol=1e-3) -> PmpReport:
     """The Pontryagin diagnostics of an NLP result.
 
     Parameters
@@ -145,7 +146,7 @@ def _names(problem, names):
     """The controls' names: given, the problem's (thrusters), or X ... N."""
     if names is not None:
         return tuple(names)
-    return tuple(getattr(problem, "control_names", CONTROL_NAMES))
+    return tuple(problem.control_names)
 
 
 def check_stpp(result, problem=None, sub: int = 40, names=None,
@@ -186,52 +187,12 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
                      bound_tol)
 
 
-def write(path, report: PmpReport):
-    """Add ``/pmp`` to a result file (:func:`auvplan.outputs.hdf5.atomic_h5`: a temporary copy
-    renamed over it when complete)."""
-    from auvplan.outputs.hdf5 import atomic_h5
-
-    with atomic_h5(path, update=True) as fh:
-        if "pmp" in fh:
-            del fh["pmp"]
-        g = fh.create_group("pmp")
-        g.create_dataset("time", data=report.time).attrs["units"] = "s"
-        g.create_dataset("costate", data=report.costate)
-        g.create_dataset("switching_function", data=report.switching)
-        g.create_dataset("hamiltonian", data=report.hamiltonian)
-        g.attrs["hamiltonian_mean"] = report.hamiltonian_mean
-        g.attrs["hamiltonian_spread"] = report.hamiltonian_spread
-        for name, value in report.consistency.items():
-            g.attrs[f"consistency_{name}"] = value
-            g.attrs[f"decisive_{name}"] = report.decisive[name]
-            arcs = np.array(report.singular_arcs[name], float).reshape(-1, 2)
-            g.create_dataset(f"singular_arcs/{name}", data=arcs).attrs["units"] = "s"
+@functools.singledispatch
+def check(result, *args, **kwargs) -> PmpReport:
+    """The Pontryagin diagnostics of a result: :func:`check_nlp` of an NLP result,
+    :func:`check_stpp` of an STPP plan (the other arguments as there)."""
+    raise TypeError(f"no Pontryagin check for {type(result).__name__}")
 
 
-def plot(result, report: PmpReport, path):
-    """Switching functions over the controls, one panel per thrust component."""
-    from auvplan.outputs.plots import figure
-
-    n = report.switching.shape[1]
-    names = list(report.consistency) or list(CONTROL_NAMES[:n])
-    fig = figure(figsize=(10, 2.2 * n))
-    axes = fig.subplots(n, 1, sharex=True)
-    for j, ax in enumerate(np.atleast_1d(axes)):
-        ax.step(result.time[:-1], result.control[:, j], where="post", color="C0",
-                label="thrust")
-        ax.set_ylabel(f"{names[j]} (control)", color="C0")
-        ax2 = ax.twinx()
-        ax2.plot(report.time, report.switching[:, j], color="C3", label="$\\varphi$")
-        ax2.axhline(0, color="C3", lw=0.6, ls=":")
-        ax2.set_ylabel(f"switching function of {names[j]}", color="C3")
-        for a, b in report.singular_arcs.get(names[j], []):
-            ax.axvspan(a, b, color="0.85", zorder=0)
-        ax.set_title(f"{names[j]}: consistency "
-                     f"{report.consistency.get(names[j], float('nan')):.3f}",
-                     fontsize=9, loc="left")
-    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
-    fig.suptitle(f"switching functions and thrust (H = {report.hamiltonian_mean:.4f}, "
-                 f"spread {report.hamiltonian_spread:.1e}; grey: singular arcs)")
-    if path is not None:
-        fig.savefig(path, dpi=110)
-    return fig
+check.register(NlpResult, check_nlp)
+check.register(StppResult, check_stpp)

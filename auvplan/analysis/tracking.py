@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from auvplan.numerics.flight import command_at, plan_segments, states_at
+from auvplan.numerics.flight import command_at, states_at
 from auvplan.model.problem import Problem
 
 
@@ -111,7 +111,7 @@ def weights(problem: Problem, settings) -> tuple:
 
 def _reference(problem, result, points: int) -> tuple:
     """The plan flown once more, sampled on ``points`` uniform times: (t, x, u)."""
-    segments = plan_segments(result)
+    segments = result.segments()
     T = float(sum(d for d, _, _ in segments))
     t = np.linspace(0.0, T, points)
     # dense output at least as fine as the grid (a coarser sampling, interpolated

@@ -11,8 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvplan.numerics.flight import (DEFAULT_TOLERANCE, STATE_TOLERANCE, dense_violation, fly_legs, leg_ends,
-                     plan_segments)
+from auvplan.numerics.flight import DEFAULT_TOLERANCE, STATE_TOLERANCE, dense_violation, fly_legs
 from auvplan.model.problem import Problem
 
 __all__ = ["DEFAULT_TOLERANCE", "STATE_TOLERANCE", "Verification", "verify"]
@@ -64,13 +63,13 @@ def verify(result, problem: Problem | None = None) -> Verification:
         problem = Problem.from_mission(result.mission)
     state = np.asarray(result.state, float)
     chi0 = state[0] if len(state) and state.shape[1] == len(problem.chi0) else problem.chi0
-    segments = plan_segments(result)
+    segments = result.segments()
     violation, component = 0.0, ""
     if len(problem.state_limited):
         violation, component, xf = dense_violation(problem, segments, chi0)
         if not np.all(np.isfinite(xf)):
             violation, component = 0.0, ""  # the terminal error reports the failure
-    ends = leg_ends(result)
+    ends = result.segment_leg_ends()
     if len(problem.state_limited):   # the dense flight gave the final state: the legs'
         inner = fly_legs(problem.model, segments, chi0, ends[:-1])   # inner ends only
     else:

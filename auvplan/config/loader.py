@@ -508,8 +508,8 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
         missing = [t.name for t in spec.thrusters if t.time_constant is None]
         if missing:
             raise fail(("thrusters", [t.name for t in spec.thrusters].index(missing[0])),
-                       f"missing key 'time_constant' (give it for every thruster, or "
-                       f"for the vehicle)")
+                       "missing key 'time_constant' (give it for every thruster, or "
+                       "for the vehicle)")
         lag = np.array([t.time_constant for t in spec.thrusters])
     rate = np.full(lo.size, np.inf)
     if spec.rate_limit is not None:

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -10,6 +10,15 @@ from auvplan.solvers.status import CONVERGED
 
 if TYPE_CHECKING:
     from auvplan.config.loader import Mission
+
+class Segment(NamedTuple):
+    """One piece of a plan's command: ``duration`` s, from ``start`` to ``end``
+    (n_u,), linear in between (equal ends: a constant arc or interval)."""
+
+    duration: float
+    start: np.ndarray
+    end: np.ndarray
+
 
 #: Ipopt status of a level that was never solved (the mission failed a necessary
 #: condition of :mod:`auvplan.model.reach` first).
@@ -214,9 +223,65 @@ class Result:
             return np.array([self.final_time])
         return np.array([leg.duration for leg in self.legs], float)
 
+    def require_mission(self) -> Mission:
+        """The mission the result is of (every result a method or a file gives has it)."""
+        if self.mission is None:
+            raise ValueError("this result holds no mission")
+        return self.mission
+
     @property
     def mission_name(self) -> str:
         return self.mission.name if self.mission is not None else ""
+
+    #: The heading of the legs' grid column of ``auvplan show`` (N or p).
+    leg_grid_label: ClassVar[str] = ""
+    #: Whether the result carries the multipliers of a discretised costate (the
+    #: switching-function plot of ``auvplan plot --pmp``).
+    has_costate: ClassVar[bool] = False
+
+    def segments(self) -> list[Segment]:
+        """The command as pieces linear in time, in order (their durations add up to
+        T): what every re-flight, tracker and controller schedule flies."""
+        raise NotImplementedError
+
+    def segment_leg_ends(self) -> np.ndarray:
+        """Cumulative segment counts of :meth:`segments` at the end of every leg,
+        shape (legs,)."""
+        segments = self.segments()
+        if len(self.legs) < 2:
+            return np.array([len(segments)])
+        # a leg ends at a segment boundary: the one nearest each leg's end time
+        bounds = np.concatenate([[0.0], np.cumsum([s.duration for s in segments])])
+        times = np.array([leg.start + leg.duration for leg in self.legs])
+        return np.array([int(np.argmin(np.abs(bounds - t))) for t in times])
+
+    def control_steps(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t, u) of the command for a step plot."""
+        return self.time, self.control
+
+    def label(self) -> str:
+        """A short name of the plan: ``NLP N=220``, ``STPP_3``."""
+        raise NotImplementedError
+
+    def grid_text(self) -> str:
+        """The plan's discretisation in words: ``N = 220``, ``STPP_3``."""
+        return self.label()
+
+    def legend(self) -> str:
+        """The plan's name in a figure's legend, with its T."""
+        return f"{self.label()} (T={self.final_time:.3f} s)"
+
+    def leg_grid(self, leg: Leg) -> int:
+        """A leg's grid in ``auvplan show``'s legs table (N_l or p_l)."""
+        raise NotImplementedError
+
+    def summary(self) -> dict:
+        """The method's own entries of ``auvplan show --json``."""
+        return {}
+
+    def report_lines(self) -> list[str]:
+        """The method's own lines of ``auvplan show``."""
+        return []
 
 
 @dataclass
@@ -260,9 +325,52 @@ class NlpResult(Result):
     stiffness: float = float("nan")
     method: str = "nlp"
 
+    leg_grid_label: ClassVar[str] = "N"
+    has_costate: ClassVar[bool] = True
+
     @property
     def nodes(self) -> int:
         return int(self.control.shape[0])
+
+    def segments(self) -> list[Segment]:
+        """One constant segment per grid interval."""
+        return [Segment(float(d), u, u)
+                for d, u in zip(np.diff(self.time), self.control, strict=True)]
+
+    def control_steps(self) -> tuple[np.ndarray, np.ndarray]:
+        """The intervals as steps."""
+        return np.repeat(self.time, 2)[1:-1], np.repeat(self.control, 2, axis=0)
+
+    def label(self) -> str:
+        return f"NLP N={self.nodes}"
+
+    def grid_text(self) -> str:
+        return f"N = {self.nodes}"
+
+    def leg_grid(self, leg: Leg) -> int:
+        return leg.nodes
+
+    def summary(self) -> dict:
+        return {"nodes": self.nodes, "solver": self.solver, "start": self.start,
+                "warnings": self.warnings,
+                "levels": [{"nodes": lv.nodes, "status": lv.status,
+                            "iterations": lv.iterations, "final_time": lv.final_time,
+                            "wall_time": lv.times.get("total")} for lv in self.levels],
+                "switches": {k: len(v) - 1 for k, v in self.structure.items()}}
+
+    def report_lines(self) -> list[str]:
+        info = self.summary()
+        lines = [f"  grid        N = {info['nodes']}, backend {info['solver']}"]
+        for lv in info["levels"]:
+            lines.append(f"  level N={lv['nodes']:<5} {lv['status']:<12} "
+                         f"T={lv['final_time']:.6f}  {lv['iterations']} iterations  "
+                         f"{lv['wall_time']:.1f} s")
+        if info["start"]:
+            lines.append(f"  cold start  '{info['start']}' won on the first grid")
+        lines.extend(f"  warning     {w}" for w in info["warnings"])
+        lines.append("  switchings per thrust: " + ", ".join(
+            f"{k} {v}" for k, v in info["switches"].items()))
+        return lines
 
     @property
     def message(self) -> str:
@@ -326,9 +434,61 @@ class StppResult(Result):
     diagnosis: str = ""   # why the mission cannot be flown (status infeasible), in words
     method: str = "stpp"
 
+    leg_grid_label: ClassVar[str] = "p"
+
     @property
     def starts_converged(self) -> int:
         return sum(s.status in CONVERGED for s in self.starts)
+
+    def segments(self) -> list[Segment]:
+        """The constant arcs, with the ramps between them (from the initial thrust
+        first, for rate-limited thrusters)."""
+        segs = []
+        n = len(self.durations)
+        if self.ramps is not None:  # rate-limited: from the initial thrust, then each junction
+            u0 = np.asarray(self.require_mission().initial_thrust, float)
+            segs.append(Segment(float(self.ramps[0]), u0, self.thrusts[0]))
+            junction = self.ramps[1:]
+        else:
+            junction = np.full(max(n - 1, 0), self.ramp) if self.ramp > 0 else np.zeros(0)
+        for i in range(n):
+            segs.append(Segment(float(self.durations[i]), self.thrusts[i], self.thrusts[i]))
+            if len(junction) and i < n - 1:
+                segs.append(Segment(float(junction[i]), self.thrusts[i], self.thrusts[i + 1]))
+        return segs
+
+    def label(self) -> str:
+        return f"STPP_{self.switches_text}"
+
+    def legend(self) -> str:
+        ramp = f", ramp {self.ramp:g} s" if self.ramp else ""
+        return f"STPP$_{{{self.switches_text}}}$ (T={self.final_time:.3f} s{ramp})"
+
+    def leg_grid(self, leg: Leg) -> int:
+        return leg.switches
+
+    def summary(self) -> dict:
+        controls = (list(self.mission.vehicle.control_names) if self.mission is not None
+                    else [f"u{j}" for j in range(self.thrusts.shape[-1])])
+        return {"switches": (self.switches if isinstance(self.switches, int)
+                             else list(self.switches)),
+                "ramp": self.ramp, "terminal_error": self.terminal_error,
+                "nlp_final_time": self.nlp_final_time,
+                "arcs": [{"duration": float(d), "thrust": [float(x) for x in t]}
+                         for d, t in zip(self.durations, self.thrusts, strict=True)],
+                "controls": controls, "starts_converged": self.starts_converged,
+                "starts": len(self.starts)}
+
+    def report_lines(self) -> list[str]:
+        info = self.summary()
+        lines = [f"  switches    p = {self.switches_text}, ramp {info['ramp']:g} s, "
+                 f"terminal error {info['terminal_error']:.1e}",
+                 f"  starts      {info['starts_converged']}/{info['starts']} converged",
+                 "  arc  duration (s) " + " ".join(f"{c:>6}" for c in info["controls"])]
+        for i, arc in enumerate(info["arcs"]):
+            lines.append(f"  {i:<4} {arc['duration']:10.4f}  " + " ".join(
+                f"{x:6.2f}" for x in arc["thrust"]))
+        return lines
 
     @property
     def switches_text(self) -> str:

@@ -132,9 +132,8 @@ class Problem:
     @property
     def control_names(self) -> tuple:
         """X ... N, or the vehicle's thruster names."""
-        vehicle = getattr(self.model, "vehicle", None)
-        if vehicle is not None:
-            return vehicle.control_names
+        if isinstance(self.model, VehicleModel):
+            return self.model.vehicle.control_names
         return tuple(f"u{j}" for j in range(len(self.tau_min)))
 
     @property

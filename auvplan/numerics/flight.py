@@ -5,7 +5,7 @@ Both methods (the NLP's flight error, the STPP plan's terminal error and path ch
 ``auvplan verify``, the robustness runs and the starts use these functions, so a plan
 is judged by one integration wherever it is judged. A control is a list of
 ``(duration, tau_start, tau_end)`` segments, linear in between (a constant arc has
-``tau_start == tau_end``; :func:`plan_segments` makes them from a result).
+``tau_start == tau_end``; a result's :meth:`~auvplan.methods.result.Result.segments`).
 """
 from __future__ import annotations
 
@@ -213,40 +213,6 @@ def fly_legs(model, segments, chi0, ends, rtol=1e-11, atol=1e-12,
         out.append(x)
         a = b
     return np.array(out)
-
-
-def leg_ends(result) -> np.ndarray:
-    """Cumulative segment counts of :func:`plan_segments` at the end of every leg of a
-    result, shape (legs,)."""
-    segments = plan_segments(result)
-    legs = getattr(result, "legs", None) or ()
-    if len(legs) < 2:
-        return np.array([len(segments)])
-    # a leg ends at a segment boundary: the one nearest each leg's end time
-    bounds = np.concatenate([[0.0], np.cumsum([s[0] for s in segments])])
-    times = np.array([leg.start + leg.duration for leg in legs])
-    return np.array([int(np.argmin(np.abs(bounds - t))) for t in times])
-
-
-def plan_segments(result):
-    """The control of a result as (duration, tau_start, tau_end) segments."""
-    if result.method == "nlp":
-        dt = np.diff(result.time)
-        return [(d, u, u) for d, u in zip(dt, result.control)]
-    segs = []
-    n = len(result.durations)
-    ramps = getattr(result, "ramps", None)
-    if ramps is not None:  # rate-limited: from the initial thrust, then each junction
-        u0 = np.asarray(result.mission.initial_thrust, float)
-        segs.append((float(ramps[0]), u0, result.thrusts[0]))
-        junction = ramps[1:]
-    else:
-        junction = np.full(max(n - 1, 0), result.ramp) if result.ramp > 0 else ()
-    for i in range(n):
-        segs.append((float(result.durations[i]), result.thrusts[i], result.thrusts[i]))
-        if len(junction) and i < n - 1:
-            segs.append((float(junction[i]), result.thrusts[i], result.thrusts[i + 1]))
-    return segs
 
 
 def command_at(segments, t) -> np.ndarray:

@@ -26,7 +26,7 @@ from auvplan.config import yamlio
 from auvplan.config.loader import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS, load_mission_text
 from auvplan.config.errors import ResultFileError
 from auvplan.model.vehicle import VehicleModel
-from auvplan.methods.result import StartOutcome, StppStartOutcome
+from auvplan.methods.result import NlpResult, StartOutcome, StppResult, StppStartOutcome
 from auvplan.model.structure import KINDS
 
 #: HDF5 column types of record fields, by their annotation.
@@ -553,16 +553,21 @@ def read_result(path):
 
     with _open(path) as fh:
         method = fh.attrs.get("method")
-    if method == "nlp":
-        return read_nlp(path)
-    if method == "stpp":
-        return read_stpp(path)
-    raise ResultFileError(f"{path}: not an auvplan result file (no 'method' attribute)")
+    reader = _READERS.get(str(method))
+    if reader is None:
+        raise ResultFileError(f"{path}: not an auvplan result file (no 'method' attribute)")
+    return reader(path)
 
 
 def write_result(path, result, attrs=None) -> Path:
     """Write an NLP or STPP result (atomically); ``attrs`` go on the root as well."""
-    return (write_nlp if result.method == "nlp" else write_stpp)(path, result, attrs)
+    return _WRITERS[type(result)](path, result, attrs)
+
+
+#: The reader of each method's files, by the file's ``method`` attribute.
+_READERS = {"nlp": read_nlp, "stpp": read_stpp}
+#: The writer of each kind of result.
+_WRITERS = {NlpResult: write_nlp, StppResult: write_stpp}
 
 
 def read_attrs(path) -> dict:
@@ -606,54 +611,21 @@ def read_tracking(path):
                        g["slope"][()])
 
 
-def write_schedule(path, result, rate: float, tracker=None) -> list:
-    """The plan as a schedule a vessel's controller runs (docs/format.md, "Schedule"):
-    one CSV row per control period 1 / rate, column ``t`` (s), one column per control
-    (its mean command over the period, held until the next row), then the reference
-    state x ... r at t. With ``tracker``, a second file ``<stem>-gains.csv``: ``t`` and
-    K(t) row by row (``K_<control>_<state>``). Written atomically; returns the paths."""
-    from auvplan.numerics.flight import plan_segments, states_at
-
-    segments = plan_segments(result)
-    T = float(sum(d for d, _, _ in segments))
-    period = 1.0 / rate
-    n = int(np.ceil(T * rate - 1e-9))
-    t = np.arange(n) * period
-    names = result.mission.vehicle.control_names
-    # the mean command over [t_k, min(t_k + 1/rate, T)): the exact integral of the plan
-    edges = np.append(t, T)
-    starts = np.cumsum([0.0] + [d for d, _, _ in segments])[:-1]
-    mean = np.zeros((n, len(names)))
-    for (d, ua, ub), s in zip(segments, starts):
-        if d <= 0:
-            continue
-        ua, ub = np.asarray(ua, float), np.asarray(ub, float)
-        lo = np.maximum(edges[:-1], s)
-        hi = np.minimum(edges[1:], s + d)
-        w = np.maximum(hi - lo, 0.0)
-        mid = 0.5 * (lo + hi)
-        mean += w[:, None] * (ua + ((mid - s) / d)[:, None] * (ub - ua))
-    mean /= np.diff(edges)[:, None]
-    chi0 = np.asarray(result.state[0], float)
-    ref = states_at(_rhs_of(result), segments, chi0, t, samples=32, rtol=1e-10)[:, :12]
-    rows = [{"t": f"{tk:.6f}", **{c: f"{v:.9g}" for c, v in zip(names, mean[k])},
-             **{s: f"{v:.9g}" for s, v in zip(STATE_NAMES, ref[k])}}
-            for k, tk in enumerate(t)]
-    out = [write_csv(path, rows, ["t", *names, *STATE_NAMES])]
-    if tracker is not None:
-        nx = tracker.gains.shape[2]
-        states = list(STATE_NAMES) + [f"{c}_actual" for c in names][: nx - 12]
-        cols = [f"K_{c}_{s}" for c in names for s in states]
-        gains = np.stack([tracker.at(tk)[2] for tk in t])
-        grows = [{"t": f"{tk:.6f}", **{c: f"{v:.9g}" for c, v in zip(cols, gains[k].ravel())}}
-                 for k, tk in enumerate(t)]
-        p = Path(path)
-        out.append(write_csv(p.with_name(f"{p.stem}-gains{p.suffix}"), grows, ["t", *cols]))
-    return out
-
-
-def _rhs_of(result):
-    """The numeric right-hand side of a result's mission (current and lag included)."""
-    from auvplan.model.problem import Problem
-
-    return Problem.from_mission(result.mission).model.rhs_array
+def write_pmp(path, report) -> None:
+    """Add ``/pmp`` (a :class:`~auvplan.analysis.pmp.PmpReport`) to a result file (:func:`auvplan.outputs.hdf5.atomic_h5`: a temporary copy
+    renamed over it when complete)."""
+    with atomic_h5(path, update=True) as fh:
+        if "pmp" in fh:
+            del fh["pmp"]
+        g = fh.create_group("pmp")
+        g.create_dataset("time", data=report.time).attrs["units"] = "s"
+        g.create_dataset("costate", data=report.costate)
+        g.create_dataset("switching_function", data=report.switching)
+        g.create_dataset("hamiltonian", data=report.hamiltonian)
+        g.attrs["hamiltonian_mean"] = report.hamiltonian_mean
+        g.attrs["hamiltonian_spread"] = report.hamiltonian_spread
+        for name, value in report.consistency.items():
+            g.attrs[f"consistency_{name}"] = value
+            g.attrs[f"decisive_{name}"] = report.decisive[name]
+            arcs = np.array(report.singular_arcs[name], float).reshape(-1, 2)
+            g.create_dataset(f"singular_arcs/{name}", data=arcs).attrs["units"] = "s"

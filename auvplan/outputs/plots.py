@@ -8,22 +8,6 @@ from auvplan.config.loader import STATE_NAMES, STATE_UNITS
 _GREEK = {"phi": r"$\phi$", "theta": r"$\theta$", "psi": r"$\psi$"}
 
 
-def _label(result) -> str:
-    if result.method == "nlp":
-        return f"NLP N={result.nodes} (T={result.final_time:.3f} s)"
-    ramp = f", ramp {result.ramp:g} s" if result.ramp else ""
-    return f"STPP$_{{{result.switches_text}}}$ (T={result.final_time:.3f} s{ramp})"
-
-
-def _control_steps(result):
-    """(t, u) for a step plot: NLP intervals as steps, STPP samples as they are."""
-    if result.method == "nlp":
-        t = np.repeat(result.time, 2)[1:-1]
-        u = np.repeat(result.control, 2, axis=0)
-        return t, u
-    return result.time, result.control
-
-
 def figure(**kw):
     """A :class:`matplotlib.figure.Figure` of its own: no pyplot, so the caller's backend
     and open figures are not touched (``fig.savefig`` renders it)."""
@@ -66,10 +50,10 @@ def plot_results(results, path, title=None):
     for ax in [axes[r, c] for r in range(4, rows) for c in range(3)][len(names):]:
         ax.set_visible(False)
     for result in results:
-        label = _label(result)
+        label = result.legend()
         for i, ax in enumerate(state_axes):
             ax.plot(result.time, result.state[:, i], label=label, lw=1.3)
-        t, u = _control_steps(result)
+        t, u = result.control_steps()
         actual = np.asarray(result.state)[:, 12:]   # a thruster lag: the actual thrust
         for j, ax in enumerate(control_axes):
             line = ax.plot(t, u[:, j], label=label, lw=1.3)[0]
@@ -146,7 +130,7 @@ def plot_route(results, path, title=None):
     fig = figure(figsize=(12, 5.5))
     plan, depth = fig.subplots(1, 2, width_ratios=(1.1, 1.0))
     for result in results:
-        label = _label(result)
+        label = result.legend()
         line = plan.plot(result.state[:, 1], result.state[:, 0], lw=1.4, label=label)[0]
         depth.plot(result.time, result.state[:, 2], lw=1.4, color=line.get_color(),
                    label=label)
@@ -196,6 +180,72 @@ def plot_route(results, path, title=None):
     depth.grid(alpha=0.3)
     fig.suptitle(title or f"mission {mission.name}: plan view (waypoints W1...) and depth "
                           f"profile (legs' ends dotted)")
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def plot_pmp(result, report, path):
+    """Switching functions (a :class:`~auvplan.analysis.pmp.PmpReport`) over the
+    controls, one panel per thrust component."""
+    from auvplan.config.loader import CONTROL_NAMES
+
+    n = report.switching.shape[1]
+    names = list(report.consistency) or list(CONTROL_NAMES[:n])
+    fig = figure(figsize=(10, 2.2 * n))
+    axes = fig.subplots(n, 1, sharex=True)
+    for j, ax in enumerate(np.atleast_1d(axes)):
+        ax.step(result.time[:-1], result.control[:, j], where="post", color="C0",
+                label="thrust")
+        ax.set_ylabel(f"{names[j]} (control)", color="C0")
+        ax2 = ax.twinx()
+        ax2.plot(report.time, report.switching[:, j], color="C3", label="$\\varphi$")
+        ax2.axhline(0, color="C3", lw=0.6, ls=":")
+        ax2.set_ylabel(f"switching function of {names[j]}", color="C3")
+        for a, b in report.singular_arcs.get(names[j], []):
+            ax.axvspan(a, b, color="0.85", zorder=0)
+        ax.set_title(f"{names[j]}: consistency "
+                     f"{report.consistency.get(names[j], float('nan')):.3f}",
+                     fontsize=9, loc="left")
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    fig.suptitle(f"switching functions and thrust (H = {report.hamiltonian_mean:.4f}, "
+                 f"spread {report.hamiltonian_spread:.1e}; grey: singular arcs)")
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
+def plot_flights(rows, path, how):
+    """The flown paths around each plan (plan view, closed loop where there is one) and
+    histograms of the terminal position miss (``how``: the
+    :class:`~auvplan.analysis.montecarlo.Perturbation`); returns the Figure (saved to ``path``
+    unless None)."""
+    fig = figure(figsize=(12, 4.5))
+    axes = fig.subplots(1, 2)
+    for row in rows:
+        mode = "closed_loop" if row["closed_loop"] is not None else "open_loop"
+        paths = row["raw"][mode]["paths"]
+        for k in range(min(paths.shape[2], 50)):
+            axes[0].plot(paths[:, 1, k], paths[:, 0, k], lw=0.5, alpha=0.4)
+        axes[0].plot(row["reference"][:, 1], row["reference"][:, 0], color="k", lw=1.5,
+                     label=f"{row['plan']}, T = {row['final_time']:.2f} s (plan)")
+        for m in ("open_loop", "closed_loop"):
+            if row[m] is None:
+                continue
+            miss = row["raw"][m]["position"]
+            axes[1].hist(np.log10(np.maximum(miss, 1e-6)), bins=30, alpha=0.5,
+                         label=f"{row['plan']}, T = {row['final_time']:.2f} s, "
+                               f"{m.replace('_', ' ')}")
+    axes[0].set_xlabel("y (m, east)")
+    axes[0].set_ylabel("x (m, north)")
+    axes[0].set_title("flown paths (plan view)")
+    axes[0].set_aspect("equal", adjustable="datalim")
+    axes[0].legend(fontsize=8)
+    axes[1].set_xlabel("log10 terminal position miss (m)")
+    axes[1].set_ylabel("vehicles")
+    axes[1].legend(fontsize=8)
+    fig.suptitle(f"plans flown on vehicles within ±{100 * how.spread:g} % (current "
+                 f"±{how.current_spread:g} m/s, lag ±{100 * how.lag_spread:g} %)")
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig

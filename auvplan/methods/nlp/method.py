@@ -64,7 +64,7 @@ from auvplan.model.reach import unreachable
 from auvplan.model.stability import Stiffness, stiffness
 from auvplan.model.structure import switching_structure
 from auvplan.model.vehicle import VehicleModel
-from auvplan.numerics.flight import STATE_TOLERANCE, dense_violation, fly_legs, plan_segments
+from auvplan.numerics.flight import STATE_TOLERANCE, dense_violation, fly_legs
 
 __all__ = ["NlpMethod", "solve_nlp", "ipopt_options", "time_scale", "straight_line",
            "flight_error", "time_slack"]
@@ -419,7 +419,7 @@ def _check_limits(problem, result, warn):
     above :data:`auvplan.numerics.flight.STATE_TOLERANCE` the result is not converged (the nodes
     obey the limits; between them the flight strays by up to its flight error)."""
 
-    broken, name, _ = dense_violation(problem, plan_segments(result), problem.chi0)
+    broken, name, _ = dense_violation(problem, result.segments(), problem.chi0)
     result.state_violation = broken
     if broken > STATE_TOLERANCE["nlp"]:
         warn(f"the flown control breaks the state limit on {name} by {broken:.2g} "

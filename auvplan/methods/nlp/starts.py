@@ -39,7 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvplan.numerics.flight import command_at, plan_segments
+from auvplan.numerics.flight import command_at
 from auvplan.model.stability import steady_speed
 from auvplan.model.problem import body_thrust_range
 from auvplan.model.vehicle import VehicleModel
@@ -286,7 +286,7 @@ def plan_start(problem, plan, N) -> Start:
     legs' durations.
 
     States are interpolated at the grid times, the thrust is the plan's at the middle
-    of each interval (:func:`auvplan.numerics.flight.plan_segments` gives the plan's control,
+    of each interval (:meth:`auvplan.methods.result.Result.segments` gives the plan's control,
     ramps included).
     """
 
@@ -299,7 +299,7 @@ def plan_start(problem, plan, N) -> Start:
     nx = len(problem.chi0)
     chi = np.column_stack([np.interp(t, plan.time, plan.state[:, i])
                            for i in range(min(plan.state.shape[1], nx))])
-    tau = np.clip(command_at(plan_segments(plan), 0.5 * (t[:-1] + t[1:])),
+    tau = np.clip(command_at(plan.segments(), 0.5 * (t[:-1] + t[1:])),
                   problem.tau_min, problem.tau_max)
     if chi.shape[1] < nx:  # a plan without the lagged thrusts: the commands stand in
         chi = np.column_stack([chi, np.vstack([tau, tau[-1:]])])
