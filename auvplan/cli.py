@@ -12,6 +12,7 @@ import sys
 import traceback
 
 import click
+from click.core import ParameterSource
 import numpy as np
 
 from auvplan import __version__
@@ -92,9 +93,6 @@ def _positive_int(minimum, maximum=None):
     return convert
 
 
-_UNSET = getattr(getattr(click, "_utils", None), "UNSET", None)  # click >= 8.3: not given
-
-
 class _Setting(click.Option):
     """An option that sets a declared key (``setting="nlp.nodes"``): its value is checked
     by the declaration in :mod:`auvplan.config.settings`, and its help shows the declared range.
@@ -107,7 +105,8 @@ class _Setting(click.Option):
 
     def process_value(self, ctx, value):
         value = super().process_value(ctx, value)
-        if value is None or value is _UNSET:
+        given = ctx.get_parameter_source(self.name) not in (None, ParameterSource.DEFAULT)
+        if not given or value is None:   # not on the command line: nothing to check
             return value
         from auvplan.config.settings import check_value
 
@@ -203,8 +202,9 @@ def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, a
     Without --nodes or --refine the grids are chosen from the vehicle (stable for
     Heun's scheme) and refined until T and the flown control have converged."""
     from auvplan.config.loader import with_overrides
+    from auvplan.methods.nlp.method import NlpMethod
+    from auvplan.model.problem import Problem
     from auvplan.outputs.hdf5 import read_result, write_nlp
-    from auvplan.methods.nlp.method import solve_nlp
 
     if nodes is not None and refine is not None:
         raise click.UsageError("give either --nodes or --refine, not both")
@@ -213,7 +213,8 @@ def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, a
     settings = with_overrides(mission_.nlp, refine=(nodes,) if nodes else refine,
                               solver=solver, starts=starts, time_limit=time_limit)
     out = output or f"{mission_.name}-nlp.h5"
-    result = solve_nlp(mission_, settings, progress=_progress(quiet), plan=plan)
+    problem = Problem.from_mission(mission_)
+    result = NlpMethod(plan=plan).solve(problem, settings, progress=_progress(quiet))
     if quiet:  # warnings reach stderr even without progress
         for w in result.warnings:
             click.echo(f"auvplan: warning: {w}", err=True)
@@ -248,10 +249,10 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     """Solve STPP_p, the switching-time parameterisation: p switching times, constant
     thrust on each arc, arcs integrated with DOP853."""
     from auvplan.config.loader import with_overrides
-    import numpy as np
-
+    from auvplan.methods.stpp.method import StppMethod, switches_of
+    from auvplan.model.legs import leg_switches
+    from auvplan.model.problem import Problem
     from auvplan.outputs.hdf5 import read_nlp, write_stpp
-    from auvplan.methods.stpp.method import leg_switches, solve_stpp, switches_of
 
     nlp_result = read_nlp(from_nlp) if from_nlp else None
     mission_ = _mission_and_source(mission, nlp_result, from_nlp)
@@ -262,10 +263,11 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     if one and settings.leg_switches:  # the command line's one p for every leg
         settings = settings.model_copy(update={"leg_switches": None})
     p = switches_of(settings)
-    leg_switches(mission_, p)   # one count per leg
+    problem = Problem.from_mission(mission_)
+    leg_switches(problem, p)   # one count per leg
     tag = p if np.ndim(p) == 0 else "-".join(map(str, p))
     out = output or f"{mission_.name}-stpp{tag}.h5"
-    result = solve_stpp(mission_, settings, nlp=nlp_result, progress=_progress(quiet))
+    result = StppMethod(nlp=nlp_result).solve(problem, settings, progress=_progress(quiet))
     write_stpp(out, result)
     payload = {"method": "stpp", "final_time": result.final_time if result.converged else None,
                "status": result.status, "output": str(out), "switches": result.switches,
@@ -295,9 +297,6 @@ def _mission_and_source(mission, result, path):
 
 def _check_same_problem(mission, nlp_result, path):
     """A result file given with --from must be of this mission, and converged."""
-    import numpy as np
-
-
     stored = nlp_result.mission
     same = (stored.vehicle == mission.vehicle
             and np.array_equal(stored.initial_state, mission.initial_state)

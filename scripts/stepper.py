@@ -18,7 +18,7 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from auvplan.numerics import kernels  # noqa: E402
+from auvplan.numerics import dop853, kernels  # noqa: E402
 from auvplan.config.loader import load_mission, with_overrides  # noqa: E402
 from auvplan.methods.nlp.method import solve_nlp  # noqa: E402
 from auvplan.methods.stpp import method as M  # noqa: E402
@@ -61,8 +61,8 @@ def main():
         problem, settings, bound, starts = starts_of(mission, nlp, args.p)
         compiled = M.auv_system(problem)
         scipy_side = M.auv_system(problem)
-        scipy_side.integrate_arc = kernels._Dop853Fallback(scipy_side._arc)
-        scipy_side.integrate_ramp = kernels._Dop853Fallback(scipy_side._ramp)
+        scipy_side.integrate_arc = dop853._Dop853Fallback(scipy_side._arc)
+        scipy_side.integrate_ramp = dop853._Dop853Fallback(scipy_side._ramp)
         run(compiled, problem, settings, bound, args.p, starts[:1])  # load the kernels
         out = {}
         for name, system in (("scipy", scipy_side), ("c", compiled)):

@@ -119,8 +119,8 @@ def test_an_nlp_command_does_not_import_scipy(tmp_path):
     imports SciPy (its import hook), 1.2 s of a 3 s `auvplan nlp` on the paper mission
     (docs/performance.md, "The command's own start"): the NLP's path (the checks before
     the solve, the stiffness, the cold starts, the flight check of every level, the
-    result file with its provenance) uses numpy alone, SciPy's DOP853 tableau read
-    from its file."""
+    result file with its provenance) uses numpy alone, the DOP853 tableau a module of
+    auvplan's own (auvplan.numerics.dop853_tableau)."""
     code = ("import sys, pathlib\n"
             "from auvplan.config.loader import load_mission\n"
             "from auvplan.methods.nlp.method import solve_nlp\n"

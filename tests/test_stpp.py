@@ -127,7 +127,7 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
     recorded step's interpolant as close to the reference as SciPy's."""
     from scipy.integrate import solve_ivp
 
-    from auvplan.numerics import kernels
+    from auvplan.numerics import dop853, kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -139,7 +139,7 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
         fn, p, T = system._ramp, np.concatenate([u, -0.5 * u, [1 / 0.7]]), 0.7
         y0, compiled = _variational_start(problem, 12), system.integrate_ramp
     if kernels._compiler() is not None:   # where a compiler exists, the C stepper runs
-        assert isinstance(compiled, kernels._Dop853Compiled)
+        assert isinstance(compiled, dop853._Dop853Compiled)
     rtol = 1e-11
     atol = np.full(y0.size, 1e-8)
     atol[:12] = 1e-12
@@ -149,7 +149,7 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
     ref = solve_ivp(lambda t, y: call(y, full, t), (0.0, T), y0, method="DOP853",
                     rtol=1e-13, atol=1e-15, dense_output=True)
     c = compiled(p, y0, T, rtol, atol, at=at, keep=True)
-    s = kernels._reference_dop853(lambda t, y: call(y, full, t), y0, T, rtol, atol, at=at,
+    s = dop853._reference_dop853(lambda t, y: call(y, full, t), y0, T, rtol, atol, at=at,
                                   keep=True)
     units = rtol * np.abs(ref.y[:, -1]).max()
     err_c = np.abs(c.y - ref.y[:, -1]).max()
@@ -165,8 +165,8 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
     # without a compiler: SciPy's own DOP853 steps it, the same numbers
     monkeypatch.setenv("AUVPLAN_NO_CODEGEN", "1")
     monkeypatch.setattr(kernels, "_LIBS", {})
-    fallback = kernels.dop853_function(fn, parameters=system.parameters)
-    assert isinstance(fallback, kernels._Dop853Fallback)
+    fallback = dop853.dop853_function(fn, parameters=system.parameters)
+    assert isinstance(fallback, dop853._Dop853Fallback)
     np.testing.assert_array_equal(fallback(p, y0, T, rtol, atol, at=at).y, s.y)
 
 
@@ -175,7 +175,7 @@ def test_chained_pieces_are_the_pieces_one_after_another():
     jumps between them, samples in each, in one C call) against the same pieces
     integrated one call after another: equal to the bit (the same stepper, the same
     inputs)."""
-    from auvplan.numerics import kernels
+    from auvplan.numerics import dop853, kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -188,7 +188,7 @@ def test_chained_pieces_are_the_pieces_one_after_another():
     at = np.sort(rng.uniform(0.05, 0.95, (K, G)), axis=1) * lengths[:, None]
     y0 = _variational_start(problem, 6)
     chained = system.integrate_arc.chain(P, lengths, jumps, y0, 1e-10, 1e-8, 1e-3, at)
-    alone = kernels._chain_in_python(system.integrate_arc, P, lengths, jumps, y0, 1e-10,
+    alone = dop853._chain_in_python(system.integrate_arc, P, lengths, jumps, y0, 1e-10,
                                      1e-8, 1e-3, at)
     np.testing.assert_array_equal(chained[0], alone[0])
     np.testing.assert_array_equal(chained[1], alone[1])
@@ -197,7 +197,7 @@ def test_chained_pieces_are_the_pieces_one_after_another():
 def test_compiled_dop853_stops_where_scipy_stops():
     """Leaving the domain (|theta| >= pi/2 - 0.01, full pitch moment for 30 s) stops
     both steppers with the same reason."""
-    from auvplan.numerics import kernels
+    from auvplan.numerics import dop853, kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -206,10 +206,10 @@ def test_compiled_dop853_stops_where_scipy_stops():
     call = kernels.fast_function(system._arc)
     full = np.concatenate([u, system.parameters])
     runs = [lambda: system.integrate_arc(u, y0, 30.0, 1e-11, 1e-12, domain=system.domain),
-            lambda: kernels._reference_dop853(lambda t, y: call(y, full, t), y0, 30.0,
+            lambda: dop853._reference_dop853(lambda t, y: call(y, full, t), y0, 30.0,
                                               1e-11, 1e-12, domain=system.domain)]
     for run in runs:
-        with pytest.raises(kernels.IntegrationError) as err:
+        with pytest.raises(dop853.IntegrationError) as err:
             run()
         assert err.value.reason == "domain"
 
@@ -533,7 +533,7 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     to rounding: a compiler may fuse multiply-adds (FMA) and so round differently from
     CasADi's virtual machine, by a few units in the last place (tolerance: 1e-13 of the
     largest entry). The fallback is CasADi's own call: equal to the bit."""
-    from auvplan.numerics import kernels
+    from auvplan.numerics import dop853, kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -557,7 +557,7 @@ def test_long_kernels_are_compiled_at_O1(monkeypatch, tmp_path):
     register allocation on CasADi's one straight-line function takes minutes at -O2,
     for no speed: docs/performance.md, "Compiled kernels"), a shorter one with -O2; the
     -O1 kernel gives the CasADi call's numbers (1e-13 of the largest entry)."""
-    from auvplan.numerics import kernels
+    from auvplan.numerics import dop853, kernels
 
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
@@ -601,3 +601,18 @@ def test_forked_map_keeps_the_order_and_runs_in_workers():
     out = parallel.map_forked(lambda x: (x * x, os.getpid()), [3, 1, 2], jobs=2)
     assert [v for v, _ in out] == [9, 1, 4]
     assert os.getpid() not in {pid for _, pid in out}
+
+
+def test_the_dop853_tableau_is_scipys():
+    """auvplan.numerics.dop853_tableau holds SciPy's DOP853 coefficients (the method
+    SciPy's DOP853 steps) to the last bit, so that the C stepper and SciPy's stepper
+    integrate with the same method."""
+    from scipy.integrate._ivp import dop853_coefficients as scipy_tableau
+
+    from auvplan.numerics import dop853_tableau as ours
+
+    for name in ("A", "C", "B", "E3", "E5", "D"):
+        np.testing.assert_array_equal(getattr(ours, name),
+                                      np.asarray(getattr(scipy_tableau, name), float))
+    assert ours.N_STAGES == scipy_tableau.N_STAGES
+    assert ours.N_STAGES_EXTENDED == scipy_tableau.N_STAGES_EXTENDED

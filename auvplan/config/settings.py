@@ -203,12 +203,27 @@ class VehicleFile(Section):
 
 
 # ---------------------------------------------------------------------------- mission
+def _component(name: str, default):
+    """The declaration of the state component ``name`` (its meaning and unit)."""
+    i = STATE_NAMES.index(name)
+    return setting(default, _STATE_MEANING[i], STATE_UNITS[i])
+
+
 class State(Section):
     """A boundary state chi = (eta, nu); components not given are 0."""
 
-    __annotations__ = {name: Real for name in STATE_NAMES}
-    locals().update({name: setting(0.0, meaning, unit) for name, meaning, unit
-                     in zip(STATE_NAMES, _STATE_MEANING, STATE_UNITS)})
+    x: Real = _component("x", 0.0)
+    y: Real = _component("y", 0.0)
+    z: Real = _component("z", 0.0)
+    phi: Real = _component("phi", 0.0)
+    theta: Real = _component("theta", 0.0)
+    psi: Real = _component("psi", 0.0)
+    u: Real = _component("u", 0.0)
+    v: Real = _component("v", 0.0)
+    w: Real = _component("w", 0.0)
+    p: Real = _component("p", 0.0)
+    q: Real = _component("q", 0.0)
+    r: Real = _component("r", 0.0)
 
 
 class Waypoint(Section):
@@ -217,10 +232,18 @@ class Waypoint(Section):
     given free there; with ``within``, the position components given need only come
     within that distance of the given point."""
 
-    __annotations__ = {**{name: Optional[Real] for name in STATE_NAMES},
-                       "within": Optional[Positive]}
-    locals().update({name: setting(None, meaning, unit) for name, meaning, unit
-                     in zip(STATE_NAMES, _STATE_MEANING, STATE_UNITS)})
+    x: Optional[Real] = _component("x", None)
+    y: Optional[Real] = _component("y", None)
+    z: Optional[Real] = _component("z", None)
+    phi: Optional[Real] = _component("phi", None)
+    theta: Optional[Real] = _component("theta", None)
+    psi: Optional[Real] = _component("psi", None)
+    u: Optional[Real] = _component("u", None)
+    v: Optional[Real] = _component("v", None)
+    w: Optional[Real] = _component("w", None)
+    p: Optional[Real] = _component("p", None)
+    q: Optional[Real] = _component("q", None)
+    r: Optional[Real] = _component("r", None)
     within: Optional[Positive] = setting(
         None, "pass within this distance of the position given (over the position "
               "components given) instead of through it", "m")
@@ -251,9 +274,18 @@ class StateBounds(Section):
     """Limits of state components along the whole transfer: [lo, hi], null for an open
     side (mission key ``state_bounds``)."""
 
-    __annotations__ = {name: Optional[Bound] for name in STATE_NAMES}
-    locals().update({name: setting(None, meaning, unit) for name, meaning, unit
-                     in zip(STATE_NAMES, _STATE_MEANING, STATE_UNITS)})
+    x: Optional[Bound] = _component("x", None)
+    y: Optional[Bound] = _component("y", None)
+    z: Optional[Bound] = _component("z", None)
+    phi: Optional[Bound] = _component("phi", None)
+    theta: Optional[Bound] = _component("theta", None)
+    psi: Optional[Bound] = _component("psi", None)
+    u: Optional[Bound] = _component("u", None)
+    v: Optional[Bound] = _component("v", None)
+    w: Optional[Bound] = _component("w", None)
+    p: Optional[Bound] = _component("p", None)
+    q: Optional[Bound] = _component("q", None)
+    r: Optional[Bound] = _component("r", None)
 
     @field_validator(*STATE_NAMES, mode="before")
     @classmethod
@@ -361,12 +393,15 @@ class NlpSettings(Section):
             raise _custom("give either 'nodes' or 'refine', not both")
         return data
 
-    @model_validator(mode="after")
-    def _nodes_is_a_schedule(self):
-        if self.nodes is not None:  # nodes: N is refine: [N]
-            object.__setattr__(self, "refine", (self.nodes,))
-            object.__setattr__(self, "nodes", None)
-        return self
+    @model_validator(mode="wrap")
+    @classmethod
+    def _nodes_is_a_schedule(cls, data, handler):
+        """``nodes: N`` is ``refine: [N]``: the section is checked as written (errors
+        name ``nodes``), then built with the schedule in place of ``nodes``."""
+        if isinstance(data, dict) and data.get("nodes") is not None:
+            handler(data)
+            data = {**data, "refine": [data["nodes"]], "nodes": None}
+        return handler(data)
 
 
 class StppSettings(Section):

@@ -5,7 +5,7 @@
  * macros AUVPLAN_RHS, AUVPLAN_NARG and AUVPLAN_NRES are defined before this file.
  *
  * The method is SciPy's, line for line: its Butcher tableau (passed in from
- * scipy.integrate._ivp.dop853_coefficients, not copied here), its initial step
+ * auvplan/numerics/dop853_tableau.py, SciPy's numbers), its initial step
  * (common.select_initial_step), its step-size control (RungeKutta._step_impl: SAFETY
  * 0.9, factors in [0.2, 10], exponent -1/8, no growth right after a rejection), its
  * error norm (DOP853._estimate_error_norm: the 5th- and 3rd-order estimates blended)

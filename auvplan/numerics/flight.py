@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from auvplan.config.loader import STATE_NAMES
-from auvplan.numerics.kernels import IntegrationError, dop853_function
+from auvplan.numerics.dop853 import IntegrationError, dop853_function
 
 #: Default acceptance of ``auvplan verify``, max |chi(T) - chi_T| (m, rad, m/s, rad/s).
 DEFAULT_TOLERANCE = {"stpp": 1e-6, "nlp": 1e-2}
@@ -129,7 +129,7 @@ _COMPILED: dict = {}
 
 
 def compiled_flight(model):
-    """SciPy's DOP853 method stepped in C (:func:`auvplan.numerics.kernels.dop853_function`) for
+    """SciPy's DOP853 method stepped in C (:func:`auvplan.numerics.dop853.dop853_function`) for
     chi' = F(chi, tau, theta) of one vehicle model, the thrust its parameter and the
     vehicle's numbers theta bound (one library per model structure); cached per model
     (a few at a time)."""

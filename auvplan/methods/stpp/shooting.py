@@ -41,8 +41,8 @@ from typing import NamedTuple
 import numpy as np
 
 from auvplan.numerics.flight import fly_segments
-from auvplan.numerics.kernels import (Domain, IntegrationError, dop853_function, fast_function,
-                       grid_function)
+from auvplan.numerics.dop853 import Domain, IntegrationError, dop853_function
+from auvplan.numerics.kernels import fast_function, grid_function
 
 
 #: atol of the sensitivity components, relative to the state's atol.
@@ -113,7 +113,7 @@ class ArcSystem:
     rhs : callable, optional
         Numeric ``rhs(x, u) -> x_dot`` (numpy); used for the independent
         re-integration. Defaults to ``F``.
-    domain : auvplan.numerics.kernels.Domain, optional
+    domain : auvplan.numerics.dop853.Domain, optional
         The valid domain of the state, |x_k| < limit, checked after every step; an
         arc that leaves it makes the point invalid.
     parameters : array_like, shape (n_theta,), optional
@@ -175,7 +175,7 @@ class ArcSystem:
         self._f_call = fast_function(self._f, parameters=p)
         self._f_grid = grid_function(self._f, parameters=p)
         #: ``integrate(p, y0, duration, rtol, atol, at, domain, keep)`` of the arcs' and
-        #: the ramps' variational equations (:func:`auvplan.numerics.kernels.dop853_function`;
+        #: the ramps' variational equations (:func:`auvplan.numerics.dop853.dop853_function`;
         #: p without theta, which the integrators append)
         self.integrate_arc = dop853_function(self._arc, parameters=p)
         #: the same for y = (x, vec(Psi)): an arc whose transition matrix is not needed
@@ -662,10 +662,10 @@ class Shooting:
 
     def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps_t, w_samples):
         """The adjoint lambda' = -f_x^T lambda of one constant arc (``steps``, its
-        :class:`auvplan.numerics.kernels.Steps`), backward from lambda_end over the quadrature's pieces
+        :class:`auvplan.numerics.dop853.Steps`), backward from lambda_end over the quadrature's pieces
         [lo_k, hi_k] (forward steps cut at the path samples), each piece a DOP853
         integration on its forward step's interpolant of x, all in one call
-        (:meth:`auvplan.numerics.kernels._Dop853Compiled.chain`), jumping by a sample's weights
+        (:meth:`auvplan.numerics.dop853._Dop853Compiled.chain`), jumping by a sample's weights
         where one is crossed.
 
         Returns
