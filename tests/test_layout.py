@@ -81,6 +81,37 @@ def _cycles(graph: dict) -> list:
     return [c for c in cycles if not all(x == c[0] or x.startswith(c[0] + ".") for x in c)]
 
 
+#: The pipeline's layers, lowest first (docs/index.md, "Layout"): a module may import
+#: its own layer and the layers before it, never a later one. ``auvplan`` itself (the
+#: version, and the public API imported by name on first use) is below all of them.
+LAYERS = ("config", "model", "numerics", "solvers", "methods", "analysis", "outputs",
+          "batch", "cli", "__main__")
+
+
+def _layer(module: str) -> int:
+    parts = module.split(".")
+    return -1 if len(parts) == 1 else LAYERS.index(parts[1])
+
+
+def _upward(graph: dict) -> list:
+    """The imports of a later layer, as 'importer -> imported'."""
+    return sorted(f"{a} -> {b}" for a, imported in graph.items() for b in imported
+                  if b in graph and _layer(b) > _layer(a))
+
+
+def test_every_module_belongs_to_a_layer_and_imports_none_above_it():
+    graph = _graph()
+    assert {m.split(".")[1] for m in graph if "." in m} == set(LAYERS)
+    assert _upward(graph) == []
+
+
+def test_the_layer_rule_finds_an_upward_import():
+    graph = {"auvplan.model.problem": {"auvplan.methods.result"},
+             "auvplan.methods.result": {"auvplan.config.loader"},
+             "auvplan.config.loader": set()}
+    assert _upward(graph) == ["auvplan.model.problem -> auvplan.methods.result"]
+
+
 def test_no_import_cycle():
     graph = _graph()
     assert "auvplan.solvers.ipopt" in graph and "auvplan.methods.nlp.mapped" in graph
@@ -136,3 +167,17 @@ def test_an_nlp_command_does_not_import_scipy(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_public_api_is_reexported_and_imported_on_first_use():
+    """``auvplan/__init__.py`` names the public API; ``import auvplan`` imports none of
+    its modules (the command line's start), and each name resolves to its module's
+    object."""
+    code = ("import sys, importlib, auvplan\n"
+            "assert sorted(k for k in sys.modules if k.startswith('auvplan')) == ['auvplan']\n"
+            "for name, module in auvplan._API.items():\n"
+            "    assert getattr(auvplan, name) is getattr(importlib.import_module(module), name)\n"
+            "assert set(auvplan.__all__) == {'__version__', *auvplan._API}\n"
+            "print('ok')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "ok", out.stderr
