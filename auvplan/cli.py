@@ -1,7 +1,8 @@
 """The ``auvplan`` command line: a thin Click layer over the library.
 
 Commands parse their options, call the library and map its exceptions to exit codes
-(docs/cli.md, "Exit codes and failure policy"): 0 success, 1 internal error, 2 bad input, 3 not converged,
+(docs/cli.md, "Exit codes and failure policy"): 0 success, 1 internal error, 2 bad input, 3
+not converged,
 130/143 interrupted. Errors are one line on stderr; ``--debug`` shows the traceback.
 """
 from __future__ import annotations
@@ -12,13 +13,19 @@ import sys
 import traceback
 
 import click
-from click.core import ParameterSource
 import numpy as np
+from click.core import ParameterSource
 
 from auvplan import __version__
-from auvplan.numerics import interrupt
+from auvplan.config.errors import (
+    EXIT_INTERNAL,
+    EXIT_NOT_CONVERGED,
+    EXIT_OK,
+    AuvplanError,
+    ConfigError,
+)
 from auvplan.methods.result import CONVERGED
-from auvplan.config.errors import EXIT_INTERNAL, EXIT_NOT_CONVERGED, EXIT_OK, AuvplanError, ConfigError
+from auvplan.numerics import interrupt
 
 REPORT_URL = "the auvplan issue tracker"
 
@@ -97,7 +104,8 @@ class _Setting(click.Option):
     """An option that sets a declared key (``setting="nlp.nodes"``): its value is checked
     by the declaration in :mod:`auvplan.config.settings`, and its help shows the declared range.
     The declaration is read only when the option is given or its help shown, so that
-    ``auvplan --help`` does not import pydantic."""
+    ``auvplan --help`` does not import pydantic.
+    """
 
     def __init__(self, *args, setting: str, parse=None, **kw):
         self.setting, self.parse = tuple(setting.split(".")), parse
@@ -143,7 +151,8 @@ def _name_list(value: str) -> tuple:
 
 class _Progress:
     """Progress on stderr: one line per stage; Ipopt iterations as one updating line
-    when stderr is a terminal. Nothing of it goes to stdout."""
+    when stderr is a terminal. Nothing of it goes to stdout.
+    """
 
     def __init__(self):
         self.tty = sys.stderr.isatty()
@@ -200,7 +209,8 @@ def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, a
     """Solve the discretised time-optimal NLP (Heun's scheme) with Ipopt.
 
     Without --nodes or --refine the grids are chosen from the vehicle (stable for
-    Heun's scheme) and refined until T and the flown control have converged."""
+    Heun's scheme) and refined until T and the flown control have converged.
+    """
     from auvplan.config.loader import with_overrides
     from auvplan.methods.nlp.method import NlpMethod
     from auvplan.model.problem import Problem
@@ -247,7 +257,8 @@ def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, a
 @click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
 def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
     """Solve STPP_p, the switching-time parameterisation: p switching times, constant
-    thrust on each arc, arcs integrated with DOP853."""
+    thrust on each arc, arcs integrated with DOP853.
+    """
     from auvplan.config.loader import with_overrides
     from auvplan.methods.stpp.method import StppMethod, switches_of
     from auvplan.model.legs import leg_switches
@@ -282,7 +293,8 @@ def stpp(mission, switches, from_nlp, starts, ramp, output, as_json, quiet):
 
 def _mission_and_source(mission, result, path):
     """The mission to solve: the MISSION argument, or with only ``--from`` the one stored
-    in that result; a ``--from`` result must be of the same mission and converged."""
+    in that result; a ``--from`` result must be of the same mission and converged.
+    """
     from auvplan.config.loader import load_mission
 
     if result is not None and mission is None:
@@ -366,8 +378,9 @@ def show(result, as_json):
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 def verify(result, tol, state_tol, as_json):
     """Re-fly the stored control with DOP853 and report the terminal error."""
+    from auvplan.analysis.verify import DEFAULT_TOLERANCE, STATE_TOLERANCE
+    from auvplan.analysis.verify import verify as _verify
     from auvplan.outputs.hdf5 import read_result
-    from auvplan.analysis.verify import DEFAULT_TOLERANCE, STATE_TOLERANCE, verify as _verify
 
     res = read_result(result)
     if not res.converged:
@@ -448,9 +461,9 @@ def plot(result, compare, output, pmp):
 @click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
 def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
     """One NLP per mission, then STPP_p for each p; a file per case and a summary."""
+    from auvplan.batch.sweep import format_table, parse_switches, run_sweep
     from auvplan.config.loader import load_mission
     from auvplan.config.settings import range_text
-    from auvplan.batch.sweep import format_table, parse_switches, run_sweep
 
     try:
         ps = parse_switches(switches)
@@ -487,9 +500,10 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
 @click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
 def pareto(mission, points, max_factor, outdir, quiet):
     """The time-energy front: minimum time, then minimum energy at fixed final times
-    up to MAX_FACTOR times it; a file per point, summary.csv and pareto.png."""
-    from auvplan.config.loader import load_mission
+    up to MAX_FACTOR times it; a file per point, summary.csv and pareto.png.
+    """
     from auvplan.batch.pareto import front
+    from auvplan.config.loader import load_mission
 
     if not max_factor > 1.0:
         raise click.BadParameter(f"must be above 1, not {max_factor:g}",
@@ -510,10 +524,10 @@ def pareto(mission, points, max_factor, outdir, quiet):
 def check_cmd(result, as_json):
     """Pontryagin check: costate, switching functions, Hamiltonian; written into the
     file under /pmp. NLP: costate from the defect multipliers; STPP: carried back from
-    the terminal multipliers through the arcs' transition matrices."""
-    from auvplan.outputs.hdf5 import read_result
+    the terminal multipliers through the arcs' transition matrices.
+    """
     from auvplan.analysis.pmp import check
-    from auvplan.outputs.hdf5 import write_pmp
+    from auvplan.outputs.hdf5 import read_result, write_pmp
 
     res = read_result(result)
     if not res.converged:
@@ -554,9 +568,10 @@ def _converged_plans(paths) -> list:
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 def track(plan, as_json):
     """Compute the time-varying LQR that holds PLAN (its mission's tracking weights)
-    and store its gains in the file under /tracking."""
-    from auvplan.outputs.hdf5 import write_tracking
+    and store its gains in the file under /tracking.
+    """
     from auvplan.analysis.tracking import lqr
+    from auvplan.outputs.hdf5 import write_tracking
 
     result = _converged_plans([plan])[0]
     tracker = lqr(result)
@@ -588,9 +603,11 @@ def track(plan, as_json):
 def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jobs,
         scheduler, output, as_json):
     """Fly plans on sampled vehicles (coefficients, current and lag off the model),
-    open loop and with the tracking feedback; the misses' median, p90 and p99."""
+    open loop and with the tracking feedback; the misses' median, p90 and p99.
+    """
+    from auvplan.analysis.montecarlo import Perturbation
+    from auvplan.analysis.montecarlo import fly as fly_plans
     from auvplan.outputs.hdf5 import read_tracking
-    from auvplan.analysis.montecarlo import Perturbation, fly as fly_plans
     from auvplan.outputs.plots import plot_flights
 
     for name, value in (("--spread", spread), ("--lag-spread", lag_spread)):
@@ -640,7 +657,8 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
 def export(plan, rate, output):
     """Write PLAN as the schedule a vessel's controller runs: one CSV row per control
     period (the command held to the next row, the reference state); the gains as a
-    second file where the plan is tracked (docs/format.md, "Schedule")."""
+    second file where the plan is tracked (docs/format.md, "Schedule").
+    """
     from pathlib import Path
 
     from auvplan.outputs.hdf5 import read_tracking
@@ -668,7 +686,8 @@ def validate(mission):
 @click.argument("kind", type=click.Choice(["vehicle", "mission", "reference"]))
 def schema(kind):
     """Print the JSON Schema of a vehicle or mission file (for editors), or the
-    configuration reference page (Markdown, docs/configuration.md)."""
+    configuration reference page (Markdown, docs/configuration.md).
+    """
     from auvplan.config.schema import reference_markdown, schema_text
 
     click.echo(reference_markdown() if kind == "reference" else schema_text(kind), nl=False)

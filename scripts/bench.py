@@ -43,10 +43,11 @@ def rss_mb():
 def run_auvplan(refine, solver, out, ipopt=None, plain=True):
     """auvplan's chain on the paper mission: ``plain`` the Heun NLP with objective T (no
     smoothing term), the problem the peers solve; else with the smoothing term of the
-    settings, the chain users run."""
+    settings, the chain users run.
+    """
     from auvplan.config.loader import load_mission, with_overrides
-    from auvplan.outputs.hdf5 import write_nlp
     from auvplan.methods.nlp.method import solve_nlp
+    from auvplan.outputs.hdf5 import write_nlp
 
     t0 = time.perf_counter()
     mission = load_mission()
@@ -76,7 +77,8 @@ def run_opti(refine, limit, dual=False):
     """The Opti peer. ``dual``: warm-start every level primal *and* dual like auvplan
     (defect multipliers sampled at the new midpoints, thrust-bound multipliers scaled by
     N_old / N_new, the boundary and T multipliers carried over, and auvplan's
-    ``warm_start_init_point`` options); otherwise primal only."""
+    ``warm_start_init_point`` options); otherwise primal only.
+    """
     import casadi as ca
 
     from auvplan.config.loader import load_mission
@@ -213,7 +215,8 @@ def _timed_stpp(mission, p, nlp, previous=None):
 def run_stpp(nlp_file, max_p):
     """STPP_p, p = 1..max_p, from the N = 4000 result: one solve after another (STPP_{p-1}
     one more start, as in a sweep without the shared queue) and each alone (what
-    ``auvplan stpp --from NLP.h5 --switches P`` does)."""
+    ``auvplan stpp --from NLP.h5 --switches P`` does).
+    """
     from auvplan.config.loader import load_mission
     from auvplan.outputs.hdf5 import read_nlp
 
@@ -231,7 +234,8 @@ def run_stpp(nlp_file, max_p):
 
 def run_stpp_default(max_p):
     """STPP_p, p = 1..max_p, each alone from the NLP that ``auvplan stpp MISSION -p P``
-    solves without ``--from`` (the automatic NLP's first stable grid), solved once."""
+    solves without ``--from`` (the automatic NLP's first stable grid), solved once.
+    """
     from auvplan.config.loader import load_mission
     from auvplan.methods.nlp.method import solve_nlp
 
@@ -246,12 +250,13 @@ def run_stpp_default(max_p):
 def run_flights(samples=200):
     """The paper mission's STPP_3 (from the default command's NLP): the LQR along it,
     then ``samples`` vehicles (spread 0.2) flown closed loop and open loop, each in one
-    batched integration (auvplan.analysis.montecarlo.fly_batch), timed apart."""
-    from auvplan.config.loader import load_mission, with_overrides
+    batched integration (auvplan.analysis.montecarlo.fly_batch), timed apart.
+    """
     from auvplan.analysis.montecarlo import Perturbation, fly_batch, sample, summarise
+    from auvplan.analysis.tracking import lqr
+    from auvplan.config.loader import load_mission, with_overrides
     from auvplan.methods.nlp.method import solve_nlp
     from auvplan.methods.stpp.method import solve_stpp
-    from auvplan.analysis.tracking import lqr
 
     mission = load_mission()
     nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
@@ -316,7 +321,8 @@ def _timed(cmd, env):
 
 def _survey_variant(folder, name, current, quadratic_surge=None):
     """configs/survey_dive_turn.yaml in ``current``, its vehicle's X_uu optionally
-    changed, written to ``folder``; returns the mission's path."""
+    changed, written to ``folder``; returns the mission's path.
+    """
     import yaml
 
     root = os.path.join(os.path.dirname(__file__), "..", "configs")
@@ -337,7 +343,8 @@ def kernel_figures(all_configs: bool = False) -> str:
     """Issue 40's figures, side by side in one run from an empty kernel cache: a new
     structure's first `auvplan nlp` (compile included), the same command again, and
     the first command of new numbers (a coefficient, a current) in a cached structure;
-    with ``all_configs``, the cache's size after every mission of configs/."""
+    with ``all_configs``, the cache's size after every mission of configs/.
+    """
     import glob
 
     with tempfile.TemporaryDirectory() as tmp:

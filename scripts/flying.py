@@ -39,8 +39,8 @@ def row(name, result, samples, how):
 
 
 def main():
-    from auvplan.config.loader import load_mission
     from auvplan.analysis.montecarlo import Perturbation
+    from auvplan.config.loader import load_mission
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=200)

@@ -30,7 +30,8 @@ def main():
         rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
         print(f"[{time.perf_counter() - t0:7.1f} s] {msg}", flush=True)
 
-    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine, solver=args.solver), progress=progress)
+    result = solve_nlp(mission, with_overrides(mission.nlp, refine=refine, solver=args.solver),
+                       progress=progress)
     stages = ("build", "nl_write", "import", "setup", "ipopt", "load", "total")
     print("\n| N | status | T (s) | iterations | " + " | ".join(stages) + " |")
     print("|---" * (4 + len(stages)) + "|")

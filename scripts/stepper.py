@@ -18,18 +18,19 @@ import time
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
-from auvplan.numerics import dop853, kernels  # noqa: E402
 from auvplan.config.loader import load_mission, with_overrides  # noqa: E402
 from auvplan.methods.nlp.method import solve_nlp  # noqa: E402
 from auvplan.methods.stpp import method as M  # noqa: E402
 from auvplan.methods.stpp import warmstart as ws  # noqa: E402
 from auvplan.model.legs import arcs_per_leg  # noqa: E402
 from auvplan.model.problem import Problem  # noqa: E402
+from auvplan.numerics import dop853  # noqa: E402
 
 
 def starts_of(mission, nlp, p):
     """(problem, settings, bound, starts) of STPP_p as
-    :class:`auvplan.methods.stpp.method.StppMethod` builds them without a previous plan."""
+    :class:`auvplan.methods.stpp.method.StppMethod` builds them without a previous plan.
+    """
     settings = M.case_settings(with_overrides(mission.stpp, jobs=1), p)
     problem = Problem.from_mission(mission)
     structure = ws.segment_legs(nlp.time, nlp.control, problem.tau_min, problem.tau_max,

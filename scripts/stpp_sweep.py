@@ -9,9 +9,9 @@ import argparse
 import time
 
 from auvplan.config.loader import load_mission, with_overrides
-from auvplan.outputs.hdf5 import read_nlp
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.stpp.method import solve_stpp
+from auvplan.outputs.hdf5 import read_nlp
 
 
 def sweep(mission, nlp, label, max_p):

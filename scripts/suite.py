@@ -26,12 +26,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from auvplan.analysis.verify import verify  # noqa: E402
+from auvplan.batch.sweep import plan_beating  # noqa: E402
 from auvplan.config.loader import load_mission, with_overrides  # noqa: E402
-from auvplan.outputs.hdf5 import write_nlp  # noqa: E402
 from auvplan.methods.nlp.method import solve_nlp  # noqa: E402
 from auvplan.methods.stpp.method import solve_series  # noqa: E402
-from auvplan.batch.sweep import plan_beating  # noqa: E402
-from auvplan.analysis.verify import verify  # noqa: E402
+from auvplan.outputs.hdf5 import write_nlp  # noqa: E402
 
 
 def _starts(res) -> dict:

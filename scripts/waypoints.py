@@ -30,10 +30,10 @@ def main():
     parser.add_argument("--figure", help="route figure (PNG)")
     args = parser.parse_args()
     from auvplan.config.loader import load_mission
-    from auvplan.outputs.hdf5 import write_nlp, write_stpp
     from auvplan.methods.nlp.method import solve_nlp
-    from auvplan.model.problem import Problem
     from auvplan.methods.stpp.method import solve_stpp
+    from auvplan.model.problem import Problem
+    from auvplan.outputs.hdf5 import write_nlp, write_stpp
 
     out = Path(args.out or tempfile.mkdtemp(prefix="auvplan-waypoints-"))
     out.mkdir(parents=True, exist_ok=True)

@@ -11,7 +11,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 @pytest.fixture(scope="session")
 def paper_nlp100():
     """The paper mission's NLP on N = 100 (default starts), solved once per session:
-    (mission, NlpResult). Reference T = 12.4552 s (docs/model.md section 5)."""
+    (mission, NlpResult). Reference T = 12.4552 s (docs/model.md section 5).
+    """
     from auvplan.config.loader import load_mission, with_overrides
     from auvplan.methods.nlp.method import solve_nlp
 
@@ -21,7 +22,8 @@ def paper_nlp100():
 
 def pickled_large_copy(result, factor, path):
     """A copy of an NLP result with a trajectory ``factor`` times longer (so that
-    writing it takes a while), pickled to ``path`` for writer subprocesses."""
+    writing it takes a while), pickled to ``path`` for writer subprocesses.
+    """
     import dataclasses
     import pickle
 

@@ -1,10 +1,12 @@
 """Every backend sees the same NLP: objective, gradient, constraints, Jacobian and
 Hessian of the Lagrangian of the mapped-step path (built from a two-interval model)
 against the NL path of the full N-interval model, at a random point (N = 50), with and
-without the objective's smoothing term."""
+without the objective's smoothing term.
+"""
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import CONFIGS
 
 from auvplan.config.loader import load_mission, with_overrides
 from auvplan.methods.nlp import transcription as tr
@@ -12,7 +14,6 @@ from auvplan.methods.nlp.backends import get_backend
 from auvplan.methods.nlp.mapped import pyomo_order
 from auvplan.methods.nlp.method import solve_nlp, straight_line
 from auvplan.model.problem import Problem
-from conftest import CONFIGS
 
 #: two waypoints, one passed within a distance (its row sum (x - w)^2 <= r^2 is checked)
 WAYPOINTS = "../tests/data/waypoint_within.yaml"
@@ -21,7 +22,8 @@ WAYPOINTS = "../tests/data/waypoint_within.yaml"
 def nl_functions(compiled):
     """f, grad f, g, its Jacobian and the Hessian of the Lagrangian of the model read
     by Pyomo's NL writer, differentiated by CasADi (the NL importer's MX graph expanded
-    to scalar SX first: the same expressions, its symbolic Hessian ten times cheaper)."""
+    to scalar SX first: the same expressions, its symbolic Hessian ten times cheaper).
+    """
     nl = ca.Function("nl", [compiled._x], [compiled._f, compiled._g]).expand()
     x = ca.SX.sym("x", compiled._x.shape[0])
     f, g = nl(x)
@@ -98,7 +100,8 @@ def test_map_backend_evaluates_the_nl_model(mission_file, smoothing, energy):
 def test_smoothing_term_keeps_the_hessian_pattern_of_the_steps():
     """docs/model.md section 5: the smoothing term adds only diagonal entries, one per
     thrust unknown, so the KKT matrix has the steps' off-diagonal pattern (a term that
-    coupled neighbouring intervals doubled a factorisation's cost at N = 16 000)."""
+    coupled neighbouring intervals doubled a factorisation's cost at N = 16 000).
+    """
     problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
     backend = get_backend("casadi-map")
     plain, smooth = (backend.compile(problem, (30,), {}, smoothing=rho) for rho in (0, 0.5))
@@ -117,11 +120,12 @@ def test_problems_of_one_structure_share_the_step_kernels():
     """The cold starts' copy with T floored, a problem with other boundary states and
     one of a vehicle with other numbers (the same structure) reuse the step's kernels,
     each with its own bounds read from its model and its own numbers bound to the grid
-    loops: the same residuals where the numbers agree, other ones where they do not."""
+    loops: the same residuals where the numbers agree, other ones where they do not.
+    """
     import dataclasses
 
-    from auvplan.model.vehicle import VehicleModel
     from auvplan.methods.nlp.mapped import step_model
+    from auvplan.model.vehicle import VehicleModel
 
     problem = Problem.from_mission(load_mission(CONFIGS / "paper_mission.yaml"))
     floored = dataclasses.replace(problem, final_time_bounds=(6.0, np.inf))

@@ -1,20 +1,21 @@
 """The BlueROV2 Heavy from published data (configs/bluerov2_heavy.yaml, docs/missions.md):
 the file against the paper's own figures, then both methods, verify, track and fly on
-it, on small grids."""
+it, on small grids.
+"""
 import json
 
 import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import CONFIGS
 
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission, load_vehicle, with_overrides
-from auvplan.outputs.hdf5 import write_result
-from auvplan.model.vehicle import VehicleModel
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.stpp.method import solve_stpp
-from conftest import CONFIGS
+from auvplan.model.vehicle import VehicleModel
+from auvplan.outputs.hdf5 import write_result
 
 
 def test_full_forward_thrust_gives_the_papers_surge_speed():
@@ -22,7 +23,8 @@ def test_full_forward_thrust_gives_the_papers_surge_speed():
     (86.5 N) and no sway force or yaw moment; with the file's dampings the steady surge
     speed (X_u u + X_uu u^2 = X) is the 0.72 m/s that von Benzon et al. 2022, Table 4,
     report at 85 N (within 2 %, the table's rounding and the 1.5 N between 85 and
-    86.5 N)."""
+    86.5 N).
+    """
     v = load_vehicle(CONFIGS / "bluerov2_heavy.yaml")
     u = np.array([30.6, 30.6, -30.6, -30.6, 0, 0, 0, 0])
     tau = v.allocation @ u
@@ -52,7 +54,8 @@ def short_turn(tmp_path_factory):
     """The BlueROV2 Heavy 3 m ahead at 2 m depth ending on a quarter turn, roll and pitch
     within 0.3 rad (configs/bluerov2_transit.yaml over a shorter distance): the NLP on
     N = 240 (the coarsest grid whose re-flown control `auvplan verify` accepts) and
-    STPP_2 from it, written to files."""
+    STPP_2 from it, written to files.
+    """
     folder = tmp_path_factory.mktemp("bluerov2")
     mission = yaml.safe_load((CONFIGS / "bluerov2_transit.yaml").read_text())
     mission["vehicle"] = str(CONFIGS / "bluerov2_heavy.yaml")
@@ -70,7 +73,8 @@ def short_turn(tmp_path_factory):
 
 def test_both_methods_plan_it(short_turn):
     """The NLP converges within its limits, STPP_2 converges a few percent above it
-    and reaches the target (terminal error 1e-6)."""
+    and reaches the target (terminal error 1e-6).
+    """
     nlp, stpp, _ = short_turn
     assert nlp.converged and stpp.converged
     assert np.abs(nlp.state[:, 3:5]).max() <= 0.3 + 1e-6
@@ -82,7 +86,8 @@ def test_verify_track_and_fly_it(short_turn):
     """`auvplan verify` re-flies both plans within their tolerances (the NLP's 0.01,
     STPP's 1e-6); `auvplan track` stores the
     LQR's gains; `auvplan fly` flies 6 sampled vehicles (spread 0.1) with the feedback
-    closer to the target than without it."""
+    closer to the target than without it.
+    """
     _, _, (nlp_file, stpp_file) = short_turn
     runner = CliRunner()
     for f, tolerance in ((nlp_file, "0.01"), (stpp_file, "1e-06")):

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import CONFIGS
 
 from auvplan.cli import cli
-from auvplan.config.loader import (PAPER_VEHICLE, builtin_vehicle, load_mission, load_vehicle)
 from auvplan.config.errors import ConfigError
-from conftest import CONFIGS
+from auvplan.config.loader import PAPER_VEHICLE, builtin_vehicle, load_mission, load_vehicle
 
 GOOD_VEHICLE = yaml.safe_load((CONFIGS / "paper_auv.yaml").read_text())
 
@@ -133,7 +133,8 @@ def test_misspelled_key_suggests_the_right_one(tmp_path):
 
 def test_a_key_named_in_other_words_suggests_the_one_of_the_same_first_word(tmp_path):
     """``state_limits`` for ``state_bounds`` (a new user's guess, 2026-12-19): too far
-    apart for the spelling match, the same first word; a key without one gets none."""
+    apart for the spelling match, the same first word; a key without one gets none.
+    """
     path = tmp_path / "m.yaml"
     path.write_text("vehicle: paper-auv\nfinal_state: {x: 5}\nstate_limits: {z: [0, 3]}\n")
     with pytest.raises(ConfigError) as info:

@@ -1,5 +1,6 @@
 """An ocean current in the one physics (docs/model.md section 2a): the model, both
-methods, verify, the files and the missions it makes hopeless."""
+methods, verify, the files and the missions it makes hopeless.
+"""
 import dataclasses
 
 import h5py
@@ -9,15 +10,15 @@ import yaml
 from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
+from auvplan.analysis.verify import verify
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission, load_mission_text, with_overrides
-from auvplan.numerics.flight import fly
-from auvplan.outputs.hdf5 import read_result, write_result
-from auvplan.model.vehicle import VehicleModel, rotation
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.result import NOT_SOLVED
 from auvplan.methods.stpp.method import solve_stpp
-from auvplan.analysis.verify import verify
+from auvplan.model.vehicle import VehicleModel, rotation
+from auvplan.numerics.flight import fly
+from auvplan.outputs.hdf5 import read_result, write_result
 
 RTOL, ATOL = 1e-10, 1e-12
 
@@ -31,7 +32,8 @@ def _mission(current, **keys):
 def test_a_vehicle_at_rest_in_the_water_drifts_with_the_current():
     """Zero thrust, neutral buoyancy (W = B, r_B = r_G): nu_r = 0 stays 0, the attitude
     stays, and the position moves with the water, x(t) = x_0 + v_c t (DOP853 at rtol
-    1e-10: the error is measured in units of the tolerance, rtol |x| + atol)."""
+    1e-10: the error is measured in units of the tolerance, rtol |x| + atol).
+    """
     base = load_mission().vehicle
     vehicle = dataclasses.replace(base, buoyancy=base.weight,
                                   center_of_buoyancy=base.center_of_gravity.copy())
@@ -52,7 +54,8 @@ def test_the_ground_velocity_model_is_the_relative_velocity_equation():
     M nu_r' + C(nu_r) nu_r + D(nu_r) nu_r + g = tau, eta' = J nu_r + (v_c, 0). Here that
     equation is integrated on its own (state (eta, nu_r)) under a thrust programme
     that spins the paper's vehicle (r_G != 0: the rigid-body Coriolis coupling
-    matters); both agree to the integration tolerance."""
+    matters); both agree to the integration tolerance.
+    """
     mission = load_mission()
     vc = np.array([0.25, 0.15, -0.05])
     model = VehicleModel(mission.vehicle, vc)
@@ -86,7 +89,8 @@ def transits():
     a following and with a head current of 0.1 m/s along the transit; NLP at N = 80
     from the two cold starts that converge in all three (nlp.starts; the line and
     tilt+++ ran to their caps or to worse optima: 28 of the starts' 39 s) and
-    STPP_2 from it."""
+    STPP_2 from it.
+    """
     along = np.array([5.0, 3.0, 0.0]) / np.hypot(5.0, 3.0)
     out = {}
     for name, vc in (("still", 0 * along), ("following", 0.1 * along),
@@ -114,7 +118,8 @@ def test_a_following_current_shortens_the_transit_and_a_head_current_lengthens_i
 
 def test_plans_in_a_current_re_fly_in_that_current(transits, tmp_path):
     """verify re-flies the stored plan in the mission's current (within 1e-6); the same
-    thrusts flown in still water miss the target by about the current's drift."""
+    thrusts flown in still water miss the target by about the current's drift.
+    """
     mission, _, plan = transits["following"]
     assert verify(plan).terminal_error < 1e-6
     path = write_result(tmp_path / "p.h5", plan)
@@ -136,7 +141,8 @@ def test_plans_in_a_current_re_fly_in_that_current(transits, tmp_path):
 def test_a_current_faster_than_the_vehicle_against_the_target_is_infeasible(tmp_path):
     """1.2 m/s against the target: faster than the paper vehicle swims in steady flight
     (about 1 m/s at full thrust, net buoyancy included): infeasible before any solve,
-    with the numbers in one line, for both methods."""
+    with the numbers in one line, for both methods.
+    """
     path = tmp_path / "hopeless.yaml"
     path.write_text("vehicle: paper-auv\nfinal_state: {x: 5, y: 3}\n"
                     "current: {x: -1.2}\n")
@@ -158,7 +164,8 @@ def test_a_current_faster_than_the_vehicle_against_the_target_is_infeasible(tmp_
 
 def test_a_final_time_below_the_minimum_says_so():
     """Energy at a fixed T of 6 s, half the paper mission's minimum time: the NLP is
-    infeasible and says by how much, in seconds."""
+    infeasible and says by how much, in seconds.
+    """
     text = ("vehicle: paper-auv\nfinal_state: {x: 5, y: 3}\nobjective: energy\n"
             "final_time: 6\n")
     res = solve_nlp(load_mission_text(text, "ft.yaml"))

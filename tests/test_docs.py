@@ -1,5 +1,6 @@
 """The documentation builds without a warning (MkDocs, strict): the pages of docs/
-and the API pages rendered from the numpydoc docstrings (docs/api.md)."""
+and the API pages rendered from the numpydoc docstrings (docs/api.md).
+"""
 import shutil
 import subprocess
 import sys
@@ -28,7 +29,8 @@ def _python_blocks(page):
 def test_the_python_section_of_cli_md_runs_as_written(tmp_path, monkeypatch):
     """docs/cli.md, "Using it from Python": the public API of ``auvplan/__init__.py``
     as the page uses it, run in a scratch folder (the mission path from the project's
-    root); the plan it prints is the one ``auvplan stpp --switches 3`` gives."""
+    root); the plan it prints is the one ``auvplan stpp --switches 3`` gives.
+    """
     import io
     from contextlib import redirect_stdout
 

@@ -1,6 +1,7 @@
 """Energy against time (mission keys ``objective`` and ``final_time``, docs/model.md
 section 4): the power model's derivatives, energy-optimal plans of both methods against
-the time-optimal plan, and the time-energy front of ``auvplan pareto``."""
+the time-optimal plan, and the time-energy front of ``auvplan pareto``.
+"""
 import csv
 import dataclasses
 
@@ -11,15 +12,16 @@ from click.testing import CliRunner
 from auvplan.cli import cli
 from auvplan.config.loader import Objective, load_mission, with_overrides
 from auvplan.methods.nlp.method import solve_nlp
-from auvplan.model.problem import Problem, power_terms
 from auvplan.methods.stpp.method import solve_stpp
+from auvplan.model.problem import Problem, power_terms
 
 GRID = (100, 200)
 
 
 def test_power_model_derivatives_and_kink():
     """phi(u) ~ |u|^1.5 away from 0, smooth through 0; derivatives against central
-    differences."""
+    differences.
+    """
     u = np.array([-7.0, -0.3, 0.0, 0.2, 12.0])
     r = np.full(5, 10.0)
     phi, d1, d2 = power_terms(u, r)
@@ -100,7 +102,8 @@ def test_pareto_front_is_monotone(tmp_path):
 
 def test_pareto_writes_its_summary_when_point_0_fails(tmp_path, monkeypatch):
     """A front whose first point (minimum time) does not converge: summary.csv is still
-    written, with that point's row and status, and the command exits 3."""
+    written, with that point's row and status, and the command exits 3.
+    """
     import auvplan.batch.pareto as pareto
 
     real = pareto.solve_nlp

@@ -1,22 +1,23 @@
 """Flying a plan (docs/methods.md, "Tracking" and "Flying the plan"): the LQR that holds
-it, the paired Monte-Carlo flights open and closed loop, the reserve, the schedule."""
+it, the paired Monte-Carlo flights open and closed loop, the reserve, the schedule.
+"""
 import csv
 import json
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import CONFIGS
 
-from auvplan.cli import cli
-from auvplan.config.loader import load_mission, load_mission_text, with_overrides
-from auvplan.numerics.flight import fly_segments
-from auvplan.outputs.hdf5 import read_result, read_tracking, write_result
 from auvplan.analysis.montecarlo import Perturbation, fly
-from auvplan.model.problem import Problem
-from auvplan.methods.stpp.method import solve_stpp
 from auvplan.analysis.tracking import lqr, weights
 from auvplan.analysis.verify import verify
-from conftest import CONFIGS
+from auvplan.cli import cli
+from auvplan.config.loader import load_mission, load_mission_text, with_overrides
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.model.problem import Problem
+from auvplan.numerics.flight import fly_segments
+from auvplan.outputs.hdf5 import read_result, read_tracking, write_result
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +34,8 @@ def tracker(plan):
 
 def test_the_gains_solve_the_riccati_equation_at_the_end(plan, tracker):
     """K(T) = R^-1 B(T)^T Q_f (the terminal condition), K of shape (n_u, 12), and the
-    reference is the plan re-flown (its end within 1e-8 of the target)."""
+    reference is the plan re-flown (its end within 1e-8 of the target).
+    """
     problem = Problem.from_mission(plan.mission)
     Q, R, Qf = weights(problem, plan.mission.tracking)
     import casadi as ca
@@ -53,7 +55,8 @@ def test_zero_spread_flies_the_plan_open_and_closed_loop(plan):
     never saturates. Open loop to the flights' tolerance (rtol 1e-7: measured 1.6e-8
     m); closed loop to 1e-5 m: the feedback's large gains act on the difference
     between the flight and the reference interpolated between its 2000 grid points
-    (cubic Hermite; measured 7.6e-7 m)."""
+    (cubic Hermite; measured 7.6e-7 m).
+    """
     rows = fly([plan], 3, Perturbation(spread=0.0, seed=1))
     nominal = verify(plan).position_error
     raw = rows[0]["raw"]
@@ -64,7 +67,8 @@ def test_zero_spread_flies_the_plan_open_and_closed_loop(plan):
 
 def test_the_feedback_holds_the_plan_on_uncertain_vehicles(plan):
     """Spread 0.2 on damping, added mass and inertia and 0.05 m/s of unknown current:
-    the closed loop misses by far less than the open loop (median), paired samples."""
+    the closed loop misses by far less than the open loop (median), paired samples.
+    """
     rows = fly([plan], 16, Perturbation(spread=0.2, current_spread=0.05, seed=3))
     ol, cl = rows[0]["open_loop"]["position"], rows[0]["closed_loop"]["position"]
     assert cl["median"] < ol["median"] / 5
@@ -132,7 +136,8 @@ def test_a_thrust_reserve_plans_within_narrower_bounds():
 def test_the_exported_schedule_re_flies_to_the_plan(plan, tmp_path):
     """The schedule held from row to row (zero-order hold) at 50 Hz and 200 Hz ends
     near the plan's final state, closer at the higher rate (the hold's error falls with
-    the period)."""
+    the period).
+    """
     path = write_result(tmp_path / "p.h5", plan)
     problem = Problem.from_mission(plan.mission)
     misses = []
@@ -181,7 +186,8 @@ def test_the_compiled_flight_is_the_numpy_flight(config):
     else with solve_ivp on the numpy one: the same method and physics, so the two
     land within one tolerance unit of each other (rtol 1e-9, atol 1e-10 as the flight
     check uses them; measured 0.009 to 0.16 units). A ramp segment is flown by
-    solve_ivp on both sides."""
+    solve_ivp on both sides.
+    """
     from auvplan.numerics.flight import fly_legs
 
     problem = Problem.from_mission(load_mission(CONFIGS / config))

@@ -14,9 +14,9 @@ from click.testing import CliRunner
 
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission, load_mission_text
-from auvplan.model.stability import HEUN_BOUND, stiffness
 from auvplan.model.problem import Problem
 from auvplan.model.reach import energy_bound, kinetic_energy, unreachable
+from auvplan.model.stability import HEUN_BOUND, stiffness
 from auvplan.numerics.flight import fly
 
 #: The paper's optimum, N = 4000 (docs/model.md section 4); our own N = 4000 chain
@@ -32,7 +32,8 @@ def test_fastest_mode_of_the_paper_vehicle_by_hand():
     """Roll: I_x = 6.8 kg m^2 (no rotational added mass), K_p = -50, K_pp = -100;
     at rest lambda = 50 / 6.8; at the steady roll rate of 5 N m,
     s = (-50 + sqrt(50^2 + 4 * 100 * 5)) / 200, lambda = (50 + 2 * 100 s) / 6.8.
-    The rigid-body coupling through z_G = 5.64e-4 m moves it by less than 1e-4."""
+    The rigid-body coupling through z_G = 5.64e-4 m moves it by less than 1e-4.
+    """
     s = stiffness(paper_problem())
     assert s.rate_at_rest == pytest.approx(50 / 6.8, rel=1e-4)
     sp = (-50 + math.sqrt(50 ** 2 + 4 * 100 * 5)) / 200
@@ -54,7 +55,8 @@ def _heun_growth(problem, h, steps=100):
 
 def test_heun_on_the_vehicle_grows_beyond_the_bound_and_decays_inside_it():
     """The bound computed from the model is the one Heun's scheme has on the model:
-    the roll mode at rest decays for h lambda = 1.9 and grows for 2.1."""
+    the roll mode at rest decays for h lambda = 1.9 and grows for 2.1.
+    """
     problem = paper_problem()
     lam = stiffness(problem).rate_at_rest
     assert _heun_growth(problem, 1.9 / lam) < 1e-2   # what is left: slow coupled modes
@@ -111,7 +113,8 @@ def test_explicit_grid_that_breaks_the_bound_warns_and_records(tmp_path):
 
 def test_energy_bound_holds_for_flown_full_thrust():
     """Full thrust of every sign pattern on the translations and rotations, flown for
-    60 s from rest (steady state reached): the kinetic energy stays under the bound."""
+    60 s from rest (steady state reached): the kinetic energy stays under the bound.
+    """
     problem = paper_problem()
     bound = energy_bound(problem)
     rng = np.random.default_rng(3)
@@ -123,7 +126,8 @@ def test_energy_bound_holds_for_flown_full_thrust():
 
 def test_unreachable_final_speed_is_infeasible_at_once(tmp_path):
     """1.5 m/s of surge at the end: four times the steady speed at full surge thrust
-    (0.37 m/s); reported before any solve, one line, exit 3, marked in the file."""
+    (0.37 m/s); reported before any solve, one line, exit 3, marked in the file.
+    """
     mission = tmp_path / "fast.yaml"
     mission.write_text("vehicle: paper-auv\nfinal_state: {x: 5, u: 1.5}\n")
     out = tmp_path / "fast.h5"

@@ -1,16 +1,17 @@
 """The solver layer (auvplan/solvers/ipopt.py): Ipopt's C interface against cyipopt on the same
-problem, warm starts, evaluation errors, option merging; cold starts in parallel."""
+problem, warm starts, evaluation errors, option merging; cold starts in parallel.
+"""
 import numpy as np
 import pytest
 
-from auvplan.solvers import ipopt
-from auvplan.solvers import ipopt_c
 from auvplan.config.errors import SolverError
+from auvplan.solvers import ipopt, ipopt_c
 
 
 class HS071:
     """Hock-Schittkowski problem 71 (the Ipopt documentation's example): optimum
-    f* = 17.0140173 at x* = (1, 4.7429994, 3.8211503, 1.3794082)."""
+    f* = 17.0140173 at x* = (1, 4.7429994, 3.8211503, 1.3794082).
+    """
 
     def __init__(self, hole=None):
         self.hole = hole  # (lo, hi): where lo < x2 < hi the functions are "undefined"
@@ -109,7 +110,8 @@ def test_an_evaluation_error_shortens_the_step_and_a_bug_is_raised():
 class Stretched(HS071):
     """HS071 in the variables y = x * u (units of very different size): the same
     problem, with the optimum at y* = x* u and the bound multipliers of y those of x
-    divided by u."""
+    divided by u.
+    """
 
     def __init__(self, u):
         super().__init__()
@@ -164,10 +166,11 @@ def test_option_merge_order_and_bad_options():
 
 
 def test_cold_starts_in_parallel_end_as_in_one_process():
-    from auvplan.numerics import parallel
+    from conftest import CONFIGS
+
     from auvplan.config.loader import load_mission, with_overrides
     from auvplan.methods.nlp.method import solve_nlp
-    from conftest import CONFIGS
+    from auvplan.numerics import parallel
 
     if parallel.workers(2, 4) < 2:
         pytest.skip("no fork here")
@@ -185,7 +188,8 @@ def test_cold_starts_in_parallel_end_as_in_one_process():
 def test_a_library_of_another_ipopt_is_refused_in_one_line(monkeypatch, tmp_path, name,
                                                            needs):
     """The C binding's prototypes are Ipopt 3.14's: an older library (or one whose
-    version cannot be told) is refused before it is called with the wrong types."""
+    version cannot be told) is refused before it is called with the wrong types.
+    """
     lib = tmp_path / name
     lib.write_bytes(b"")
     monkeypatch.setenv("AUVPLAN_IPOPT_LIBRARY", str(lib))
@@ -199,7 +203,8 @@ def test_a_library_of_another_ipopt_is_refused_in_one_line(monkeypatch, tmp_path
 
 def test_the_wheel_library_is_of_a_fitting_ipopt():
     """The library loaded without cyipopt (its folder's MUMPS and BLAS first) tells the
-    version cyipopt's extension was built against (GetIpoptVersion)."""
+    version cyipopt's extension was built against (GetIpoptVersion).
+    """
     import cyipopt
 
     assert tuple(cyipopt.IPOPT_VERSION)[:2] >= ipopt_c.MIN_VERSION
@@ -213,7 +218,8 @@ def test_the_factor_workspace_stays_with_the_process(tmp_path):
     instead of page-faulting it back from the kernel. Counted, not timed: the minor
     page faults of a second solve of the paper's NLP at N = 600, 20 iterations from one
     start (one process each; the whole solve: 1.5 thousand against 254 thousand), with
-    the pad and with glibc's default; the same iterate either way."""
+    the pad and with glibc's default; the same iterate either way.
+    """
     import ctypes
     import subprocess
     import sys

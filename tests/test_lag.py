@@ -1,6 +1,7 @@
 """Thrusters that take time: a first-order lag u' = (c - u) / T_c in the one physics
 (docs/model.md section 2b). The command c is what both methods plan; the actual thrust
-u is a state."""
+u is a state.
+"""
 import dataclasses
 
 import h5py
@@ -10,14 +11,14 @@ import yaml
 from click.testing import CliRunner
 from scipy.integrate import solve_ivp
 
+from auvplan.analysis.verify import verify
 from auvplan.cli import cli
 from auvplan.config.loader import PAPER_VEHICLE, load_mission_text, with_overrides
-from auvplan.numerics.flight import fly
-from auvplan.outputs.hdf5 import read_result, write_result
-from auvplan.model.vehicle import VehicleModel
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.stpp.method import solve_stpp
-from auvplan.analysis.verify import verify
+from auvplan.model.vehicle import VehicleModel
+from auvplan.numerics.flight import fly
+from auvplan.outputs.hdf5 import read_result, write_result
 
 #: N = 100, from two of the four cold starts (nlp.starts: those that converge on all
 #: four lags; the whole search is test_suite.py's): tilt+++ ran to its cap at T_c =
@@ -37,7 +38,8 @@ def _mission(time_constant=None, **keys):
 def test_the_lag_is_the_analytic_first_order_response():
     """A constant command on an arc: u(t) = c + (u_a - c) exp(-t / T_c). The lagged
     model flown with DOP853 ends where the still-water model does when it is given that
-    thrust as a function of time (an independent integration), to 1e-8."""
+    thrust as a function of time (an independent integration), to 1e-8.
+    """
     lagged = _mission(0.4).vehicle
     ideal = dataclasses.replace(lagged, time_constant=np.zeros(6))
     model, plain = VehicleModel(lagged), VehicleModel(ideal)
@@ -50,7 +52,7 @@ def test_the_lag_is_the_analytic_first_order_response():
     T_c, chi, ua = 0.4, np.zeros(12), u0
     for d, c in zip(durations, commands):
         thrust = lambda t, c=c, ua=ua: c + (ua - c) * np.exp(-t / T_c)  # noqa: E731
-        sol = solve_ivp(lambda t, y: plain.rhs_array(y, thrust(t)), (0, d), chi,
+        sol = solve_ivp(lambda t, y, thrust=thrust: plain.rhs_array(y, thrust(t)), (0, d), chi,
                         method="DOP853", rtol=1e-11, atol=1e-13)
         chi, ua = sol.y[:, -1], thrust(d)
     np.testing.assert_allclose(xf[:12], chi, rtol=0, atol=1e-8)
@@ -60,7 +62,8 @@ def test_the_lag_is_the_analytic_first_order_response():
 @pytest.fixture(scope="module")
 def lagged_nlps():
     """The paper mission at N = 100 without a lag and with T_c = 0.5, 0.25, 0.1 s (the
-    lag's mode 1 / T_c within Heun's stability bound on that grid: h / T_c <= 1.3)."""
+    lag's mode 1 / T_c within Heun's stability bound on that grid: h / T_c <= 1.3).
+    """
     return {tc: solve_nlp(_mission(tc)) for tc in (None, 0.5, 0.25, 0.1)}
 
 
@@ -76,7 +79,8 @@ def test_a_lagged_vehicle_is_slower_and_tends_to_the_ideal_one(lagged_nlps):
 def test_stpp_with_a_lag_re_flies_through_it(lagged_nlps, tmp_path):
     """STPP_2 from the lagged NLP: the plan (commands) flown through the lag meets the
     target to 1e-9 (verify, and read back from its file); the NLP bounds it; the file
-    holds the command and the actual thrust."""
+    holds the command and the actual thrust.
+    """
     mission = _mission(0.5)
     nlp = lagged_nlps[0.5]
     plan = solve_stpp(mission, with_overrides(mission.stpp, switches=2), nlp=nlp)
@@ -104,7 +108,8 @@ def test_stpp_with_a_lag_re_flies_through_it(lagged_nlps, tmp_path):
 
 def test_the_initial_thrust_is_where_the_lag_starts(lagged_nlps):
     """A vehicle already pushing forward at t = 0 (X = 20 N) reaches the target sooner
-    than one whose thrusters start from zero."""
+    than one whose thrusters start from zero.
+    """
     mission = _mission(0.5, initial_thrust=[20, 20, 0, 0, 0, 0])
     res = solve_nlp(mission)
     assert res.converged and res.final_time < lagged_nlps[0.5].final_time
@@ -139,7 +144,8 @@ def test_initial_thrust_needs_a_lag_and_the_bounds(tmp_path):
 
 def test_per_thruster_time_constants_round_trip(tmp_path):
     """On a thruster vehicle the lag is given per thruster; the resolved mission keeps
-    it there and reads back equal; the vehicle key and the thrusters' are exclusive."""
+    it there and reads back equal; the vehicle key and the thrusters' are exclusive.
+    """
     from conftest import CONFIGS
 
     data = yaml.safe_load((CONFIGS / "octo_auv.yaml").read_text())

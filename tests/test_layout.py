@@ -1,6 +1,8 @@
 """The package's layout: no import cycle, STPP without Pyomo (docs/index.md,
-"Layout") and the NLP's path without SciPy (docs/performance.md). Imports inside functions count as well: a late import that closes a cycle
-is a cycle in the design, whenever it runs."""
+"Layout") and the NLP's path without SciPy (docs/performance.md). Imports inside
+functions count as well: a late import that closes a cycle is a cycle in the design,
+whenever it runs.
+"""
 import ast
 import subprocess
 import sys
@@ -21,7 +23,8 @@ def _module_name(path: Path) -> str:
 
 def _imports(path: Path, name: str) -> set:
     """auvplan modules imported anywhere in the file, inside functions included (``if
-    TYPE_CHECKING`` blocks excluded: type hints only)."""
+    TYPE_CHECKING`` blocks excluded: type hints only).
+    """
     tree = ast.parse(path.read_text())
     package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     out = set()
@@ -129,8 +132,10 @@ def test_the_detector_finds_a_cycle(tmp_path):
 
 def test_stpp_and_the_solver_layer_do_not_import_pyomo():
     """Neither on import nor where a plan from an NLP file uses the NLP's legs and
-    writes its provenance (Pyomo's import took 1.2 s of `auvplan stpp --from`)."""
-    code = ("import sys, types, numpy as np, auvplan.methods.stpp.method as m, auvplan.solvers.ipopt, "
+    writes its provenance (Pyomo's import took 1.2 s of `auvplan stpp --from`).
+    """
+    code = ("import sys, types, numpy as np, auvplan.methods.stpp.method as m, "
+            "auvplan.solvers.ipopt, "
             "auvplan.analysis.verify, auvplan.outputs.hdf5 as io\n"
             "io.provenance(types.SimpleNamespace(inputs=[]))\n"
             "from auvplan.methods.result import Leg\n"
@@ -151,14 +156,16 @@ def test_an_nlp_command_does_not_import_scipy(tmp_path):
     (docs/performance.md, "The command's own start"): the NLP's path (the checks before
     the solve, the stiffness, the cold starts, the flight check of every level, the
     result file with its provenance) uses numpy alone, the DOP853 tableau a module of
-    auvplan's own (auvplan.numerics.dop853_tableau)."""
+    auvplan's own (auvplan.numerics.dop853_tableau).
+    """
     code = ("import sys, pathlib\n"
             "from auvplan.config.loader import load_mission\n"
             "from auvplan.methods.nlp.method import solve_nlp\n"
             "from auvplan.model.problem import Problem\n"
             "from auvplan.model.reach import energy_bound\n"
             "from auvplan.outputs.hdf5 import write_nlp\n"
-            f"m = load_mission(pathlib.Path({str(PACKAGE.parent / 'configs/paper_mission.yaml')!r}))\n"
+            f"m = load_mission(pathlib.Path({str(PACKAGE.parent / 'configs')!r}) "
+            "/ 'paper_mission.yaml')\n"
             "energy_bound(Problem.from_mission(m))\n"
             "r = solve_nlp(m)\n"
             "assert r.converged and r.levels[-1].flight_error > 0, r.status\n"
@@ -172,7 +179,8 @@ def test_an_nlp_command_does_not_import_scipy(tmp_path):
 def test_the_public_api_is_reexported_and_imported_on_first_use():
     """``auvplan/__init__.py`` names the public API; ``import auvplan`` imports none of
     its modules (the command line's start), and each name resolves to its module's
-    object."""
+    object.
+    """
     code = ("import sys, importlib, auvplan\n"
             "assert sorted(k for k in sys.modules if k.startswith('auvplan')) == ['auvplan']\n"
             "for name, module in auvplan._API.items():\n"

@@ -1,20 +1,21 @@
 """State limits (mission key ``state_bounds``, docs/methods.md "State limits"): a
 mission whose unconstrained optimum breaks a limit, solved with the limit by both
-methods; the path samples' exact derivatives; verify's dense check."""
+methods; the path samples' exact derivatives; verify's dense check.
+"""
 import json
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from auvplan.analysis.verify import STATE_TOLERANCE, verify
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission_text, with_overrides
-from auvplan.outputs.hdf5 import write_result
 from auvplan.methods.nlp.method import solve_nlp
-from auvplan.model.problem import Problem
 from auvplan.methods.stpp.method import auv_system, solve_stpp
 from auvplan.methods.stpp.shooting import PathSamples, Shooting
-from auvplan.analysis.verify import STATE_TOLERANCE, verify
+from auvplan.model.problem import Problem
+from auvplan.outputs.hdf5 import write_result
 
 #: The paper's mission; its time-optimal surge speed peaks above 0.4 m/s (measured
 #: 0.475 m/s at N = 200), so a limit of 0.4 m/s binds.
@@ -70,7 +71,8 @@ def test_stpp_obeys_the_limit_on_the_dense_reflight(pair):
 @pytest.mark.parametrize("ramp", [0.0, 0.4])
 def test_path_sample_jacobian_matches_finite_differences(ramp):
     """Dymos' check_partials: the path rows of the shooting Jacobian (dense output of
-    the sensitivities, on the arcs and on the ramps) against central differences."""
+    the sensitivities, on the arcs and on the ramps) against central differences.
+    """
     problem = Problem.from_mission(load_mission_text(MISSION))
     path = PathSamples(np.array([2, 4, U]), 5)
     sh = Shooting(auv_system(problem), problem.chi0, switches=2, ramp=ramp, rtol=1e-13,
@@ -96,7 +98,8 @@ def test_path_sample_jacobian_matches_finite_differences(ramp):
 
 def test_verify_fails_a_plan_that_breaks_the_limit(pair, tmp_path):
     """The unconstrained plan, re-read as a plan of the limited mission, breaks the
-    limit: verify says so and exits 3; the limited one passes."""
+    limit: verify says so and exits 3; the limited one passes.
+    """
     (_, free), (mission, limited) = pair
     import dataclasses
 

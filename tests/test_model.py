@@ -2,11 +2,11 @@
 import numpy as np
 import pyomo.environ as pe
 import pytest
+from conftest import CONFIGS
 from scipy.integrate import solve_ivp
 
 from auvplan.config.loader import builtin_vehicle, load_vehicle
 from auvplan.model.vehicle import VehicleModel, rotation, skew
-from conftest import CONFIGS
 
 VEHICLES = {
     "paper": builtin_vehicle("paper-auv"),
@@ -90,7 +90,8 @@ def test_coriolis_equals_fossen_matrix(name):
 def test_paper_coriolis_row_one():
     """Row 1 of C(nu) nu for the paper's vehicle (x_G = y_G = 0), written entry by entry:
     (m - Z_wdot) w q + [m (z_G p - v) + Y_vdot v] r (the coefficient of r named in the
-    paper's explicit matrix)."""
+    paper's explicit matrix).
+    """
     vehicle = VEHICLES["paper"]
     m, zg = vehicle.mass, vehicle.center_of_gravity[2]
     Yvd, Zwd = vehicle.added_mass[1], vehicle.added_mass[2]

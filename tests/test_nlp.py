@@ -10,6 +10,7 @@ import numpy as np
 import pyomo.environ as pe
 import pytest
 from click.testing import CliRunner
+from conftest import CONFIGS
 
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission, with_overrides
@@ -17,7 +18,6 @@ from auvplan.methods.nlp import transcription as tr
 from auvplan.methods.nlp.backends import IpoptExecutableBackend, get_backend
 from auvplan.methods.nlp.method import solve_nlp, straight_line
 from auvplan.model.problem import Problem
-from conftest import CONFIGS
 
 PAPER_T100 = 12.4552   # docs/model.md section 5
 SURVEY = CONFIGS / "survey_dive_turn.yaml"
@@ -121,7 +121,8 @@ def test_refinement_matches_direct_solve_in_fewer_iterations(survey):
 def test_smoothing_term_trades_little_time_for_a_smooth_control(survey):
     """docs/model.md section 5. Both are optima of one basin: the smoothed T lies above
     the plain one (which minimises T alone) by at most the term's saving,
-    rho (E(tau_plain) - E(tau_smooth)), and the smoothed control varies less."""
+    rho (E(tau_plain) - E(tau_smooth)), and the smoothed control varies less.
+    """
     mission, _, plain = survey
     problem = Problem.from_mission(mission)
     smooth = solve_nlp(mission, with_overrides(mission.nlp, refine=(50, 100)))
@@ -173,7 +174,8 @@ def test_switching_structure_of_paper_solution(paper100):
 
 def test_chattering_is_a_singular_arc_not_a_bang_arc():
     """A stretch that alternates between the bounds every interval (each piece shorter
-    than min_duration) is interior, between a true upper and a true lower arc."""
+    than min_duration) is interior, between a true upper and a true lower arc.
+    """
     from auvplan.model.structure import switching_structure
 
     N = 200                                 # h = 0.05 s, min_duration 1 % of T = 0.1 s
@@ -237,7 +239,8 @@ def test_not_converged_is_reported_and_marked(tmp_path):
 
 def test_cli_nlp_from_a_plan(tmp_path, monkeypatch):
     """``auvplan nlp --from plan.h5``: the plan (here STPP_2) is one of the starts, it is
-    sampled onto the grid close to feasible, and the file records the inputs."""
+    sampled onto the grid close to feasible, and the file records the inputs.
+    """
     monkeypatch.chdir(tmp_path)
     runner = CliRunner()
     assert runner.invoke(cli, ["nlp", str(SURVEY), "--nodes", "40", "-q", "-o",
@@ -268,7 +271,8 @@ def test_the_flown_line_nearly_meets_the_dynamics(config):
     Heun defects are a fraction of those of the line at rest (measured mean ratio 0.20
     to 0.55 on these missions: still water, a moving start, a current, waypoints, a
     thruster vehicle), it keeps the boundary states and waypoints, and its thrust is
-    within its bounds."""
+    within its bounds.
+    """
     from auvplan.methods.nlp.starts import default_starts, leg_times
 
     problem = Problem.from_mission(load_mission(CONFIGS / config))
@@ -294,7 +298,8 @@ def test_a_winner_on_the_cold_floor_is_solved_again_without_it(paper100, monkeyp
     the paper mission); with the floor raised above the optimum (1.3: 14.1 s against
     12.4552 s) the winner ends on it, and the starts are solved again without it: the
     answer of the solve whose floor (5.4 s) was never in its way, to the polish's
-    tolerance, and said so."""
+    tolerance, and said so.
+    """
     import auvplan.methods.nlp.cold as method
 
     mission, reference = paper100
@@ -310,7 +315,8 @@ def test_a_winner_on_the_cold_floor_is_solved_again_without_it(paper100, monkeyp
 def test_one_level_is_polished_to_tol(paper100):
     """The cold starts stop at Ipopt's tol 1e-4 (COLD_TOL); a grid of one level is
     then polished to tol: its iterations are counted on top of the starts', and its
-    status is the polish's."""
+    status is the polish's.
+    """
     _, result = paper100
     level = result.levels[0]
     assert level.iterations_total > sum(s.iterations for s in level.starts)
@@ -326,13 +332,15 @@ def test_nlp_starts_names_the_cold_starts(paper100):
     section 5) to 1e-5 (polished on this grid, the line and ``tilt+-+`` end at
     12.455241 s, ``tilt+++`` at 12.455228 s: two optima 1.0e-6 apart along the
     singular arcs); a problem without the 12 states of a vehicle, which has the line
-    only, keeps it."""
+    only, keeps it.
+    """
+    from test_pmp_robust import DoubleIntegrator
+
+    from auvplan.config.settings import COLD_STARTS, NlpSettings
     from auvplan.methods.base import quiet
     from auvplan.methods.nlp.cold import ColdContext, candidates
-    from auvplan.model.problem import Problem
     from auvplan.methods.nlp.starts import TILT_SIGNS
-    from auvplan.config.settings import COLD_STARTS, NlpSettings
-    from test_pmp_robust import DoubleIntegrator
+    from auvplan.model.problem import Problem
 
     assert COLD_STARTS == ("line", *TILT_SIGNS)
     mission, reference = paper100

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import CONFIGS
 
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission, with_overrides
-from auvplan.outputs.hdf5 import read_result, write_result
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.stpp.method import solve_stpp
-from conftest import CONFIGS
+from auvplan.outputs.hdf5 import read_result, write_result
 
 SURVEY = CONFIGS / "survey_dive_turn.yaml"
 PROVENANCE = ("auvplan_version", "python_version", "numpy_version", "scipy_version",
@@ -107,7 +107,8 @@ def test_verify_good_and_tampered(results, tmp_path):
 def test_plot_draws_the_stored_trajectories(results, tmp_path):
     """Each state panel holds each result's stored trajectory, each control panel its
     control (NLP intervals as steps) between dashed bounds; the file is a picture; and
-    pyplot is not touched (the caller's backend and figures are its own)."""
+    pyplot is not touched (the caller's backend and figures are its own).
+    """
     import matplotlib
     import matplotlib.image
     import matplotlib.pyplot as plt
@@ -143,7 +144,8 @@ def test_plot_draws_the_stored_trajectories(results, tmp_path):
 
 def test_results_open_in_xarray_with_named_dimensions(results, tmp_path):
     """Issue: xarray.open_dataset(..., group="trajectory", engine="h5netcdf") failed
-    with "mixing of labeled and unlabeled dimensions"; now every axis is labelled."""
+    with "mixing of labeled and unlabeled dimensions"; now every axis is labelled.
+    """
     xr = pytest.importorskip("xarray")
     pytest.importorskip("h5netcdf")
     from auvplan.config.loader import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS
@@ -197,7 +199,8 @@ write_result(sys.argv[2], res)
 def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path, at):
     """A writer killed (SIGKILL, nothing runs after it) inside a write, at its first and
     later datasets: the target is still the complete earlier file, the one temporary
-    left is the killed writer's, and the next write removes it."""
+    left is the killed writer's, and the next write removes it.
+    """
     from conftest import pickled_large_copy
 
     pkl = tmp_path / "r.pkl"
@@ -222,7 +225,8 @@ def test_killed_writer_never_leaves_a_corrupt_file(results, tmp_path, at):
 def test_signal_during_solve_leaves_nothing(tmp_path, sig, ready):
     """The signal is sent when the progress line ``ready`` appears: the solve of that
     stage is then under way (N = 1000 cold starts, N = 3000 warm level: each several
-    seconds of Ipopt iterations), whatever this machine's speed."""
+    seconds of Ipopt iterations), whatever this machine's speed.
+    """
     proc = subprocess.Popen([sys.executable, "-m", "auvplan", "nlp", "--refine",
                              "1000,3000", "-o", "r.h5"], cwd=tmp_path,
                             stderr=subprocess.PIPE, text=True)
@@ -289,7 +293,10 @@ def test_sweep_serial_and_parallel_are_identical(sweeps):
     rows_a = [json.loads(l) for l in serial.stdout.splitlines()]
     rows_b = [json.loads(l) for l in parallel.stdout.splitlines()]
     assert len(rows_a) == 6
-    key = lambda r: (r["mission"], str(r["p"]), r["final_time"], r["status"])
+
+    def key(r):
+        return r["mission"], str(r["p"]), r["final_time"], r["status"]
+
     assert [key(r) for r in rows_a] == [key(r) for r in rows_b]
     a, b = _arcs(tmp / "a"), _arcs(tmp / "b")
     assert a.keys() == b.keys() and len(a) == 4
@@ -327,7 +334,8 @@ def test_sweep_resume_solves_only_what_is_missing(sweeps):
 def test_a_resumed_sweep_gives_the_one_mission_left_its_own_workers(sweeps, monkeypatch):
     """``sweep --jobs 2 --resume`` with one mission complete: that one takes no process,
     and the other is solved in this process with its own workers for the starts
-    (inner_jobs None), not as one process of a pool; the rows are the serial sweep's."""
+    (inner_jobs None), not as one process of a pool; the rows are the serial sweep's.
+    """
     from auvplan.batch import sweep as sw
     from auvplan.config.loader import load_mission
 
@@ -345,7 +353,10 @@ def test_a_resumed_sweep_gives_the_one_mission_left_its_own_workers(sweeps, monk
                         resume=True)
     assert calls == [("m-survey", None), ("m-paper", None)]
     assert [r["message"] for r in rows].count("reused") == 5
-    key = lambda r: (r["mission"], str(r["p"]), r["final_time"], r["status"])
+
+    def key(r):
+        return r["mission"], str(r["p"]), r["final_time"], r["status"]
+
     assert [key(r) for r in rows] == [key(json.loads(l)) for l in serial.stdout.splitlines()]
 
 
@@ -381,6 +392,9 @@ def test_sweep_on_a_local_dask_cluster(sweeps):
                                        str(tmp / "d"), "--scheduler",
                                        cluster.scheduler_address, "--json", "-q"])
     assert res.exit_code == 0, res.stderr
-    key = lambda r: (r["mission"], str(r["p"]), r["final_time"], r["status"])
+
+    def key(r):
+        return r["mission"], str(r["p"]), r["final_time"], r["status"]
+
     assert [key(json.loads(l)) for l in res.stdout.splitlines()] == \
         [key(json.loads(l)) for l in serial.stdout.splitlines()]

@@ -1,6 +1,7 @@
 """The one process pool (auvplan/numerics/parallel.py): its workers die with their parent, however
 the parent dies; a batch scheduler's `kill -9` leaves no process behind, nor does it
-in the middle of a kernel's compilation (auvplan/numerics/kernels.py)."""
+in the middle of a kernel's compilation (auvplan/numerics/kernels.py).
+"""
 import os
 import subprocess
 import sys
@@ -8,7 +9,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import CONFIGS
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(),
@@ -36,7 +36,8 @@ def _children(pid: int) -> list:
 
 def _running(pids) -> list:
     """The processes of ``pids`` still running (a zombie has ended: it only waits to be
-    reaped by whoever adopted it)."""
+    reaped by whoever adopted it).
+    """
     return [p for p in pids if (st := _stat(p)) is not None and st[0] not in "ZX"]
 
 
@@ -55,7 +56,8 @@ def _wait_for(condition, what: str, polls: int = 2000):
 
 def test_sigkill_of_the_parent_leaves_no_worker(tmp_path):
     """`kill -9` of `auvplan nlp` while its forked cold starts run: every worker is gone
-    soon after (the kernel kills them with the parent, PR_SET_PDEATHSIG)."""
+    soon after (the kernel kills them with the parent, PR_SET_PDEATHSIG).
+    """
     data = yaml.safe_load((CONFIGS / "paper_mission.yaml").read_text())
     data["vehicle"] = str(CONFIGS / data["vehicle"])
     data["nlp"] = {"nodes": 200, "jobs": 2}   # two workers even on a one-core machine
@@ -76,7 +78,8 @@ def test_sigkill_of_the_parent_leaves_no_worker(tmp_path):
 
 def test_a_worker_dies_with_its_parent_in_the_library():
     """The same through the library: a parent process that forks a ForkedPool and is
-    then SIGKILLed leaves no worker (the pool's workers block in their task)."""
+    then SIGKILLed leaves no worker (the pool's workers block in their task).
+    """
     code = ("import os, sys, threading\n"
             "from auvplan.numerics.parallel import ForkedPool\n"
             "def task(i):\n"
@@ -110,7 +113,8 @@ wait
 def test_a_compiler_dies_with_its_parent(tmp_path):
     """`kill -9` of a process while it compiles a kernel (auvplan/numerics/kernels.py,
     ``_compile``): the compiler and its child end soon after, and neither the partial
-    library in the cache nor the generated source is left."""
+    library in the cache nor the generated source is left.
+    """
     cc = tmp_path / "fake-cc"
     cc.write_text(FAKE_CC)
     cc.chmod(0o755)
@@ -155,7 +159,8 @@ def _compilers_in(folder) -> list:
 def test_a_real_compiler_killed_with_its_parent_leaves_no_file(tmp_path):
     """`kill -9` of a process while the system's C compiler compiles a kernel: the
     compiler's passes end, and neither the partial library, the generated source nor
-    the compiler's own temporary files (its assembly, its objects) are left."""
+    the compiler's own temporary files (its assembly, its objects) are left.
+    """
     from auvplan.numerics import kernels
 
     if kernels._compiler() is None:

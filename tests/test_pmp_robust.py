@@ -1,15 +1,16 @@
 """Pontryagin check of NLP and STPP solutions (flying plans on uncertain vehicles:
-tests/test_flying.py)."""
+tests/test_flying.py).
+"""
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from auvplan.analysis import pmp
 from auvplan.cli import cli
 from auvplan.config.loader import NlpSettings, load_mission, with_overrides
-from auvplan.outputs.hdf5 import read_result, write_result
 from auvplan.methods.nlp.method import NlpMethod, solve_nlp
 from auvplan.model.problem import Problem
-from auvplan.analysis import pmp
+from auvplan.outputs.hdf5 import read_result, write_result
 from auvplan.outputs.plots import plot_pmp
 
 
@@ -28,7 +29,8 @@ class DoubleIntegrator:
 
 def test_double_integrator_costate_and_switching_function():
     """From (x0, 0) to rest: u = -1 then +1, switch at t_s = sqrt(x0); the normalised
-    costate (H = 1) is lambda_x = -1/t_s, lambda_v(t) = -1 + t/t_s = phi(t)."""
+    costate (H = 1) is lambda_x = -1/t_s, lambda_v(t) = -1 + t/t_s = phi(t).
+    """
     x0 = 1.0
     model = DoubleIntegrator()
     problem = Problem(model=model, chi0=np.array([x0, 0.0]), chiT=np.zeros(2),
@@ -59,7 +61,8 @@ def paper_chain():
 
 def test_costate_estimate_converges_with_the_grid(paper_chain):
     """lambda at N = 100, 200 against N = 400, on a common time axis: the error
-    shrinks as N grows (no N-dependent scaling of the multipliers)."""
+    shrinks as N grows (no N-dependent scaling of the multipliers).
+    """
     lc = paper_chain.level_costates
 
     def on(t_common, N):
@@ -79,7 +82,8 @@ def test_paper_mission_is_a_pontryagin_extremal(paper_chain, tmp_path):
     at least 99 % of the decisive intervals (the paper's solution is bang-bang but
     for singular arcs); H is constant to 2 % (measured relative spread 9.4e-3 at
     N = 400 and 8.3e-4 at N = 4000: it shrinks with the discretisation error); tau_N
-    has a singular arc (the paper)."""
+    has a singular arc (the paper).
+    """
     report = pmp.check(paper_chain)
     assert min(report.consistency.values()) >= 0.99
     assert report.hamiltonian_mean == pytest.approx(1.0, abs=0.01)
@@ -88,7 +92,9 @@ def test_paper_mission_is_a_pontryagin_extremal(paper_chain, tmp_path):
     path = write_result(tmp_path / "n.h5", paper_chain)
     res = CliRunner().invoke(cli, ["check", str(path), "--json"])
     assert res.exit_code == 0, res.stderr
-    import h5py, json
+    import json
+
+    import h5py
     assert json.loads(res.stdout)["consistency"]["X"] >= 0.99
     with h5py.File(path) as fh:
         assert fh["pmp/switching_function"].shape == (400, 6)

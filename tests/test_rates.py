@@ -1,18 +1,19 @@
 """Rate-limited thrusters (vehicle key rate_limit; docs/methods.md, "Thruster rate
 limits"): the NLP bounds every step of the command, STPP ramps at least the change over
-the rate, both from the mission's initial thrust."""
+the rate, both from the mission's initial thrust.
+"""
 import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
 
+from auvplan.analysis.verify import verify
 from auvplan.cli import cli
 from auvplan.config.loader import PAPER_VEHICLE, load_mission_text, with_overrides
 from auvplan.methods.nlp.method import solve_nlp
-from auvplan.model.problem import Problem
 from auvplan.methods.stpp.method import auv_system, solve_stpp
 from auvplan.methods.stpp.shooting import PathSamples, Shooting
-from auvplan.analysis.verify import verify
+from auvplan.model.problem import Problem
 
 RATE = [10.0, 10.0, 20.0, 5.0, 5.0, 5.0]   # N/s and N m/s
 #: N = 100, from the two cold starts that converge with and without the rate limit
@@ -40,7 +41,8 @@ def nlps():
 def test_the_nlp_control_obeys_the_rate_on_every_interval(nlps):
     """|tau_k - tau_k-1| <= r h on every interval, the first from the initial thrust
     (zeros), to Ipopt's constraint tolerance; the casadi (NL file) backend, which reads
-    the whole Pyomo model, solves the same problem to the same T; limits cost time."""
+    the whole Pyomo model, solves the same problem to the same T; limits cost time.
+    """
     free, limited, nl = nlps
     assert free.converged and limited.converged and nl.converged
     h = limited.final_time / limited.nodes
@@ -54,7 +56,8 @@ def test_the_nlp_control_obeys_the_rate_on_every_interval(nlps):
 def test_stpp_ramps_at_the_rate_and_re_flies(nlps):
     """STPP_2 from the limited NLP: every ramp (from the initial thrust, and at each
     junction) lasts at least the largest change over its rate; the plan flown through
-    those ramps meets the target to 1e-9; the NLP bounds it."""
+    those ramps meets the target to 1e-9; the NLP bounds it.
+    """
     mission = _mission()
     plan = solve_stpp(mission, with_overrides(mission.stpp, switches=2), nlp=nlps[1])
     assert plan.converged and plan.terminal_error < 1e-9
@@ -69,7 +72,8 @@ def test_stpp_ramps_at_the_rate_and_re_flies(nlps):
 def test_the_shooting_jacobian_with_ramp_unknowns_is_exact():
     """check_partials: the Jacobian of the final state and of the path samples with
     respect to the durations, thrusts and ramp durations against central differences
-    (relative error of the largest entries below 1e-5)."""
+    (relative error of the largest entries below 1e-5).
+    """
     problem = Problem.from_mission(_mission())
     sh = Shooting(auv_system(problem), problem.chi0, 2, rtol=1e-12, atol=1e-13,
                   path=PathSamples(np.array([2, 4]), 3), initial=problem.initial_thrust)

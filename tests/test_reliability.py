@@ -1,5 +1,6 @@
 """Reliability: malformed input, impossible missions, forced failures, interruptions,
-fuzzing. Nothing is lost, nothing unconverged is passed off as a solution."""
+fuzzing. Nothing is lost, nothing unconverged is passed off as a solution.
+"""
 import json
 import math
 import os
@@ -14,12 +15,13 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
-from hypothesis import HealthCheck, given, settings, strategies as st
+from conftest import CONFIGS
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from auvplan.cli import cli
-from auvplan.config.loader import load_mission, load_mission_text
 from auvplan.config.errors import ConfigError
-from conftest import CONFIGS
+from auvplan.config.loader import load_mission, load_mission_text
 
 DATA = Path(__file__).parent / "data"
 BAD = DATA / "bad"
@@ -37,7 +39,8 @@ def test_corpus_is_large_enough():
 @pytest.fixture
 def no_solve(monkeypatch):
     """Bad input must be refused before any solve: a solve that starts fails the test
-    (instead of a wall-clock limit on the command)."""
+    (instead of a wall-clock limit on the command).
+    """
     from auvplan.methods.nlp.method import NlpMethod
     from auvplan.methods.stpp import method as stpp_method
 
@@ -179,9 +182,9 @@ def test_forced_failures_are_never_results(tmp_path, monkeypatch):
 
 def test_stpp_start_outside_the_domain_is_an_answer_not_a_crash():
     from auvplan.config.loader import StppSettings
-    from auvplan.model.problem import Problem
     from auvplan.methods.stpp.method import StartTask, auv_system, solve_start
     from auvplan.methods.stpp.warmstart import StppStart
+    from auvplan.model.problem import Problem
 
     problem = Problem.from_mission(load_mission())
     rec = solve_start(StartTask(auv_system(problem), problem, 0, StppSettings(max_iter=20),
@@ -223,11 +226,13 @@ def test_signals_during_the_write_leave_no_partial_or_temporary_file(tmp_path, m
     """The signal is raised inside the write, at its first, a middle and its last
     dataset (the writer sends it to itself from h5py's create_dataset, so where it
     lands does not depend on timing): the writer exits 128 + signal, no temporary is
-    left, and the target is either absent or the complete earlier file."""
-    from auvplan.config.loader import with_overrides
-    from auvplan.outputs.hdf5 import read_result
-    from auvplan.methods.nlp.method import solve_nlp
+    left, and the target is either absent or the complete earlier file.
+    """
     from conftest import pickled_large_copy
+
+    from auvplan.config.loader import with_overrides
+    from auvplan.methods.nlp.method import solve_nlp
+    from auvplan.outputs.hdf5 import read_result
 
     mission = load_mission()
     pkl = tmp_path / "r.pkl"

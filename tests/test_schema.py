@@ -1,18 +1,19 @@
 """The JSON Schemas of vehicle and mission files (auvplan/config/schema.py): every shipped
 config validates, the committed schema files are what `auvplan schema` prints, the key
-lists agree with the validator's, and bad files are rejected by both."""
+lists agree with the validator's, and bad files are rejected by both.
+"""
 import json
 from pathlib import Path
 
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import CONFIGS
 
-from auvplan.config import loader as c
 from auvplan.cli import cli
+from auvplan.config import loader as c
 from auvplan.config.errors import ConfigError
 from auvplan.config.schema import mission_schema, schema_text, vehicle_schema
-from conftest import CONFIGS
 
 jsonschema = pytest.importorskip("jsonschema")
 
@@ -49,7 +50,8 @@ def test_committed_schema_files_are_what_the_command_prints(kind):
 
 def test_schema_keys_are_the_declarations():
     """The schemas are generated from auvplan.config.settings: every declared key is there,
-    with the declared range (nlp.nodes: 2..100000, declared once)."""
+    with the declared range (nlp.nodes: 2..100000, declared once).
+    """
     from auvplan.config import settings
 
     assert set(vehicle_schema()["properties"]) == set(settings.VehicleFile.model_fields)
@@ -63,7 +65,8 @@ def test_schema_keys_are_the_declarations():
 
 def test_reference_page_is_generated():
     """docs/configuration.md is what `auvplan schema reference` prints, and names every
-    key of every section."""
+    key of every section.
+    """
     from auvplan.config import settings
 
     res = CliRunner().invoke(cli, ["schema", "reference"])

@@ -9,13 +9,11 @@ from click.testing import CliRunner
 
 from auvplan.cli import cli
 from auvplan.config.loader import StppSettings, load_mission, with_overrides
-from auvplan.model.problem import Problem
-from auvplan.methods.stpp.method import (StartTask, auv_system, solve_start, solve_stpp,
-                                         split_name)
-from auvplan.methods.stpp.warmstart import StppStart
-from auvplan.methods.stpp.shooting import (SENSITIVITY_ATOL_FACTOR, ArcSystem, InvalidPoint,
-                                   Shooting)
 from auvplan.methods.stpp import warmstart as ws
+from auvplan.methods.stpp.method import StartTask, auv_system, solve_start, solve_stpp, split_name
+from auvplan.methods.stpp.shooting import SENSITIVITY_ATOL_FACTOR, ArcSystem, InvalidPoint, Shooting
+from auvplan.methods.stpp.warmstart import StppStart
+from auvplan.model.problem import Problem
 
 #: docs/model.md section 5: the paper's N = 4000 optimum, the best known value of the
 #: continuous problem (STPP integrates the continuous dynamics).
@@ -60,7 +58,8 @@ def test_the_leading_arc_without_phi_is_as_accurate_as_the_full_variational_arc(
     to an rtol 1e-13 reference as those of the full variational equations (x, Phi,
     Psi) in tolerance units (at most 8 x their error plus rtol |y|; measured 0.06 to
     0.8 x here, up to 5.3 x on Psi of other arcs), in as many steps within 15 %
-    (measured: 0 to 8 % more), and its duration column is f at the arc's end."""
+    (measured: 0 to 8 % more), and its duration column is f at the arc's end.
+    """
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
     atol = rtol / 10
@@ -89,7 +88,8 @@ def test_the_leading_arc_without_phi_is_as_accurate_as_the_full_variational_arc(
 
 def test_minimum_time_double_integrator():
     """x'' = u, |u| <= 1, from (x0, 0) to rest at 0: bang-bang, one switch at the
-    midpoint, t* = 2 sqrt(x0)."""
+    midpoint, t* = 2 sqrt(x0).
+    """
     x0 = 2.25
     settings = StppSettings(tol=1e-10)
     problem = Problem(model=None, chi0=np.array([x0, 0.0]), chiT=np.zeros(2),
@@ -124,7 +124,8 @@ def test_compiled_dop853_is_scipys_dop853(kind, monkeypatch):
     of an rtol 1e-13 reference (the error of each at most twice the other's, plus
     rtol |y|), the same steps within one (the step-size controller amplifies rounding
     differences of the error estimate), the dense samples and every
-    recorded step's interpolant as close to the reference as SciPy's."""
+    recorded step's interpolant as close to the reference as SciPy's.
+    """
     from scipy.integrate import solve_ivp
 
     from auvplan.numerics import dop853, kernels
@@ -174,8 +175,9 @@ def test_chained_pieces_are_the_pieces_one_after_another():
     """kernels chain (the exact Hessian's adjoint: pieces with their own parameters,
     jumps between them, samples in each, in one C call) against the same pieces
     integrated one call after another: equal to the bit (the same stepper, the same
-    inputs)."""
-    from auvplan.numerics import dop853, kernels
+    inputs).
+    """
+    from auvplan.numerics import dop853
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -196,7 +198,8 @@ def test_chained_pieces_are_the_pieces_one_after_another():
 
 def test_compiled_dop853_stops_where_scipy_stops():
     """Leaving the domain (|theta| >= pi/2 - 0.01, full pitch moment for 30 s) stops
-    both steppers with the same reason."""
+    both steppers with the same reason.
+    """
     from auvplan.numerics import dop853, kernels
 
     problem = Problem.from_mission(load_mission())
@@ -229,7 +232,8 @@ def test_segmentation_recovers_a_piecewise_constant_control():
 def test_segmentation_is_the_best_of_every_choice_of_cuts(pieces):
     """The dynamic programme against enumeration: on a random grid and control, no set
     of cuts has a smaller cost (time-weighted squared error of the bound-scaled
-    control), and its cost is the one reported."""
+    control), and its cost is the one reported.
+    """
     import itertools
 
     rng = np.random.default_rng(3)
@@ -261,7 +265,8 @@ def test_segmentation_is_the_best_of_every_choice_of_cuts(pieces):
 def test_long_grids_are_averaged_into_blocks_exactly_as_numpy_averages():
     """A grid above MAX_DP_INTERVALS is averaged down before the DP; each block is the
     time-weighted mean np.average gives, to the last bit (the starts do not depend on
-    how the averaging is coded)."""
+    how the averaging is coded).
+    """
     rng = np.random.default_rng(5)
     n = 3 * ws.MAX_DP_INTERVALS + 7
     t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.01, 0.02, n))])
@@ -280,7 +285,8 @@ def test_the_continuation_splits_every_arc_of_the_previous_plan():
     better two constants represent the NLP control on the arc than one (rank 0 is the
     single from-p-1 start of before), each at the NLP's own switch inside it; the
     total duration and the other arcs are kept, and the leg version has no rank past
-    the last arc."""
+    the last arc.
+    """
     t = np.linspace(0, 10, 101)
     tau = np.zeros((100, 6))
     tau[:40, 0] = 20                                # arc 0: constant
@@ -317,7 +323,8 @@ def test_a_split_of_the_mirror_twin_moves_towards_the_mirrored_nlp():
     whose Y and N are the NLP's with the other sign (the mirror twin a symmetric
     mission has) is split towards the NLP's control reflected in those components, not
     towards a mix of the twins; a plan that is not a twin sees the NLP as it is, and
-    Z, whose bounds are not centred on 0, is reflected about their middle if at all."""
+    Z, whose bounds are not centred on 0, is reflected about their middle if at all.
+    """
     t = np.linspace(0, 10, 101)
     lo, hi = -20 * np.ones(6), 20 * np.ones(6)
     lo[2], hi[2] = 0.0, 50.0
@@ -352,9 +359,9 @@ def test_a_split_of_the_mirror_twin_moves_towards_the_mirrored_nlp():
 def test_of_starts_at_the_same_optimum_the_best_converged_wins():
     """docs/methods.md, "STPP_p": the smallest objective wins; within TIE of it (the
     same optimum) an ``optimal`` start before an ``acceptable`` one, then the smallest
-    constraint violation; a start better by more than TIE wins whatever its status."""
+    constraint violation; a start better by more than TIE wins whatever its status.
+    """
     from auvplan.methods.stpp.method import TIE, best_converged
-
     from auvplan.methods.stpp.start import StartRecord
 
     def rec(name, objective, status, violation):
@@ -410,7 +417,8 @@ def test_search_then_polish_meets_the_terminal_state_as_one_phase_does(paper_swe
     """docs/methods.md, "Search and polish": a start searched with its arcs integrated
     to rtol 1e-6 and polished at the default rtol 1e-11 ends where the one-phase solve
     ends: T to 1e-8 relative, the plan re-flown at rtol 1e-13 within 1e-8 of chi_T
-    (a one-phase solve at rtol 1e-6, the search's tolerance, misses it by more)."""
+    (a one-phase solve at rtol 1e-6, the search's tolerance, misses it by more).
+    """
     _, res = paper_sweep
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -447,7 +455,8 @@ def test_series_shares_the_workers_and_gives_what_one_solve_after_another_gives(
     """solve_series over p = 1..3 on two workers (the starts of every p queued
     together) against solve_stpp called for each p with the previous result (the
     fixture): the same starts, iterations and plans, to the bit. Given the results of
-    p = 1, 2 as known, only p = 3 is solved, from the known p = 2."""
+    p = 1, 2 as known, only p = 3 is solved, from the known p = 2.
+    """
     from auvplan.methods.stpp.method import solve_series
 
     mission, nlp = paper_nlp100
@@ -532,8 +541,9 @@ def test_compiled_kernel_equals_casadi_evaluation(monkeypatch):
     """The C kernel (when a compiler exists) and the CasADi call give the same numbers,
     to rounding: a compiler may fuse multiply-adds (FMA) and so round differently from
     CasADi's virtual machine, by a few units in the last place (tolerance: 1e-13 of the
-    largest entry). The fallback is CasADi's own call: equal to the bit."""
-    from auvplan.numerics import dop853, kernels
+    largest entry). The fallback is CasADi's own call: equal to the bit.
+    """
+    from auvplan.numerics import kernels
 
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
@@ -556,8 +566,9 @@ def test_long_kernels_are_compiled_at_O1(monkeypatch, tmp_path):
     """A generated source longer than kernels.LARGE_SOURCE is compiled with -O1 (GCC's
     register allocation on CasADi's one straight-line function takes minutes at -O2,
     for no speed: docs/performance.md, "Compiled kernels"), a shorter one with -O2; the
-    -O1 kernel gives the CasADi call's numbers (1e-13 of the largest entry)."""
-    from auvplan.numerics import dop853, kernels
+    -O1 kernel gives the CasADi call's numbers (1e-13 of the largest entry).
+    """
+    from auvplan.numerics import kernels
 
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
@@ -606,7 +617,8 @@ def test_forked_map_keeps_the_order_and_runs_in_workers():
 def test_the_dop853_tableau_is_scipys():
     """auvplan.numerics.dop853_tableau holds SciPy's DOP853 coefficients (the method
     SciPy's DOP853 steps) to the last bit, so that the C stepper and SciPy's stepper
-    integrate with the same method."""
+    integrate with the same method.
+    """
     from scipy.integrate._ivp import dop853_coefficients as scipy_tableau
 
     from auvplan.numerics import dop853_tableau as ours

@@ -1,22 +1,32 @@
 """STPP_p that does not depend on luck (docs/methods.md, "STPP_p"): `auvplan stpp -p P`
 is the sweep's continuation, a wandering start is stopped as dominated with its reason,
 and the exact Hessian of the Lagrangian (the `hessian: exact` option) is checked
-against central differences of the exact Jacobian (Dymos' check_partials)."""
+against central differences of the exact Jacobian (Dymos' check_partials).
+"""
 import dataclasses
 
 import numpy as np
 import pytest
+from conftest import CONFIGS
 
 from auvplan.config.loader import load_mission, with_overrides
-from auvplan.model.problem import Problem
 from auvplan.methods.stpp import warmstart as ws
-from auvplan.methods.stpp.method import (DOMINATED_FACTOR, POLISH_MAX_ITER, STALL_WINDOW,
-                                         StartTask, _StppExactProblem, auv_system,
-                                         path_samples, search_stalled, solve_series,
-                                         solve_start, solve_stpp)
-from auvplan.methods.stpp.warmstart import StppStart
+from auvplan.methods.stpp.method import (
+    DOMINATED_FACTOR,
+    POLISH_MAX_ITER,
+    STALL_WINDOW,
+    StartTask,
+    _StppExactProblem,
+    auv_system,
+    path_samples,
+    search_stalled,
+    solve_series,
+    solve_start,
+    solve_stpp,
+)
 from auvplan.methods.stpp.shooting import Shooting
-from conftest import CONFIGS
+from auvplan.methods.stpp.warmstart import StppStart
+from auvplan.model.problem import Problem
 
 
 def _outcome(r):
@@ -25,7 +35,8 @@ def _outcome(r):
 
 def test_stpp_p_is_the_sweeps_continuation(paper_nlp100):
     """solve_stpp for p = 3 without a previous plan solves 1, 2, 3 as the sweep does:
-    the same plan, from the same starts (from-p-1 among them), to the bit."""
+    the same plan, from the same starts (from-p-1 among them), to the bit.
+    """
     mission, nlp = paper_nlp100
     settings = with_overrides(mission.stpp, starts=3)
     sweep = list(solve_series(mission, [1, 2, 3], settings, nlp=nlp))
@@ -37,7 +48,8 @@ def test_stpp_p_is_the_sweeps_continuation(paper_nlp100):
 
 def _stpp2_from_the_nlp(paper_nlp100):
     """(mission, problem, a function of the settings and the dominated bound solving
-    the paper mission's STPP_2 from the NLP structure)."""
+    the paper mission's STPP_2 from the NLP structure).
+    """
     mission, nlp = paper_nlp100
     problem = Problem.from_mission(mission)
     d, t = ws.segment(nlp.time, nlp.control, problem.tau_min, problem.tau_max, 3)[:2]
@@ -66,7 +78,8 @@ def test_a_start_at_the_quasi_newton_cap_is_continued_with_the_exact_hessian(pap
     """A start whose limited-memory iterations reach max_iter goes on from its point with
     the exact Hessian (docs/methods.md, "Continuation, dominated starts and the
     Hessian"): with a cap of 8 the paper mission's STPP_2 still ends optimal, at the T
-    of the uncapped solve (tol 1e-9), and its record says it was continued."""
+    of the uncapped solve (tol 1e-9), and its record says it was continued.
+    """
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = common(mission.stpp)
     assert free.status == "optimal" and free.iterations > 8 and free.reason == ""
@@ -87,7 +100,8 @@ def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nl
     start's STPP_6, a split start, after 82 quasi-Newton iterations) goes on from its
     last iterate with the exact Hessian, as one at the cap does, and its record says
     so: here the search's first 5 iterations, reported as that failure, then Newton's
-    steps to the uncapped solve's T."""
+    steps to the uncapped solve's T.
+    """
     import auvplan.methods.stpp.start as method
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
@@ -124,7 +138,8 @@ def test_a_search_is_stalled_when_feasible_and_no_longer_converging():
     iteration 8 on (as the 180-degree turn's STPP_5 did from its 12th on the suite)
     stalls STALL_WINDOW feasible iterations into the plateau; one that keeps leaving
     the feasible set (inf_pr 1e-2 every 7th iteration) does not; nor does a search
-    before its first window is full."""
+    before its first window is full.
+    """
     W = STALL_WINDOW
     assert _first_stall([(1e-7, 0.8 ** k) for k in range(100)]) is None
     flat = [(1e-1 * 0.5 ** k, 0.5 ** k) for k in range(8)] + [(1e-6, 5e-3)] * 60
@@ -144,7 +159,8 @@ def test_a_stalled_search_is_continued_with_the_exact_hessian(paper_nlp100, monk
     """A search that :func:`search_stalled` stops goes on from its iterate with Newton's
     steps, as one at the cap does, and its record names the stall: here a rule that
     stops the paper mission's STPP_2 at iteration 4, then the exact Hessian to the
-    uninterrupted solve's T (tol 1e-8)."""
+    uninterrupted solve's T (tol 1e-8).
+    """
     import auvplan.methods.stpp.program as program
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
@@ -165,7 +181,8 @@ def test_an_acceptable_start_is_continued_with_the_exact_hessian(paper_nlp100):
     level goes on with the exact Hessian (docs/methods.md, "Continuation, dominated
     starts and the Hessian"): with tol 1e-13, below what arcs integrated to rtol 1e-11
     allow, Newton's steps stop at the acceptable level too, and the record says so;
-    the plan is the default solve's."""
+    the plan is the default solve's.
+    """
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     free = common(mission.stpp)
     one = with_overrides(mission.stpp, search_rtol=mission.stpp.rtol)
@@ -185,7 +202,8 @@ def test_after_a_failed_newton_polish_an_acceptable_point_is_kept(paper_nlp100,
     from next to it; at rtol 1e-10 on the suite such continuations ran to the cap), and
     the record says why. Here tol 1e-13, below what the arcs allow, and the polish cut
     to one Newton iteration: the calls are search, Newton's polish, quasi-Newton polish,
-    and the plan is the default solve's (tol 1e-8)."""
+    and the plan is the default solve's (tol 1e-8).
+    """
     import auvplan.methods.stpp.start as method
 
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
@@ -216,7 +234,8 @@ def test_the_polish_takes_newton_steps_from_the_search(paper_nlp100):
     default 1e-11; at 1e-10 the arcs' error is about tol 1e-9 itself, and the polish
     ends optimal or at the acceptable level, saying so, as rounding decides); and with
     tol 1e-13, which arcs integrated to 1e-11 do not allow, the record says the exact
-    Hessian stopped at Ipopt's acceptable level."""
+    Hessian stopped at Ipopt's acceptable level.
+    """
     mission, problem, common = _stpp2_from_the_nlp(paper_nlp100)
     st = mission.stpp
     out = {}
@@ -243,7 +262,8 @@ def test_exact_hessian_matches_central_differences_of_the_jacobian(mission_file,
     """d2 (w . g) / dz2 of the final state, the path samples of the state limits and a
     waypoint's rows (a `within` row's curvature included), against central differences
     of the exact Jacobian J^T w (step 1e-3 of each variable's size: the Jacobian's own
-    integration error, 1e-9 on the sensitivities, bounds the differences' accuracy)."""
+    integration error, 1e-9 on the sensitivities, bounds the differences' accuracy).
+    """
     mission = load_mission(CONFIGS / mission_file)
     problem = Problem.from_mission(mission)
     legs = problem.legs

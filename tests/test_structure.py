@@ -1,8 +1,10 @@
-"""Kernels compiled once per model structure (docs/model.md section 2c; auvplan/numerics/kernels.py):
+"""Kernels compiled once per model structure (docs/model.md section 2c;
+auvplan/numerics/kernels.py):
 the vehicle's numbers and the current are parameters of the generated code, the
 library cache is keyed by the structure alone and cannot hurt (a truncated or foreign
 library is rebuilt, two processes compiling at once leave one good library, a cache
-that cannot be written is said once and planned without)."""
+that cannot be written is said once and planned without).
+"""
 import dataclasses
 import os
 import subprocess
@@ -11,17 +13,18 @@ import sys
 import numpy as np
 import pytest
 import yaml
-
-from auvplan.numerics import kernels
-from auvplan.config.loader import load_mission, load_vehicle
-from auvplan.model.vehicle import VehicleModel
-from auvplan.model.problem import Problem
 from conftest import CONFIGS
+
+from auvplan.config.loader import load_mission, load_vehicle
+from auvplan.model.problem import Problem
+from auvplan.model.vehicle import VehicleModel
+from auvplan.numerics import kernels
 
 
 def _survey(tmp_path, current=None, **coefficients):
     """The survey dive-turn (configs/survey_dive_turn.yaml) with vehicle coefficients
-    changed and a current, written to tmp_path."""
+    changed and a current, written to tmp_path.
+    """
     vehicle = yaml.safe_load((CONFIGS / "survey_auv.yaml").read_text())
     vehicle.update(coefficients)
     folder = tmp_path / f"v{len(list(tmp_path.glob('v*')))}"
@@ -44,7 +47,8 @@ def _heun_defect(model, chi, tau, chi1, h):
 
 def test_edited_coefficients_and_currents_keep_the_structure(tmp_path):
     """One coefficient edited (X_uu -801 for -800), or a current of 0.11 for 0.10 m/s:
-    the same structure, other parameters; still water is its own structure."""
+    the same structure, other parameters; still water is its own structure.
+    """
     base = _survey(tmp_path, current={"x": 0.1, "y": -0.05})
     quad = yaml.safe_load((CONFIGS / "survey_auv.yaml").read_text())["damping_quadratic"]
     edited = _survey(tmp_path, current={"x": 0.1, "y": -0.05},
@@ -64,7 +68,8 @@ def test_edited_coefficients_and_currents_keep_the_structure(tmp_path):
 def test_the_parametric_model_is_the_model():
     """parametric(theta) with the numbers themselves evaluates as the model does (to
     the bit: the same operations), for every shipped vehicle, with and without a
-    current and a thruster lag."""
+    current and a thruster lag.
+    """
     rng = np.random.default_rng(4)
     for path in sorted(CONFIGS.glob("*.yaml")):
         if "vehicle" in yaml.safe_load(path.read_text()):
@@ -86,7 +91,8 @@ def test_the_parametric_model_is_the_model():
 def test_one_compiled_step_serves_another_vehicle_and_current(tmp_path, monkeypatch):
     """The NLP step's kernels, read and compiled for one vehicle in one current, give
     another vehicle's numbers in another current exactly as its own numpy model does
-    (Heun's defect, 1e-12 of its size), without compiling or reading the step again."""
+    (Heun's defect, 1e-12 of its size), without compiling or reading the step again.
+    """
     from auvplan.methods.nlp import mapped
 
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
@@ -123,7 +129,8 @@ def test_one_compiled_step_serves_another_vehicle_and_current(tmp_path, monkeypa
 def test_the_arc_kernels_take_the_vehicle_as_data(tmp_path, monkeypatch):
     """STPP's arc integrator, compiled for one vehicle, integrates a vehicle with other
     numbers (twice the damping, another current) as SciPy's DOP853 does on that
-    vehicle's numpy model (the state within 1e-9), with no compilation."""
+    vehicle's numpy model (the state within 1e-9), with no compilation.
+    """
     from scipy.integrate import solve_ivp
 
     from auvplan.methods.stpp.method import auv_system
@@ -168,7 +175,8 @@ def test_a_truncated_or_foreign_library_is_rebuilt(tmp_path):
     """A library cut short, emptied, or another kernel's library at its name (a copy,
     another build's leftover) is found out by its stamp before it is loaded: a new
     process rebuilds it and gets the CasADi function's numbers, and never crashes;
-    another version of auvplan or CasADi compiles into a file of its own."""
+    another version of auvplan or CasADi compiles into a file of its own.
+    """
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
@@ -193,7 +201,8 @@ def test_a_truncated_or_foreign_library_is_rebuilt(tmp_path):
 
 def test_another_version_compiles_into_another_file(tmp_path, monkeypatch):
     """The library's name holds the versions of auvplan and CasADi and the compiler's
-    flags (kernels._build_tag): another version never loads this one's file."""
+    flags (kernels._build_tag): another version never loads this one's file.
+    """
     import casadi as ca
 
     if kernels._compiler() is None:
@@ -231,7 +240,8 @@ print(int(ok), len(built))
 def test_two_processes_compiling_one_kernel_leave_one_good_library(tmp_path):
     """Two processes compile the same kernel into an empty cache at once (a sweep's
     workers, two users' jobs): both compile it, both get its numbers, and the cache
-    holds one library and no partial file."""
+    holds one library and no partial file.
+    """
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
     env = dict(os.environ, XDG_CACHE_HOME=str(tmp_path / "cache"))
@@ -254,7 +264,8 @@ def test_two_processes_compiling_one_kernel_leave_one_good_library(tmp_path):
 def test_a_cache_that_cannot_be_written_is_said_once_and_planned_without(tmp_path):
     """XDG_CACHE_HOME on a file (no folder can be made there): the kernels are compiled
     for this run only, one line on stderr says so, and the NLP plans as it does with a
-    cache (the same T); nothing is left in the temporary folder."""
+    cache (the same T); nothing is left in the temporary folder.
+    """
     if kernels._compiler() is None:
         pytest.skip("no C compiler")
     blocked = tmp_path / "not-a-folder"
@@ -280,7 +291,8 @@ def test_a_cache_that_cannot_be_written_is_said_once_and_planned_without(tmp_pat
 def test_a_kernel_that_cannot_be_compiled_is_said_once_and_evaluated_by_casadi(tmp_path):
     """A compiler that fails (here one that always exits 1): one line on stderr says
     which kernel and why, every kernel is then CasADi's own evaluation with its
-    numbers, and the cache holds no library and no partial file."""
+    numbers, and the cache holds no library and no partial file.
+    """
     cc = tmp_path / "failing-cc"
     cc.write_text("#!/bin/sh\necho 'cc1: internal compiler error' >&2\nexit 1\n")
     cc.chmod(0o755)

@@ -13,12 +13,12 @@ from pathlib import Path
 
 import h5py
 import pytest
+from conftest import CONFIGS
 
+from auvplan.analysis.verify import verify
 from auvplan.config.loader import load_mission, with_overrides
 from auvplan.methods.nlp.method import solve_nlp, time_slack
 from auvplan.methods.stpp.method import solve_series, solve_stpp
-from auvplan.analysis.verify import verify
-from conftest import CONFIGS
 
 SUITE = sorted((CONFIGS / "suite").glob("*.yaml"))
 VEHICLES = {load_mission(f).vehicle.name for f in SUITE}
@@ -65,11 +65,12 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     NLP again from it and record what happened. (From today's STPP_5 plan, 28.508124 s,
     the re-solve with Ipopt's own barrier start, mu_init 0.1 and bound_push 1e-2,
     pushed the thrust off its bounds, wandered to T = 62 s and stopped at its iteration
-    cap; as a feasible start, auvplan.solvers.ipopt.FEASIBLE_START_OPTIONS, it converges.)"""
+    cap; as a feasible start, auvplan.solvers.ipopt.FEASIBLE_START_OPTIONS, it converges.)
+    """
     import auvplan.methods.nlp.cold as method
     import auvplan.methods.stpp.method as stpp_method
-    from auvplan.methods.nlp.starts import default_starts
     from auvplan.batch.sweep import mission_cases
+    from auvplan.methods.nlp.starts import default_starts
 
     mission = load_mission(CONFIGS / "suite" / "turn-180.yaml")
     good = solve_nlp(mission, first_level_only=True)

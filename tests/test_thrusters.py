@@ -1,21 +1,27 @@
 """Thrusters (vehicle key ``thrusters``, tau = B u; docs/model.md section 2): the
 allocation against a hand computation, six axis-aligned thrusters against the body-force
-vehicle in both methods, the 8-thruster example end to end, and a blind direction."""
+vehicle in both methods, the 8-thruster example end to end, and a blind direction.
+"""
 import math
 
 import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
-
-from auvplan.cli import cli
-from auvplan.config.loader import (PAPER_VEHICLE, Thruster, load_mission, load_mission_text,
-                            with_overrides)
-from auvplan.methods.nlp.method import solve_nlp
-from auvplan.model.problem import Problem
-from auvplan.methods.stpp.method import solve_stpp
-from auvplan.analysis.verify import verify
 from conftest import CONFIGS
+
+from auvplan.analysis.verify import verify
+from auvplan.cli import cli
+from auvplan.config.loader import (
+    PAPER_VEHICLE,
+    Thruster,
+    load_mission,
+    load_mission_text,
+    with_overrides,
+)
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.model.problem import Problem
 
 AXES = ("X", "Y", "Z", "K", "M", "N")
 
@@ -33,8 +39,10 @@ def mission_text(vehicle: dict, final="{x: 5, y: 3}") -> str:
 def test_allocation_column_by_hand():
     """r x d of a propeller at r = (0.5, 0.3, 0.1) m pushing along (1, -1, 0):
     d = (1, -1, 0) / sqrt 2, r x d = (y d_z - z d_y, z d_x - x d_z, x d_y - y d_x)
-    = (0.1, 0.1, -0.8) / sqrt 2."""
-    t = Thruster(name="p", min=-10.0, max=10.0, position=(0.5, 0.3, 0.1), direction=(1.0, -1.0, 0.0))
+    = (0.1, 0.1, -0.8) / sqrt 2.
+    """
+    t = Thruster(name="p", min=-10.0, max=10.0, position=(0.5, 0.3, 0.1), direction=(1.0,
+    -1.0, 0.0))
     s = 1 / math.sqrt(2)
     np.testing.assert_allclose(t.column, [s, -s, 0, 0.1 * s, 0.1 * s, -0.8 * s],
                                rtol=0, atol=1e-15)
@@ -55,7 +63,8 @@ def test_example_vehicle_has_eight_thrusters_and_full_authority():
 @pytest.fixture(scope="module")
 def aligned():
     """The paper vehicle, and the same with six idealised thrusters on the body axes
-    carrying the paper's ranges (u = tau)."""
+    carrying the paper's ranges (u = tau).
+    """
     lo, hi = PAPER_VEHICLE["thrust_min"], PAPER_VEHICLE["thrust_max"]
     thrusters = [{"name": f"t{a}", "axis": a, "min": lo[j], "max": hi[j]}
                  for j, a in enumerate(AXES)]
@@ -108,7 +117,8 @@ def test_eight_thrusters_end_to_end(tmp_path):
 
 def test_blind_direction_named_before_any_solve(tmp_path):
     """Four horizontal thrusters give no heave force and no roll or pitch moment: a dive
-    is infeasible, said in one line before any solve; a level transit is accepted."""
+    is infeasible, said in one line before any solve; a level transit is accepted.
+    """
     thrusters = [{"name": f"h{k}", "position": [sx * 0.5, sy * 0.3, 0.0],
                   "direction": [1, -sx * sy, 0], "min": -10, "max": 15}
                  for k, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)])]

@@ -11,17 +11,17 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import CONFIGS
 
+from auvplan.analysis.verify import verify
 from auvplan.cli import cli
 from auvplan.config.loader import load_mission, load_mission_text
+from auvplan.methods.nlp.method import solve_nlp
+from auvplan.methods.stpp.method import solve_stpp
+from auvplan.model.problem import Problem
 from auvplan.numerics.flight import fly_legs
 from auvplan.outputs.hdf5 import read_result, write_nlp, write_stpp
-from auvplan.methods.nlp.method import solve_nlp
 from auvplan.outputs.plots import plot_route
-from auvplan.model.problem import Problem
-from auvplan.methods.stpp.method import solve_stpp
-from auvplan.analysis.verify import verify
-from conftest import CONFIGS
 
 LEG_A = "vehicle: paper-auv\nfinal_state: {x: 3}\n"
 LEG_B = "vehicle: paper-auv\ninitial_state: {x: 3}\nfinal_state: {x: 3, y: 3}\n"
@@ -36,7 +36,8 @@ def mission(text):
 @pytest.fixture(scope="module")
 def solved():
     """NLPs (automatic grids) of the two single legs and of the mission through the
-    waypoint at rest, passed at any velocity, and passed within 0.5 m."""
+    waypoint at rest, passed at any velocity, and passed within 0.5 m.
+    """
     out = {"A": solve_nlp(mission(LEG_A)), "B": solve_nlp(mission(LEG_B))}
     for name, wp in (("rest", AT_REST), ("free", "{x: 3, y: 0, z: 0}"),
                      ("within", "{x: 3, y: 0, z: 0, within: 0.5}")):
@@ -160,7 +161,8 @@ def test_route_figure_draws_the_path_and_the_waypoints(solved):
 
 def test_lawnmower_on_the_octo_vehicle_by_the_default_command(tmp_path, monkeypatch):
     """The six-waypoint survey of configs/survey_lawnmower.yaml, as `auvplan nlp` runs
-    it (measured 30 s on the project's machine; docs/performance.md)."""
+    it (measured 30 s on the project's machine; docs/performance.md).
+    """
     monkeypatch.chdir(tmp_path)
     res = CliRunner().invoke(cli, ["nlp", str(CONFIGS / "survey_lawnmower.yaml"), "-q",
                                    "-o", "lawn.h5"])
@@ -182,7 +184,8 @@ def test_lawnmower_on_the_octo_vehicle_by_the_default_command(tmp_path, monkeypa
 
 def test_flights_report_the_waypoint_miss(stpp_free):
     """Flown on the model itself the plan meets its waypoint; on vehicles 20 % off,
-    open loop, it does not (auvplan fly's ``waypoint`` column)."""
+    open loop, it does not (auvplan fly's ``waypoint`` column).
+    """
     from auvplan.analysis.montecarlo import Perturbation, fly
 
     exact, = fly([stpp_free], 2, Perturbation(spread=0.0), controller="none")
@@ -196,7 +199,8 @@ def test_legs_carry_the_lag_and_the_limits():
     speed: both methods plan it, the lagged thrust is continuous at the junction (one
     state), and the re-flights (lag included) meet the waypoint and the final state.
     (A current enters the legs through the same model; its first NLP compiles a kernel
-    for a minute, so it is left to the single-leg tests of tests/test_current.py.)"""
+    for a minute, so it is left to the single-leg tests of tests/test_current.py.)
+    """
     import yaml
 
     from auvplan.config.loader import PAPER_VEHICLE
@@ -225,7 +229,8 @@ def test_legs_carry_the_lag_and_the_limits():
 def test_nlp_from_a_plan_over_legs_tries_the_feasible_starts(stpp_free):
     """`auvplan nlp --from PLAN` of a mission with waypoints: the plan and the
     stop-and-go start (both meet the waypoints), the line and tilted ones only if
-    neither converges; the plan's legs size the grid."""
+    neither converges; the plan's legs size the grid.
+    """
     res = solve_nlp(stpp_free.mission, plan=stpp_free)
     assert res.converged
     assert [s.name for s in res.levels[0].starts] == ["plan", "stop-and-go"]

@@ -11,7 +11,8 @@ DOP853 integration through the batched vehicle model (the one physics), open loo
 plan's command) or closed loop (:mod:`auvplan.analysis.tracking`'s saturated LQR), segment by
 segment of the plan. Reported per plan and mode: the terminal position miss (m) and
 attitude miss (max |angle error|, rad), the largest miss of a waypoint (a mission with
-waypoints), the largest distance from the reference path (m), the fraction of time some thruster saturates, and the energy used (J), each as
+waypoints), the largest distance from the reference path (m), the fraction of time some
+thruster saturates, and the energy used (J), each as
 median, p90 and p99 over the vehicles.
 """
 from __future__ import annotations
@@ -21,10 +22,10 @@ import dataclasses
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from auvplan.numerics.flight import command_at
-from auvplan.model.vehicle import VehicleModel
-from auvplan.numerics.parallel import map_forked
 from auvplan.model.problem import Problem
+from auvplan.model.vehicle import VehicleModel
+from auvplan.numerics.flight import command_at
+from auvplan.numerics.parallel import map_forked
 
 #: DOP853 tolerances of the flights (the misses of interest are >= 1e-4 m; measured on
 #: the paper mission's STPP_3, 200 vehicles: the closed-loop misses move by < 1e-6 m
@@ -49,7 +50,8 @@ class Perturbation:
 
 def sample(mission, samples: int, how: Perturbation) -> tuple:
     """(vehicles (K,), currents (K, 3)) of the module docstring; the same ``seed`` gives
-    the same samples."""
+    the same samples.
+    """
     rng = np.random.default_rng(how.seed)
     base = mission.vehicle
     vehicles, currents = [], []
@@ -161,7 +163,8 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
 
 def summarise(values) -> dict:
     """median, p90 and p99 of per-vehicle values (NaN, a failed flight, counts as the
-    worst)."""
+    worst).
+    """
     v = np.where(np.isfinite(values), values, np.inf)
     return {k: float(np.percentile(v, q)) for k, q in QUANTILES.items()}
 
@@ -192,7 +195,7 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
         row = {"plan": res.label(), "final_time": res.final_time, "raw": {},
                "reference": np.asarray(res.state, float)[:, :3]}
         for mode, trk in modes.items():
-            def flights(chunk, trk=trk):
+            def flights(chunk, trk=trk, res=res):
                 return fly_batch(res, [vehicles[i] for i in chunk], currents[chunk], trk)
 
             parts = _map(flights, chunks, jobs, scheduler)

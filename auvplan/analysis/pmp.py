@@ -63,6 +63,7 @@ class PmpReport:
 
     @property
     def hamiltonian_mean(self) -> float:
+        """The mean of H over the plan (1 on a time-optimal extremal)."""
         return float(np.mean(self.hamiltonian))
 
     @property
@@ -71,6 +72,7 @@ class PmpReport:
         return float(np.std(self.hamiltonian) / abs(np.mean(self.hamiltonian)))
 
     def summary(self) -> dict:
+        """The report's numbers, as ``auvplan check --json`` prints them."""
         return {"hamiltonian_mean": self.hamiltonian_mean,
                 "hamiltonian_spread": self.hamiltonian_spread,
                 "consistency": self.consistency, "decisive": self.decisive,
@@ -177,7 +179,7 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
     sh._evaluate(sh.join(d, u))
     lam = -np.asarray(result.terminal_multipliers, float)
     lams = [lam]                                   # lambda at the end of each piece,
-    for x_end, Phi in reversed(sh.trace[1:]):      # carried back over the later ones
+    for _, Phi in reversed(sh.trace[1:]):          # carried back over the later ones
         lam = Phi.T @ lam                          # (the first piece's Phi: not needed)
         lams.append(lam)
     lams = np.array(lams[::-1])
@@ -190,7 +192,8 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
 @functools.singledispatch
 def check(result, *args, **kwargs) -> PmpReport:
     """The Pontryagin diagnostics of a result: :func:`check_nlp` of an NLP result,
-    :func:`check_stpp` of an STPP plan (the other arguments as there)."""
+    :func:`check_stpp` of an STPP plan (the other arguments as there).
+    """
     raise TypeError(f"no Pontryagin check for {type(result).__name__}")
 
 

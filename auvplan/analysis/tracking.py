@@ -28,8 +28,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from auvplan.numerics.flight import command_at, states_at
 from auvplan.model.problem import Problem
+from auvplan.numerics.flight import command_at, states_at
 
 
 class Tracker(NamedTuple):
@@ -63,7 +63,8 @@ class Tracker(NamedTuple):
     def at(self, t: float) -> tuple:
         """(x_ref, u_ref, K) at time t: the reference by cubic Hermite interpolation
         between grid points (an error of order h^4, which the feedback's large gains
-        would otherwise amplify), K linear, the control held from its grid point."""
+        would otherwise amplify), K linear, the control held from its grid point.
+        """
         k = int(np.clip(np.searchsorted(self.time, t, side="right") - 1, 0,
                         len(self.time) - 2))
         h = self.time[k + 1] - self.time[k]
@@ -78,7 +79,8 @@ class Tracker(NamedTuple):
     def unsaturated(self, t: float, x, u_ref=None) -> np.ndarray:
         """u_ref(t) + K(t) (x_ref(t) - x) before the bounds, shape (n_u,) or (n_u, K)
         for states (n_x, K). ``u_ref``: the plan's command at t, exact (else the one
-        held on the grid, whose switches may lag the plan's by a grid step)."""
+        held on the grid, whose switches may lag the plan's by a grid step).
+        """
         x_ref, held, K = self.at(t)
         u_ref = held if u_ref is None else np.asarray(u_ref, float)
         x = np.asarray(x, float)
@@ -87,7 +89,8 @@ class Tracker(NamedTuple):
 
     def command(self, t: float, x, u_ref=None) -> np.ndarray:
         """The saturated feedback command u(t, x), shape (n_u,) or (n_u, K) for
-        states (n_x, K) (``u_ref`` as for :meth:`unsaturated`)."""
+        states (n_x, K) (``u_ref`` as for :meth:`unsaturated`).
+        """
         u = self.unsaturated(t, x, u_ref)
         lo = self.lower[:, None] if u.ndim == 2 else self.lower
         hi = self.upper[:, None] if u.ndim == 2 else self.upper
@@ -97,7 +100,8 @@ class Tracker(NamedTuple):
 def weights(problem: Problem, settings) -> tuple:
     """(Q (n_x, n_x), R (n_u, n_u), Q_f) by Bryson's rule (module docstring): states by
     the accepted deviations of ``settings``, a lagged thrust by its half range; the
-    feedback's thrust by ``settings.thrust`` times each control's range."""
+    feedback's thrust by ``settings.thrust`` times each control's range.
+    """
     nx, nu = len(problem.chi0), len(problem.tau_min)
     half = 0.5 * (np.asarray(problem.model.vehicle.thrust_max, float)
                   - np.asarray(problem.model.vehicle.thrust_min, float))

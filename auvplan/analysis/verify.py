@@ -2,7 +2,8 @@
 
 The stored control is flown with DOP853 from the stored initial state
 (:mod:`auvplan.numerics.flight`), and the state reached at the final time is compared with the
-target, the states at the legs' ends with the waypoints. For an STPP plan this checks the shooting (errors ~1e-9 or better); for an NLP
+target, the states at the legs' ends with the waypoints. For an STPP plan this checks the
+shooting (errors ~1e-9 or better); for an NLP
 control it measures the error of Heun's scheme on that grid.
 """
 from __future__ import annotations
@@ -11,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvplan.numerics.flight import DEFAULT_TOLERANCE, STATE_TOLERANCE, dense_violation, fly_legs
 from auvplan.model.problem import Problem
+from auvplan.numerics.flight import DEFAULT_TOLERANCE, STATE_TOLERANCE, dense_violation, fly_legs
 
 __all__ = ["DEFAULT_TOLERANCE", "STATE_TOLERANCE", "Verification", "verify"]
 
@@ -51,14 +52,16 @@ class Verification:
     @property
     def error(self) -> float:
         """The largest of the terminal error and the waypoint misses: what
-        ``auvplan verify`` holds against its tolerance."""
+        ``auvplan verify`` holds against its tolerance.
+        """
         inner = self.waypoint_miss if self.waypoint_miss is not None else ()
         return float(max([self.terminal_error, *inner]))
 
 
 def verify(result, problem: Problem | None = None) -> Verification:
     """Re-integrate the stored control of ``result``: the terminal error, and with
-    state limits their largest violation on a dense re-flight (:data:`CHECK_POINTS`)."""
+    state limits their largest violation on a dense re-flight (:data:`CHECK_POINTS`).
+    """
     if problem is None:
         problem = Problem.from_mission(result.mission)
     state = np.asarray(result.state, float)

@@ -6,7 +6,8 @@ final time bounded, T <= T_k = T_min (1 + (factor - 1) k / (K - 1)), each by the
 default NLP command (automatic grids, cold starts). A bound rather than a fixed T: a
 vehicle that must hold itself against its net buoyancy spends energy every second, so
 past the energy optimum a longer fixed T costs more, and such points are dominated;
-with the bound every point is on the front (more time allowed, no more energy). A result file per point,
+with the bound every point is on the front (more time allowed, no more energy). A result
+file per point,
 ``summary.csv`` (point, time bound, final time, energy, status, file) and
 ``pareto.png``.
 """
@@ -16,9 +17,9 @@ import dataclasses
 from pathlib import Path
 
 from auvplan.config.loader import Mission, Objective
-from auvplan.outputs.hdf5 import write_nlp
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.result import CONVERGED
+from auvplan.outputs.hdf5 import write_nlp
 
 COLUMNS = ["point", "time_bound", "final_time", "energy", "status", "file"]
 

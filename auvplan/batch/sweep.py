@@ -21,10 +21,10 @@ from pathlib import Path
 
 import h5py
 
-from auvplan.numerics import interrupt
 from auvplan.config.loader import Mission, with_overrides
-from auvplan.outputs.hdf5 import read_result, write_result
+from auvplan.numerics import interrupt
 from auvplan.numerics.parallel import map_forked
+from auvplan.outputs.hdf5 import read_result, write_result
 
 COLUMNS = ("mission", "p", "final_time", "ratio_to_nlp", "status", "time_s", "file",
            "message", "resolved_from", "first_final_time")
@@ -32,13 +32,15 @@ COLUMNS = ("mission", "p", "final_time", "ratio_to_nlp", "status", "time_s", "fi
 
 def case_hash(mission: Mission, p) -> str:
     """SHA-256 of everything a case's result depends on: the resolved mission (vehicle,
-    boundary states, every NLP and STPP setting) and the case."""
+    boundary states, every NLP and STPP setting) and the case.
+    """
     return hashlib.sha256(f"{mission.to_yaml()}|case={p}".encode()).hexdigest()
 
 
 def case_path(outdir, mission: Mission, p) -> Path:
     """The result file of a case in ``outdir``: ``<mission>-nlp.h5`` for the NLP (p =
-    "nlp"), ``<mission>-stpp<p>.h5`` for STPP_p."""
+    "nlp"), ``<mission>-stpp<p>.h5`` for STPP_p.
+    """
     name = "nlp" if p == "nlp" else f"stpp{p}"
     return Path(outdir) / f"{mission.name}-{name}.h5"
 
@@ -70,7 +72,8 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
 
     ``inner_jobs`` (processes for the starts of each solve) replaces the mission's
     ``nlp.jobs`` and ``stpp.jobs`` when given: 1 where missions already run in
-    parallel."""
+    parallel.
+    """
     from auvplan.methods.nlp.method import solve_nlp
 
     say = progress or (lambda msg: None)
@@ -110,7 +113,8 @@ def _stpp_cases(mission, switches, nlp, nlp_T, outdir, resume, inner_jobs, plans
     """The STPP_p rows of a mission, solved as one series (the starts of every p share
     the workers, :func:`auvplan.methods.stpp.method.solve_series`); each result is written as
     it comes. A case that fails is recorded and the rest are solved as a new series
-    (without that p's result as a start). Converged plans are appended to ``plans``."""
+    (without that p's result as a start). Converged plans are appended to ``plans``.
+    """
     from auvplan.methods.stpp.method import solve_series
 
     known, paths, digests = {}, {}, {}
@@ -166,7 +170,8 @@ def plan_beating(nlp, plans):
 
 def _resolve_from_plan(mission, nlp, plan, rows, outdir, say):
     """Solve the mission's NLP again from ``plan``; keep it if it is better, and record
-    what happened in the summary rows and the NLP file."""
+    what happened in the summary rows and the NLP file.
+    """
     from auvplan.methods.nlp.method import solve_nlp
 
     say(f"{mission.name}: STPP_{plan.switches} (T = {plan.final_time:.6f}) beats the NLP "
@@ -206,7 +211,8 @@ def _worker(args):
 
 def _complete(mission, switches, outdir) -> bool:
     """Whether every case of a mission has a reusable result in ``outdir`` (its NLP
-    and every STPP_p; ``--resume``)."""
+    and every STPP_p; ``--resume``).
+    """
     return all(_reusable(case_path(outdir, mission, case), case_hash(mission, case))
                is not None for case in ["nlp", *switches])
 
@@ -302,7 +308,8 @@ def format_table(rows) -> str:
 
 def parse_switches(text: str) -> list:
     """'1-6' or '1,3,5' -> a sorted list of switch counts, each checked by the
-    declaration of ``stpp.switches``; ``ValueError`` otherwise."""
+    declaration of ``stpp.switches``; ``ValueError`` otherwise.
+    """
     from auvplan.config.settings import check_value
 
     out = set()

@@ -23,10 +23,22 @@ from pydantic import ValidationError
 
 from auvplan.config import yamlio
 from auvplan.config.errors import ConfigError
-from auvplan.config.settings import (CONTROL_NAMES, CONTROL_UNITS, DEFAULT_POWER_COEFFICIENT,
-                       MAX_SWITCHES, SOLVERS, STATE_NAMES, STATE_UNITS, MissionFile,
-                       NlpSettings, StppSettings, Thruster, TrackingSettings, VehicleFile,
-                       first_problem)
+from auvplan.config.settings import (
+    CONTROL_NAMES,
+    CONTROL_UNITS,
+    DEFAULT_POWER_COEFFICIENT,
+    MAX_SWITCHES,
+    SOLVERS,
+    STATE_NAMES,
+    STATE_UNITS,
+    MissionFile,
+    NlpSettings,
+    StppSettings,
+    Thruster,
+    TrackingSettings,
+    VehicleFile,
+    first_problem,
+)
 
 __all__ = ["CONTROL_NAMES", "CONTROL_UNITS", "DEFAULT_POWER_COEFFICIENT", "MAX_SWITCHES",
            "SOLVERS", "STATE_NAMES", "STATE_UNITS", "Mission", "NlpSettings", "Objective",
@@ -103,6 +115,7 @@ class Vehicle:
 
     @property
     def rate_limited(self) -> bool:
+        """Whether any thruster has a finite rate limit."""
         return self.rate_limit is not None and bool(np.any(np.isfinite(self.rate_limit)))
 
     @property
@@ -137,6 +150,7 @@ class Vehicle:
 
     @property
     def control_units(self) -> tuple:
+        """The units of the controls: N and N m, or N per thruster."""
         if not self.thrusters:
             return CONTROL_UNITS
         return tuple("N m" if t.axis in ("K", "M", "N") else "N" for t in self.thrusters)
@@ -195,9 +209,11 @@ class Objective:
 
     @property
     def is_time(self) -> bool:
+        """The objective is T alone."""
         return self.energy_weight == 0.0
 
     def to_dict(self) -> dict:
+        """The objective as mission keys (``objective``, ``final_time``)."""
         out = {}
         if self.energy_weight == 0.0 and self.time_weight == 1.0:
             out["objective"] = "time"
@@ -239,20 +255,23 @@ class Waypoint:
     @property
     def equal(self) -> np.ndarray:
         """Indices of the components held equal: all given ones, less the position
-        components of a ``within`` waypoint."""
+        components of a ``within`` waypoint.
+        """
         g = self.given
         return g[g >= 3] if self.within > 0 else g
 
     @property
     def near(self) -> np.ndarray:
         """Indices of the position components a ``within`` waypoint measures (empty
-        for one passed through)."""
+        for one passed through).
+        """
         g = self.given
         return g[g < 3] if self.within > 0 else g[:0]
 
     def miss(self, chi) -> float:
         """How far a state (n_x,) misses it: the largest |chi_i - w_i| over the
-        components held equal and the distance beyond ``within`` (m, rad, m/s, rad/s)."""
+        components held equal and the distance beyond ``within`` (m, rad, m/s, rad/s).
+        """
         chi = np.asarray(chi, float)
         out = float(np.max(np.abs(chi[self.equal] - self.state[self.equal]), initial=0.0))
         if len(self.near):
@@ -379,7 +398,8 @@ def open_state_bounds() -> np.ndarray:
 
 def state_bounds_to_dict(bounds) -> dict:
     """The limited components of (12, 2) state bounds as ``{name: [lo, hi]}`` (None
-    for an open side), the form of the mission key ``state_bounds``."""
+    for an open side), the form of the mission key ``state_bounds``.
+    """
     out = {}
     for name, (lo, hi) in zip(STATE_NAMES, np.asarray(bounds, float)):
         if np.isfinite(lo) or np.isfinite(hi):
@@ -428,7 +448,8 @@ def _error(doc: yamlio.Document, path: tuple, problem: str) -> ConfigError:
 
 def _declared(model, data, doc: yamlio.Document, prefix: tuple = ()):
     """``data`` validated by the declaration ``model``, or the first problem as a
-    :class:`ConfigError` pointing at its line."""
+    :class:`ConfigError` pointing at its line.
+    """
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -448,7 +469,8 @@ def _is_spd(a: np.ndarray) -> bool:
 
 def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Vehicle:
     """A vehicle's keys (a file, or a mission's inline ``vehicle``) as a :class:`Vehicle`:
-    the declaration, then the rules between keys."""
+    the declaration, then the rules between keys.
+    """
     if isinstance(data, dict) and ("vehicle" in data or "final_state" in data):
         raise _error(doc, prefix, "is a mission, not a vehicle (it has "
                      f"'{'vehicle' if 'vehicle' in data else 'final_state'}')")
@@ -634,7 +656,8 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
 
 def _waypoints(doc: yamlio.Document, spec: MissionFile, bounds) -> tuple:
     """The mission key ``waypoints`` as :class:`Waypoint` records, each checked against
-    the state limits and the pitch singularity."""
+    the state limits and the pitch singularity.
+    """
     out = []
     for k, w in enumerate(spec.waypoints or ()):
         state = np.array([np.nan if getattr(w, n) is None else getattr(w, n)
@@ -654,7 +677,8 @@ def _waypoints(doc: yamlio.Document, spec: MissionFile, bounds) -> tuple:
 
 def _check_legs(doc: yamlio.Document, spec: MissionFile, legs: int) -> None:
     """Rules of a mission with waypoints: ``stpp.leg_switches`` has one entry per leg;
-    the final-time bounds are not implemented over legs."""
+    the final-time bounds are not implemented over legs.
+    """
     per_leg = spec.stpp.leg_switches
     if per_leg is not None and len(per_leg) != legs:
         raise _error(doc, ("stpp", "leg_switches"),
@@ -666,7 +690,8 @@ def _check_legs(doc: yamlio.Document, spec: MissionFile, legs: int) -> None:
 
 def _initial_thrust(doc: yamlio.Document, spec: MissionFile, vehicle: Vehicle) -> np.ndarray:
     """The mission key ``initial_thrust``: one value per control, within its bounds, for
-    a vehicle with a thruster lag."""
+    a vehicle with a thruster lag.
+    """
     n = len(vehicle.thrust_min)
     if spec.initial_thrust is None:
         return np.zeros(n)
@@ -706,7 +731,8 @@ def _objective(doc: yamlio.Document, spec: MissionFile) -> Objective:
 
 def _state_bounds(doc: yamlio.Document, spec: MissionFile, chi0, chiT) -> np.ndarray:
     """The mission key ``state_bounds`` as (12, 2) limits, checked against the boundary
-    states."""
+    states.
+    """
     bounds = open_state_bounds()
     if spec.state_bounds is None:
         return bounds

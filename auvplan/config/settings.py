@@ -23,8 +23,17 @@ import typing
 from typing import Annotated, Any, Literal, Optional
 
 from annotated_types import Len
-from pydantic import (AllowInfNan, BaseModel, ConfigDict, Field, Strict, StringConstraints,
-                      ValidationError, field_validator, model_validator)
+from pydantic import (
+    AllowInfNan,
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    StringConstraints,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
@@ -64,7 +73,8 @@ def setting(default=..., description: str = "", unit: str | None = None, schema=
             **constraints):
     """A declared key: ``Field`` with its one-line description and unit (the unit is
     kept in the JSON Schema as ``unit`` and on the reference page); ``schema`` edits
-    the generated JSON Schema of a key that takes another form as well."""
+    the generated JSON Schema of a key that takes another form as well.
+    """
     def extra(out: dict) -> None:
         if schema is not None:
             schema(out)
@@ -101,7 +111,8 @@ def _plain(value):
 class Thruster(Section):
     """One actuator (vehicle key ``thrusters``; docs/model.md section 2): a propeller at
     ``position`` pushing along ``direction`` (body frame), whose force d u and moment
-    (r x d) u enter tau; or, with ``axis``, an idealised pure body force or moment."""
+    (r x d) u enter tau; or, with ``axis``, an idealised pure body force or moment.
+    """
 
     model_config = ConfigDict(json_schema_extra={"oneOf": [
         {"required": ["axis"]}, {"required": ["position", "direction"]}]})
@@ -143,7 +154,8 @@ def _also_a_number(schema: dict) -> None:
 
 class VehicleFile(Section):
     """A vehicle file (or a mission's inline ``vehicle``): a 6-DOF AUV in Fossen's form
-    (docs/model.md); SI units, radians."""
+    (docs/model.md); SI units, radians.
+    """
 
     model_config = ConfigDict(json_schema_extra={"allOf": [
         {"oneOf": [{"required": ["net_buoyancy"]}, {"required": ["buoyancy"]}]},
@@ -230,7 +242,8 @@ class Waypoint(Section):
     """A point a mission passes between its initial and final states (mission key
     ``waypoints``, docs/missions.md, "Waypoints"): a partial state, the components not
     given free there; with ``within``, the position components given need only come
-    within that distance of the given point."""
+    within that distance of the given point.
+    """
 
     x: Optional[Real] = _component("x", None)
     y: Optional[Real] = _component("y", None)
@@ -272,7 +285,8 @@ def _pair(value):
 
 class StateBounds(Section):
     """Limits of state components along the whole transfer: [lo, hi], null for an open
-    side (mission key ``state_bounds``)."""
+    side (mission key ``state_bounds``).
+    """
 
     x: Optional[Bound] = _component("x", None)
     y: Optional[Bound] = _component("y", None)
@@ -296,7 +310,8 @@ class StateBounds(Section):
 class Current(Section):
     """An ocean current, constant and irrotational, in the earth frame (mission key
     ``current``; docs/model.md section 2a). The vehicle's damping and added mass act on
-    its velocity through the water; states are over ground."""
+    its velocity through the water; states are over ground.
+    """
 
     x: Real = setting(0.0, "north component, earth frame", "m/s")
     y: Real = setting(0.0, "east component", "m/s")
@@ -397,7 +412,8 @@ class NlpSettings(Section):
     @classmethod
     def _nodes_is_a_schedule(cls, data, handler):
         """``nodes: N`` is ``refine: [N]``: the section is checked as written (errors
-        name ``nodes``), then built with the schedule in place of ``nodes``."""
+        name ``nodes``), then built with the schedule in place of ``nodes``.
+        """
         if isinstance(data, dict) and data.get("nodes") is not None:
             handler(data)
             data = {**data, "refine": [data["nodes"]], "nodes": None}
@@ -406,7 +422,8 @@ class NlpSettings(Section):
 
 class StppSettings(Section):
     """Settings of the switching-time parameterisation STPP_p (mission key ``stpp``;
-    docs/methods.md)."""
+    docs/methods.md).
+    """
 
     switches: Annotated[Whole, Field(ge=1, le=MAX_SWITCHES)] = setting(
         3, "p, the number of switching times (p + 1 arcs), of every leg")
@@ -450,7 +467,8 @@ class StppSettings(Section):
 class TrackingSettings(Section):
     """Weights of the tracking controller (mission key ``tracking``; docs/methods.md,
     "Tracking"): Bryson's rule, Q_ii = 1 / delta_i^2 for the deviation delta_i one
-    would accept in state i, R_jj = 1 / (thrust * range_j)^2."""
+    would accept in state i, R_jj = 1 / (thrust * range_j)^2.
+    """
 
     position: Positive = setting(0.05, "accepted position deviation", "m")
     attitude: Positive = setting(0.05, "accepted attitude deviation", "rad")
@@ -574,7 +592,8 @@ def _strip(tp):
 
 def _at(model, loc):
     """(type, constraints) of the value at ``loc`` inside ``model``; None past what is
-    declared (a free mapping)."""
+    declared (a free mapping).
+    """
     tp, metadata = model, []
     for part in loc:
         if isinstance(tp, type) and issubclass(tp, BaseModel) and part in tp.model_fields:
@@ -598,7 +617,8 @@ def _length(metadata):
 def problem_of(model, error: dict) -> tuple:
     """``(key path, problem)`` of one pydantic error of validating ``model``: the path
     of the key the problem is about (empty: the document itself) and the problem in the
-    project's words ("must be positive, not -1")."""
+    project's words ("must be positive, not -1").
+    """
     loc, kind_, ctx, value = tuple(error["loc"]), error["type"], error.get("ctx") or {}, \
         error.get("input")
     if kind_ == "auvplan":
@@ -657,7 +677,8 @@ def problem_of(model, error: dict) -> tuple:
 
 def _priority(error: dict) -> int:
     """Errors reported first: an unknown key (a misspelling explains a missing key),
-    then the rest in the order of the declaration."""
+    then the rest in the order of the declaration.
+    """
     return 0 if error["type"] == "extra_forbidden" else 1
 
 
@@ -670,7 +691,8 @@ def first_problem(model, exc: ValidationError) -> tuple:
 # ---------------------------------------------------------------- the command line
 def field_range(section: str, key: str) -> tuple:
     """``(lowest, highest, lowest excluded)`` the declaration allows for a key (None:
-    open), e.g. ``field_range("nlp", "nodes") == (2, 100000, False)``."""
+    open), e.g. ``field_range("nlp", "nodes") == (2, 100000, False)``.
+    """
     _, metadata = _at(SECTIONS[section], (key,))
     lo = hi = None
     above = False
@@ -686,7 +708,8 @@ def field_range(section: str, key: str) -> tuple:
 
 def check_value(section: str, key: str, value):
     """Check ``value`` against the declaration of ``section.key`` (its type, range and
-    rules), as the file's key is checked; raises ``ValueError`` with the problem."""
+    rules), as the file's key is checked; raises ``ValueError`` with the problem.
+    """
     model = SECTIONS[section]
     try:
         model.model_validate({key: value})
@@ -697,7 +720,8 @@ def check_value(section: str, key: str, value):
 
 def range_text(section: str, key: str) -> str:
     """The declared range of a key for help texts: ``2 to 100000``, ``at least 1``, or
-    the choices."""
+    the choices.
+    """
     tp, _ = _at(SECTIONS[section], (key,))
     if typing.get_origin(tp) is tuple and typing.get_origin(typing.get_args(tp)[0]) is Literal:
         return "any of " + ", ".join(map(str, typing.get_args(typing.get_args(tp)[0])))

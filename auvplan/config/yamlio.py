@@ -116,7 +116,8 @@ def parse(text: str, file: str) -> Document:
 
 def _check_events(text: str, file: str):
     """Refuse aliases and deep nesting from the (iterative) event stream, before the
-    (recursive) composer sees them."""
+    (recursive) composer sees them.
+    """
     depth = 0
     try:
         for event in yaml.parse(text, Loader=yaml.SafeLoader):

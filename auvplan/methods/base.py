@@ -38,7 +38,9 @@ __all__ = ["CONVERGED", "Method", "Progress", "quiet"]
 class Progress(Protocol):
     """Receives one line of progress per stage of a solve."""
 
-    def __call__(self, message: str) -> None: ...
+    def __call__(self, message: str) -> None:
+        """Say ``message``."""
+
 
 
 def quiet(message: str) -> None:

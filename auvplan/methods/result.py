@@ -13,7 +13,8 @@ if TYPE_CHECKING:
 
 class Segment(NamedTuple):
     """One piece of a plan's command: ``duration`` s, from ``start`` to ``end``
-    (n_u,), linear in between (equal ends: a constant arc or interval)."""
+    (n_u,), linear in between (equal ends: a constant arc or interval).
+    """
 
     duration: float
     start: np.ndarray
@@ -214,6 +215,7 @@ class Result:
 
     @property
     def converged(self) -> bool:
+        """The status is ``optimal`` or ``acceptable``."""
         return self.status in CONVERGED
 
     @property
@@ -231,6 +233,7 @@ class Result:
 
     @property
     def mission_name(self) -> str:
+        """The mission's name (empty without one)."""
         return self.mission.name if self.mission is not None else ""
 
     #: The heading of the legs' grid column of ``auvplan show`` (N or p).
@@ -241,12 +244,14 @@ class Result:
 
     def segments(self) -> list[Segment]:
         """The command as pieces linear in time, in order (their durations add up to
-        T): what every re-flight, tracker and controller schedule flies."""
+        T): what every re-flight, tracker and controller schedule flies.
+        """
         raise NotImplementedError
 
     def segment_leg_ends(self) -> np.ndarray:
         """Cumulative segment counts of :meth:`segments` at the end of every leg,
-        shape (legs,)."""
+        shape (legs,).
+        """
         segments = self.segments()
         if len(self.legs) < 2:
             return np.array([len(segments)])
@@ -330,6 +335,7 @@ class NlpResult(Result):
 
     @property
     def nodes(self) -> int:
+        """N, the grid's intervals."""
         return int(self.control.shape[0])
 
     def segments(self) -> list[Segment]:
@@ -342,15 +348,19 @@ class NlpResult(Result):
         return np.repeat(self.time, 2)[1:-1], np.repeat(self.control, 2, axis=0)
 
     def label(self) -> str:
+        """See :meth:`Result.label`."""
         return f"NLP N={self.nodes}"
 
     def grid_text(self) -> str:
+        """See :meth:`Result.grid_text`."""
         return f"N = {self.nodes}"
 
     def leg_grid(self, leg: Leg) -> int:
+        """See :meth:`Result.leg_grid`."""
         return leg.nodes
 
     def summary(self) -> dict:
+        """See :meth:`Result.summary`."""
         return {"nodes": self.nodes, "solver": self.solver, "start": self.start,
                 "warnings": self.warnings,
                 "levels": [{"nodes": lv.nodes, "status": lv.status,
@@ -359,6 +369,7 @@ class NlpResult(Result):
                 "switches": {k: len(v) - 1 for k, v in self.structure.items()}}
 
     def report_lines(self) -> list[str]:
+        """See :meth:`Result.report_lines`."""
         info = self.summary()
         lines = [f"  grid        N = {info['nodes']}, backend {info['solver']}"]
         for lv in info["levels"]:
@@ -374,6 +385,7 @@ class NlpResult(Result):
 
     @property
     def message(self) -> str:
+        """The one-line outcome the commands print."""
         last = self.levels[-1] if self.levels else None
         if self.converged:
             start = f", start {self.start}" if self.start else ""
@@ -438,11 +450,13 @@ class StppResult(Result):
 
     @property
     def starts_converged(self) -> int:
+        """How many starts converged."""
         return sum(s.status in CONVERGED for s in self.starts)
 
     def segments(self) -> list[Segment]:
         """The constant arcs, with the ramps between them (from the initial thrust
-        first, for rate-limited thrusters)."""
+        first, for rate-limited thrusters).
+        """
         segs = []
         n = len(self.durations)
         if self.ramps is not None:  # rate-limited: from the initial thrust, then each junction
@@ -458,16 +472,20 @@ class StppResult(Result):
         return segs
 
     def label(self) -> str:
+        """See :meth:`Result.label`."""
         return f"STPP_{self.switches_text}"
 
     def legend(self) -> str:
+        """See :meth:`Result.legend`."""
         ramp = f", ramp {self.ramp:g} s" if self.ramp else ""
         return f"STPP$_{{{self.switches_text}}}$ (T={self.final_time:.3f} s{ramp})"
 
     def leg_grid(self, leg: Leg) -> int:
+        """See :meth:`Result.leg_grid`."""
         return leg.switches
 
     def summary(self) -> dict:
+        """See :meth:`Result.summary`."""
         controls = (list(self.mission.vehicle.control_names) if self.mission is not None
                     else [f"u{j}" for j in range(self.thrusts.shape[-1])])
         return {"switches": (self.switches if isinstance(self.switches, int)
@@ -480,6 +498,7 @@ class StppResult(Result):
                 "starts": len(self.starts)}
 
     def report_lines(self) -> list[str]:
+        """See :meth:`Result.report_lines`."""
         info = self.summary()
         lines = [f"  switches    p = {self.switches_text}, ramp {info['ramp']:g} s, "
                  f"terminal error {info['terminal_error']:.1e}",
@@ -498,6 +517,7 @@ class StppResult(Result):
 
     @property
     def message(self) -> str:
+        """The one-line outcome the commands print."""
         if self.converged:
             gap = ""
             if np.isfinite(self.nlp_final_time):

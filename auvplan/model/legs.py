@@ -24,7 +24,8 @@ Nodes = tuple[int, ...]
 
 def leg_of_interval(nodes: Sequence[int]) -> np.ndarray:
     """The leg of every interval of a grid of legs with ``nodes`` intervals each, shape
-    (sum(nodes),)."""
+    (sum(nodes),).
+    """
     return np.repeat(np.arange(len(nodes)), nodes)
 
 
@@ -35,7 +36,8 @@ def junction_nodes(nodes: Sequence[int]) -> np.ndarray:
 
 def leg_nodes(problem: Problem, N: int | Sequence[int]) -> tuple[int, ...]:
     """N as one interval count per leg: an int for a one-leg problem, or a sequence of
-    ``problem.legs`` counts."""
+    ``problem.legs`` counts.
+    """
     legs = problem.legs
     nodes = (int(N),) if np.ndim(N) == 0 else tuple(int(n) for n in N)  # type: ignore[union-attr]
     if len(nodes) != legs:
@@ -47,7 +49,8 @@ def leg_nodes(problem: Problem, N: int | Sequence[int]) -> tuple[int, ...]:
 
 def split_nodes(N: int, durations: Sequence[float]) -> tuple[int, ...]:
     """N intervals shared among legs in proportion to their durations (at least one
-    each; the total is N)."""
+    each; the total is N).
+    """
     d = np.asarray(durations, float)
     if len(d) == 1:
         return (int(N),)
@@ -81,7 +84,8 @@ def arcs_per_leg(problem: Problem, p: Switches) -> tuple[int, ...]:
 
 def grid_leg_ends(leg_node_counts: Sequence[int], n_intervals: int) -> np.ndarray:
     """The grid index of every leg's ends of an NLP solution with legs of
-    ``leg_node_counts`` intervals (0 and N for one leg or none recorded)."""
+    ``leg_node_counts`` intervals (0 and N for one leg or none recorded).
+    """
     if len(leg_node_counts) < 2:
         return np.array([0, int(n_intervals)])
     return junction_nodes(leg_node_counts)

@@ -76,7 +76,8 @@ class Problem:
         """Guesses of the state at the legs' ends, shape (legs + 1, n_x): chi_0, the
         waypoints, chi_T. A component a waypoint leaves free is interpolated linearly
         (in the leg count) between the nearest ends that give it; the thrusts of a
-        lagged vehicle are held at their initial values."""
+        lagged vehicle are held at their initial values.
+        """
         nx = len(self.chi0)
         rows = np.full((self.legs + 1, nx), np.nan)
         rows[0] = self.chi0
@@ -93,14 +94,16 @@ class Problem:
 
     def leg(self, start, end) -> "Problem":
         """The one-leg problem from the state ``start`` to ``end`` (n_x or 12), e.g.
-        between two rows of :meth:`junctions` (time estimates, the stop-and-go start)."""
+        between two rows of :meth:`junctions` (time estimates, the stop-and-go start).
+        """
         return dataclasses.replace(self, chi0=np.asarray(start, float),
                                    chiT=np.asarray(end, float)[:len(self.chiT)],
                                    waypoints=())
 
     def waypoint_miss(self, states) -> np.ndarray:
         """How far the states at the legs' inner ends (legs - 1, n_x) miss the
-        waypoints (:meth:`auvplan.config.loader.Waypoint.miss`), shape (legs - 1,)."""
+        waypoints (:meth:`auvplan.config.loader.Waypoint.miss`), shape (legs - 1,).
+        """
         return np.array([w.miss(x) for w, x in zip(self.waypoints, states)], float)
 
     def minimum_time(self) -> Problem:
@@ -119,6 +122,7 @@ class Problem:
 
     @property
     def is_time_optimal(self) -> bool:
+        """The objective is T alone."""
         return self.energy_weight == 0.0
 
     def energy_rate(self, u) -> np.ndarray:
@@ -139,7 +143,8 @@ class Problem:
     @property
     def body_thrust_range(self) -> tuple:
         """(lowest, highest) body force and moment per axis X ... N that the controls
-        can give on their own, shape (6,) each: tau = B u over the box of u."""
+        can give on their own, shape (6,) each: tau = B u over the box of u.
+        """
         B = np.asarray(getattr(self.model, "B", np.eye(len(self.tau_min))), float)
         a, b = B * np.asarray(self.tau_min, float), B * np.asarray(self.tau_max, float)
         return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
@@ -159,7 +164,8 @@ class Problem:
         """The problem of a mission. With a thruster lag the state is (chi, u): chi0
         holds the mission's ``initial_thrust`` after the 12 components, chiT the 12
         components only (the final thrust is free), and the thrusts are not limited
-        beyond their bounds, which the lag keeps (docs/model.md section 2b)."""
+        beyond their bounds, which the lag keeps (docs/model.md section 2b).
+        """
         v = mission.vehicle
         bounds = np.asarray(mission.state_bounds, float)
         obj = mission.objective
@@ -191,7 +197,8 @@ class Problem:
 
 def body_thrust_range(problem) -> tuple:
     """:attr:`Problem.body_thrust_range` of any problem-like object (its control bounds
-    taken as body forces when it has no allocation)."""
+    taken as body forces when it has no allocation).
+    """
     rng = getattr(problem, "body_thrust_range", None)
     if rng is not None:
         return rng

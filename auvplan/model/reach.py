@@ -42,7 +42,8 @@ def restoring_bounds(model) -> np.ndarray:
 
 def energy_bound(problem) -> float:
     """An upper bound of the kinetic energy any trajectory can reach from rest, J
-    (module docstring); ``inf`` when a degree of freedom has no damping."""
+    (module docstring); ``inf`` when a degree of freedom has no damping.
+    """
     model = problem.model
     v = model.vehicle
     lo, hi = body_thrust_range(problem)
@@ -78,7 +79,8 @@ def energy_bound(problem) -> float:
 def _golden_minimum(f, lo: float, hi: float, xtol: float) -> float:
     """The smallest value of f found by a golden-section search on [lo, hi] to xtol
     (any mu gives a valid bound, so the search only tightens it; numpy's and the
-    standard library's, so that the check before a solve does not import SciPy)."""
+    standard library's, so that the check before a solve does not import SciPy).
+    """
     r = (math.sqrt(5.0) - 1.0) / 2.0
     a, b = lo, hi
     c, d = b - r * (b - a), a + r * (b - a)
@@ -100,7 +102,8 @@ def _golden_minimum(f, lo: float, hi: float, xtol: float) -> float:
 def kinetic_energy(problem, chi) -> float:
     """1/2 nu_r^T M nu_r of a state, J: the kinetic energy of the motion through the
     water (nu_r = nu in still water; docs/model.md section 2a), the one the bound of
-    the module docstring holds for."""
+    the module docstring holds for.
+    """
     nu = _water_velocity(problem, chi)
     return float(0.5 * nu @ problem.model.M @ nu)
 
@@ -146,7 +149,8 @@ def adverse_current(problem) -> str:
     """Why the current makes the mission hopeless, or ``""`` (docs/methods.md,
     "Missions that cannot be flown"): a current faster than the vehicle's steady speed
     through the water (:func:`steady_speed`) carries it downstream whatever it does, so
-    a target upstream or across it, or holding station at the end, is out of reach."""
+    a target upstream or across it, or holding station at the end, is out of reach.
+    """
     vc = np.asarray(getattr(problem.model, "current", np.zeros(3)), float)
     speed = float(np.linalg.norm(vc))
     if speed == 0.0:
@@ -176,7 +180,8 @@ def blind_axes(problem) -> str:
     mission, or ``""``. Necessary conditions (docs/methods.md, "Missions that cannot be
     flown"): a position change needs some force; an attitude change needs some moment;
     a depth change needs heave force or a roll or pitch moment to tilt another force
-    into the vertical."""
+    into the vertical.
+    """
     lo, hi = body_thrust_range(problem)
     none = np.abs(hi - lo) <= 1e-12 * max(float(np.max(hi - lo)), 1.0)
     names = ("X", "Y", "Z", "K", "M", "N")

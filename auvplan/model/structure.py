@@ -96,7 +96,8 @@ def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None
 
 def _chattering_as_interior(arcs, time, min_duration):
     """Replace each run of consecutive arcs shorter than ``min_duration`` that together
-    last at least ``min_duration`` by one interior arc ([code, first, end] lists)."""
+    last at least ``min_duration`` by one interior arc ([code, first, end] lists).
+    """
     out, group = [], []
 
     def flush():

@@ -278,7 +278,8 @@ class VehicleModel:
 
     def _layout(self) -> tuple:
         """Per coefficient list of :attr:`_COEFFICIENTS`: its name and the flat
-        positions (row-major) of its parameters, or None where it is absent."""
+        positions (row-major) of its parameters, or None where it is absent.
+        """
         out = []
         for name in self._COEFFICIENTS:
             value = getattr(self, name)
@@ -296,19 +297,22 @@ class VehicleModel:
         """What the code generated from :meth:`parametric` depends on: the state's and
         the controls' sizes and, per coefficient, its shape and which entries are
         parameters (hashable; equal for two vehicles whose numbers differ but whose
-        zero entries and absent terms are the same)."""
+        zero entries and absent terms are the same).
+        """
         return (self.nx, self.n_controls) + self._layout()
 
     @property
     def parameters(self) -> np.ndarray:
         """theta: the coefficients' values at the positions of :attr:`structure`,
-        shape (n_theta,)."""
+        shape (n_theta,).
+        """
         parts = [np.ravel(np.asarray(getattr(self, name), float))[list(where[1])]
                  for name, where in self._layout() if where is not None]
         return np.concatenate(parts) if parts else np.zeros(0)
 
     @property
     def n_parameters(self) -> int:
+        """The length of theta (:attr:`parameters`)."""
         return sum(len(where[1]) for _, where in self._layout() if where is not None)
 
     def parametric(self, theta) -> "VehicleModel":
@@ -441,7 +445,8 @@ class VehicleModel:
 
     def relative_velocity(self, chi) -> np.ndarray:
         """nu_r = nu - (R^T v_c, 0) of states (K, 12): the velocity through the water,
-        shape (K, 6) (equal to nu in still water)."""
+        shape (K, 6) (equal to nu in still water).
+        """
         chi = np.atleast_2d(np.asarray(chi, float))
         nu = chi[:, 6:12].copy()
         if self._vc is not None:

@@ -14,6 +14,7 @@ import numpy as np
 from auvplan.numerics import dop853_tableau
 from auvplan.numerics.kernels import _library, _parameters, _work_sizes, fast_function
 
+
 # ------------------------------------------------------------------ the ODE stepper
 class Domain(NamedTuple):
     """A state's valid domain for an integration: |y[index]| < limit.
@@ -53,6 +54,7 @@ class Steps(NamedTuple):
 
     @classmethod
     def empty(cls, n: int) -> "Steps":
+        """No steps, for states of n components."""
         return cls(np.zeros(0), np.zeros(0), np.zeros((0, n)), np.zeros((0, 7, n)))
 
     @classmethod
@@ -65,6 +67,7 @@ class Steps(NamedTuple):
 
     @property
     def count(self) -> int:
+        """The number of steps."""
         return len(self.t_old)
 
     @property
@@ -79,7 +82,8 @@ class Steps(NamedTuple):
 
     def at(self, ts) -> np.ndarray:
         """y at the times ts, all at once: SciPy's Dop853DenseOutput formula,
-        vectorised over the times; (n, len(ts))."""
+        vectorised over the times; (n, len(ts)).
+        """
         k = self.containing(ts)
         x = (ts - self.t_old[k]) / self.h[k]
         # SciPy's nested form y_old + x (F_0 + (1 - x) (F_1 + x (F_2 + ...))) as the
@@ -142,7 +146,8 @@ def _tableau() -> np.ndarray:
 
 def _reference_dop853(fun, y0, t_bound, rtol, atol, at=None, domain=None, keep=False):
     """The integration of :class:`Dop853` with SciPy's own DOP853 stepped from Python
-    (the fallback without a compiler, and the reference in the tests)."""
+    (the fallback without a compiler, and the reference in the tests).
+    """
     from scipy.integrate import DOP853
 
     y0 = np.asarray(y0, float)
@@ -337,7 +342,8 @@ class _Dop853Fallback:
 
     def chain(self, P, lengths, jumps, y0, rtol, atol_factor, atol_floor, at):
         """:meth:`_Dop853Compiled.chain`, stepped by SciPy (each row of P gets the
-        parameters in :meth:`__call__`)."""
+        parameters in :meth:`__call__`).
+        """
         return _chain_in_python(self, P, lengths, jumps, y0, rtol, atol_factor,
                                 atol_floor, np.asarray(at, float))
 

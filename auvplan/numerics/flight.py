@@ -132,7 +132,8 @@ def compiled_flight(model):
     """SciPy's DOP853 method stepped in C (:func:`auvplan.numerics.dop853.dop853_function`) for
     chi' = F(chi, tau, theta) of one vehicle model, the thrust its parameter and the
     vehicle's numbers theta bound (one library per model structure); cached per model
-    (a few at a time)."""
+    (a few at a time).
+    """
     key = id(model)
     cached = _COMPILED.get(key)
     if cached is not None and cached[0] is model:
@@ -217,7 +218,8 @@ def fly_legs(model, segments, chi0, ends, rtol=1e-11, atol=1e-12,
 
 def command_at(segments, t) -> np.ndarray:
     """The command of (duration, tau_start, tau_end) segments at times t, shape (K,) ->
-    (K, n_u): linear inside each segment; at a junction, the segment that starts there."""
+    (K, n_u): linear inside each segment; at a junction, the segment that starts there.
+    """
     t = np.atleast_1d(np.asarray(t, float))
     d = np.array([s[0] for s in segments], float)
     ends = np.cumsum(d)
@@ -233,7 +235,8 @@ def command_at(segments, t) -> np.ndarray:
 def states_at(rhs, segments, y0, times, samples: int, rtol=1e-11, atol=1e-12) -> np.ndarray:
     """The re-flight of :func:`fly_segments` (``samples`` dense points per segment)
     interpolated linearly at ``times`` (K,): (K, len(y0)). A junction's two samples
-    count once (the first)."""
+    count once (the first).
+    """
     flight = fly_segments(rhs, segments, y0, rtol, atol, samples=samples)
     if flight is None:
         raise ValueError("the plan cannot be re-flown (the integration failed)")
@@ -244,7 +247,8 @@ def states_at(rhs, segments, y0, times, samples: int, rtol=1e-11, atol=1e-12) ->
 
 def state_violation(problem, states) -> tuple:
     """(largest violation of the problem's state limits over states (K, 12), the name
-    of its component); (0.0, "") without limits."""
+    of its component); (0.0, "") without limits.
+    """
     if not len(problem.state_limited) or not len(states):
         return 0.0, ""
     v = problem.state_violation(states).max(axis=0)

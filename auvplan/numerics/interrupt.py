@@ -35,7 +35,8 @@ def deferred():
     """A block in which a signal is only recorded: for native code calling back into
     Python (Ipopt), where an exception raised at an arbitrary bytecode of a callback
     cannot be caught. The solver loop polls :func:`pending` and stops; :func:`check`
-    raises at the end of the block."""
+    raises at the end of the block.
+    """
     global _deferred
     _deferred += 1
     try:
@@ -55,6 +56,7 @@ def install():
 
 
 def restore(previous):
+    """Put back the handlers :func:`install` replaced, and forget a pending signal."""
     global _pending
     _pending = None
     for s, h in (previous or {}).items():
@@ -62,6 +64,7 @@ def restore(previous):
 
 
 def pending() -> bool:
+    """Whether a signal arrived that has not been raised yet."""
     return _pending is not None
 
 

@@ -62,7 +62,8 @@ COMPILE_TIMEOUT = 900
 def _build_tag(cc: str, opt: str) -> str:
     """What a library depends on besides its source: the compiler and its flags, and
     the versions of auvplan and CasADi (a library of another version is another file,
-    never loaded by this one)."""
+    never loaded by this one).
+    """
     import casadi
 
     from auvplan import __version__
@@ -84,7 +85,8 @@ def _stamp(digest: str) -> bytes:
 def _open(lib: Path, digest: str):
     """The library at ``lib`` if its file ends with the stamp of ``digest`` and loads;
     else None (a missing, truncated or foreign file). The stamp is read from the file
-    before it is mapped: loading a truncated library could crash the process."""
+    before it is mapped: loading a truncated library could crash the process.
+    """
     stamp = _stamp(digest)
     try:
         with open(lib, "rb") as fh:
@@ -135,7 +137,8 @@ def _build(fn, extra: str = ""):
     processes compiling the same kernel leave one good library), and checked by its
     stamp before use (:func:`_open`). Where the cache cannot be written the library is
     compiled into a folder of this process's, loaded, and removed (said once on
-    stderr)."""
+    stderr).
+    """
     cc = _compiler()
     if cc is None:
         return None
@@ -187,7 +190,8 @@ def _build(fn, extra: str = ""):
 
 def _library(key, fn, extra: str = ""):
     """The loaded library of ``fn`` (:func:`_build`), built once per process and key;
-    None where it cannot be built."""
+    None where it cannot be built.
+    """
     if key not in _LIBS:
         try:
             _LIBS[key] = _build(fn, extra)
@@ -199,7 +203,8 @@ def _library(key, fn, extra: str = ""):
 def _parameters(fn, parameters, tail_of: int | None = None) -> np.ndarray | None:
     """The numbers bound to ``fn`` (None: nothing is bound), checked against their
     place: ``fn``'s last input, or with ``tail_of`` the end of that input (an ODE
-    function's p, whose first entries the caller gives)."""
+    function's p, whose first entries the caller gives).
+    """
     if parameters is None:
         return None
     theta = np.ascontiguousarray(parameters, float).ravel()
@@ -211,7 +216,8 @@ def _parameters(fn, parameters, tail_of: int | None = None) -> np.ndarray | None
 
 class _CompiledFunction:
     """ctypes caller of a CasADi-generated function with dense vector inputs/outputs;
-    with ``parameters`` its last input holds them, and the caller gives the others."""
+    with ``parameters`` its last input holds them, and the caller gives the others.
+    """
 
     def __init__(self, fn, lib, parameters=None):
         name = fn.name()
@@ -340,7 +346,8 @@ class _GridCompiled:
 
 class _GridFallback:
     """The same loop through CasADi's ``Function.map`` (no compiler here); a bound
-    input is passed once, and the map repeats it for every column."""
+    input is passed once, and the map repeats it for every column.
+    """
 
     def __init__(self, fn, parameters=None):
         self.fn, self.maps = fn, {}

@@ -86,7 +86,8 @@ def _worker_start(parent: int):
     SIGINT to the parent (which terminates it) and die quietly on SIGTERM, instead of
     inheriting the parent's handlers (:mod:`auvplan.numerics.interrupt`); BLAS on one thread
     (:func:`single_threaded_blas`); then let through the signals blocked over the
-    fork."""
+    fork.
+    """
     _die_with_parent(parent)
     single_threaded_blas()
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -123,7 +124,8 @@ def workers(jobs: int, n_items: int) -> int:
     """The number of processes for ``n_items`` tasks: ``jobs`` (0: one per core), at
     most one per task; 1 where ``fork`` is not available, in a daemonic process (a
     Dask or pool worker may not have children) and outside the main thread (forking a
-    threaded process copies locks held by other threads)."""
+    threaded process copies locks held by other threads).
+    """
     jobs = (os.cpu_count() or 1) if jobs == 0 else jobs
     if ("fork" not in mp.get_all_start_methods() or mp.current_process().daemon
             or threading.current_thread() is not threading.main_thread()):
@@ -239,14 +241,16 @@ class Scheduler:
 
     def put(self, key, item, tag) -> None:
         """Queue ``item`` (given to the pool's function) under a sortable ``key``;
-        ``tag`` comes back with its result."""
+        ``tag`` comes back with its result.
+        """
         self._queue.append((key, item, tag))
         self._queue.sort(key=lambda q: q[0])
 
     def finished(self) -> list:
         """Start the queued items of lowest key on the free workers, wait until at
         least one running item is done, and give back ``[(tag, result), ...]`` of those
-        done."""
+        done.
+        """
         while self._queue and len(self._running) < self.pool.size:
             _, item, tag = self._queue.pop(0)
             self._running[self.pool.submit(item)] = tag

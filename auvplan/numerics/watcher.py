@@ -1,7 +1,8 @@
 """A compilation that cannot outlive its process: the compiler runs in a session of
 its own, watched through a pipe from this process, so that a batch job killed at any
 moment (``kill -9`` included) leaves neither a compiler running nor a partial library
-nor its generated source."""
+nor its generated source.
+"""
 from __future__ import annotations
 
 import os
@@ -30,7 +31,8 @@ def compile_watched(cmd: list, source: Path, part: Path, lib: Path, timeout: flo
     the compiler in a session of its own, watched through a pipe (:data:`_WATCHED`); a
     batch job killed at any moment leaves neither a compiler running nor a partial
     library nor its source. Raises ``subprocess.CalledProcessError`` or
-    ``subprocess.TimeoutExpired``."""
+    ``subprocess.TimeoutExpired``.
+    """
     if os.name != "posix":
         subprocess.run(cmd, check=True, capture_output=True, timeout=timeout)
         with open(part, "ab") as fh:

@@ -21,13 +21,19 @@ import h5py
 import numpy as np
 
 from auvplan import __version__
-from auvplan.numerics import interrupt
 from auvplan.config import yamlio
-from auvplan.config.loader import CONTROL_NAMES, CONTROL_UNITS, STATE_NAMES, STATE_UNITS, load_mission_text
 from auvplan.config.errors import ResultFileError
-from auvplan.model.vehicle import VehicleModel
+from auvplan.config.loader import (
+    CONTROL_NAMES,
+    CONTROL_UNITS,
+    STATE_NAMES,
+    STATE_UNITS,
+    load_mission_text,
+)
 from auvplan.methods.result import NlpResult, StartOutcome, StppResult, StppStartOutcome
 from auvplan.model.structure import KINDS
+from auvplan.model.vehicle import VehicleModel
+from auvplan.numerics import interrupt
 
 #: HDF5 column types of record fields, by their annotation.
 _H5_TYPES = {"str": "S80", "float": "f8", "int": "i8", "bool": "?"}
@@ -44,7 +50,8 @@ def _write_records(fh, name, records, cls):
 
 def _read_records(ds, cls) -> list:
     """The records written by :func:`_write_records` (fields the file lacks keep their
-    defaults)."""
+    defaults).
+    """
     types = {f.name: f.type for f in dataclasses.fields(cls)}
     return [cls(**{k: _CASTS[types[k]](row[k]) for k in ds.dtype.names if k in types})
             for row in ds[()]]
@@ -126,7 +133,8 @@ def _installed_version(dists) -> str:
     """The version of the first of ``dists`` that is installed, read from its metadata
     without importing it (importing Pyomo for its version took 1.2 s of every STPP
     command from an NLP file), or "unavailable": an optional piece missing is no reason
-    to lose a result."""
+    to lose a result.
+    """
     from importlib import metadata
 
     for dist in dists:
@@ -139,7 +147,8 @@ def _installed_version(dists) -> str:
 
 def _ipopt_version() -> str:
     """The version of the Ipopt that solves: the C library's own (``GetIpoptVersion``),
-    or cyipopt's where Ipopt is called through it; "unavailable" if neither loads."""
+    or cyipopt's where Ipopt is called through it; "unavailable" if neither loads.
+    """
     from auvplan.solvers import ipopt_c
 
     try:
@@ -195,7 +204,8 @@ def _common_attrs(fh, result, method, extra=None):
 def _control_labels(result, width: int) -> tuple:
     """(names, units) of the controls of a result: its vehicle's
     (:attr:`~auvplan.config.loader.Vehicle.control_names`), X ... N for six controls without a
-    mission, and u0, u1, ... otherwise."""
+    mission, and u0, u1, ... otherwise.
+    """
     vehicle = result.mission.vehicle if result.mission is not None else None
     if vehicle is not None and len(vehicle.control_names) == width:
         return vehicle.control_names, vehicle.control_units
@@ -212,7 +222,8 @@ def _json(options: dict) -> str:
 
 def _options(ds) -> dict:
     """Solver options stored as JSON text (files of auvplan 0.1 before it: YAML, read
-    through the one YAML reader)."""
+    through the one YAML reader).
+    """
     text = _text(ds)
     try:
         return json.loads(text) or {}
@@ -286,7 +297,8 @@ def _trajectory(fh, result):
 
 def _state(traj) -> np.ndarray:
     """The stored states, (K, 12), with a thruster lag (K, 12 + n_u): the actual
-    thrusts after them, as the methods return them."""
+    thrusts after them, as the methods return them.
+    """
     state = traj["state"][()]
     if "actual_thrust" in traj:
         return np.hstack([state, traj["actual_thrust"][()]])
@@ -304,7 +316,8 @@ def _relative_velocity(result) -> np.ndarray:
 
 def write_csv(path, rows, columns) -> Path:
     """A table of dict rows as CSV, one column per name in ``columns`` (a key a row
-    does not have is an empty cell), written atomically (:func:`atomic_path`)."""
+    does not have is an empty cell), written atomically (:func:`atomic_path`).
+    """
     import csv
 
     with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
@@ -550,7 +563,6 @@ def read_stpp(path):
 
 def read_result(path):
     """Read any auvplan result file: an NlpResult or an StppResult."""
-
     with _open(path) as fh:
         method = fh.attrs.get("method")
     reader = _READERS.get(str(method))
@@ -579,7 +591,8 @@ def read_attrs(path) -> dict:
 # ------------------------------------------------------------------- tracking, export
 def write_tracking(path, tracker) -> Path:
     """Add a plan's feedback (:class:`auvplan.analysis.tracking.Tracker`) to its result file as
-    ``/tracking`` (the file is rewritten through a temporary copy, docs/format.md)."""
+    ``/tracking`` (the file is rewritten through a temporary copy, docs/format.md).
+    """
     with atomic_h5(path, update=True) as fh:
         if "tracking" in fh:
             del fh["tracking"]
@@ -599,7 +612,8 @@ def write_tracking(path, tracker) -> Path:
 
 def read_tracking(path):
     """The ``/tracking`` of a result file as a :class:`~auvplan.analysis.tracking.Tracker`, or
-    None when the plan was not tracked (``auvplan track``)."""
+    None when the plan was not tracked (``auvplan track``).
+    """
     from auvplan.analysis.tracking import Tracker
 
     with _open(path) as fh:
@@ -612,8 +626,10 @@ def read_tracking(path):
 
 
 def write_pmp(path, report) -> None:
-    """Add ``/pmp`` (a :class:`~auvplan.analysis.pmp.PmpReport`) to a result file (:func:`auvplan.outputs.hdf5.atomic_h5`: a temporary copy
-    renamed over it when complete)."""
+    """Add ``/pmp`` (a :class:`~auvplan.analysis.pmp.PmpReport`) to a result file
+    (:func:`auvplan.outputs.hdf5.atomic_h5`: a temporary copy
+    renamed over it when complete).
+    """
     with atomic_h5(path, update=True) as fh:
         if "pmp" in fh:
             del fh["pmp"]

@@ -10,7 +10,8 @@ _GREEK = {"phi": r"$\phi$", "theta": r"$\theta$", "psi": r"$\psi$"}
 
 def figure(**kw):
     """A :class:`matplotlib.figure.Figure` of its own: no pyplot, so the caller's backend
-    and open figures are not touched (``fig.savefig`` renders it)."""
+    and open figures are not touched (``fig.savefig`` renders it).
+    """
     from matplotlib.figure import Figure
 
     return Figure(layout="constrained", **kw)
@@ -94,7 +95,8 @@ def plot_results(results, path, title=None):
 
 def _mark_waypoints(result, state_axes):
     """The legs' ends as dotted vertical lines, and each waypoint's given components
-    as black diamonds at the time the plan reaches it."""
+    as black diamonds at the time the plan reaches it.
+    """
     legs = getattr(result, "legs", None) or ()
     waypoints = result.mission.waypoints if result.mission is not None else ()
     for leg, w in zip(legs[:-1], waypoints):
@@ -163,7 +165,7 @@ def plot_route(results, path, title=None):
                            ms=5, capsize=3)
             depth.annotate(name, (t, state[2]), textcoords="offset points", xytext=(6, 6),
                            fontsize=9)
-    for i, limit in enumerate(mission.state_bounds[2]):
+    for limit in mission.state_bounds[2]:
         if np.isfinite(limit):
             depth.axhline(limit, color="k", ls="--", lw=0.8)
     if len(legs) > 1:
@@ -187,7 +189,8 @@ def plot_route(results, path, title=None):
 
 def plot_pmp(result, report, path):
     """Switching functions (a :class:`~auvplan.analysis.pmp.PmpReport`) over the
-    controls, one panel per thrust component."""
+    controls, one panel per thrust component.
+    """
     from auvplan.config.loader import CONTROL_NAMES
 
     n = report.switching.shape[1]
@@ -219,7 +222,8 @@ def plot_flights(rows, path, how):
     """The flown paths around each plan (plan view, closed loop where there is one) and
     histograms of the terminal position miss (``how``: the
     :class:`~auvplan.analysis.montecarlo.Perturbation`); returns the Figure (saved to ``path``
-    unless None)."""
+    unless None).
+    """
     fig = figure(figsize=(12, 4.5))
     axes = fig.subplots(1, 2)
     for row in rows:

@@ -1,5 +1,6 @@
 """The plan as the schedule a vessel's controller runs (docs/format.md, "Schedule"):
-CSV files written atomically."""
+CSV files written atomically.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,7 +16,8 @@ def write_schedule(path, result, rate: float, tracker=None) -> list:
     one CSV row per control period 1 / rate, column ``t`` (s), one column per control
     (its mean command over the period, held until the next row), then the reference
     state x ... r at t. With ``tracker``, a second file ``<stem>-gains.csv``: ``t`` and
-    K(t) row by row (``K_<control>_<state>``). Written atomically; returns the paths."""
+    K(t) row by row (``K_<control>_<state>``). Written atomically; returns the paths.
+    """
     from auvplan.numerics.flight import states_at
 
     segments = result.segments()

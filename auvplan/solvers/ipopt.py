@@ -141,7 +141,8 @@ def merge_options(user: dict, warm_start: bool = False, defaults: dict | None = 
     """The options of one solve: ``defaults`` (:data:`DEFAULT_OPTIONS`), then
     :data:`WARM_START_OPTIONS` for a warm start (or :data:`FEASIBLE_START_OPTIONS` for
     a ``feasible`` cold start), then ``user``; keys in ``drop`` removed (e.g. ``sb``,
-    which the executable does not take)."""
+    which the executable does not take).
+    """
     opts = dict(DEFAULT_OPTIONS if defaults is None else defaults)
     if warm_start:
         opts.update(WARM_START_OPTIONS)
@@ -155,7 +156,8 @@ def merge_options(user: dict, warm_start: bool = False, defaults: dict | None = 
 
 def violation(g, cl, cu, x=None, lb=None, ub=None) -> float:
     """Largest violation of ``cl <= g <= cu`` (and of ``lb <= x <= ub`` if given);
-    inf if g holds a NaN or inf."""
+    inf if g holds a NaN or inf.
+    """
     g = np.asarray(g, float)
     if not np.all(np.isfinite(g)):
         return float("inf")
@@ -194,6 +196,7 @@ class SolveReport:
 
     @property
     def converged(self) -> bool:
+        """The status is ``optimal`` or ``acceptable``."""
         return self.status in CONVERGED
 
 
@@ -231,6 +234,7 @@ class IpoptOutcome:
 
     @property
     def converged(self) -> bool:
+        """The status is ``optimal`` or ``acceptable``."""
         return self.status in CONVERGED
 
 
@@ -247,7 +251,8 @@ _HEAP = []
 def keep_heap_top() -> bool:
     """Set glibc's ``M_TOP_PAD`` to :data:`HEAP_TOP_PAD`, once per process (forked
     workers inherit it); False where there is no glibc ``mallopt`` or it is not set.
-    Only how much freed memory stays with the process changes, not a result."""
+    Only how much freed memory stays with the process changes, not a result.
+    """
     if not _HEAP:
         done = False
         if HEAP_TOP_PAD is not None:
@@ -334,27 +339,36 @@ class ScaledProblem:
             self.intermediate = problem.intermediate
 
     def objective(self, w):
+        """f at the unscaled point."""
         return self.problem.objective(w * self.s)
 
     def gradient(self, w):
+        """The gradient in the scaled variables."""
         return np.asarray(self.problem.gradient(w * self.s), float) * self.s
 
     def constraints(self, w):
+        """g at the unscaled point."""
         return self.problem.constraints(w * self.s)
 
     def jacobianstructure(self):
+        """The Jacobian's pattern (the problem's)."""
         return self._structure
 
     def jacobian(self, w):
+        """The Jacobian's values in the scaled variables."""
         return np.asarray(self.problem.jacobian(w * self.s), float) * self._jac_scale
 
 
 def _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mult_x_U, s):
     """:func:`minimize` on :class:`ScaledProblem`; x and the bound multipliers mapped
-    back (a bound multiplier of w is s times the one of x)."""
+    back (a bound multiplier of w is s times the one of x).
+    """
     if s.shape != np.shape(x0) or not np.all(np.isfinite(s) & (s > 0)):
         raise ValueError("x_scale must be positive and finite, one per variable")
-    scaled = lambda v: None if v is None else np.asarray(v, float) * s
+
+    def scaled(v):
+        return None if v is None else np.asarray(v, float) * s
+
     out = minimize(ScaledProblem(problem, s), np.asarray(x0, float) / s,
                    np.asarray(lb, float) / s, np.asarray(ub, float) / s, cl, cu, options,
                    mult_g, scaled(mult_x_L), scaled(mult_x_U))

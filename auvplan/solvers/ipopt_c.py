@@ -20,8 +20,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from auvplan.numerics import interrupt
 from auvplan.config.errors import SolverError
+from auvplan.numerics import interrupt
 
 #: The oldest Ipopt whose C interface these prototypes fit.
 MIN_VERSION = (3, 14)
@@ -29,12 +29,14 @@ MIN_VERSION = (3, 14)
 
 class EvaluationError(Exception):
     """Raised by a problem callback at a point where the functions are not defined:
-    Ipopt is told the evaluation failed (it then shortens the step)."""
+    Ipopt is told the evaluation failed (it then shortens the step).
+    """
 
 
 class Solution(NamedTuple):
     """What :meth:`CProblem.solve` returns: Ipopt's final point, its multipliers and
-    its return code (``ApplicationReturnStatus``)."""
+    its return code (``ApplicationReturnStatus``).
+    """
 
     x: np.ndarray
     g: np.ndarray
@@ -84,7 +86,8 @@ def _open(path: str):
     libraries of that folder are loaded first (each once its own dependencies are
     there), and where that fails too cyipopt is imported, which loads them. Not
     importing cyipopt saves a command the 0.7 s of its import (SciPy's with it,
-    measured 2026-12-21)."""
+    measured 2026-12-21).
+    """
     try:
         return ctypes.CDLL(path)
     except OSError:
@@ -117,7 +120,8 @@ def _open(path: str):
 
 def _loaded_version(lib):
     """``GetIpoptVersion`` of a loaded library (the C interface has it from Ipopt 3.14
-    on), or None where the library lacks it."""
+    on), or None where the library lacks it.
+    """
     try:
         get = lib.GetIpoptVersion
     except AttributeError:
@@ -131,7 +135,8 @@ def _loaded_version(lib):
 
 def _library_path() -> str | None:
     """libipopt of the cyipopt-wheels distribution (``cyipopt_wheels.libs``), or the
-    one beside cyipopt's extension module; None if neither is there."""
+    one beside cyipopt's extension module; None if neither is there.
+    """
     if os.environ.get("AUVPLAN_IPOPT_LIBRARY"):
         return os.environ["AUVPLAN_IPOPT_LIBRARY"]
     spec = importlib.util.find_spec("cyipopt")
@@ -166,7 +171,8 @@ def _declare(lib):
 
 def version():
     """The (major, minor, release) of the Ipopt library this module calls, or None
-    where it is not used (cyipopt then tells its own)."""
+    where it is not used (cyipopt then tells its own).
+    """
     library()
     return tuple(_VERSION) or None
 
@@ -315,6 +321,7 @@ class CProblem:
                 _INTERMEDIATE(g(intermediate)))
 
     def solve(self, options, mult_g=None, mult_x_L=None, mult_x_U=None) -> Solution:
+        """Ipopt from x0 (and the multipliers of a warm start): a :class:`Solution`."""
         lib = self.lib
         f, gfun, grad, jac, hess, inter = self._callbacks()  # kept alive until the end
         handle = lib.CreateIpoptProblem(

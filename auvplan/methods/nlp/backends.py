@@ -34,17 +34,18 @@ import time
 import numpy as np
 import pyomo.core as pe
 
-from auvplan.numerics import interrupt
 from auvplan.config.errors import SolverError
-from auvplan.methods.nlp.interface import Backend, Compiled
-from auvplan.solvers.ipopt import MESSAGES, SolveReport, merge_options, status_of, violation
 from auvplan.methods.nlp import transcription as tr
+from auvplan.methods.nlp.interface import Backend, Compiled
 from auvplan.methods.nlp.mapped import MapBackend
+from auvplan.numerics import interrupt
+from auvplan.solvers.ipopt import MESSAGES, SolveReport, merge_options, status_of, violation
 
 
 class _PyomoBackend(Backend):
     """A backend that solves the full Pyomo model: :meth:`compile` builds it, and
-    :meth:`compile_model` compiles a given one."""
+    :meth:`compile_model` compiles a given one.
+    """
 
     def compile(self, problem, N, options, smoothing=0.0):
         t0 = time.perf_counter()
@@ -72,7 +73,8 @@ class _PyomoCompiled(Compiled):
 
 def _model_violation(model) -> float:
     """:func:`~auvplan.solvers.ipopt.violation` of a Pyomo model's active constraints at its
-    current values."""
+    current values.
+    """
     body, lower, upper = [], [], []
     for c in model.component_data_objects(pe.Constraint, active=True):
         value = pe.value(c.body, exception=False)
@@ -89,6 +91,7 @@ class CasadiBackend(_PyomoBackend):
     name = "casadi"
 
     def compile_model(self, model, options):
+        """The model written as an NL file and loaded into this backend's Ipopt."""
         import casadi
         import pyomo.environ  # noqa: F401  (Pyomo's plugins, before a model is written)
         from pyomo.repn.plugins.nl_writer import NLWriter
@@ -145,7 +148,8 @@ class _CasadiCompiled(_PyomoCompiled):
 
     def nl_residuals(self, x) -> np.ndarray:
         """The constraint bodies as CasADi read them from the NL file, minus their
-        upper bounds, at the NL-ordered point ``x`` (for checks against Pyomo)."""
+        upper bounds, at the NL-ordered point ``x`` (for checks against Pyomo).
+        """
         import casadi
 
         g = casadi.Function("g", [self._x], [self._g])
@@ -198,9 +202,11 @@ class IpoptExecutableBackend(_PyomoBackend):
 
     @staticmethod
     def available() -> bool:
+        """Whether an ``ipopt`` executable is on PATH."""
         return shutil.which("ipopt") is not None
 
     def compile_model(self, model, options):
+        """The model written as an NL file and loaded into this backend's Ipopt."""
         if not self.available():
             raise SolverError("no 'ipopt' executable on PATH (use --solver casadi)")
         for name in ("ipopt_zL_out", "ipopt_zU_out"):

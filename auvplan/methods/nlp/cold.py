@@ -80,7 +80,8 @@ class ColdContext:
 
 def candidates(ctx: ColdContext, nodes: Sequence[int]) -> list[Start]:
     """The cold starts on the grid ``nodes`` (per leg); ``initial_times`` scale the
-    legs' estimated durations to each T0 given."""
+    legs' estimated durations to each T0 given.
+    """
     problem, settings, plan = ctx.problem, ctx.settings, ctx.plan
     out = []
     if plan is not None:
@@ -105,7 +106,8 @@ def candidates(ctx: ColdContext, nodes: Sequence[int]) -> list[Start]:
 def time_floor(problem: Problem, T_est: float) -> Problem:
     """The problem with T >= :data:`COLD_TIME_FLOOR` T_est for the cold starts (the
     problem itself where a floor does not apply: waypoints, a cost other than T, a
-    bound of its own at least as high)."""
+    bound of its own at least as high).
+    """
     if problem.legs > 1 or not problem.is_time_optimal:
         return problem
     lo, hi = problem.final_time_bounds
@@ -128,7 +130,8 @@ def first_level(ctx: ColdContext, nodes: Sequence[int], polish: bool = False) ->
     winner is then solved to ``tol`` on the same grid, warm-started primal-dual,
     without the floor (docs/methods.md, "Cold starts"). A winner that ends on the
     floor means the floor was wrong for this mission: the starts are solved again
-    without it."""
+    without it.
+    """
     problem, say = ctx.problem, ctx.say
     N = sum(nodes)
     cold = _cold_options(ctx)

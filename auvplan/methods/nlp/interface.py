@@ -28,13 +28,16 @@ class Compiled:
     setup_times: dict = {}
 
     def initialise(self, T, chi, tau, costate=None, bound_dual=None):  # pragma: no cover
+        """Set the start (see the class docstring)."""
         raise NotImplementedError
 
     def solve(self, warm_start: bool = False,
               feasible: bool = False) -> SolveReport:  # pragma: no cover
+        """Solve from the start; a :class:`SolveReport`."""
         raise NotImplementedError
 
     def extract(self):  # pragma: no cover
+        """The point and multipliers, an :class:`~auvplan.methods.nlp.transcription.Iterate`."""
         raise NotImplementedError
 
 
@@ -48,9 +51,11 @@ class Backend:
         """The NLP of ``problem`` on N intervals, compiled (``setup_times`` says what it
         took: ``build``, ``nl_write``, ``import``, ``setup``); ``smoothing`` is rho
         (s), the weight of the objective's thrust-effort term (docs/model.md
-        section 5; 0: the objective is T)."""
+        section 5; 0: the objective is T).
+        """
         raise NotImplementedError
 
     @staticmethod
     def available() -> bool:
+        """Whether the backend can run on this machine."""
         return True

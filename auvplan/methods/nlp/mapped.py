@@ -27,7 +27,6 @@ Lagrangian with the NL path at a random point.
 from __future__ import annotations
 
 import time
-
 from typing import NamedTuple
 
 import numpy as np
@@ -35,9 +34,9 @@ import pyomo.core as pe
 from pyomo.core.expr.numvalue import native_numeric_types
 
 from auvplan.config.errors import SolverError
+from auvplan.methods.nlp import transcription as tr
 from auvplan.methods.nlp.interface import Backend, Compiled
 from auvplan.solvers.ipopt import SolveReport, merge_options, minimize, violation
-from auvplan.methods.nlp import transcription as tr
 
 _FUNCTIONS = {"sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan",
               "sinh", "cosh", "tanh"}
@@ -116,7 +115,8 @@ def pyomo_to_casadi(expr, symbols: dict, cache: dict | None = None):
 
 def _step_function(model, k):
     """CasADi ``step(chi_k, tau_k, chi_k1, T, 1/N, theta) -> defect_k`` read from the
-    model, theta its vehicle's numbers (the parameters ``model.theta``)."""
+    model, theta its vehicle's numbers (the parameters ``model.theta``).
+    """
     import casadi as ca
 
     nx, nu = model.nx, model.nu
@@ -146,7 +146,8 @@ def _step_function(model, k):
 def _local_rank(nx: int, nu: int) -> np.ndarray:
     """Rank of each local unknown z = (chi_k, tau_k, chi_k1, T_l) in the global ordering
     (T_0..T_L-1, chi_0..chi_N, tau_0..tau_N-1) of :class:`_MapCompiled`: the same for
-    every k (the durations come first)."""
+    every k (the durations come first).
+    """
     return np.array(list(range(nx)) + [10 * nx + j for j in range(nu)]
                     + [nx + i for i in range(nx)] + [-1])
 
@@ -223,7 +224,8 @@ def _bounds(var) -> tuple:
 
 def _kernels(model) -> dict:
     """The step read from a two-interval model, checked to be a repeated block, and
-    its derivative kernels (:func:`_step_derivatives`)."""
+    its derivative kernels (:func:`_step_derivatives`).
+    """
     nx, nu = model.nx, model.nu
     step = _step_function(model, 1)
     # the repeated block: interval 0, read from the model with its own variables, must
@@ -243,7 +245,8 @@ def step_model(problem) -> _Step:
     the variables' bounds from it (with waypoints: one interval more per leg, whose
     end nodes give the waypoints' bounds), and the step and its derivative kernels
     (once per model structure, :data:`_KERNELS`), their grid loops bound to the
-    problem's vehicle numbers."""
+    problem's vehicle numbers.
+    """
     from auvplan.numerics.kernels import grid_function
 
     key = id(problem)
@@ -287,7 +290,8 @@ def pyomo_order(model) -> tuple:
     """The Pyomo variables and constraints of a full model in the order of the mapped
     backend's unknowns (T_0..T_L-1, chi_0..chi_N, tau_0..tau_N-1, row by row) and rows
     (defect k, component i; the rate rows, up and down per interval and control; the
-    waypoints' within rows), for loading its point into the model."""
+    waypoints' within rows), for loading its point into the model.
+    """
     N, nx = model.N, model.nx
     variables = [model.T[l] for l in range(len(model.nodes))] \
         + [model.chi[k, i] for k in range(N + 1) for i in range(nx)] \
@@ -316,6 +320,7 @@ class MapBackend(Backend):
     name = "casadi-map"
 
     def compile(self, problem, N, options, smoothing=0.0):
+        """See :meth:`auvplan.methods.nlp.interface.Backend.compile`."""
         nodes = tr.leg_nodes(problem, N)
         t0 = time.perf_counter()
         step = step_model(problem)
@@ -334,7 +339,8 @@ class _MapCompiled(Compiled):
     multipliers live in arrays (:meth:`initialise`, :meth:`extract`).
 
     Unknowns x = (T_0..T_L-1, chi_0..chi_N, tau_0..tau_N-1); rows: the defects, the
-    rate limits (linear), the waypoints' ``within`` rows (quadratic)."""
+    rate limits (linear), the waypoints' ``within`` rows (quadratic).
+    """
 
     def __init__(self, problem, nodes, step: _Step, options, smoothing=0.0):
         kernels = step.kernels
@@ -422,7 +428,8 @@ class _MapCompiled(Compiled):
         """The thrust-rate limits as linear rows after the defects (docs/methods.md,
         "Thruster rate limits"): for each rated control j and interval k of leg l,
         +-(tau_k,j - tau_k-1,j) - r_j T_l / N_l <= 0, tau_-1 the mission's initial
-        thrust."""
+        thrust.
+        """
         rate = np.asarray(problem.rate_limit, float)
         u0 = np.asarray(problem.initial_thrust, float)
         self.n_defects = self.m
@@ -455,7 +462,8 @@ class _MapCompiled(Compiled):
     def _near_rows(self, near):
         """The waypoints' ``within`` rows after the rate rows (docs/methods.md,
         "Waypoints"): g_q = sum_i (chi_i - w_i)^2 <= r_q^2 at the junction node of
-        waypoint q."""
+        waypoint q.
+        """
         ends = tr.junction_nodes(self.nodes)
         self._near = []   # (row, chi columns, centre)
         cols_all = []
@@ -485,7 +493,8 @@ class _MapCompiled(Compiled):
     def initialise(self, T, chi, tau, costate=None, bound_dual=None):
         """Set the start (and the multipliers of a warm start), as
         :func:`~auvplan.methods.nlp.transcription.initialise` does for a Pyomo model; T is
-        the final time or the legs' durations."""
+        the final time or the legs' durations.
+        """
         self.x = np.concatenate([tr.leg_durations(T, self.nodes), np.ravel(chi),
                                  np.ravel(tau)])
         if costate is not None:  # the other rows' multipliers start at 0
@@ -497,7 +506,9 @@ class _MapCompiled(Compiled):
             self.bound_dual[self._tau] = np.ravel(bound_dual)
 
     def extract(self) -> tr.Iterate:
-        """The current point and multipliers as an :class:`~auvplan.methods.nlp.transcription.Iterate`."""
+        """The current point and multipliers as an
+        :class:`~auvplan.methods.nlp.transcription.Iterate`.
+        """
         N, x, nx = self.N, self.x, self.nx
         T = x[:self.L].copy()
         return tr.Iterate(float(T.sum()), x[self._chi].reshape(N + 1, nx).copy(),
@@ -548,7 +559,8 @@ class _MapCompiled(Compiled):
     def evaluate(self, x, lam):
         """J(x), its gradient (n,), g (m,), the Jacobian (m, n) and the full Hessian of
         the Lagrangian J + lam . g (n, n) as dense arrays, assembled exactly as Ipopt
-        receives them (for tests)."""
+        receives them (for tests).
+        """
         n, mm = self.n, self.m
         Jg = np.zeros((mm, n))
         np.add.at(Jg, self.jacobianstructure(), self.jacobian_values(x))

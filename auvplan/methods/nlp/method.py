@@ -81,7 +81,8 @@ def ipopt_options(settings: NlpSettings) -> dict:
 
 def iteration_monitor(progress: Progress | None) -> Callable | None:
     """Ipopt's live iteration line: a progress object's optional ``iteration(label,
-    iteration, objective, infeasibility)`` method (the command line's)."""
+    iteration, objective, infeasibility)`` method (the command line's).
+    """
     return getattr(progress, "iteration", None)
 
 
@@ -142,7 +143,8 @@ def _explain_final_time(problem: Problem, settings: NlpSettings, result: NlpResu
     """An NLP with a final-time bound that did not converge: when the mission's
     minimum time (solved on the first stable grid) is above the bound, that is the
     reason, and the mission is infeasible as posed (docs/methods.md, "Missions that
-    cannot be flown")."""
+    cannot be flown").
+    """
     say = progress or quiet
     lo, hi = problem.final_time_bounds
     say(f"the NLP with T <= {hi:g} s did not converge: solving for the minimum time")
@@ -160,7 +162,8 @@ def _explain_final_time(problem: Problem, settings: NlpSettings, result: NlpResu
 
 class _Chain:
     """One NLP solve: the first level from cold starts, then warm-started levels on
-    the grids of the refinement policy."""
+    the grids of the refinement policy.
+    """
 
     def __init__(self, problem: Problem, settings: NlpSettings, progress: Progress | None,
                  method: NlpMethod):
@@ -187,7 +190,8 @@ class _Chain:
 
     def estimates(self) -> tuple[np.ndarray, np.ndarray | None]:
         """The legs' estimated durations (s), within the final-time bounds, and those of
-        the given plan (None without one)."""
+        the given plan (None without one).
+        """
         problem, plan, method = self.problem, self.method.plan, self.method
         T_legs = leg_times(problem)            # the legs' estimated durations, s
         T_est = (plan.final_time if plan is not None and not method.default_starts_too
@@ -242,7 +246,8 @@ class _Chain:
     def _warm_level(self, nodes: Nodes,
                     previous: tr.Iterate) -> tuple[LevelStats, tr.Iterate, Compiled]:
         """A level warm-started, primal and dual, from the previous one, with the
-        smoothing term (docs/model.md section 5)."""
+        smoothing term (docs/model.md section 5).
+        """
         N = sum(nodes)
         rho = self.settings.smoothing * previous.final_time
         compiled = self.backend.compile(self.problem, nodes, self.options, smoothing=rho)
@@ -263,7 +268,8 @@ class _Chain:
     def _record(self, stats: LevelStats, nodes: Nodes, it: tr.Iterate, compiled: Compiled,
                 t_level: float) -> bool:
         """Keep a solved level with its error estimates; False where it did not
-        converge (the chain stops there)."""
+        converge (the chain stops there).
+        """
         N = sum(nodes)
         stats.leg_nodes = tuple(nodes)
         for key, value in compiled.setup_times.items():
@@ -288,7 +294,8 @@ class _Chain:
 
     def _richardson(self) -> float:
         """The Richardson estimate of the relative error in T of the last level (of J
-        for an objective other than T), Heun being second order."""
+        for an objective other than T), Heun being second order.
+        """
         last, prev = self.levels[-1], self.levels[-2]
         r2 = (last.nodes / prev.nodes) ** 2
         if self.problem.is_time_optimal:
@@ -343,7 +350,8 @@ def solve_nlp(mission: Mission, settings: NlpSettings | None = None,
               progress: Progress | None = None, plan: Result | None = None,
               default_starts_too: bool = True, first_level_only: bool = False) -> NlpResult:
     """The NLP of a mission: :meth:`NlpMethod.solve` on its :class:`Problem` (the
-    parameters as there)."""
+    parameters as there).
+    """
     return NlpMethod(plan, default_starts_too, first_level_only).solve(
         Problem.from_mission(mission), settings or mission.nlp, progress)
 
@@ -357,7 +365,8 @@ def time_slack(result: NlpResult) -> float:
     """How far above the continuous optimum the NLP's T may lie, relative: twice the
     Richardson estimate of its last level (:data:`DEFAULT_TIME_SLACK` without one),
     and at least 1e-4, plus the cost of the smoothing term over T (what the term may
-    have traded T for: measured below it, docs/model.md section 5)."""
+    have traded T for: measured below it, docs/model.md section 5).
+    """
     if not result.levels:
         return DEFAULT_TIME_SLACK
     last = result.levels[-1]
@@ -372,7 +381,8 @@ def leg_misses(problem: Problem, time: np.ndarray, control: np.ndarray,
     with DOP853 from chi_0, misses the end of every leg (``nodes`` intervals each,
     default one leg): the waypoints (:meth:`~auvplan.model.problem.Problem.waypoint_miss`)
     and max |chi(T) - chi_T| (what ``auvplan verify`` measures), shape (legs,), in
-    the state's units."""
+    the state's units.
+    """
     segments = [(d, u, u) for d, u in zip(np.diff(time), control, strict=True)]
     ends = np.cumsum(nodes) if nodes is not None else [len(segments)]
     states = fly_legs(problem.model, segments, problem.chi0, ends, rtol=1e-9, atol=1e-10,
@@ -385,7 +395,8 @@ def leg_misses(problem: Problem, time: np.ndarray, control: np.ndarray,
 def flight_error(problem: Problem, time: np.ndarray, control: np.ndarray,
                  nodes: Sequence[int] | None = None) -> float:
     """The largest of :func:`leg_misses`: the flown control's worst miss of a waypoint
-    or of the final state."""
+    or of the final state.
+    """
     return float(np.max(leg_misses(problem, time, control, nodes)))
 
 
@@ -404,7 +415,8 @@ def _step_ratio(stiff, durations, nodes) -> float:
 
 def _legs(problem, it: tr.Iterate) -> list:
     """The :class:`~auvplan.methods.result.Leg` records of a solution: start, duration, grid
-    and how far its re-flown control misses each leg's end (:func:`leg_misses`)."""
+    and how far its re-flown control misses each leg's end (:func:`leg_misses`).
+    """
     if not np.all(np.isfinite(it.state)) or not np.isfinite(it.final_time):
         misses = np.full(len(it.nodes), np.nan)
     else:
@@ -417,8 +429,8 @@ def _legs(problem, it: tr.Iterate) -> list:
 def _check_limits(problem, result, warn):
     """The state limits on the dense DOP853 re-flight of the NLP control: recorded, and
     above :data:`auvplan.numerics.flight.STATE_TOLERANCE` the result is not converged (the nodes
-    obey the limits; between them the flight strays by up to its flight error)."""
-
+    obey the limits; between them the flight strays by up to its flight error).
+    """
     broken, name, _ = dense_violation(problem, result.segments(), problem.chi0)
     result.state_violation = broken
     if broken > STATE_TOLERANCE["nlp"]:

@@ -40,7 +40,8 @@ COLD_MARGIN = 0.5
 def stability_warning(stiff: Stiffness, durations: Sequence[float], nodes: Nodes,
                       margin: float, what: str) -> str:
     """The warning of a grid whose coarsest leg breaks the stability bound ("" if none
-    does)."""
+    does).
+    """
     ratios = [stiff.step_ratio(T, n) for T, n in zip(durations, nodes, strict=True)]
     k = int(np.argmax(ratios))
     ratio, T, N = ratios[k], float(durations[k]), int(nodes[k])
@@ -78,12 +79,14 @@ class RefinementPolicy(abc.ABC):
     @abc.abstractmethod
     def first_grid(self, T_legs: np.ndarray, T_plan: np.ndarray | None) -> Nodes:
         """The first grid, intervals per leg, for the legs' estimated durations (s)
-        and those of a given plan (None without one)."""
+        and those of a given plan (None without one).
+        """
 
     @abc.abstractmethod
     def next_grid(self, levels: Sequence[LevelStats], durations: np.ndarray) -> Nodes | None:
         """After a converged level (the last of ``levels``, its legs' solved
-        durations in s): the next grid, or None when the chain is done."""
+        durations in s): the next grid, or None when the chain is done.
+        """
 
     def stable(self, stats: LevelStats) -> bool:
         """The level's step is within the stability margin for its solved T."""
@@ -92,7 +95,8 @@ class RefinementPolicy(abc.ABC):
 
 class FixedSchedule(RefinementPolicy):
     """The grids of ``settings.refine``, in order, each shared among the legs in
-    proportion to their durations."""
+    proportion to their durations.
+    """
 
     def __init__(self, settings: NlpSettings, stiff: Stiffness | None,
                  warn: Callable[[str], None]):
@@ -101,6 +105,7 @@ class FixedSchedule(RefinementPolicy):
         self.polish_first = len(self.refine) == 1
 
     def first_grid(self, T_legs: np.ndarray, T_plan: np.ndarray | None) -> Nodes:
+        """See :meth:`RefinementPolicy.first_grid`."""
         nodes = split_nodes(self.refine[0], T_legs)
         if self.stiff is not None:
             self.warn(stability_warning(self.stiff, T_legs, nodes, self.margin,
@@ -108,6 +113,7 @@ class FixedSchedule(RefinementPolicy):
         return nodes
 
     def next_grid(self, levels: Sequence[LevelStats], durations: np.ndarray) -> Nodes | None:
+        """See :meth:`RefinementPolicy.next_grid`."""
         if self.stiff is not None:
             self.warn(stability_warning(self.stiff, durations, levels[-1].leg_nodes,
                                         self.margin, "solved"))
@@ -134,6 +140,7 @@ class AutomaticRefinement(RefinementPolicy):
         self.flies_levels = not first_level_only
 
     def first_grid(self, T_legs: np.ndarray, T_plan: np.ndarray | None) -> Nodes:
+        """See :meth:`RefinementPolicy.first_grid`."""
         stiff = self.stiff
         cold_margin = min(self.margin, COLD_MARGIN)
         nodes = tuple(round_nodes(stiff.min_nodes(T, cold_margin)) if stiff else 100
@@ -144,6 +151,7 @@ class AutomaticRefinement(RefinementPolicy):
         return nodes
 
     def next_grid(self, levels: Sequence[LevelStats], durations: np.ndarray) -> Nodes | None:
+        """See :meth:`RefinementPolicy.next_grid`."""
         stats, settings, stiff = levels[-1], self.settings, self.stiff
         stable = self.stable(stats)
         if self.first_level_only and stable:
@@ -175,7 +183,8 @@ class AutomaticRefinement(RefinementPolicy):
 def policy_for(settings: NlpSettings, stiff: Stiffness | None, warn: Callable[[str], None],
                first_level_only: bool = False) -> RefinementPolicy:
     """The policy of the settings: :class:`FixedSchedule` for an explicit ``refine``,
-    else :class:`AutomaticRefinement`."""
+    else :class:`AutomaticRefinement`.
+    """
     if settings.refine is not None:
         return FixedSchedule(settings, stiff, warn)
     return AutomaticRefinement(settings, stiff, warn, first_level_only)

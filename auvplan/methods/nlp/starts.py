@@ -39,11 +39,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvplan.numerics.flight import command_at
-from auvplan.model.stability import steady_speed
-from auvplan.model.problem import body_thrust_range
-from auvplan.model.vehicle import VehicleModel
 from auvplan.methods.nlp import transcription as tr
+from auvplan.model.problem import body_thrust_range
+from auvplan.model.stability import steady_speed
+from auvplan.model.vehicle import VehicleModel
+from auvplan.numerics.flight import command_at
 
 #: Amplitude of the attitude bumps of the tilted starts, rad.
 TILT = 0.5
@@ -80,20 +80,23 @@ class Start:
 
     @property
     def leg_durations(self) -> np.ndarray:
+        """T_l of every leg, s."""
         return (np.array([self.final_time]) if self.durations is None
                 else np.asarray(self.durations, float))
 
 
 def _ends(problem) -> np.ndarray:
     """The legs' end states (:meth:`~auvplan.model.problem.Problem.junctions`),
-    (legs + 1, n_x)."""
+    (legs + 1, n_x).
+    """
     return problem.junctions()
 
 
 def straight_line(problem, N) -> np.ndarray:
     """The states on the straight lines from chi_0 through the waypoints to chi_T (the
     guesses of :meth:`~auvplan.model.problem.Problem.junctions`), N intervals (per leg),
-    shape (N + 1, n_x). A lagged thrust is held at its start."""
+    shape (N + 1, n_x). A lagged thrust is held at its start.
+    """
     nodes = tr.leg_nodes(problem, N)
     ends = _ends(problem)
     parts = [ends[:1]]
@@ -185,7 +188,8 @@ def _affine(F, X, U, states, rows):
 
 def leg_times(problem) -> np.ndarray:
     """:func:`time_scale` of every leg between the guesses of
-    :meth:`~auvplan.model.problem.Problem.junctions`, shape (legs,), s."""
+    :meth:`~auvplan.model.problem.Problem.junctions`, shape (legs,), s.
+    """
     if problem.legs == 1:
         return np.array([time_scale(problem)])
     ends = problem.junctions()
@@ -203,7 +207,8 @@ def _fibonacci_sphere(n: int) -> np.ndarray:
 
 def _axis_time(d, F, c1, c2, m):
     """Distance d along one axis at the steady speed of thrust F, plus the time m v / F
-    to reach that speed and to lose it."""
+    to reach that speed and to lose it.
+    """
     if d == 0.0 or F <= 0.0:
         return 0.0
     v = float(steady_speed(F, c1, c2))
@@ -289,7 +294,6 @@ def plan_start(problem, plan, N) -> Start:
     of each interval (:meth:`auvplan.methods.result.Result.segments` gives the plan's control,
     ramps included).
     """
-
     nodes = tr.leg_nodes(problem, N)
     legs = plan.legs
     durations = (np.array([leg.duration for leg in legs], float) if len(legs) == len(nodes)

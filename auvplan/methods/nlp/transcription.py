@@ -33,9 +33,9 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-import pyomo.core as pe   # the modelling layer; the backends that write or solve
-#                           a full model import pyomo.environ (docs/performance.md)
+import pyomo.core as pe  # the modelling layer; the backends that write or solve
 
+#                           a full model import pyomo.environ (docs/performance.md)
 from auvplan.model.legs import junction_nodes, leg_nodes, leg_of_interval  # noqa: F401 (the legs' grid)
 from auvplan.model.problem import Problem
 
@@ -65,6 +65,7 @@ class Effort(NamedTuple):
 
     @classmethod
     def of(cls, problem) -> "Effort":
+        """The effort term of a problem (its thrust ranges)."""
         lo, hi = (np.asarray(b, float) for b in (problem.tau_min, problem.tau_max))
         r = hi - lo
         return cls(np.clip(0.0, lo, hi), np.where(r > 0, r, 1.0))
@@ -274,7 +275,8 @@ def initialise(m: pe.ConcreteModel, T: float, chi: np.ndarray, tau: np.ndarray,
 
 def leg_durations(T, nodes) -> np.ndarray:
     """The legs' durations (legs,) from T: an array of them as it is, or a final time
-    split in proportion to the legs' interval counts."""
+    split in proportion to the legs' interval counts.
+    """
     T = np.atleast_1d(np.asarray(T, float))
     if T.size == len(nodes):
         return T

@@ -65,7 +65,8 @@ TIE = 1e-9
 
 def split_name(rank: int) -> str:
     """The name of the continuation start that splits the arc of ``rank`` (0: the
-    best-ranked, ``from-p-1``; then ``from-p-1:2``, ``from-p-1:3``, ...)."""
+    best-ranked, ``from-p-1``; then ``from-p-1:2``, ``from-p-1:3``, ...).
+    """
     return "from-p-1" if rank == 0 else f"from-p-1:{rank + 1}"
 
 
@@ -78,7 +79,8 @@ def case_settings(settings: StppSettings, p: Switches) -> StppSettings:
 
 def switches_of(settings: StppSettings) -> Switches:
     """The p a settings section asks for: ``leg_switches`` (a tuple) where given, else
-    ``switches``."""
+    ``switches``.
+    """
     return tuple(settings.leg_switches) if settings.leg_switches else settings.switches
 
 
@@ -114,7 +116,8 @@ def starts_of(nlp: NlpResult, problem: Problem, p: Switches, settings: StppSetti
               previous: StppResult | None, structure: tuple) -> list[StppStart]:
     """The starts of STPP_p, in order. ``structure`` is the NLP control's segmentation
     into p + 1 pieces (:func:`.warmstart.segment`'s durations and thrusts), computed
-    once per p of a series."""
+    once per p of a series.
+    """
     lo, hi = problem.tau_min, problem.tau_max
     durations, thrusts = structure
     out = [StppStart("nlp-structure", durations, thrusts)] + ws.variants(
@@ -165,7 +168,8 @@ def _check_settings(problem: Problem, settings: StppSettings) -> None:
 def warm_start_nlp(problem: Problem, settings: StppSettings,
                    progress: Progress) -> NlpResult:
     """The NLP whose switching structure seeds the starts: on its first stable grid,
-    or on ``settings.warm_nodes`` intervals."""
+    or on ``settings.warm_nodes`` intervals.
+    """
     # Pyomo loads only here: not for a plan from an NLP file
     from auvplan.config.loader import with_overrides
     from auvplan.methods.nlp.method import NlpMethod
@@ -201,7 +205,8 @@ def _infeasible(problem: Problem, p: Switches, settings: StppSettings,
 @dataclass
 class _Case:
     """One STPP_p of a series: its task, the starts submitted so far and their
-    records."""
+    records.
+    """
 
     p: Switches
     task: StartTask
@@ -360,7 +365,8 @@ class _Series:
         """The starts of a p that do not depend on p - 1: the NLP's structure and its
         bang-bang variant (the rest of the list is the splits of the plan of p - 1
         when it converges, the perturbed variants otherwise), and every start of a p
-        that no plan of p - 1 can continue."""
+        that no plan of p - 1 can continue.
+        """
         alone = starts_of(self.nlp, self.problem, case.p, case.task.settings, None,
                           self.structures[case.p])
         continued = min(leg_switches(self.problem, case.p)) >= 1
@@ -422,7 +428,8 @@ class _Series:
 class _Finish:
     """STPP_p's result from its starts' records: the best, its limits checked on a
     dense re-flight (solved again with more path samples where they are broken), the
-    plan re-flown."""
+    plan re-flown.
+    """
 
     def __init__(self, series: _Series, case: _Case):
         self.series, self.case = series, case
@@ -438,7 +445,8 @@ class _Finish:
         """The largest violation of the state limits on a dense re-flight of a start's
         plan (:func:`auvplan.numerics.flight.dense_violation`,
         :data:`CHECK_POINTS_PER_ARC` per segment; 0 without limits, inf if the
-        re-flight fails)."""
+        re-flight fails).
+        """
         if not len(self.problem.state_limited):
             return 0.0
         sh = self.sh
@@ -451,7 +459,8 @@ class _Finish:
         """The winner and its dense violation of the state limits: state limits hold
         at the path samples; where the dense re-flight breaks them between samples,
         the best plan is solved again with twice the samples (the records grow by
-        those solves)."""
+        those solves).
+        """
         converged = [r for r in records if r.converged]
         best = (best_converged(converged) if converged
                 else min(records, key=lambda r: r.constraint_violation))
@@ -480,7 +489,8 @@ class _Finish:
         """The :class:`~auvplan.methods.result.Leg` records of a plan: each leg ends
         after its last constant arc (a junction ramp after it belongs to the next leg);
         the waypoint misses from one re-flight
-        (:func:`auvplan.numerics.flight.fly_legs`)."""
+        (:func:`auvplan.numerics.flight.fly_legs`).
+        """
         sh, arcs, problem = self.sh, self.arcs, self.problem
         segments = sh.segments(z)           # (start, duration, tau_a, tau_b)
         per_arc = 2 if (sh.initial is not None or sh.ramp > 0.0) else 1

@@ -15,6 +15,7 @@ from auvplan.methods.stpp.shooting import ArcSystem, InvalidPoint, Shooting, pit
 from auvplan.model.problem import Problem
 from auvplan.solvers.ipopt import EvaluationError
 
+
 def auv_system(problem: Problem) -> ArcSystem:
     """The vehicle's dynamics as an :class:`ArcSystem` (pitch kept off +-pi/2)."""
     return ArcSystem(problem.model.casadi_rhs(), rhs=problem.model.rhs_array,
@@ -80,7 +81,8 @@ class _StppProblem:
     def _waypoint_rows(self, value):
         """The waypoint rows' values and Jacobian (n_rows, nz): x_q[equal] and
         sum_i (x_q,i - w_i)^2 over the ``near`` components (docs/methods.md,
-        "Waypoints")."""
+        "Waypoints").
+        """
         vals, jac = [], []
         for q, w in enumerate(self.waypoints):
             x, J = value.interior[q], value.interior_jacobian[q]
@@ -201,7 +203,8 @@ DOMINATED_FACTOR = 3.0
 class _StppExactProblem(_StppProblem):
     """:class:`_StppProblem` with the exact Hessian of the Lagrangian
     (:meth:`.shooting.Shooting.lagrangian_hessian`; docs/methods.md, "Continuation,
-    dominated starts and the Hessian"): minimum time (the objective is linear), constant arcs."""
+    dominated starts and the Hessian"): minimum time (the objective is linear), constant arcs.
+    """
 
     def __init__(self, *args, **kw):
         super().__init__(*args, **kw)
@@ -240,7 +243,8 @@ class _StppExactProblem(_StppProblem):
 
 def exact_applies(problem, ramp: float) -> bool:
     """Whether the exact Hessian is implemented for the problem: minimum time, constant
-    arcs (no ramps, no rate limits)."""
+    arcs (no ramps, no rate limits).
+    """
     rated = bool(np.any(np.isfinite(problem.rate_limit)))
     return problem.energy_weight == 0.0 and ramp == 0.0 and not rated
 
@@ -248,7 +252,8 @@ def exact_applies(problem, ramp: float) -> bool:
 def exact_hessian(settings: StppSettings, problem, ramp: float) -> bool:
     """Whether STPP solves with the exact Hessian: ``hessian: exact`` asked for, where
     it applies (:func:`exact_applies`); the other cases keep the limited-memory
-    approximation."""
+    approximation.
+    """
     return settings.hessian == "exact" and exact_applies(problem, ramp)
 
 
@@ -334,7 +339,8 @@ POLISH_MAX_ITER = 15
 
 def _ramp_times(initial, thrusts, rate) -> np.ndarray:
     """The shortest ramps the rate limits allow, (p + 1,): from the initial thrust to
-    tau^0, then between consecutive arcs, S = max_j |b_j - a_j| / r_j."""
+    tau^0, then between consecutive arcs, S = max_j |b_j - a_j| / r_j.
+    """
     ends = np.vstack([initial[None], thrusts])
     step = np.abs(np.diff(ends, axis=0))
     return np.max(np.where(np.isfinite(rate), step / rate, 0.0), axis=1)
@@ -343,7 +349,8 @@ def _ramp_times(initial, thrusts, rate) -> np.ndarray:
 def _rate_rows(sh: Shooting, initial, rate) -> tuple:
     """The rate limits of the ramps as linear rows A z >= c (docs/methods.md,
     "Thruster rate limits"): r_j S_k -+ (b_j - a_j) >= 0 for each ramp k (from a to b)
-    and rated control j; a is the initial thrust for the first ramp."""
+    and rated control j; a is the initial thrust for the first ramp.
+    """
     n, nu = sh.n_arcs, sh.system.nu
     first_S = sh.nz - sh.n_ramps
     rows, lower = [], []

@@ -40,10 +40,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from auvplan.numerics.flight import fly_segments
 from auvplan.numerics.dop853 import Domain, IntegrationError, dop853_function
+from auvplan.numerics.flight import fly_segments
 from auvplan.numerics.kernels import fast_function, grid_function
-
 
 #: atol of the sensitivity components, relative to the state's atol.
 SENSITIVITY_ATOL_FACTOR = 1e4
@@ -95,6 +94,7 @@ class PathSamples(NamedTuple):
 
     @property
     def fractions(self) -> np.ndarray:
+        """Where the samples sit inside an arc, as fractions of its duration."""
         return np.arange(1, self.samples + 1) / (self.samples + 1)
 
 
@@ -189,7 +189,8 @@ class ArcSystem:
         """The curvature caller, compiled at first use (the exact Hessian of
         :meth:`Shooting.lagrangian_hessian`): ``curvature(x, u, lam)`` -> the Hessian of
         L = lam^T f(x, u) in (x, u), column-major ((nx + nu)^2,), then its gradient
-        (nx + nu,)."""
+        (nx + nu,).
+        """
         if self._second is None:
             import casadi as ca
 
@@ -236,7 +237,8 @@ class ArcSystem:
 
     def curvature_many(self, X, u, L) -> np.ndarray:
         """The ``curvature`` of :meth:`second_order` at the columns of X and L (nx, Q):
-        ((nx + nu)^2 + nx + nu, Q)."""
+        ((nx + nu)^2 + nx + nu, Q).
+        """
         self.second_order()
         Q, nw = X.shape[1], self.nx + self.nu
         out = np.empty((Q, nw * nw + nw))
@@ -245,6 +247,7 @@ class ArcSystem:
         return self._curvature_grid(out, XL, U).T
 
     def f(self, x, u) -> np.ndarray:
+        """The right-hand side f(x, u), (nx,)."""
         return self._f_call(x, u)
 
 
@@ -300,18 +303,21 @@ class Shooting:
 
     def ramps(self, z) -> np.ndarray:
         """The ramp durations: (p + 1,) unknowns (S_-1, S_0, ...) with ``initial``; else
-        (p,) of the fixed ``ramp`` (empty when it is 0)."""
+        (p,) of the fixed ``ramp`` (empty when it is 0).
+        """
         if self.initial is not None:
             return np.asarray(z, float)[self.nz - self.n_ramps:]
         return np.full(self.p if self.ramp > 0.0 else 0, self.ramp)
 
     def join(self, durations, thrusts, ramps=None) -> np.ndarray:
+        """z from the durations, the thrusts and the ramps."""
         parts = [np.asarray(durations, float).ravel(), np.asarray(thrusts, float).ravel()]
         if self.initial is not None:
             parts.append(np.asarray(ramps, float).ravel())
         return np.concatenate(parts)
 
     def final_time(self, z) -> float:
+        """t_f of z: the durations and the ramps, s."""
         return float(np.sum(self.split(z)[0]) + np.sum(self.ramps(z)))
 
     # -- integration -----------------------------------------------------------------
@@ -329,7 +335,8 @@ class Shooting:
         ``integrate_ramp``) with parameters p from y(0) = y0; with ``at`` (increasing
         times in (0, duration)) also y at those times from the dense output: (y_end,
         (len(at), y.size)). With :attr:`keep_dense` the steps' interpolants are left in
-        ``self._steps``."""
+        ``self._steps``.
+        """
         # step control led by the state: the sensitivities ride on the same steps with
         # an absolute tolerance SENSITIVITY_ATOL_FACTOR times looser (measured with the
         # defaults: 40 instead of 55 steps on a 5.5 s arc, state and sensitivities
@@ -439,7 +446,8 @@ class Shooting:
         a fixed thrust; k_S the column of S when it is an unknown) and carry the state
         and its Jacobian over it. With S an unknown, d x_end / d S = F(x_end, ub) -
         Psi_b (ub - ua) / S: the end moves, and the slope changes (docs/methods.md,
-        "Thruster rate limits")."""
+        "Thruster rate limits").
+        """
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         if S <= 1e-12:  # no ramp: the limit S -> 0 of the derivative is F at the mean
@@ -477,7 +485,8 @@ class Shooting:
     def _ramp_rows(self, ys, J_start, a, b, s, ua, ub, S, k_S):
         """Values and Jacobian rows of the path samples of a ramp from the dense states
         ys (M, nx + nx^2 + 2 nx nu) at t = s S: Phi J_start + Psi_a on thrust a + Psi_b
-        on thrust b (+ s F - Psi_b (ub - ua) / S on S when it is an unknown)."""
+        on thrust b (+ s F - Psi_b (ub - ua) / S on S when it is an unknown).
+        """
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         comps = self.path.components
@@ -501,14 +510,16 @@ class Shooting:
 
     def _transition_columns(self, n_y: int) -> int:
         """The columns of Phi in a constant arc's variational state of n_y components:
-        nx, or 0 on a leading arc (integrated without Phi, :meth:`_evaluate`)."""
+        nx, or 0 on a leading arc (integrated without Phi, :meth:`_evaluate`).
+        """
         nx, nu = self.system.nx, self.system.nu
         return 0 if n_y == nx + nx * nu else nx
 
     def _path_rows(self, ys, s, J_start, i, tau):
         """Values and Jacobian rows of the path samples of constant arc i from the dense
         states ys (M, 12 + 144 + 72, or 12 + 72 on a leading arc) at t = s xi_i (module
-        docstring)."""
+        docstring).
+        """
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         comps = self.path.components
@@ -662,7 +673,8 @@ class Shooting:
 
     def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps_t, w_samples):
         """The adjoint lambda' = -f_x^T lambda of one constant arc (``steps``, its
-        :class:`auvplan.numerics.dop853.Steps`), backward from lambda_end over the quadrature's pieces
+        :class:`auvplan.numerics.dop853.Steps`), backward from lambda_end over the
+        quadrature's pieces
         [lo_k, hi_k] (forward steps cut at the path samples), each piece a DOP853
         integration on its forward step's interpolant of x, all in one call
         (:meth:`auvplan.numerics.dop853._Dop853Compiled.chain`), jumping by a sample's weights
@@ -733,7 +745,6 @@ class Shooting:
             The control at each sample time. A junction time appears twice, with the
             control before and after it, so that jumps plot as jumps.
         """
-
         segments = [(dur, ua, ub) for _, dur, ua, ub in self.segments(z)]
         flight = fly_segments(self.system.rhs, segments, self.x0, self.rtol, self.atol,
                               samples=points_per_segment)

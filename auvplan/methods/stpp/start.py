@@ -130,7 +130,8 @@ def path_samples(limits, samples: int) -> PathSamples | None:
 
 class _Run:
     """The phases of one start: its shootings, bounds and constraint rows, and Ipopt
-    from a point of the previous phase."""
+    from a point of the previous phase.
+    """
 
     def __init__(self, task: StartTask, start: StppStart):
         system, problem, settings = task.system, task.problem, task.settings
@@ -187,7 +188,8 @@ class _Run:
 
     def _constraint_bounds(self, limits, linear_lo) -> tuple[np.ndarray, np.ndarray]:
         """cl <= g(z) <= cu: the final state, the sampled limits, the waypoints, the
-        final-time bounds and the ramps' rate limits, in the rows' order."""
+        final-time bounds and the ramps' rate limits, in the rows' order.
+        """
         sh, problem = self.sh, self.problem
         xT = np.asarray(problem.chiT, float)
         free = sh.system.nx - len(xT)   # lagged thrusts after the 12 components: free
@@ -262,7 +264,8 @@ class _Run:
         """A quasi-Newton start at the cap, stopped by a failed step, or stopped at the
         acceptable level, goes on from its primal-dual point with the exact Hessian, at
         rtol (docs/methods.md, "Continuation, dominated starts and the Hessian"); an
-        acceptable point is kept if Newton's steps do not converge from it."""
+        acceptable point is kept if Newton's steps do not converge from it.
+        """
         capped, failed = self._capped(out), self._failed(out)
         self.stopped = out.ipopt_status
         if not ((capped or failed or out.status == "acceptable") and self.newton
@@ -289,7 +292,8 @@ class _Run:
 
     def integrations(self) -> int:
         """Arc integrations of the phases (a continuation shares its polish's
-        shooting)."""
+        shooting).
+        """
         return sum(sh.integrations for sh in {id(q.sh): q.sh for q in self.phases}.values())
 
     def reason(self, status: str, how: Continuation, out: IpoptOutcome) -> str:

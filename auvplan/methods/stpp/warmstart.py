@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
 @dataclass
 class StppStart:
     """A start of STPP_p: a name, the arc durations (s) and the thrust on each arc."""
@@ -36,7 +37,8 @@ def _scaled(tau, lo, hi):
 
 def _blocks(time, tau, limit=MAX_DP_INTERVALS):
     """Average a piecewise-constant control into at most ``limit`` blocks (the
-    time-weighted mean of each block)."""
+    time-weighted mean of each block).
+    """
     N = tau.shape[0]
     if N <= limit:
         return time, tau
@@ -125,7 +127,8 @@ def segmentations(time, tau, lo, hi, counts) -> dict:
 
 def _leg_slices(time, arcs, ends):
     """(node slice, arc slice) of every leg: ``ends`` the NLP grid's leg ends
-    (:func:`auvplan.model.stability.junction_nodes`), ``arcs`` the arcs per leg."""
+    (:func:`auvplan.model.stability.junction_nodes`), ``arcs`` the arcs per leg.
+    """
     a_arc = np.concatenate([[0], np.cumsum(arcs)]).astype(int)
     return [(slice(int(ends[l]), int(ends[l + 1]) + 1), slice(a_arc[l], a_arc[l + 1]))
             for l in range(len(arcs))]
