@@ -9,12 +9,13 @@ from auvplan.analysis import pmp
 from auvplan.cli import cli
 from auvplan.config.loader import NlpSettings, load_mission, with_overrides
 from auvplan.methods.nlp.method import NlpMethod, solve_nlp
+from auvplan.model.dynamics import Dynamics
 from auvplan.model.problem import Problem
 from auvplan.outputs.hdf5 import read_result, write_result
 from auvplan.outputs.plots import plot_pmp
 
 
-class DoubleIntegrator:
+class DoubleIntegrator(Dynamics):
     """x'' = u, |u| <= 1: chi = (x, v), G = (0, 1)^T."""
 
     G = np.array([[0.0], [1.0]])

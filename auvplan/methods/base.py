@@ -42,7 +42,6 @@ class Progress(Protocol):
         """Say ``message``."""
 
 
-
 def quiet(message: str) -> None:
     """A :class:`Progress` that says nothing."""
 

@@ -432,16 +432,16 @@ class StppResult(Result):
         T of the NLP whose structure seeded the starts (the bound), NaN if none.
     """
 
-    switches: int
+    switches: int | tuple[int, ...]
     durations: np.ndarray
     thrusts: np.ndarray
     ramp: float
     terminal_error: float
     starts: list
     initial_guess: dict
-    ramps: np.ndarray = None
+    ramps: np.ndarray | None = None
     iterations: int = 0
-    terminal_multipliers: np.ndarray = None  # Ipopt's y of x(t_f) = chi_T, shape (12,)
+    terminal_multipliers: np.ndarray | None = None  # Ipopt's y of x(t_f) = chi_T, shape (12,)
     nlp_final_time: float = float("nan")
     diagnosis: str = ""   # why the mission cannot be flown (status infeasible), in words
     method: str = "stpp"
@@ -512,8 +512,9 @@ class StppResult(Result):
     @property
     def switches_text(self) -> str:
         """p as written on the command line: ``3``, or ``2,3,2`` per leg."""
-        return (str(self.switches) if np.ndim(self.switches) == 0
-                else ",".join(map(str, self.switches)))
+        if np.ndim(self.switches) == 0:
+            return str(self.switches)
+        return ",".join(str(q) for q in np.atleast_1d(self.switches))
 
     @property
     def message(self) -> str:

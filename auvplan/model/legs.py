@@ -39,7 +39,7 @@ def leg_nodes(problem: Problem, N: int | Sequence[int]) -> tuple[int, ...]:
     ``problem.legs`` counts.
     """
     legs = problem.legs
-    nodes = (int(N),) if np.ndim(N) == 0 else tuple(int(n) for n in N)  # type: ignore[union-attr]
+    nodes = tuple(int(n) for n in np.atleast_1d(N))
     if len(nodes) != legs:
         raise ValueError(f"give one grid size per leg ({legs}), not {len(nodes)}")
     if min(nodes) < 1:
@@ -47,7 +47,7 @@ def leg_nodes(problem: Problem, N: int | Sequence[int]) -> tuple[int, ...]:
     return nodes
 
 
-def split_nodes(N: int, durations: Sequence[float]) -> tuple[int, ...]:
+def split_nodes(N: int, durations: Sequence[float] | np.ndarray) -> tuple[int, ...]:
     """N intervals shared among legs in proportion to their durations (at least one
     each; the total is N).
     """
@@ -70,7 +70,8 @@ def round_nodes(n: float) -> int:
 def leg_switches(problem: Problem, p: Switches) -> tuple[int, ...]:
     """p of every leg: an int for all legs, or one per leg (checked)."""
     legs = problem.legs
-    counts = (int(p),) * legs if np.ndim(p) == 0 else tuple(int(q) for q in p)  # type: ignore[union-attr]
+    counts = ((int(np.squeeze(p)),) * legs if np.ndim(p) == 0
+              else tuple(int(q) for q in np.atleast_1d(p)))
     if len(counts) != legs:
         raise ConfigError(f"give one switch count per leg ({legs}), not {len(counts)}",
                           key="stpp.leg_switches")

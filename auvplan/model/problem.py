@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auvplan.config.loader import Mission, Objective
+from auvplan.model.dynamics import Dynamics
 from auvplan.model.vehicle import VehicleModel
 
 
@@ -35,19 +36,20 @@ class Problem:
         where open, the default).
     """
 
-    model: VehicleModel
+    model: Dynamics
     chi0: np.ndarray
     chiT: np.ndarray
     tau_min: np.ndarray
     tau_max: np.ndarray
-    chi_min: np.ndarray = None          # (n_x,), -inf where open (the default)
-    chi_max: np.ndarray = None          # (n_x,), inf where open (the default)
+    # the defaults None are filled in by __post_init__ (their sizes are the problem's)
+    chi_min: np.ndarray = None  # type: ignore[assignment]  # (n_x,), -inf where open
+    chi_max: np.ndarray = None  # type: ignore[assignment]  # (n_x,), inf where open
     time_weight: float = 1.0
     energy_weight: float = 0.0
     final_time_bounds: tuple = (-np.inf, np.inf)
-    power: np.ndarray = None
-    rate_limit: np.ndarray = None       # (n_u,), inf: none; the commands' fastest change
-    initial_thrust: np.ndarray = None   # (n_u,): where the lag and the rates start
+    power: np.ndarray = None  # type: ignore[assignment]  # (n_u,), W
+    rate_limit: np.ndarray = None  # type: ignore[assignment]  # (n_u,), inf: none
+    initial_thrust: np.ndarray = None  # type: ignore[assignment]  # (n_u,): lag, rates
     waypoints: tuple = ()               # config.Waypoint, passed in order: one leg each
     #: The mission the problem was built from (None for a problem built by hand).
     mission: Mission | None = field(default=None, compare=False, repr=False)

@@ -73,14 +73,14 @@ def switching_structure(time, tau, tau_min, tau_max, tol=1e-3, min_duration=None
     names_j = tuple(control_names) if control_names is not None else CONTROL_NAMES \
         if tau.shape[1] == len(CONTROL_NAMES) else tuple(f"u{j}" for j in range(tau.shape[1]))
     for j, name in enumerate(names_j):
-        arcs = []  # [code, first interval, last interval + 1]
+        arcs: list[list[int]] = []  # [code, first interval, last interval + 1]
         for k, c in enumerate(codes[:, j]):
             if arcs and arcs[-1][0] == c:
                 arcs[-1][2] = k + 1
             else:
                 arcs.append([c, k, k + 1])
         arcs = _chattering_as_interior(arcs, time, min_duration)
-        merged = []
+        merged: list[list[int]] = []
         for arc in arcs:
             short = time[arc[2]] - time[arc[1]] < min_duration
             if merged and (short or merged[-1][0] == arc[0]):
@@ -98,7 +98,8 @@ def _chattering_as_interior(arcs, time, min_duration):
     """Replace each run of consecutive arcs shorter than ``min_duration`` that together
     last at least ``min_duration`` by one interior arc ([code, first, end] lists).
     """
-    out, group = [], []
+    out: list = []
+    group: list = []
 
     def flush():
         if group and time[group[-1][2]] - time[group[0][1]] >= min_duration \

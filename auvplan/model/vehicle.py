@@ -37,10 +37,12 @@ from __future__ import annotations
 
 import math
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 
 from auvplan.config.loader import Vehicle
+from auvplan.model.dynamics import Dynamics
 
 _MATH = SimpleNamespace(sin=math.sin, cos=math.cos, tan=math.tan, abs=abs, name="math")
 _NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, abs=np.abs, name="numpy")
@@ -178,7 +180,7 @@ def kinematics(eta, nu, ops=None, R=None):
     ]
 
 
-class VehicleModel:
+class VehicleModel(Dynamics):
     """Fossen's model of one vehicle: M, C(nu) nu, D(nu) nu, g(eta) and chi_dot.
 
     Parameters
@@ -271,6 +273,22 @@ class VehicleModel:
     # -- the numbers as parameters (docs/model.md section 2c) -------------------------
     #: The coefficient lists of :meth:`rhs`, in the order of theta. A list of floats or
     #: nested lists; None where the term is absent (still water, no lag, u = tau).
+    #: Vehicles of a batched model (:meth:`batch`; None: one vehicle).
+    size: int | None = None
+    # the coefficients as the physics reads them: floats (or numpy rows of a batched
+    # model, or symbols of a parametric one), nested lists of them, or None for a term
+    # that is absent
+    _M: Any
+    _Minv: Any
+    _B: Any
+    _lin: Any
+    _quad: Any
+    _WB: Any
+    _mom: Any
+    _vc: Any
+    _inv_lag: Any
+    G: Any
+
     _COEFFICIENTS = ("_M", "_Minv", "_B", "_lin", "_quad", "_WB", "_mom", "_vc", "_inv_lag")
     #: Coefficients whose every entry is a parameter, zero or not: a current of
     #: (0.1, 0, 0) and one of (0.1, -0.05, 0) share their code (still water does not).
@@ -280,7 +298,7 @@ class VehicleModel:
         """Per coefficient list of :attr:`_COEFFICIENTS`: its name and the flat
         positions (row-major) of its parameters, or None where it is absent.
         """
-        out = []
+        out: list[tuple[str, tuple | None]] = []
         for name in self._COEFFICIENTS:
             value = getattr(self, name)
             if value is None:
@@ -339,6 +357,7 @@ class VehicleModel:
             for i in keep:
                 flat[i] = theta[at]
                 at += 1
+            value: Any
             if len(shape) == 0:
                 value = flat[0]
             elif len(shape) == 1:

@@ -176,7 +176,7 @@ def fly(model, segments, chi0, rtol=1e-11, atol=1e-12, compiled: bool = False) -
     ndarray, shape (n_x,), or (K, n_x) for a batch
         NaN where the integration failed.
     """
-    K = getattr(model, "size", None)
+    K = model.size
     nx = len(chi0)
     shape = (nx,) if K is None else (nx, K)
     y = np.asarray(chi0, float)

@@ -245,7 +245,7 @@ class IpoptOutcome:
 #: the 180-degree turn at N = 370; docs/performance.md, "Memory kept between
 #: factorisations"). None: glibc's default (128 kB).
 HEAP_TOP_PAD = 256 * 2**20
-_HEAP = []
+_HEAP: list[bool] = []
 
 
 def keep_heap_top() -> bool:

@@ -57,8 +57,8 @@ _EVAL_G = ctypes.CFUNCTYPE(_B, _I, _P, _B, _I, _P, _P)
 _EVAL_JAC_G = ctypes.CFUNCTYPE(_B, _I, _P, _B, _I, _I, _P, _P, _P, _P)
 _EVAL_H = ctypes.CFUNCTYPE(_B, _I, _P, _B, _D, _I, _P, _B, _I, _P, _P, _P, _P)
 _INTERMEDIATE = ctypes.CFUNCTYPE(_B, _I, _I, _D, _D, _D, _D, _D, _D, _D, _D, _I, _P)
-_LIB = []
-_VERSION = []   # (major, minor, release) of the loaded library
+_LIB: list = []
+_VERSION: list = []   # (major, minor, release) of the loaded library
 
 
 def _version_in_name(path: str):

@@ -30,6 +30,7 @@ import re
 import shutil
 import tempfile
 import time
+from typing import Any
 
 import numpy as np
 import pyomo.core as pe
@@ -62,7 +63,7 @@ class _PyomoBackend(Backend):
 class _PyomoCompiled(Compiled):
     """The start and the solution are the values and suffixes of ``self.model``."""
 
-    model = None
+    model: Any = None   # the Pyomo model
 
     def initialise(self, T, chi, tau, costate=None, bound_dual=None):
         tr.initialise(self.model, T, chi, tau, costate=costate, bound_dual=bound_dual)
@@ -96,7 +97,7 @@ class CasadiBackend(_PyomoBackend):
         import pyomo.environ  # noqa: F401  (Pyomo's plugins, before a model is written)
         from pyomo.repn.plugins.nl_writer import NLWriter
 
-        times = {}
+        times: dict = {}
         t0 = time.perf_counter()
         buf = io.StringIO()
         # No symbolic labels (comments break the reader) and no presolve (every Pyomo
@@ -157,7 +158,7 @@ class _CasadiCompiled(_PyomoCompiled):
 
     def solve(self, warm_start=False, feasible=False):
         m, info = self.model, self.info
-        times = {}
+        times: dict = {}
         t0 = time.perf_counter()
         solver = self.solver(bool(warm_start), bool(feasible))
         times["setup"] = times.get("setup", 0.0) + time.perf_counter() - t0

@@ -4,6 +4,8 @@ into a :class:`Compiled` NLP, which is initialised, solved and read back.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 from auvplan.solvers.ipopt import SolveReport
 
 __all__ = ["Backend", "Compiled", "SolveReport"]
@@ -24,7 +26,7 @@ class Compiled:
     report's ``times`` do not repeat.
     """
 
-    monitor = None
+    monitor: Callable | None = None
     setup_times: dict = {}
 
     def initialise(self, T, chi, tau, costate=None, bound_dual=None):  # pragma: no cover
@@ -46,7 +48,7 @@ class Backend:
 
     name = "?"
 
-    def compile(self, problem, N: int, options: dict,
+    def compile(self, problem, N: int | Sequence[int], options: dict,
                 smoothing: float = 0.0) -> Compiled:  # pragma: no cover
         """The NLP of ``problem`` on N intervals, compiled (``setup_times`` says what it
         took: ``build``, ``nl_write``, ``import``, ``setup``); ``smoothing`` is rho

@@ -134,7 +134,7 @@ def _step_function(model, k):
         symbols[id(model.chi[k + 1, i])] = chi_k1[i]
     for j in range(nu):
         symbols[id(model.tau[k, j])] = tau_k[j]
-    cache = {}
+    cache: dict = {}
     rows = []
     for i in range(nx):
         c = model.defect[k, i]
@@ -258,11 +258,11 @@ def step_model(problem) -> _Step:
     ends = tr.junction_nodes(model.nodes)
     nx, nu = model.nx, model.nu
     # a model of the problem protocol without a structure: its own kernels, numbers in
-    structure = getattr(problem.model, "structure", ("model", id(problem.model)))
+    structure = problem.model.structure
     if structure not in _KERNELS:
         _KERNELS[structure] = _kernels(model)
     kernels = _KERNELS[structure]
-    theta = getattr(problem.model, "parameters", np.zeros(0))
+    theta = problem.model.parameters
     grids = {name: grid_function(kernels[name], parameters=theta)
              for name in ("g", "jac", "hess")}
     # the within rows sum_i (chi_i - w_i)^2 <= r^2, read from the model's constraints

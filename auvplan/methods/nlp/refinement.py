@@ -37,7 +37,7 @@ COLD_MARGIN = 0.5
 
 
 
-def stability_warning(stiff: Stiffness, durations: Sequence[float], nodes: Nodes,
+def stability_warning(stiff: Stiffness, durations: Sequence[float] | np.ndarray, nodes: Nodes,
                       margin: float, what: str) -> str:
     """The warning of a grid whose coarsest leg breaks the stability bound ("" if none
     does).

@@ -75,7 +75,7 @@ class Start:
     final_time: float
     state: np.ndarray
     control: np.ndarray
-    durations: np.ndarray = None
+    durations: np.ndarray | None = None
     feasible: bool = False
 
     @property
@@ -275,7 +275,8 @@ def default_starts(problem, N, T0) -> list:
     tau = np.zeros((sum(nodes), len(problem.tau_min)))
     if len(problem.chiT) != 12:
         return [Start("line", T0, line, tau, durations)]
-    out = [Start("line", T0, *flown_line(problem, nodes, durations), durations)]
+    state, control = flown_line(problem, nodes, durations)
+    out = [Start("line", T0, state, control, durations)]
     bump = np.concatenate([[0.0]] + [np.sin(np.pi * np.linspace(0.0, 1.0, n + 1))[1:]
                                      for n in nodes])[:, None]
     for name, signs in TILT_SIGNS.items():

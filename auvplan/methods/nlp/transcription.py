@@ -181,8 +181,8 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     # the vehicle's numbers theta as mutable parameters (docs/model.md section 2c): the
     # step's expression is then the same for every vehicle of the model's structure,
     # and the casadi-map backend's kernels take theta as an input
-    # (a model of the problem protocol without them keeps its numbers as constants)
-    theta = getattr(problem.model, "parameters", np.zeros(0))
+    # (a model without them, auvplan.model.dynamics, keeps its numbers as constants)
+    theta = problem.model.parameters
     m.Theta = pe.RangeSet(0, len(theta) - 1)
     m.theta = pe.Param(m.Theta, initialize=lambda m, i: float(theta[i]), mutable=True)
     rhs = (problem.model.parametric([m.theta[i] for i in range(len(theta))]).rhs

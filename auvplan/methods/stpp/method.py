@@ -33,7 +33,7 @@ from auvplan.methods.stpp.program import (  # noqa: F401 (the method's public na
     search_stalled,
     variable_scale,
 )
-from auvplan.methods.stpp.shooting import InvalidPoint, Shooting
+from auvplan.methods.stpp.shooting import ArcSystem, InvalidPoint, Shooting
 from auvplan.methods.stpp.start import (  # noqa: F401 (the method's public names)
     POLISH_MAX_ITER,
     QUASI_NEWTON_FAILURES,
@@ -265,13 +265,12 @@ class StppMethod(Method):
         """
         settings = settings or problem.require_mission().stpp
         p = switches_of(settings)
-        if np.ndim(p) == 0 and p > 1 and self.previous is None:  # type: ignore[operator]
+        if isinstance(p, int) and p > 1 and self.previous is None:
             # the continuation of a sweep: STPP_1 ... STPP_p, each p's starts with the
             # plan of p - 1 among them, so that STPP_p is the sweep's (docs/methods.md,
             # "STPP_p")
             t0 = time.perf_counter()
-            result = list(self.series(problem, range(1, int(p) + 1), settings,  # type: ignore[arg-type]
-                                      progress))[-1]
+            result = list(self.series(problem, range(1, p + 1), settings, progress))[-1]
             result.wall_time = time.perf_counter() - t0   # the whole continuation
             return result
         return next(iter(self.series(problem, [p], settings, progress)))
@@ -309,8 +308,8 @@ class StppMethod(Method):
         """
         settings = settings or problem.require_mission().stpp
         known = dict(known or {})
-        order = [int(p) if np.ndim(p) == 0 else tuple(int(q) for q in p)  # type: ignore[union-attr]
-                 for p in switches]
+        order = [int(np.squeeze(p)) if np.ndim(p) == 0
+                 else tuple(int(q) for q in np.atleast_1d(p)) for p in switches]
         if all(p in known for p in order):
             yield from (known[p] for p in order)
             return
@@ -321,13 +320,16 @@ class StppMethod(Method):
 class _Series:
     """The STPP_p of several p, their starts scheduled on one pool of workers."""
 
+    system: ArcSystem        # the vehicle's arcs, once the mission is known to be flyable
+    structures: dict         # p -> the NLP's structure in p + 1 pieces
+    scheduler: Scheduler
+
     def __init__(self, problem: Problem, settings: StppSettings, nlp: NlpResult | None,
                  progress: Progress, known: dict):
         self.t_last = time.perf_counter()   # the first result's time includes the NLP's
         _check_settings(problem, settings)
         self.problem, self.settings, self.say, self.known = problem, settings, progress, known
         self.nlp = nlp if nlp is not None else warm_start_nlp(problem, settings, progress)
-        self.system = None
 
     def run(self, order: list, previous: StppResult | None) -> Iterator[StppResult]:
         """The results in ``order``, each p continued from the converged p - 1."""
@@ -409,7 +411,7 @@ class _Series:
                     self._collect()
                     continue
                 result = _Finish(self, case).result(
-                    [case.records[n] for n in case.order])  # type: ignore[union-attr]
+                    [case.records[n] for n in case.order or ()])
             previous = result if result.converged else None
             self.t_last = time.perf_counter()
             index += 1

@@ -43,7 +43,7 @@ class _StppProblem:
         self.b = float(problem.energy_weight)
         self.problem = problem
         self.time_row = time_row      # the final-time bounds as one more constraint row
-        self._history = []            # Ipopt's (inf_pr, inf_du) per iteration
+        self._history: list = []      # Ipopt's (inf_pr, inf_du) per iteration
 
     def objective(self, z):
         J = self.a * self.sh.final_time(z)
@@ -134,10 +134,10 @@ class _StppProblem:
     #: Set by :meth:`intermediate` when the start is stopped as dominated (the reason).
     dominated = ""
     #: Stop a start whose objective exceeds this (s; None: never), see DOMINATED_FACTOR.
-    bound = None
+    bound: float | None = None
     #: With a number here (the largest primal infeasibility of a feasible iterate), the
     #: phase is stopped where it stalls (:func:`search_stalled`); None: never.
-    stall_feasible = None
+    stall_feasible: float | None = None
     #: Set by :meth:`intermediate` when the phase is stopped as stalled (the reason).
     stalled = ""
 

@@ -36,7 +36,7 @@ J_i the Jacobian of the arc's initial state.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -74,8 +74,8 @@ class ShootingValue(NamedTuple):
     jacobian: np.ndarray
     path: np.ndarray
     path_jacobian: np.ndarray
-    interior: np.ndarray = None
-    interior_jacobian: np.ndarray = None
+    interior: np.ndarray | None = None
+    interior_jacobian: np.ndarray | None = None
 
 
 class PathSamples(NamedTuple):
@@ -287,12 +287,12 @@ class Shooting:
         self.initial = None if initial is None else np.asarray(initial, float)
         self.n_ramps = self.n_arcs if self.initial is not None else 0
         self.nz = self.n_arcs * (1 + system.nu) + self.n_ramps
-        self._key = None
-        self._value = None
+        self._key: Any = None
+        self._value: Any = None
         self.integrations = 0
         #: keep each constant arc's dense output (for :meth:`lagrangian_hessian`)
         self.keep_dense = False
-        self._dense = {}
+        self._dense: dict = {}
 
     # -- decision vector -----------------------------------------------------------
     def split(self, z):
@@ -321,6 +321,12 @@ class Shooting:
         return float(np.sum(self.split(z)[0]) + np.sum(self.ramps(z)))
 
     # -- integration -----------------------------------------------------------------
+    @property
+    def _samples(self) -> PathSamples:
+        """The path samples, where there are some (the callers' condition)."""
+        assert self.path is not None
+        return self.path
+
     @property
     def n_path(self) -> int:
         """Number of path-sample values (0 without ``path``)."""
@@ -393,8 +399,10 @@ class Shooting:
         x = self.x0.copy()
         J = np.zeros((nx, self.nz))
         eye = np.eye(nx).ravel(order="F")
-        path, path_J = [], []
-        inner, inner_J = [], []
+        path: list = []
+        path_J: list = []
+        inner: list = []
+        inner_J: list = []
         if variable:  # the ramp from the initial thrust to tau^0 (S_-1)
             x, J = self._ramp(x, J, self.initial, taus[0], S[0], None, 0,
                               self.nz - self.n_ramps, path, path_J)
@@ -414,7 +422,7 @@ class Shooting:
             if self.path is None:
                 y = self._integrate(integrate, taus[i], y0, xi[i])
             else:
-                s = self.path.fractions
+                s = self._samples.fractions
                 y, ys = self._integrate(integrate, taus[i], y0, xi[i], at=s * xi[i])
                 path_value, path_jac = self._path_rows(ys, s, J, i, taus[i])
                 path.append(path_value)
@@ -435,11 +443,11 @@ class Shooting:
                 k_S = self.nz - self.n_ramps + i + 1 if variable else None
                 x, J = self._ramp(x, J, taus[i], taus[i + 1], S[i + 1 if variable else i],
                                   i, i + 1, k_S, path, path_J)
-        inner = np.array(inner).reshape(len(inner), nx)
-        inner_J = np.array(inner_J).reshape(len(inner), nx, self.nz)
+        at = np.array(inner).reshape(len(inner), nx)
+        at_J = np.array(inner_J).reshape(len(inner), nx, self.nz)
         if self.path is None:
-            return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)), inner, inner_J)
-        return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J), inner, inner_J)
+            return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)), at, at_J)
+        return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J), at, at_J)
 
     def _ramp(self, x, J, ua, ub, S, a, b, k_S, path, path_J):
         """Integrate one ramp from ua to ub over S (thrust columns a and b of z, None:
@@ -454,9 +462,9 @@ class Shooting:
             if k_S is not None:
                 J[:, k_S] += sysm.f(x, 0.5 * (np.asarray(ua) + np.asarray(ub)))
             if self.path is not None:
-                zeros = np.repeat(x[self.path.components][None], self.path.samples, axis=0)
+                zeros = np.repeat(x[self._samples.components][None], self.path.samples, axis=0)
                 path.append(zeros.ravel())
-                path_J.append(np.vstack([J[self.path.components]] * self.path.samples))
+                path_J.append(np.vstack([J[self._samples.components]] * self.path.samples))
             return x, J
         eye = np.eye(nx).ravel(order="F")
         y0 = np.concatenate([x, eye, np.zeros(2 * nx * nu)])
@@ -464,7 +472,7 @@ class Shooting:
         if self.path is None:
             y = self._integrate(sysm.integrate_ramp, q, y0, S)
         else:
-            s = self.path.fractions
+            s = self._samples.fractions
             y, ys = self._integrate(sysm.integrate_ramp, q, y0, S, at=s * S)
             path_value, path_jac = self._ramp_rows(ys, J, a, b, s, ua, ub, S, k_S)
             path.append(path_value)
@@ -489,7 +497,7 @@ class Shooting:
         """
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
-        comps = self.path.components
+        comps = self._samples.components
         k = nx + nx * nx
         values, rows = [], []
         for m in range(ys.shape[0]):
@@ -522,7 +530,7 @@ class Shooting:
         """
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
-        comps = self.path.components
+        comps = self._samples.components
         k = self._transition_columns(ys.shape[1])   # 0: no Phi, J_start is zero
         values, rows = [], []
         for m in range(len(s)):
@@ -590,7 +598,7 @@ class Shooting:
         curvature = sysm.second_order()
         nw = nx + nu
         H = np.zeros((self.nz, self.nz))
-        comps = self.path.components if self.path is not None else np.zeros(0, int)
+        comps = self._samples.components if self.path is not None else np.zeros(0, int)
         M = self.path.samples if self.path is not None else 0
         w_path = (np.zeros(n * M * len(comps)) if w_path is None
                   else np.asarray(w_path, float)).reshape(n, M, len(comps)) if M else None
@@ -613,13 +621,13 @@ class Shooting:
                 H[i] += row
                 H[:, i] += row
                 continue
-            jumps = (self.path.fractions * d) if M else np.zeros(0)
+            jumps = (self._samples.fractions * d) if M else np.zeros(0)
             # quadrature on every forward step, cut at the path samples
             edges = np.unique(np.concatenate([[0.0, d], steps.t_old, jumps]))
             edges = edges[(edges >= 0.0) & (edges <= d)]
             a_, b_ = edges[:-1], edges[1:]
-            keep = b_ > a_
-            a_, b_ = a_[keep], b_[keep]
+            nonempty = b_ > a_
+            a_, b_ = a_[nonempty], b_[nonempty]
             ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
             wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
             ys = steps.at(ts)                                      # (n_y, Q)
@@ -704,7 +712,7 @@ class Shooting:
             jumps = np.zeros((K, nx))
             m = np.searchsorted(jumps_at, hi)                           # crossing t_m
             hit = (m < len(jumps_at)) & (jumps_at[np.minimum(m, len(jumps_at) - 1)] == hi)
-            comps = self.path.components
+            comps = self._samples.components
             for k in np.flatnonzero(hit):
                 jumps[k, comps] = w_samples[m[k]]
             jumps = jumps[::-1]
