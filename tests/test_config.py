@@ -132,7 +132,7 @@ def test_misspelled_key_suggests_the_right_one(tmp_path):
 
 
 def test_a_key_named_in_other_words_suggests_the_one_of_the_same_first_word(tmp_path):
-    """``state_limits`` for ``state_bounds`` (a new user's guess, 2026-12-19): too far
+    """``state_limits`` for ``state_bounds`` (a new user's guess): too far
     apart for the spelling match, the same first word; a key without one gets none.
     """
     path = tmp_path / "m.yaml"

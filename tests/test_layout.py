@@ -132,7 +132,7 @@ def test_the_detector_finds_a_cycle(tmp_path):
 
 def test_stpp_and_the_solver_layer_do_not_import_pyomo():
     """Neither on import nor where a plan from an NLP file uses the NLP's legs and
-    writes its provenance (Pyomo's import took 1.2 s of `auvplan stpp --from`).
+    writes its provenance (Pyomo's import is a large part of `auvplan stpp --from`).
     """
     code = ("import sys, types, numpy as np, auvplan.methods.stpp.method as m, "
             "auvplan.solvers.ipopt, "
@@ -152,7 +152,7 @@ def test_stpp_and_the_solver_layer_do_not_import_pyomo():
 
 def test_an_nlp_command_does_not_import_scipy(tmp_path):
     """Pyomo imports SciPy's stats, sparse, spatial and integrate as soon as anything
-    imports SciPy (its import hook), 1.2 s of a 3 s `auvplan nlp` on the paper mission
+    imports SciPy (its import hook), a large part of a short `auvplan nlp`
     (docs/performance.md, "The command's own start"): the NLP's path (the checks before
     the solve, the stiffness, the cold starts, the flight check of every level, the
     result file with its provenance) uses numpy alone, the DOP853 tableau a module of

@@ -161,7 +161,7 @@ def test_route_figure_draws_the_path_and_the_waypoints(solved):
 
 def test_lawnmower_on_the_octo_vehicle_by_the_default_command(tmp_path, monkeypatch):
     """The six-waypoint survey of configs/survey_lawnmower.yaml, as `auvplan nlp` runs
-    it (measured 30 s on the project's machine; docs/performance.md).
+    it (one of the longest tests; its time: docs/performance.md).
     """
     monkeypatch.chdir(tmp_path)
     res = CliRunner().invoke(cli, ["nlp", str(CONFIGS / "survey_lawnmower.yaml"), "-q",

@@ -27,9 +27,8 @@ from auvplan.model.vehicle import VehicleModel
 from auvplan.numerics.flight import command_at
 from auvplan.numerics.parallel import map_forked
 
-#: DOP853 tolerances of the flights (the misses of interest are >= 1e-4 m; measured on
-#: the paper mission's STPP_3, 200 vehicles: the closed-loop misses move by < 1e-6 m
-#: between rtol 1e-8 and 1e-7, and the flights take 5.0 s instead of 11.1 s).
+#: DOP853 tolerances of the flights: the misses of interest are >= 1e-4 m, and a tighter
+#: rtol moves them by less than 1e-6 m (docs/performance.md, "Flying the plan").
 RTOL, ATOL = 1e-7, 1e-9
 #: Samples of each flight (uniform in time) for the path, saturation and energy.
 SAMPLES = 400

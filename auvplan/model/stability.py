@@ -20,9 +20,9 @@ The rates are the generalised eigenvalues of
     D_{\mathrm{eff}} = \operatorname{diag}(|d_{1,i}| + 2 |d_{2,i}| s_i),
 
 real and positive (M and D_eff symmetric positive semi-definite). Coriolis and
-restoring terms add slow, nearly neutral modes (measured on both shipped vehicles:
-|lambda| < 0.3 1/s against 9.9 and 5.8 1/s for the damping), which the scheme follows
-on any grid that resolves the damping.
+restoring terms add slow, nearly neutral modes (on the shipped vehicles an order of
+magnitude slower than the damping's), which the scheme follows on any grid that
+resolves the damping.
 """
 from __future__ import annotations
 

@@ -353,7 +353,7 @@ def dop853_function(fn, parameters=None):
 
     Where a C compiler exists, SciPy's method runs in C (``dop853.c``: its tableau,
     initial step, step-size control, error norm and dense output, without the Python
-    overhead of each step: measured in docs/performance.md); elsewhere SciPy's
+    overhead of each step: docs/performance.md); elsewhere SciPy's
     ``DOP853`` itself steps it.
 
     Parameters

@@ -99,7 +99,7 @@ def fly_segments(rhs, segments, y0, rtol=1e-11, atol=1e-12, samples: int = 0,
             else:
                 def fun(t, yy, ua=ua, ub=ub, d=dur):
                     return rhs(yy, ua + (t / d) * (ub - ua))
-            from scipy.integrate import solve_ivp  # the ramps only (0.6 s to import)
+            from scipy.integrate import solve_ivp  # the ramps only (a slow import)
 
             sol = solve_ivp(fun, (0.0, dur), y, method="DOP853", rtol=rtol, atol=atol,
                             dense_output=bool(samples))

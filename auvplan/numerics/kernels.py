@@ -50,11 +50,9 @@ def _compiler():
 
 #: Generated sources longer than this (characters) are compiled with ``-O1``, shorter
 #: ones with ``-O2``. CasADi writes a function as one straight-line C function, and
-#: GCC's register allocation grows faster than linearly with its length: the NLP
-#: step's Hessian kernel of the survey vehicle in a current (2.45 MB of C) took 112 s
-#: at ``-O2`` and 65 s at ``-O1``, and both run in 7.3 ms per call on N = 220 (its
-#: Jacobian kernel, 0.62 MB: 0.74 and 0.75 ms; docs/performance.md, "Compiled
-#: kernels").
+#: GCC's register allocation grows faster than linearly with its length, and on such
+#: long functions ``-O1`` compiles much faster than ``-O2`` for kernels that run as
+#: fast (docs/performance.md, "Compiled kernels").
 LARGE_SOURCE = 250_000
 #: Seconds a compilation may take before the CasADi fallback is used instead.
 COMPILE_TIMEOUT = 900

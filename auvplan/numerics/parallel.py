@@ -71,10 +71,9 @@ def single_threaded_blas():
     """numpy's and SciPy's BLAS on one thread while the returned context is open (or,
     not used as a context, from now on in this process): ``threadpoolctl``'s limits.
 
-    Measured 2026-12-17 (docs/performance.md, "BLAS threads"): two workers on two
-    cores, each with OpenBLAS's two threads, made the exact Hessian of the paper
-    mission's STPP_1..6 series 6 times slower than with one thread each (27.6 against
-    4.6 s) and the limited-memory series 1.05 to 1.1 times.
+    Workers that each run OpenBLAS's own threads oversubscribe the cores: the small
+    dense products of the exact Hessian then run several times slower
+    (docs/performance.md, "BLAS threads").
     """
     from threadpoolctl import threadpool_limits
 

@@ -131,9 +131,8 @@ _DISTRIBUTIONS = {"numpy": ("numpy",), "scipy": ("scipy",), "pyomo": ("pyomo",),
 
 def _installed_version(dists) -> str:
     """The version of the first of ``dists`` that is installed, read from its metadata
-    without importing it (importing Pyomo for its version took 1.2 s of every STPP
-    command from an NLP file), or "unavailable": an optional piece missing is no reason
-    to lose a result.
+    without importing it (an STPP command from an NLP file does not import Pyomo), or
+    "unavailable": an optional piece missing is no reason to lose a result.
     """
     from importlib import metadata
 

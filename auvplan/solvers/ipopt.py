@@ -129,10 +129,9 @@ WARM_START_OPTIONS = {
 
 #: Options of a cold start that is a flown plan (feasible, its thrust on the bounds
 #: along bang arcs; docs/methods.md, "Cold starts"): a small initial barrier, so that
-#: Ipopt does not first push the thrust off its bounds. Measured on 16 plans of four
-#: suite missions and the 180-degree turn (STPP_2 ... STPP_6): all converge, in
-#: about the iterations of the default; with Ipopt's defaults (mu_init 0.1, bound_push
-#: 1e-2) the turn's STPP_5 and STPP_6 plans wander to T = 62 s and stop at the cap.
+#: Ipopt does not first push the thrust off its bounds (with Ipopt's defaults,
+#: mu_init 0.1 and bound_push 1e-2, plans of the 180-degree turn wandered off to the
+#: iteration cap; tests/test_suite.py).
 FEASIBLE_START_OPTIONS = {"mu_init": 1e-4, "bound_push": 1e-6, "bound_frac": 1e-6}
 
 
@@ -414,7 +413,7 @@ def load() -> bool:
     """Load Ipopt in this process now (the C library, or cyipopt where it is not found).
 
     A process that forks workers calls it first: each worker then inherits the loaded
-    library instead of loading it again (0.27 s per process measured here).
+    library instead of loading it again.
 
     Returns
     -------

@@ -3,8 +3,7 @@
 The solver layer (:func:`auvplan.solvers.ipopt.minimize`) calls Ipopt here where the library of
 the ``cyipopt-wheels`` distribution is found: the callbacks copy whole arrays into
 Ipopt's buffers (``cyipopt``'s copy the Jacobian and the Hessian element by element in
-Python: 6 ms per call measured at 80 k nonzeros, against 0.7 ms for the compiled kernels
-that compute them). The prototypes are those of Ipopt 3.14 and later
+Python, which costs more than the compiled kernels that compute them; docs/performance.md). The prototypes are those of Ipopt 3.14 and later
 (:data:`MIN_VERSION`; 3.14 changed the C interface's ``Bool`` from ``int`` to
 ``bool``): a library of another version is refused in one line
 (:class:`~auvplan.config.errors.SolverError`) instead of being called with the wrong types.
@@ -84,9 +83,8 @@ def _open(path: str):
     folder) finds its MUMPS, BLAS and Fortran runtime beside it only through the
     extension module that links it, so where it does not load alone the other
     libraries of that folder are loaded first (each once its own dependencies are
-    there), and where that fails too cyipopt is imported, which loads them. Not
-    importing cyipopt saves a command the 0.7 s of its import (SciPy's with it,
-    measured 2026-12-21).
+    there), and where that fails too cyipopt is imported, which loads them (importing
+    cyipopt imports SciPy too, which a command is spared where it can).
     """
     try:
         return ctypes.CDLL(path)

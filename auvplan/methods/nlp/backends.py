@@ -15,7 +15,7 @@ intervals and reads the step from it.
 - ``casadi``: Pyomo's NL writer, then the Ipopt bundled in
   the ``casadi`` wheel (``NlpBuilder.import_nl`` and ``nlpsol('ipopt')`` with
   ``expand=True``: the expression graph is expanded to SX, without which the Hessian
-  evaluation is ~25x slower).
+  evaluation is many times slower).
 - ``ipopt``: Pyomo's ``SolverFactory('ipopt')``, where an ``ipopt`` executable is on PATH.
 
 Status comes from Ipopt's own return status (never from Pyomo's legacy status); the

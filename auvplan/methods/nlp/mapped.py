@@ -3,7 +3,7 @@
 The NLP of :func:`~auvplan.methods.nlp.transcription.build_model` is N copies of one block: the
 12 defects of interval k involve only ``chi[k, :]``, ``tau[k, :]``, ``chi[k+1, :]`` and
 ``T``. Writing and importing all N copies as an NL file and expanding them to CasADi SX
-costs minutes at N = 4000 (measured: docs/performance.md); this backend instead
+grows into minutes at N = 4000 (docs/performance.md); this backend instead
 
 1. builds the problem's Pyomo model on *two* intervals (the step does not depend on N:
    h = T * (1/N) with 1/N a parameter) and reads the defect expressions of one
@@ -311,8 +311,7 @@ class MapBackend(Backend):
 
     The full N-interval Pyomo model is never built: the step, its kernels and the
     bounds come from the two-interval model of :func:`step_model`, built once per
-    problem (measured at N = 4000: the full model took 5.4 s to build and 1.4 s to
-    load the solution back into). Ipopt (:func:`auvplan.solvers.ipopt.minimize`) gets the
+    problem (the full model's build and the solution's load grow with N). Ipopt (:func:`auvplan.solvers.ipopt.minimize`) gets the
     constraints, the sparse Jacobian and the sparse Hessian of the Lagrangian as
     triplets assembled from N evaluations of the compiled step.
     """

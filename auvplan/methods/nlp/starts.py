@@ -6,10 +6,9 @@ its own: it is symmetric (no roll, no pitch, no heading change), and Ipopt's
 Newton steps keep a guess in the symmetric subspace when the problem is symmetric, so
 optima that tilt the vehicle (crabbing to add surge and sway thrust, rolling to bring
 heave thrust to bear, turning about several body axes at once) are never found from
-it. Measured with the paper's vehicle on stable grids: turning 180 degrees in place
-ends at T = 37.04 s from the line and at 28.53 s from a tilted guess; moving 10 m
-sideways, 40 m ahead or surfacing does not converge from the line in 300 iterations,
-and converges from a tilted guess.
+it: with the paper's vehicle, turning 180 degrees in place ends in a slower local
+optimum from the line, and moving sideways or surfacing does not converge from it;
+both converge from a tilted guess (docs/validation.md, the suite).
 
 So the first grid is solved from several deterministic candidates, all on the same
 compiled model, and the converged one with the smallest T wins:
@@ -21,8 +20,7 @@ compiled model, and the converged one with the smallest T wins:
     dynamics (the least-squares tau of nu' = f_nu + G_nu tau, clipped to its bounds),
     so that the start nearly meets the dynamics (:func:`flown_line`; a line at rest
     with zero thrust shrank T to a fraction of any feasible value and then crept down
-    from far above the optimum: the 40 m transit's line ran to the iteration cap at
-    T = 80.7 s, the flown one converges at 59.69 s in 95 iterations);
+    from far above the optimum, to the iteration cap on long transits);
 ``tilt+++``, ``tilt+-+``, ``tilt++0``
     the line with a half-sine bump of :data:`TILT` rad added to (phi, theta, psi)
     with those signs: the bump is zero at both ends, so the boundary states hold;

@@ -194,9 +194,8 @@ def search_stalled(history, feasible: float) -> bool:
 
 
 #: A start whose objective exceeds this multiple of the NLP's T is stopped as dominated
-#: (docs/methods.md, "STPP_p"): no plan that slow is wanted, and the starts that wander
-#: there spend most of a solve's time (measured over the suite: STPP_1 is at most 1.9
-#: T_NLP; the wandering starts reach 4 to 12 T_NLP before they come back or hit the cap).
+#: (docs/methods.md, "STPP_p"): no plan that slow is wanted (STPP_1 of the suite stays
+#: within twice T_NLP), and the starts that wander there spend most of a solve's time.
 DOMINATED_FACTOR = 3.0
 
 
@@ -313,12 +312,12 @@ def ipopt_options(settings: StppSettings, search: bool = False, exact: bool = Fa
             "max_iter": settings.max_iter, "print_level": 0, "sb": "yes"}
     if not exact:
         # a longer quasi-Newton memory than Ipopt's 6 pairs: z has at most a few dozen
-        # entries (measured over the suite: iterations -8 %, starts at the cap 17 -> 8)
+        # entries, and fewer starts reach the iteration cap
         opts["limited_memory_max_history"] = LBFGS_HISTORY
         # the low-rank Hessian as extra rows of one augmented system, factorised once,
         # instead of Sherman-Morrison's 2 x LBFGS_HISTORY back-solves per factorisation:
-        # Ipopt's own time 2.5 -> 1.1 ms per iteration, the same algorithm
-        # (docs/performance.md, "The quasi-Newton Hessian as an extended system")
+        # the same algorithm, cheaper iterations (docs/performance.md, "The quasi-Newton
+        # Hessian as an extended system")
         opts["limited_memory_aug_solver"] = "extended"
     return opts
 

@@ -47,9 +47,8 @@ from auvplan.numerics.kernels import fast_function, grid_function
 #: atol of the sensitivity components, relative to the state's atol.
 SENSITIVITY_ATOL_FACTOR = 1e4
 #: rtol of the adjoint's backward integration in the exact Hessian (its atol relative
-#: to the largest weight): the Hessian steers Newton steps, 1e-6 of it is plenty
-#: (measured on the dive's STPP_3: the Hessian moves by 5.7e-8 of its largest entry
-#: from rtol 1e-8, and costs 0.066 instead of 0.090 s).
+#: to the largest weight): the Hessian steers Newton steps, and 1e-6 moves it by far
+#: less than they need (docs/performance.md).
 ADJOINT_RTOL = 1e-6
 
 
@@ -344,9 +343,8 @@ class Shooting:
         ``self._steps``.
         """
         # step control led by the state: the sensitivities ride on the same steps with
-        # an absolute tolerance SENSITIVITY_ATOL_FACTOR times looser (measured with the
-        # defaults: 40 instead of 55 steps on a 5.5 s arc, state and sensitivities
-        # still within 3e-12 of an rtol 1e-13 run)
+        # an absolute tolerance SENSITIVITY_ATOL_FACTOR times looser (fewer steps, the
+        # state and the sensitivities still to rtol; tests/test_stpp.py)
         atol = np.full(y0.size, self.atol * SENSITIVITY_ATOL_FACTOR)
         atol[: self.system.nx] = self.atol
         # the domain is checked after every step, and an arc that leaves it makes the
