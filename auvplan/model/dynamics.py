@@ -35,7 +35,8 @@ class Dynamics:
 
     def casadi_rhs(self, parametric: bool = True):
         """chi' as a CasADi ``Function`` (STPP's arcs need one): ``F(chi, tau, theta)``,
-        or ``F(chi, tau)`` with the numbers as constants."""
+        or ``F(chi, tau)`` with the numbers as constants.
+        """
         raise NotImplementedError(f"{type(self).__name__} has no CasADi right-hand side")
 
     @property
