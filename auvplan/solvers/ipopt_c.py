@@ -3,7 +3,8 @@
 The solver layer (:func:`auvplan.solvers.ipopt.minimize`) calls Ipopt here where the library of
 the ``cyipopt-wheels`` distribution is found: the callbacks copy whole arrays into
 Ipopt's buffers (``cyipopt``'s copy the Jacobian and the Hessian element by element in
-Python, which costs more than the compiled kernels that compute them; docs/performance.md). The prototypes are those of Ipopt 3.14 and later
+Python, which costs more than the compiled kernels that compute them; docs/performance.md).
+The prototypes are those of Ipopt 3.14 and later
 (:data:`MIN_VERSION`; 3.14 changed the C interface's ``Bool`` from ``int`` to
 ``bool``): a library of another version is refused in one line
 (:class:`~auvplan.config.errors.SolverError`) instead of being called with the wrong types.

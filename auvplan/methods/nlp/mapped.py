@@ -311,7 +311,8 @@ class MapBackend(Backend):
 
     The full N-interval Pyomo model is never built: the step, its kernels and the
     bounds come from the two-interval model of :func:`step_model`, built once per
-    problem (the full model's build and the solution's load grow with N). Ipopt (:func:`auvplan.solvers.ipopt.minimize`) gets the
+    problem (the full model's build and the solution's load grow with N). Ipopt
+    (:func:`auvplan.solvers.ipopt.minimize`) gets the
     constraints, the sparse Jacobian and the sparse Hessian of the Lagrangian as
     triplets assembled from N evaluations of the compiled step.
     """
