@@ -119,10 +119,27 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
         ``m.smoothing`` rho. Values are unset; see :func:`initialise`.
     """
     nodes = leg_nodes(problem, N)
-    N = sum(nodes)
-    if N < 2:
+    if sum(nodes) < 2:
         raise ValueError("N must be at least 2")
-    legs = len(nodes)
+    # the components in the order of the NL file's rows and columns
+    m = _variables(problem, nodes)
+    _waypoints(m, problem, nodes)
+    h = _dynamics(m, problem, nodes)
+    m.smoothing = float(smoothing)
+    objective = _objective(m, problem, h, smoothing)
+    _rate_limits(m, problem, h)
+    m.final_time = pe.Objective(expr=objective, sense=pe.minimize)
+    m.dual = pe.Suffix(direction=pe.Suffix.IMPORT_EXPORT)
+    m.bound_dual = pe.Suffix(direction=pe.Suffix.LOCAL)  # ipopt z_U - z_L per variable
+    return m
+
+
+def _variables(problem: Problem, nodes: tuple[int, ...]) -> pe.ConcreteModel:
+    """The model with its sets and variables T[l], chi[k, i], tau[k, j]: the thrust
+    bounds, the state limits on every interior node and the boundary states as
+    bounds.
+    """
+    N, legs = sum(nodes), len(nodes)
     m = pe.ConcreteModel(name=f"heun_N{N}")
     m.N, m.nodes = N, nodes
     m.problem = problem
@@ -145,11 +162,10 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     m.tau = pe.Var(m.Kint, m.J, bounds=lambda m, k, j: (float(lo[j]), float(hi[j])),
                    initialize=0.0)
     # state limits on every interior node (docs/model.md section 4)
-    lo_x = problem.chi_min
-    hi_x = problem.chi_max
+    lo_x, hi_x = problem.chi_min, problem.chi_max
     for i in range(nx):
-        lo_i = None if lo_x is None or not np.isfinite(lo_x[i]) else float(lo_x[i])
-        hi_i = None if hi_x is None or not np.isfinite(hi_x[i]) else float(hi_x[i])
+        lo_i = float(lo_x[i]) if np.isfinite(lo_x[i]) else None
+        hi_i = float(hi_x[i]) if np.isfinite(hi_x[i]) else None
         if lo_i is not None or hi_i is not None:
             for k in range(1, N):
                 m.chi[k, i].setlb(lo_i)
@@ -160,7 +176,13 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     for i in range(len(problem.chiT)):  # a lagged thrust is free at the end
         m.chi[N, i].setlb(float(problem.chiT[i]))
         m.chi[N, i].setub(float(problem.chiT[i]))
-    # the waypoints at the legs' inner ends (docs/methods.md, "Waypoints")
+    return m
+
+
+def _waypoints(m: pe.ConcreteModel, problem: Problem, nodes: tuple[int, ...]) -> None:
+    """The waypoints at the legs' inner ends (docs/methods.md, "Waypoints"): the
+    components given as bounds, a ``within`` as the row ``near[w]``.
+    """
     ends = junction_nodes(nodes)
     waypoints = tuple(problem.waypoints)
     for w, k in zip(waypoints, ends[1:-1]):
@@ -173,6 +195,12 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
             (m.chi[int(ends[q + 1]), int(i)] - float(waypoints[q].state[i])) ** 2
             for i in waypoints[q].near) <= float(waypoints[q].within) ** 2)
 
+
+def _dynamics(m: pe.ConcreteModel, problem: Problem, nodes: tuple[int, ...]) -> list:
+    """Heun's defects ``defect[k, i]`` (docs/model.md section 5), with the parameters
+    1/N_l and theta; returns the steps h_k as expressions.
+    """
+    N, nx, nu = m.N, m.nx, m.nu
     # h_l = T_l / N_l with 1/N_l a mutable parameter: the step is then the same
     # expression on every grid (the casadi-map backend compiles it once for all N)
     m.inv_N = pe.Param(m.Legs, initialize=lambda m, l: 1.0 / nodes[l], mutable=True)
@@ -202,7 +230,15 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
         for i in range(nx):
             m.defect[k, i] = (m.chi[k + 1, i] - m.chi[k, i]
                               - (h[k] / 2) * (m.k1[k, i] + k2[i]) == 0)
-    m.smoothing = float(smoothing)
+    return h
+
+
+def _objective(m: pe.ConcreteModel, problem: Problem, h: list, smoothing: float):
+    """J = a T + b E (docs/model.md section 4), plus the smoothing term rho E(tau)
+    (section 5), as an expression.
+    """
+    N, nu, legs = m.N, m.nu, len(m.nodes)
+    lo, hi = problem.tau_min, problem.tau_max
     a = float(problem.time_weight)
     b = float(problem.energy_weight)
     total = sum(m.T[l] for l in range(legs)) if legs > 1 else m.T[0]
@@ -220,23 +256,24 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
         objective = objective + float(smoothing) / N * sum(
             ((m.tau[k, j] - float(c[j])) / float(r[j])) ** 2
             for k in range(N) for j in range(nu))
-    # thrust-rate limits |tau_k - tau_k-1| <= r_j h_k, tau_-1 the initial thrust
-    # (docs/methods.md, "Thruster rate limits"); linear in tau and T
+    return objective
+
+
+def _rate_limits(m: pe.ConcreteModel, problem: Problem, h: list) -> None:
+    """Thrust-rate limits |tau_k - tau_k-1| <= r_j h_k, tau_-1 the initial thrust
+    (docs/methods.md, "Thruster rate limits"); linear in tau and T.
+    """
     rate = np.asarray(problem.rate_limit, float)
     u0 = np.asarray(problem.initial_thrust, float)
-    rated = [j for j in range(nu) if np.isfinite(rate[j])]
+    rated = [j for j in range(m.nu) if np.isfinite(rate[j])]
     if rated:
         m.rate_up = pe.Constraint(m.Kint, rated)
         m.rate_down = pe.Constraint(m.Kint, rated)
-        for k in range(N):
+        for k in range(m.N):
             for j in rated:
                 step = m.tau[k, j] - (m.tau[k - 1, j] if k > 0 else float(u0[j]))
                 m.rate_up[k, j] = step - float(rate[j]) * h[k] <= 0
                 m.rate_down[k, j] = -step - float(rate[j]) * h[k] <= 0
-    m.final_time = pe.Objective(expr=objective, sense=pe.minimize)
-    m.dual = pe.Suffix(direction=pe.Suffix.IMPORT_EXPORT)
-    m.bound_dual = pe.Suffix(direction=pe.Suffix.LOCAL)  # ipopt z_U - z_L per variable
-    return m
 
 
 def initialise(m: pe.ConcreteModel, T: float, chi: np.ndarray, tau: np.ndarray,

@@ -52,6 +52,25 @@ SENSITIVITY_ATOL_FACTOR = 1e4
 ADJOINT_RTOL = 1e-6
 
 
+class _HessianTerms(NamedTuple):
+    """What every arc's terms of :meth:`Shooting.lagrangian_hessian` share."""
+
+    curvature: Any           # the system's second-order kernel
+    samples: int             # path samples per arc (0: none)
+    nodes: np.ndarray        # Gauss-Legendre nodes on [-1, 1]
+    weights: np.ndarray      # and their weights
+
+
+class _HessianArc(NamedTuple):
+    """One constant arc of :meth:`Shooting.lagrangian_hessian`."""
+
+    number: int
+    duration: float          # xi_i, s
+    thrust: np.ndarray       # tau^i
+    J_start: np.ndarray      # dx/dz at the arc's start
+    steps: Any               # the arc's forward steps (Steps) with their dense output
+
+
 class ShootingValue(NamedTuple):
     """What one integration of the arcs gives (:meth:`Shooting.evaluate`).
 
@@ -584,7 +603,7 @@ class Shooting:
         if self.initial is not None or self.ramp > 0.0:
             raise NotImplementedError("the exact Hessian of ramps is not implemented")
         sysm = self.system
-        nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
+        n = self.n_arcs
         keep, self.keep_dense = self.keep_dense, True
         try:
             if self._key != np.asarray(z, float).tobytes() or not self._dense:
@@ -593,89 +612,106 @@ class Shooting:
         finally:
             self.keep_dense = keep
         xi, taus = self.split(z)
-        curvature = sysm.second_order()
-        nw = nx + nu
         H = np.zeros((self.nz, self.nz))
         comps = self._samples.components if self.path is not None else np.zeros(0, int)
         M = self.path.samples if self.path is not None else 0
         w_path = (np.zeros(n * M * len(comps)) if w_path is None
                   else np.asarray(w_path, float)).reshape(n, M, len(comps)) if M else None
+        ctx = _HessianTerms(sysm.second_order(), M,
+                            *np.polynomial.legendre.leggauss(self.QUADRATURE_NODES))
         inner_at = {a: q for q, a in enumerate(self.checkpoints)}
-        gl_s, gl_w = np.polynomial.legendre.leggauss(self.QUADRATURE_NODES)
         lam_end = np.asarray(w_final, float).copy()       # lambda at the end of arc i
         for i in reversed(range(n)):
             if i in inner_at and w_inner is not None:     # a checkpoint after arc i
                 lam_end = lam_end + np.asarray(w_inner[inner_at[i]], float)
             J_i, steps = self._dense.get(i, (None, None))
-            d = float(xi[i])
-            u = taus[i]
-            if d <= 0.0 or steps is None or not steps.count:
-                # the limit xi -> 0: only the xi cross terms stay
-                x_i = self.trace[i][0]
-                g = curvature(x_i, u, lam_end)[nw * nw:]
-                S = J_i.copy()
-                row = g[:nx] @ S
-                row[n + i * nu:n + (i + 1) * nu] += g[nx:]
-                H[i] += row
-                H[:, i] += row
+            arc = _HessianArc(i, float(xi[i]), taus[i], J_i, steps)
+            if arc.duration <= 0.0 or steps is None or not steps.count:
+                self._short_arc_terms(H, ctx, arc, lam_end)
                 continue
-            jumps = (self._samples.fractions * d) if M else np.zeros(0)
-            # quadrature on every forward step, cut at the path samples
-            edges = np.unique(np.concatenate([[0.0, d], steps.t_old, jumps]))
-            edges = edges[(edges >= 0.0) & (edges <= d)]
-            a_, b_ = edges[:-1], edges[1:]
-            nonempty = b_ > a_
-            a_, b_ = a_[nonempty], b_[nonempty]
-            ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
-            wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
-            ys = steps.at(ts)                                      # (n_y, Q)
-            Q = len(ts)
-            # a leading arc (J_i = 0) was integrated without Phi: no Phi columns
-            k = self._transition_columns(ys.shape[0])
-            Phi = ys[nx:nx + k * nx].T.reshape(Q, nx, k, order="F")     # (Q, nx, k)
-            ls, lam_start = self._adjoint(steps, u, lam_end, a_, b_, ts, jumps,
-                                          w_path[i] if M else None)
-            Psi = ys[nx + k * nx:].T.reshape(Q, nx, nu, order="F")
-            f_q = sysm.f_many(ys[:nx], u)                                # (nx, Q)
-            own = slice(n + i * nu, n + (i + 1) * nu)
-            # S(t) = A(t) B on the arc: A = [Phi, Psi, (t / xi_i) f] (nx, r), and
-            # B = [J_i; E_own; e_i] (r, nz) fixed, r = k + nu + 1; the quadrature
-            # runs in A's r columns and B multiplies its sums once per arc
-            A = np.concatenate([Phi, Psi, ((ts / d)[:, None] * f_q.T)[:, :, None]],
-                               axis=2)                                   # (Q, nx, r)
-            r = k + nu + 1
-            B = np.zeros((r, self.nz))
-            if k:
-                B[:k] = J_i
-            B[k:k + nu, own] = np.eye(nu)
-            B[k + nu, i] = 1.0
-            out = sysm.curvature_many(ys[:nx], u, ls)                    # (nw*nw+nw, Q)
-            Hw = out[:nw * nw].T.reshape(Q, nw, nw, order="F")
-            g = out[nw * nw:].T                                          # (Q, nw)
-            # [S; e_xi; E_u]^T M [S; e_xi; E_u] with M's blocks (the docstring)
-            Hxx, Hxu, Huu = Hw[:, :nx, :nx], Hw[:, :nx, nx:], Hw[:, nx:, nx:]
-            # the sums over the nodes q and the state components a as matrix products
-            # of (Q nx)-row blocks
-            A2 = A.reshape(Q * nx, r)                                     # (Q nx, r)
-            w3 = wq[:, None, None]
-            H += B.T @ (A2.T @ (w3 * (Hxx @ A)).reshape(Q * nx, r)) @ B
-            cross = B.T @ (A2.T @ (w3 * Hxu).reshape(Q * nx, nu))          # (nz, nu)
-            H[:, own] += cross
-            H[own, :] += cross.T
-            H[own, own] += np.tensordot(wq, Huu, axes=1)
-            gx = ((wq[:, None] * g[:, :nx]).reshape(-1) @ A2) @ B / d      # (nz,)
-            gu = (wq @ g[:, nx:]) / d                                       # (nu,)
-            H[i, :] += gx
-            H[:, i] += gx
-            H[i, own] += gu
-            H[own, i] += gu
-            lam_end = lam_start
+            lam_end = self._arc_terms(H, ctx, arc, lam_end,
+                                      w_path[i] if w_path is not None else None)
         if inner_hess is not None:
             for q, Hq in enumerate(inner_hess):
                 if Hq is not None:
                     Jq = value.interior_jacobian[q]
                     H += Jq.T @ Hq @ Jq
         return 0.5 * (H + H.T)
+
+    def _short_arc_terms(self, H: np.ndarray, ctx: _HessianTerms, arc: _HessianArc,
+                         lam_end: np.ndarray) -> None:
+        """The limit xi -> 0 of an arc's terms: only the xi cross terms stay."""
+        nx, nu, n = self.system.nx, self.system.nu, self.n_arcs
+        i = arc.number
+        x_i = self.trace[i][0]
+        g = ctx.curvature(x_i, arc.thrust, lam_end)[(nx + nu) ** 2:]
+        S = arc.J_start.copy()
+        row = g[:nx] @ S
+        row[n + i * nu:n + (i + 1) * nu] += g[nx:]
+        H[i] += row
+        H[:, i] += row
+
+    def _arc_terms(self, H: np.ndarray, ctx: _HessianTerms, arc: _HessianArc,
+                   lam_end: np.ndarray, w_samples) -> np.ndarray:
+        """Add one constant arc's terms to H (the quadrature of
+        :meth:`lagrangian_hessian`'s integral on every forward step, cut at the path
+        samples); returns lambda at the arc's start.
+        """
+        sysm = self.system
+        nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
+        nw = nx + nu
+        i, d, u, J_i, steps = arc.number, arc.duration, arc.thrust, arc.J_start, arc.steps
+        jumps = (self._samples.fractions * d) if ctx.samples else np.zeros(0)
+        # quadrature on every forward step, cut at the path samples
+        edges = np.unique(np.concatenate([[0.0, d], steps.t_old, jumps]))
+        edges = edges[(edges >= 0.0) & (edges <= d)]
+        a_, b_ = edges[:-1], edges[1:]
+        nonempty = b_ > a_
+        a_, b_ = a_[nonempty], b_[nonempty]
+        gl_s, gl_w = ctx.nodes, ctx.weights
+        ts = (0.5 * (a_ + b_)[:, None] + 0.5 * (b_ - a_)[:, None] * gl_s[None]).ravel()
+        wq = (0.5 * (b_ - a_)[:, None] * gl_w[None]).ravel()
+        ys = steps.at(ts)                                      # (n_y, Q)
+        Q = len(ts)
+        # a leading arc (J_i = 0) was integrated without Phi: no Phi columns
+        k = self._transition_columns(ys.shape[0])
+        Phi = ys[nx:nx + k * nx].T.reshape(Q, nx, k, order="F")     # (Q, nx, k)
+        ls, lam_start = self._adjoint(steps, u, lam_end, a_, b_, ts, jumps, w_samples)
+        Psi = ys[nx + k * nx:].T.reshape(Q, nx, nu, order="F")
+        f_q = sysm.f_many(ys[:nx], u)                                # (nx, Q)
+        own = slice(n + i * nu, n + (i + 1) * nu)
+        # S(t) = A(t) B on the arc: A = [Phi, Psi, (t / xi_i) f] (nx, r), and
+        # B = [J_i; E_own; e_i] (r, nz) fixed, r = k + nu + 1; the quadrature
+        # runs in A's r columns and B multiplies its sums once per arc
+        A = np.concatenate([Phi, Psi, ((ts / d)[:, None] * f_q.T)[:, :, None]],
+                           axis=2)                                   # (Q, nx, r)
+        r = k + nu + 1
+        B = np.zeros((r, self.nz))
+        if k:
+            B[:k] = J_i
+        B[k:k + nu, own] = np.eye(nu)
+        B[k + nu, i] = 1.0
+        out = sysm.curvature_many(ys[:nx], u, ls)                    # (nw*nw+nw, Q)
+        Hw = out[:nw * nw].T.reshape(Q, nw, nw, order="F")
+        g = out[nw * nw:].T                                          # (Q, nw)
+        # [S; e_xi; E_u]^T M [S; e_xi; E_u] with M's blocks (the docstring)
+        Hxx, Hxu, Huu = Hw[:, :nx, :nx], Hw[:, :nx, nx:], Hw[:, nx:, nx:]
+        # the sums over the nodes q and the state components a as matrix products
+        # of (Q nx)-row blocks
+        A2 = A.reshape(Q * nx, r)                                     # (Q nx, r)
+        w3 = wq[:, None, None]
+        H += B.T @ (A2.T @ (w3 * (Hxx @ A)).reshape(Q * nx, r)) @ B
+        cross = B.T @ (A2.T @ (w3 * Hxu).reshape(Q * nx, nu))          # (nz, nu)
+        H[:, own] += cross
+        H[own, :] += cross.T
+        H[own, own] += np.tensordot(wq, Huu, axes=1)
+        gx = ((wq[:, None] * g[:, :nx]).reshape(-1) @ A2) @ B / d      # (nz,)
+        gu = (wq @ g[:, nx:]) / d                                       # (nu,)
+        H[i, :] += gx
+        H[:, i] += gx
+        H[i, own] += gu
+        H[own, i] += gu
+        return lam_start
 
     def _adjoint(self, steps, u, lam_end, lo, hi, ts, jumps_t, w_samples):
         """The adjoint lambda' = -f_x^T lambda of one constant arc (``steps``, its
