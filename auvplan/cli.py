@@ -480,12 +480,12 @@ def sweep(missions, switches, jobs, outdir, resume, scheduler, as_json, quiet):
                      progress=_progress(quiet))
     if as_json:
         for r in rows:
-            click.echo(json.dumps({k: (None if v != v else v) for k, v in r.items()},
+            click.echo(json.dumps({k: (None if v != v else v) for k, v in r.to_dict().items()},
                                   sort_keys=True))
     else:
         click.echo(format_table(rows))
         click.echo(f"summary: {outdir}/summary.csv, {outdir}/summary.png")
-    ok = all(r["status"] in CONVERGED for r in rows)
+    ok = all(r.status in CONVERGED for r in rows)
     return EXIT_OK if ok else EXIT_NOT_CONVERGED
 
 
@@ -622,12 +622,10 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
     rows = fly_plans(loaded, samples, how, controller, jobs, scheduler)
     if output:
         plot_flights(rows, output, how)
-    keys = ("open_loop", "closed_loop")
     legs = any(r.mission.waypoints for r in loaded)
     if as_json:
         for r in rows:
-            click.echo(json.dumps({"plan": r["plan"], "final_time": r["final_time"],
-                                   **{k: r[k] for k in keys}}, sort_keys=True))
+            click.echo(json.dumps(r.to_json(), sort_keys=True))
         return EXIT_OK
     click.echo(f"{samples} vehicles, spread {spread:g}, current +-{current_spread:g} m/s, "
                f"lag +-{lag_spread:g}, seed {seed}: terminal position miss (m), attitude "
@@ -637,11 +635,8 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
                f"{'att med':>9} {'att p99':>9} {'path p99':>9} {'sat med':>8}"
                + (f" {'wp p99':>9}" if legs else ""))
     for r in rows:
-        for k in keys:
-            if r[k] is None:
-                continue
-            m = r[k]
-            click.echo(f"{r['plan']:<12} {k.replace('_', ' '):<12} {r['final_time']:8.3f} "
+        for k, m in r.modes().items():
+            click.echo(f"{r.plan:<12} {k.replace('_', ' '):<12} {r.final_time:8.3f} "
                        f"{m['position']['median']:9.2e} {m['position']['p99']:9.2e} "
                        f"{m['attitude']['median']:9.2e} {m['attitude']['p99']:9.2e} "
                        f"{m['path']['p99']:9.2e} {m['saturation']['median']:8.2f}"

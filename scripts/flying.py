@@ -33,9 +33,9 @@ def row(name, result, samples, how):
     r = fly([result], samples, how)[0]
     return {"case": name, "T": result.final_time, "status": result.status,
             "wall": time.perf_counter() - t0,
-            **{f"{m}_{k}": r[m]["position"][k] for m in ("open_loop", "closed_loop")
+            **{f"{m}_{k}": s["position"][k] for m, s in r.modes().items()
                for k in ("median", "p99")},
-            "saturation_median": r["closed_loop"]["saturation"]["median"]}
+            "saturation_median": r.closed_loop["saturation"]["median"]}
 
 
 def main():

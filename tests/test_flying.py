@@ -59,7 +59,7 @@ def test_zero_spread_flies_the_plan_open_and_closed_loop(plan):
     """
     rows = fly([plan], 3, Perturbation(spread=0.0, seed=1))
     nominal = verify(plan).position_error
-    raw = rows[0]["raw"]
+    raw = rows[0].raw
     np.testing.assert_allclose(raw["open_loop"]["position"], nominal, atol=1e-6)
     assert np.all(raw["closed_loop"]["position"] < 1e-5)
     assert np.all(raw["closed_loop"]["saturation"] == 0.0)
@@ -70,20 +70,20 @@ def test_the_feedback_holds_the_plan_on_uncertain_vehicles(plan):
     the closed loop misses by far less than the open loop (median), paired samples.
     """
     rows = fly([plan], 16, Perturbation(spread=0.2, current_spread=0.05, seed=3))
-    ol, cl = rows[0]["open_loop"]["position"], rows[0]["closed_loop"]["position"]
+    ol, cl = rows[0].open_loop["position"], rows[0].closed_loop["position"]
     assert cl["median"] < ol["median"] / 5
     assert ol["median"] > 0.1
 
 
 def test_seeds_reproduce_and_jobs_do_not_change_the_flights(plan):
     how = Perturbation(spread=0.2, seed=5)
-    a = fly([plan], 8, how, controller="none")[0]["raw"]["open_loop"]["position"]
-    b = fly([plan], 8, how, controller="none", jobs=2)[0]["raw"]["open_loop"]["position"]
+    a = fly([plan], 8, how, controller="none")[0].raw["open_loop"]["position"]
+    b = fly([plan], 8, how, controller="none", jobs=2)[0].raw["open_loop"]["position"]
     c = fly([plan], 8, Perturbation(spread=0.2, seed=6),
-            controller="none")[0]["raw"]["open_loop"]["position"]
+            controller="none")[0].raw["open_loop"]["position"]
     np.testing.assert_allclose(a, b, rtol=1e-5)   # batches of other sizes: other steps
     assert not np.allclose(a, c)
-    again = fly([plan], 8, how, controller="none")[0]["raw"]["open_loop"]["position"]
+    again = fly([plan], 8, how, controller="none")[0].raw["open_loop"]["position"]
     np.testing.assert_array_equal(a, again)
 
 
@@ -113,7 +113,7 @@ def test_the_flight_figure_draws_the_flown_paths(plan):
 
     rows = fly([plan], 4, Perturbation(spread=0.1, seed=2))
     fig = plot(rows, None, Perturbation(spread=0.1))
-    paths = rows[0]["raw"]["closed_loop"]["paths"]
+    paths = rows[0].raw["closed_loop"]["paths"]
     lines = fig.axes[0].get_lines()
     assert len(lines) == 4 + 1          # the flown paths, then the plan's
     np.testing.assert_array_equal(lines[-1].get_xdata(), plan.state[:, 1])
@@ -170,11 +170,11 @@ def test_fly_on_a_local_dask_cluster(plan):
     """The same flights on a Dask cluster (cloudpickled to its workers) as here."""
     distributed = pytest.importorskip("distributed")
     how = Perturbation(spread=0.2, seed=4)
-    here = fly([plan], 4, how, controller="none")[0]["raw"]["open_loop"]["position"]
+    here = fly([plan], 4, how, controller="none")[0].raw["open_loop"]["position"]
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         there = fly([plan], 4, how, controller="none",
-                    scheduler=cluster.scheduler_address)[0]["raw"]["open_loop"]["position"]
+                    scheduler=cluster.scheduler_address)[0].raw["open_loop"]["position"]
     np.testing.assert_array_equal(here, there)
 
 

@@ -304,9 +304,10 @@ def test_sweep_serial_and_parallel_are_identical(sweeps):
         np.testing.assert_array_equal(a[k][0], b[k][0])
         np.testing.assert_array_equal(a[k][1], b[k][1])
     assert (tmp / "a" / "summary.csv").read_text().count("\n") == 7
-    from auvplan.batch.sweep import write_summary
+    from auvplan.batch.sweep import SweepRow, write_summary
 
-    fig = write_summary(rows_a, tmp / "again")       # the summary figure: T against p
+    fig = write_summary([SweepRow(**{k: float("nan") if v is None else v for k, v in r.items()})
+                         for r in rows_a], tmp / "again")   # the summary figure: T against p
     for line in fig.axes[0].get_lines():
         mission = line.get_label()
         if mission.startswith("_"):                  # the dashed NLP bound
@@ -352,12 +353,13 @@ def test_a_resumed_sweep_gives_the_one_mission_left_its_own_workers(sweeps, monk
     rows = sw.run_sweep([load_mission(m) for m in missions], [1, 2], out, jobs=2,
                         resume=True)
     assert calls == [("m-survey", None), ("m-paper", None)]
-    assert [r["message"] for r in rows].count("reused") == 5
+    assert [r.message for r in rows].count("reused") == 5
 
     def key(r):
         return r["mission"], str(r["p"]), r["final_time"], r["status"]
 
-    assert [key(r) for r in rows] == [key(json.loads(l)) for l in serial.stdout.splitlines()]
+    assert ([key(r.to_dict()) for r in rows]
+            == [key(json.loads(l)) for l in serial.stdout.splitlines()])
 
 
 def test_sweep_with_a_failing_case_finishes_the_others(tmp_path):

@@ -81,13 +81,13 @@ def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     monkeypatch.setattr(stpp_method, "solve_series", lambda *args, **kw: iter([plan]))
     rows = mission_cases(mission, [5], tmp_path)
     nlp_row, stpp_row = rows
-    assert nlp_row["p"] == "nlp" and stpp_row["p"] == 5
-    assert nlp_row["resolved_from"] == "stpp5"
-    assert nlp_row["first_final_time"] > 36.5             # the first (worse) NLP
-    assert nlp_row["message"].startswith("re-solved from the STPP_5 plan")
-    assert nlp_row["final_time"] <= plan.final_time * (1 + 1e-3)
-    assert stpp_row["ratio_to_nlp"] == pytest.approx(plan.final_time / nlp_row["final_time"])
+    assert nlp_row.p == "nlp" and stpp_row.p == 5
+    assert nlp_row.resolved_from == "stpp5"
+    assert nlp_row.first_final_time > 36.5             # the first (worse) NLP
+    assert nlp_row.message.startswith("re-solved from the STPP_5 plan")
+    assert nlp_row.final_time <= plan.final_time * (1 + 1e-3)
+    assert stpp_row.ratio_to_nlp == pytest.approx(plan.final_time / nlp_row.final_time)
     with h5py.File(tmp_path / f"{mission.name}-nlp.h5") as fh:
         assert fh.attrs["resolved_from_plan"] == "stpp5"
         assert fh.attrs["start"] == "plan"
-        assert fh.attrs["final_time"] == pytest.approx(nlp_row["final_time"])
+        assert fh.attrs["final_time"] == pytest.approx(nlp_row.final_time)

@@ -189,9 +189,9 @@ def test_flights_report_the_waypoint_miss(stpp_free):
     from auvplan.analysis.montecarlo import Perturbation, fly
 
     exact, = fly([stpp_free], 2, Perturbation(spread=0.0), controller="none")
-    assert exact["open_loop"]["waypoint"]["p99"] < 1e-5
+    assert exact.open_loop["waypoint"]["p99"] < 1e-5
     off, = fly([stpp_free], 8, Perturbation(spread=0.2), controller="none")
-    assert off["open_loop"]["waypoint"]["median"] > 1e-2
+    assert off.open_loop["waypoint"]["median"] > 1e-2
 
 
 def test_legs_carry_the_lag_and_the_limits():

@@ -68,35 +68,25 @@ def sample(mission, samples: int, how: Perturbation) -> tuple:
     return vehicles, np.array(currents)
 
 
-def fly_batch(result, vehicles, currents, tracker=None) -> dict:
-    """Fly one plan on every sampled vehicle; per-vehicle outcomes.
+@dataclasses.dataclass
+class _Flown:
+    """The sampled vehicles flown along a plan's segments."""
 
-    Parameters
-    ----------
-    result : NlpResult or StppResult
-    vehicles : list of Vehicle
-    currents : ndarray, shape (K, 3)
-    tracker : Tracker, optional
-        The feedback (closed loop); None: the plan's command alone (open loop).
+    times: np.ndarray           # (M,) sample times, s
+    states: np.ndarray          # (nx, K, M) states at them
+    final: np.ndarray           # (nx, K) at the end
+    at_waypoints: list          # (nx, K) where each leg but the last ends
 
-    Returns
-    -------
-    dict
-        ``position``, ``attitude``, ``path`` (m, rad, m; (K,) each), ``saturation``
-        (fraction of the samples at which the feedback asks some thruster for more than
-        :data:`SATURATION` of its range beyond a bound, (K,); 0 open loop),
-        ``energy`` (J, (K,)), ``waypoint`` (the largest miss of the mission's
-        waypoints, :meth:`auvplan.config.loader.Waypoint.miss`, (K,); 0 without waypoints)
-        and ``paths`` ((SAMPLES, 3, K) positions over time).
+
+def _fly_segments(result, problem: Problem, model: VehicleModel, K: int,
+                  tracker) -> _Flown:
+    """Integrate the K vehicles segment by segment (DOP853, :data:`RTOL`), the plan's
+    command exact inside each, with the feedback where ``tracker`` is given.
     """
-    problem = Problem.from_mission(result.mission)
-    model = VehicleModel.batch(vehicles, currents)
-    K, nx = len(vehicles), len(problem.chi0)
+    nx = len(problem.chi0)
     segments = result.segments()
     T = float(sum(d for d, _, _ in segments))
     t_eval = np.linspace(0.0, T, SAMPLES)
-    lo = np.asarray(result.mission.vehicle.thrust_min, float)[:, None]
-    hi = np.asarray(result.mission.vehicle.thrust_max, float)[:, None]
     y = np.repeat(np.asarray(problem.chi0, float)[:, None], K, axis=1).ravel()
     ts, ys = [], []
     t0 = 0.0
@@ -129,24 +119,52 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
         ys.append(sol.y[:, :-1])
         y = sol.y[:, -1]
         t0 += dur
-    final = y.reshape(nx, K)
-    misses = [[w.miss(X[:, k]) for k in range(K)]
-              for w, X in zip(problem.waypoints, at_waypoints)]
-    waypoint = np.max(misses, axis=0) if misses else np.zeros(K)
-    d = final[: len(problem.chiT)] - problem.chiT[:, None]
     tt = np.concatenate(ts) if ts else np.zeros(0)
     states = (np.concatenate(ys, axis=1) if ys else np.zeros((nx * K, 0))).reshape(nx, K, -1)
+    return _Flown(tt, states, y.reshape(nx, K), at_waypoints)
+
+
+def fly_batch(result, vehicles, currents, tracker=None) -> dict:
+    """Fly one plan on every sampled vehicle; per-vehicle outcomes.
+
+    Parameters
+    ----------
+    result : NlpResult or StppResult
+    vehicles : list of Vehicle
+    currents : ndarray, shape (K, 3)
+    tracker : Tracker, optional
+        The feedback (closed loop); None: the plan's command alone (open loop).
+
+    Returns
+    -------
+    dict
+        ``position``, ``attitude``, ``path`` (m, rad, m; (K,) each), ``saturation``
+        (fraction of the samples at which the feedback asks some thruster for more than
+        :data:`SATURATION` of its range beyond a bound, (K,); 0 open loop),
+        ``energy`` (J, (K,)), ``waypoint`` (the largest miss of the mission's
+        waypoints, :meth:`auvplan.config.loader.Waypoint.miss`, (K,); 0 without
+        waypoints) and ``paths`` ((SAMPLES, 3, K) positions over time).
+    """
+    problem = Problem.from_mission(result.mission)
+    K, nx = len(vehicles), len(problem.chi0)
+    flown = _fly_segments(result, problem, VehicleModel.batch(vehicles, currents), K,
+                          tracker)
+    tt, states, final = flown.times, flown.states, flown.final
+    lo = np.asarray(result.mission.vehicle.thrust_min, float)[:, None]
+    hi = np.asarray(result.mission.vehicle.thrust_max, float)[:, None]
+    misses = [[w.miss(X[:, k]) for k in range(K)]
+              for w, X in zip(problem.waypoints, flown.at_waypoints)]
+    waypoint = np.max(misses, axis=0) if misses else np.zeros(K)
+    d = final[: len(problem.chiT)] - problem.chiT[:, None]
     ref = np.column_stack([np.interp(tt, result.time, result.state[:, i]) for i in range(3)])
     path = np.linalg.norm(states[:3].transpose(2, 1, 0) - ref[:, None, :], axis=2)
-    planned = command_at(segments, tt) if tt.size else np.zeros((0, len(lo)))
+    planned = command_at(result.segments(), tt) if tt.size else np.zeros((0, len(lo)))
     raw = np.stack([tracker.unsaturated(t, states[:, :, k], planned[k])
                     if tracker is not None else np.repeat(planned[k][:, None], K, axis=1)
                     for k, t in enumerate(tt)]) if tt.size else np.zeros((0, len(lo), K))
     u = np.clip(raw, lo[None], hi[None])
-    if nx > 12:  # a thruster lag: the thrust given is the state, the command is u
-        thrust = states[12:].transpose(2, 0, 1)
-    else:
-        thrust = u
+    # with a thruster lag the thrust given is the state, the command is u
+    thrust = states[12:].transpose(2, 0, 1) if nx > 12 else u
     # a thruster saturates where the feedback asks it for more than it has: beyond a
     # bound by more than SATURATION of its range (a plan that rides a bound is at it
     # by design, and the slightest correction would count otherwise)
@@ -168,6 +186,47 @@ def summarise(values) -> dict:
     return {k: float(np.percentile(v, q)) for k, q in QUANTILES.items()}
 
 
+#: The outcomes summarised per mode of a flight row.
+OUTCOMES = ("position", "attitude", "path", "saturation", "energy", "waypoint")
+
+
+@dataclasses.dataclass
+class FlightRow:
+    """One plan flown on the sampled vehicles (:func:`fly`).
+
+    Attributes
+    ----------
+    plan : str
+        The plan's label (``STPP_3``, ``NLP N=220``).
+    final_time : float
+        Its T, s.
+    reference : ndarray, shape (K, 3)
+        The planned positions.
+    open_loop, closed_loop : dict or None
+        Per outcome (:data:`OUTCOMES`) its :func:`summarise`; ``closed_loop`` None
+        without a controller.
+    raw : dict
+        Per mode the per-vehicle outcomes of :func:`fly_batch`.
+    """
+
+    plan: str
+    final_time: float
+    reference: np.ndarray
+    open_loop: dict | None = None
+    closed_loop: dict | None = None
+    raw: dict = dataclasses.field(default_factory=dict)
+
+    def modes(self) -> dict:
+        """The summaries flown, by mode (``open_loop``, then ``closed_loop``)."""
+        return {m: s for m, s in (("open_loop", self.open_loop),
+                                  ("closed_loop", self.closed_loop)) if s is not None}
+
+    def to_json(self) -> dict:
+        """The row as ``auvplan fly --json`` prints it."""
+        return {"plan": self.plan, "final_time": self.final_time,
+                "open_loop": self.open_loop, "closed_loop": self.closed_loop}
+
+
 def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs: int = 1,
         scheduler: str | None = None) -> list:
     """Fly every plan on the same sampled vehicles, open loop and (with ``controller
@@ -175,11 +234,8 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
 
     Returns
     -------
-    list of dict
-        One row per plan: ``plan``, ``final_time``, ``open_loop`` and ``closed_loop``
-        (None without a controller), each ``{"position": {median, p90, p99},
-        "attitude": ..., "path": ..., "saturation": ..., "energy": ...}``, and the raw
-        per-vehicle outcomes under ``raw``.
+    list of FlightRow
+        One row per plan.
     """
     from auvplan.analysis.tracking import lqr
 
@@ -187,23 +243,19 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
     chunks = [c for c in np.array_split(np.arange(samples), max(1, jobs)) if len(c)]
     rows = []
     for res in results:
-        tracker = getattr(res, "tracker", None) or (lqr(res) if controller == "lqr" else None)
+        tracker = res.tracker or (lqr(res) if controller == "lqr" else None)
         modes = {"open_loop": None}
         if controller == "lqr":
             modes["closed_loop"] = tracker
-        row = {"plan": res.label(), "final_time": res.final_time, "raw": {},
-               "reference": np.asarray(res.state, float)[:, :3]}
+        row = FlightRow(res.label(), res.final_time, np.asarray(res.state, float)[:, :3])
         for mode, trk in modes.items():
             def flights(chunk, trk=trk, res=res):
                 return fly_batch(res, [vehicles[i] for i in chunk], currents[chunk], trk)
 
             parts = _map(flights, chunks, jobs, scheduler)
             raw = {k: np.concatenate([p[k] for p in parts], axis=-1) for k in parts[0]}
-            row["raw"][mode] = raw
-            row[mode] = {k: summarise(raw[k]) for k in ("position", "attitude", "path",
-                                                         "saturation", "energy",
-                                                         "waypoint")}
-        row.setdefault("closed_loop", None)
+            row.raw[mode] = raw
+            setattr(row, mode, {k: summarise(raw[k]) for k in OUTCOMES})
         rows.append(row)
     return rows
 

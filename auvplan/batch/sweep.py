@@ -15,8 +15,10 @@ file as ``input_hash``) is read instead of solved.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
@@ -28,6 +30,59 @@ from auvplan.outputs.hdf5 import read_result, write_result
 
 COLUMNS = ("mission", "p", "final_time", "ratio_to_nlp", "status", "time_s", "file",
            "message", "resolved_from", "first_final_time")
+#: The case of a mission's NLP (the other cases are the p of STPP_p).
+NLP_CASE = "nlp"
+
+
+@dataclass
+class SweepRow:
+    """One case of a sweep: a mission's NLP (``p`` = :data:`NLP_CASE`) or its STPP_p.
+
+    Attributes
+    ----------
+    mission : str
+    p : int or str
+    final_time : float
+        T, s (NaN where the case did not converge).
+    ratio_to_nlp : float
+        T over the NLP's T.
+    status : str
+    time_s : float
+        The case's wall time, s.
+    file : str
+        Its result file ("" where none was written).
+    message : str
+        ``reused``, an error, a re-solve's note.
+    resolved_from : str
+        The NLP case: the plan it was solved again from (``stpp5``), if any.
+    first_final_time : float
+        The NLP case: T before that re-solve, s.
+    """
+
+    mission: str
+    p: int | str
+    final_time: float
+    ratio_to_nlp: float
+    status: str
+    time_s: float
+    file: str
+    message: str = ""
+    resolved_from: str = ""
+    first_final_time: float = float("nan")
+
+    @property
+    def is_nlp(self) -> bool:
+        """The row of the mission's NLP."""
+        return self.p == NLP_CASE
+
+    def to_dict(self) -> dict:
+        """The row as ``summary.csv`` and ``auvplan sweep --json`` give it (the re-solve's
+        keys only where there was one).
+        """
+        out = dataclasses.asdict(self)
+        if not self.resolved_from:
+            del out["resolved_from"], out["first_final_time"]
+        return out
 
 
 def case_hash(mission: Mission, p) -> str:
@@ -41,7 +96,7 @@ def case_path(outdir, mission: Mission, p) -> Path:
     """The result file of a case in ``outdir``: ``<mission>-nlp.h5`` for the NLP (p =
     "nlp"), ``<mission>-stpp<p>.h5`` for STPP_p.
     """
-    name = "nlp" if p == "nlp" else f"stpp{p}"
+    name = NLP_CASE if p == NLP_CASE else f"stpp{p}"
     return Path(outdir) / f"{mission.name}-{name}.h5"
 
 
@@ -58,12 +113,12 @@ def _reusable(path: Path, digest: str):
     return result if result.converged else None
 
 
-def _row(mission, p, result, wall, path, nlp_T, message=""):
+def _row(mission, p, result, wall, path, nlp_T, message="") -> SweepRow:
     T = result.final_time if result is not None and result.converged else float("nan")
-    return {"mission": mission.name, "p": "nlp" if p is None else p, "final_time": T,
-            "ratio_to_nlp": T / nlp_T if nlp_T == nlp_T and nlp_T else float("nan"),
-            "status": result.status if result is not None else "error",
-            "time_s": round(wall, 3), "file": str(path), "message": message}
+    return SweepRow(mission=mission.name, p=NLP_CASE if p is None else p, final_time=T,
+                    ratio_to_nlp=T / nlp_T if nlp_T == nlp_T and nlp_T else float("nan"),
+                    status=result.status if result is not None else "error",
+                    time_s=round(wall, 3), file=str(path), message=message)
 
 
 def mission_cases(mission: Mission, switches, outdir, resume=False, progress=None,
@@ -79,8 +134,8 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
     say = progress or (lambda msg: None)
     outdir = Path(outdir)
     rows = []
-    path = case_path(outdir, mission, "nlp")
-    digest = case_hash(mission, "nlp")
+    path = case_path(outdir, mission, NLP_CASE)
+    digest = case_hash(mission, NLP_CASE)
     t0 = time.perf_counter()
     nlp = _reusable(path, digest) if resume else None
     reused = nlp is not None
@@ -94,7 +149,7 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
         nlp, message = None, f"{type(exc).__name__}: {exc}"
     nlp_T = nlp.final_time if nlp is not None and nlp.converged else float("nan")
     rows.append(_row(mission, None, nlp, time.perf_counter() - t0, path, nlp_T, message))
-    say(f"{mission.name}: NLP {rows[-1]['status']}")
+    say(f"{mission.name}: NLP {rows[-1].status}")
     plans = []
     if nlp is None or not nlp.converged:
         for p in switches:
@@ -137,7 +192,7 @@ def _stpp_cases(mission, switches, nlp, nlp_T, outdir, resume, inner_jobs, plans
                 remaining.pop(0)
                 rows.append(_row(mission, p, result, time.perf_counter() - t0, paths[p],
                                  nlp_T, "reused" if p in known else ""))
-                say(f"{mission.name}: STPP_{p} {rows[-1]['status']}")
+                say(f"{mission.name}: STPP_{p} {rows[-1].status}")
                 t0 = time.perf_counter()
                 previous = result if result.converged else None
                 if previous is not None:
@@ -179,28 +234,27 @@ def _resolve_from_plan(mission, nlp, plan, rows, outdir, say):
     t0 = time.perf_counter()
     again = solve_nlp(mission, plan=plan, default_starts_too=False)
     wall = time.perf_counter() - t0
-    path = case_path(outdir, mission, "nlp")
+    path = case_path(outdir, mission, NLP_CASE)
     note = (f"re-solved from the STPP_{plan.switches} plan: T {nlp.final_time:.6f} -> "
             f"{again.final_time:.6f}" if again.converged else
             f"re-solve from the STPP_{plan.switches} plan did not converge "
             f"({again.status}); the first NLP is kept")
     if again.converged and again.final_time < nlp.final_time:
         again.warnings = list(again.warnings) + [note]
-        write_result(path, again, {"input_hash": case_hash(mission, "nlp"),
+        write_result(path, again, {"input_hash": case_hash(mission, NLP_CASE),
                                    "resolved_from_plan": f"stpp{plan.switches}"})
         nlp_T = again.final_time
         for r in rows:
-            if r["p"] == "nlp":
-                r.update(final_time=nlp_T, time_s=round(r["time_s"] + wall, 3),
-                         message=note, ratio_to_nlp=1.0,
-                         resolved_from=f"stpp{plan.switches}",
-                         first_final_time=nlp.final_time)
-            elif r["final_time"] == r["final_time"]:
-                r["ratio_to_nlp"] = r["final_time"] / nlp_T
+            if r.is_nlp:
+                r.final_time, r.time_s = nlp_T, round(r.time_s + wall, 3)
+                r.message, r.ratio_to_nlp = note, 1.0
+                r.resolved_from, r.first_final_time = f"stpp{plan.switches}", nlp.final_time
+            elif r.final_time == r.final_time:
+                r.ratio_to_nlp = r.final_time / nlp_T
     else:
         for r in rows:
-            if r["p"] == "nlp":
-                r["message"] = note
+            if r.is_nlp:
+                r.message = note
     say(f"{mission.name}: {note}")
     return rows
 
@@ -214,7 +268,7 @@ def _complete(mission, switches, outdir) -> bool:
     and every STPP_p; ``--resume``).
     """
     return all(_reusable(case_path(outdir, mission, case), case_hash(mission, case))
-               is not None for case in ["nlp", *switches])
+               is not None for case in [NLP_CASE, *switches])
 
 
 def run_sweep(missions, switches, outdir, jobs=1, resume=False, scheduler=None,
@@ -275,14 +329,14 @@ def write_summary(rows, outdir):
     from auvplan.outputs.plots import summary_axes
 
     outdir = Path(outdir)
-    write_csv(outdir / "summary.csv", rows, COLUMNS)
+    write_csv(outdir / "summary.csv", [r.to_dict() for r in rows], COLUMNS)
     fig, ax = summary_axes()
-    for name in dict.fromkeys(r["mission"] for r in rows):
-        mine = [r for r in rows if r["mission"] == name]
-        pts = [(r["p"], r["final_time"]) for r in mine if r["p"] != "nlp"
-               and r["final_time"] == r["final_time"]]
+    for name in dict.fromkeys(r.mission for r in rows):
+        mine = [r for r in rows if r.mission == name]
+        pts = [(r.p, r.final_time) for r in mine if not r.is_nlp
+               and r.final_time == r.final_time]
         line = ax.plot([p for p, _ in pts], [t for _, t in pts], "o-", label=name)[0]
-        nlp = [r["final_time"] for r in mine if r["p"] == "nlp"]
+        nlp = [r.final_time for r in mine if r.is_nlp]
         if nlp and nlp[0] == nlp[0]:
             ax.axhline(nlp[0], color=line.get_color(), ls="--", lw=1)
     ax.set_xlabel("number of switching times p")
@@ -299,10 +353,10 @@ def format_table(rows) -> str:
     head = f"{'mission':<20} {'p':>4} {'T (s)':>11} {'T/T_NLP':>8} {'status':<14} {'time (s)':>8}"
     out = [head, "-" * len(head)]
     for r in rows:
-        T = f"{r['final_time']:.6f}" if r["final_time"] == r["final_time"] else "-"
-        ratio = f"{r['ratio_to_nlp']:.4f}" if r["ratio_to_nlp"] == r["ratio_to_nlp"] else "-"
-        out.append(f"{r['mission']:<20} {str(r['p']):>4} {T:>11} {ratio:>8} "
-                   f"{r['status']:<14} {r['time_s']:>8.1f}")
+        T = f"{r.final_time:.6f}" if r.final_time == r.final_time else "-"
+        ratio = f"{r.ratio_to_nlp:.4f}" if r.ratio_to_nlp == r.ratio_to_nlp else "-"
+        out.append(f"{r.mission:<20} {str(r.p):>4} {T:>11} {ratio:>8} "
+                   f"{r.status:<14} {r.time_s:>8.1f}")
     return "\n".join(out)
 
 
@@ -330,4 +384,4 @@ def parse_switches(text: str) -> list:
     return sorted(out)
 
 
-__all__ = ["run_sweep", "mission_cases", "parse_switches", "format_table"]
+__all__ = ["SweepRow", "run_sweep", "mission_cases", "parse_switches", "format_table"]

@@ -227,18 +227,16 @@ def plot_flights(rows, path, how):
     fig = figure(figsize=(12, 4.5))
     axes = fig.subplots(1, 2)
     for row in rows:
-        mode = "closed_loop" if row["closed_loop"] is not None else "open_loop"
-        paths = row["raw"][mode]["paths"]
+        mode = "closed_loop" if row.closed_loop is not None else "open_loop"
+        paths = row.raw[mode]["paths"]
         for k in range(min(paths.shape[2], 50)):
             axes[0].plot(paths[:, 1, k], paths[:, 0, k], lw=0.5, alpha=0.4)
-        axes[0].plot(row["reference"][:, 1], row["reference"][:, 0], color="k", lw=1.5,
-                     label=f"{row['plan']}, T = {row['final_time']:.2f} s (plan)")
-        for m in ("open_loop", "closed_loop"):
-            if row[m] is None:
-                continue
-            miss = row["raw"][m]["position"]
+        axes[0].plot(row.reference[:, 1], row.reference[:, 0], color="k", lw=1.5,
+                     label=f"{row.plan}, T = {row.final_time:.2f} s (plan)")
+        for m in row.modes():
+            miss = row.raw[m]["position"]
             axes[1].hist(np.log10(np.maximum(miss, 1e-6)), bins=30, alpha=0.5,
-                         label=f"{row['plan']}, T = {row['final_time']:.2f} s, "
+                         label=f"{row.plan}, T = {row.final_time:.2f} s, "
                                f"{m.replace('_', ' ')}")
     axes[0].set_xlabel("y (m, east)")
     axes[0].set_ylabel("x (m, north)")
