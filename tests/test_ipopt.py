@@ -58,16 +58,16 @@ class HS071:
         return True
 
 
-ARGS = dict(x0=np.array([1.0, 5.0, 5.0, 1.0]), lb=np.ones(4), ub=np.full(4, 5.0),
-            cl=np.array([25.0, 40.0]), cu=np.array([np.inf, 40.0]))
+BOUNDS = ipopt.Bounds(lb=np.ones(4), ub=np.full(4, 5.0), cl=np.array([25.0, 40.0]),
+                      cu=np.array([np.inf, 40.0]))
+ARGS = dict(x0=np.array([1.0, 5.0, 5.0, 1.0]), bounds=BOUNDS)
 OPTS = {"tol": 1e-10, "print_level": 0, "sb": "yes"}
 
 
 def test_the_c_interface_is_found_and_matches_cyipopt():
     assert ipopt_c.library() is not None, "libipopt of cyipopt-wheels not found"
     a = ipopt.minimize(HS071(), options=OPTS, **ARGS)
-    b = ipopt._minimize_cyipopt(HS071(), options=OPTS, mult_g=None, mult_x_L=None,
-                                mult_x_U=None, **ARGS)
+    b = ipopt._minimize_cyipopt(HS071(), options=OPTS, **ARGS)
     assert a.status == b.status == "optimal"
     # reference: the Ipopt documentation's HS071 solution (7 digits given)
     assert a.objective == pytest.approx(17.0140173, abs=1e-6)
@@ -77,7 +77,7 @@ def test_the_c_interface_is_found_and_matches_cyipopt():
     np.testing.assert_allclose(a.mult_g, b.mult_g, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(a.mult_x_L, b.mult_x_L, rtol=1e-9, atol=1e-12)
     # Ipopt relaxes bounds by bound_relax_factor = 1e-8 (relative): 25 -> 2.5e-7
-    assert ipopt.violation(a.g, ARGS["cl"], ARGS["cu"], a.x, ARGS["lb"], ARGS["ub"]) < 1e-6
+    assert ipopt.violation(a.g, BOUNDS.cl, BOUNDS.cu, a.x, BOUNDS.lb, BOUNDS.ub) < 1e-6
 
 
 def test_a_warm_start_from_the_solution_takes_few_iterations():
@@ -86,7 +86,7 @@ def test_a_warm_start_from_the_solution_takes_few_iterations():
     warm = HS071()
     args = dict(ARGS, x0=a.x)
     b = ipopt.minimize(warm, options=ipopt.merge_options(OPTS, True, defaults={}),
-                       mult_g=a.mult_g, mult_x_L=a.mult_x_L, mult_x_U=a.mult_x_U, **args)
+                       warm=ipopt.Multipliers.of(a), **args)
     assert b.converged and b.objective == pytest.approx(a.objective, rel=1e-10)
     assert warm.iterations < cold.iterations
 
@@ -139,8 +139,8 @@ def test_x_scale_solves_in_the_given_units_and_answers_in_the_original_ones(hess
     u = np.array([1e3, 1.0, 1e-2, 10.0])
     opts = dict(OPTS, hessian_approximation=hessian)
     ref = ipopt.minimize(HS071(), options=opts, **ARGS)
-    args = dict(x0=ARGS["x0"] * u, lb=ARGS["lb"] * u, ub=ARGS["ub"] * u, cl=ARGS["cl"],
-                cu=ARGS["cu"])
+    args = dict(x0=ARGS["x0"] * u, bounds=ipopt.Bounds(BOUNDS.lb * u, BOUNDS.ub * u,
+                                                        BOUNDS.cl, BOUNDS.cu))
     out = ipopt.minimize(Stretched(u), options=opts, x_scale=u, **args)
     assert ref.status == out.status == "optimal"
     # in w = y / u Ipopt sees HS071 itself: the same iterates up to rounding

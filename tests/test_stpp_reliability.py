@@ -108,11 +108,11 @@ def test_a_failed_quasi_newton_step_is_continued_with_the_exact_hessian(paper_nl
     free = common(mission.stpp)
     real, calls = method.minimize, []
 
-    def failing_search(problem_, x0, lb, ub, cl, cu, options, *args, **kw):
+    def failing_search(problem_, x0, bounds, options, *args, **kw):
         calls.append(options["hessian_approximation"])
         if len(calls) > 1:
-            return real(problem_, x0, lb, ub, cl, cu, options, *args, **kw)
-        out = real(problem_, x0, lb, ub, cl, cu, dict(options, max_iter=5), *args, **kw)
+            return real(problem_, x0, bounds, options, *args, **kw)
+        out = real(problem_, x0, bounds, dict(options, max_iter=5), *args, **kw)
         return dataclasses.replace(out, ipopt_status="Error_In_Step_Computation",
                                    status="error")
 
@@ -210,11 +210,11 @@ def test_after_a_failed_newton_polish_an_acceptable_point_is_kept(paper_nlp100,
     free = common(mission.stpp)
     real, calls = method.minimize, []
 
-    def short_polish(problem_, x0, lb, ub, cl, cu, options, *args, **kw):
+    def short_polish(problem_, x0, bounds, options, *args, **kw):
         calls.append(options["hessian_approximation"])
         if options["max_iter"] == POLISH_MAX_ITER:
             options = dict(options, max_iter=1)
-        return real(problem_, x0, lb, ub, cl, cu, options, *args, **kw)
+        return real(problem_, x0, bounds, options, *args, **kw)
 
     monkeypatch.setattr(method, "minimize", short_polish)
     rec = common(with_overrides(mission.stpp, tol=1e-13))

@@ -475,7 +475,10 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
         raise _error(doc, prefix, "is a mission, not a vehicle (it has "
                      f"'{'vehicle' if 'vehicle' in data else 'final_state'}')")
     spec = _declared(VehicleFile, data, doc, prefix)
-    fail = lambda key, problem: _error(doc, prefix + tuple(key), problem)  # noqa: E731
+
+    def fail(key, problem):
+        return _error(doc, prefix + tuple(key), problem)
+
     if (spec.net_buoyancy is None) == (spec.buoyancy is None):
         raise fail((), "give exactly one of 'net_buoyancy' (B - W, N) and 'buoyancy' (B, N)")
     buoyancy = spec.buoyancy
@@ -486,6 +489,26 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
     inertia = np.array(spec.inertia)
     if not _is_spd(inertia):
         raise fail(("inertia",), "must be symmetric positive definite")
+    lo, hi = _thrust_bounds(spec, fail)
+    power = _per_control(spec.power_coefficient, lo.size, fail, "power_coefficient")
+    lag, rate = _thruster_response(spec, lo.size, fail)
+    vehicle = Vehicle(
+        name=spec.name or default_name, mass=spec.mass, gravity=spec.gravity,
+        buoyancy=float(buoyancy), inertia=inertia,
+        center_of_gravity=np.array(spec.center_of_gravity),
+        center_of_buoyancy=np.array(spec.center_of_buoyancy),
+        added_mass=np.array(spec.added_mass), damping_linear=np.array(spec.damping_linear),
+        damping_quadratic=np.array(spec.damping_quadratic), thrust_min=lo, thrust_max=hi,
+        thrusters=spec.thrusters or (), power_coefficient=power, time_constant=lag,
+        rate_limit=rate)
+    if not _is_spd(vehicle.mass_matrix):
+        raise fail(("added_mass",), "the total mass matrix M = M_RB + M_A is not "
+                                    "symmetric positive definite")
+    return vehicle
+
+
+def _thrust_bounds(spec: VehicleFile, fail) -> tuple[np.ndarray, np.ndarray]:
+    """The controls' bounds: the thrusters' (each checked) or thrust_min/thrust_max."""
     if spec.thrusters is not None:
         if spec.thrust_min is not None or spec.thrust_max is not None:
             raise fail(("thrusters",), "give either 'thrusters' or 'thrust_min' and "
@@ -507,52 +530,46 @@ def _vehicle(doc: yamlio.Document, prefix: tuple, data, default_name: str) -> Ve
                     raise fail(at, f"missing key '{key}'")
             if t.axis is None and not np.any(t.direction):
                 raise fail(at + ("direction",), "must not be the zero vector")
-        lo = np.array([t.min for t in spec.thrusters])
-        hi = np.array([t.max for t in spec.thrusters])
-    else:
-        for key in ("thrust_min", "thrust_max"):
-            if getattr(spec, key) is None:
-                raise fail((), f"missing key '{key}' (or give 'thrusters')")
-        lo, hi = np.array(spec.thrust_min), np.array(spec.thrust_max)
-        bad = np.nonzero(lo >= hi)[0]
-        if bad.size:
-            i = int(bad[0])
-            raise fail(("thrust_max", i), f"thrust_max ({hi[i]:g}) must be larger than "
-                                          f"thrust_min ({lo[i]:g}) for {CONTROL_NAMES[i]}")
-    power = _per_control(spec.power_coefficient, lo.size, fail, "power_coefficient")
-    lag = np.zeros(lo.size)
+        return (np.array([t.min for t in spec.thrusters]),
+                np.array([t.max for t in spec.thrusters]))
+    for key in ("thrust_min", "thrust_max"):
+        if getattr(spec, key) is None:
+            raise fail((), f"missing key '{key}' (or give 'thrusters')")
+    lo, hi = np.array(spec.thrust_min), np.array(spec.thrust_max)
+    bad = np.nonzero(lo >= hi)[0]
+    if bad.size:
+        i = int(bad[0])
+        raise fail(("thrust_max", i), f"thrust_max ({hi[i]:g}) must be larger than "
+                                      f"thrust_min ({lo[i]:g}) for {CONTROL_NAMES[i]}")
+    return lo, hi
+
+
+def _thruster_response(spec: VehicleFile, n: int, fail) -> tuple[np.ndarray, np.ndarray]:
+    """The thrusters' time constants (s, 0: none) and rate limits (inf: none), given
+    for the vehicle or per thruster.
+    """
+    lag = np.zeros(n)
     if spec.time_constant is not None:
-        lag = _per_control(spec.time_constant, lo.size, fail, "time_constant")
-    if spec.thrusters is not None and any(t.time_constant for t in spec.thrusters):
+        lag = _per_control(spec.time_constant, n, fail, "time_constant")
+    thrusters = spec.thrusters or ()
+    if any(t.time_constant for t in thrusters):
         if spec.time_constant is not None:
             raise fail(("time_constant",), "give it for the vehicle or per thruster, not "
                                            "both")
-        missing = [t.name for t in spec.thrusters if t.time_constant is None]
+        missing = [t.name for t in thrusters if t.time_constant is None]
         if missing:
-            raise fail(("thrusters", [t.name for t in spec.thrusters].index(missing[0])),
+            raise fail(("thrusters", [t.name for t in thrusters].index(missing[0])),
                        "missing key 'time_constant' (give it for every thruster, or "
                        "for the vehicle)")
-        lag = np.array([t.time_constant for t in spec.thrusters])
-    rate = np.full(lo.size, np.inf)
+        lag = np.array([t.time_constant for t in thrusters])
+    rate = np.full(n, np.inf)
     if spec.rate_limit is not None:
-        rate = _per_control(spec.rate_limit, lo.size, fail, "rate_limit")
-    if spec.thrusters is not None and any(t.rate_limit for t in spec.thrusters):
+        rate = _per_control(spec.rate_limit, n, fail, "rate_limit")
+    if any(t.rate_limit for t in thrusters):
         if spec.rate_limit is not None:
             raise fail(("rate_limit",), "give it for the vehicle or per thruster, not both")
-        rate = np.array([t.rate_limit or np.inf for t in spec.thrusters])
-    vehicle = Vehicle(
-        name=spec.name or default_name, mass=spec.mass, gravity=spec.gravity,
-        buoyancy=float(buoyancy), inertia=inertia,
-        center_of_gravity=np.array(spec.center_of_gravity),
-        center_of_buoyancy=np.array(spec.center_of_buoyancy),
-        added_mass=np.array(spec.added_mass), damping_linear=np.array(spec.damping_linear),
-        damping_quadratic=np.array(spec.damping_quadratic), thrust_min=lo, thrust_max=hi,
-        thrusters=spec.thrusters or (), power_coefficient=power, time_constant=lag,
-        rate_limit=rate)
-    if not _is_spd(vehicle.mass_matrix):
-        raise fail(("added_mass",), "the total mass matrix M = M_RB + M_A is not "
-                                    "symmetric positive definite")
-    return vehicle
+        rate = np.array([t.rate_limit or np.inf for t in thrusters])
+    return lag, rate
 
 
 def _per_control(values, n: int, fail, key) -> np.ndarray:

@@ -265,8 +265,39 @@ def keep_heap_top() -> bool:
     return _HEAP[0]
 
 
-def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=None,
-             mult_x_U=None, x_scale=None) -> IpoptOutcome:
+@dataclass(frozen=True)
+class Bounds:
+    """The bounds of ``min f(x)  s.t.  cl <= g(x) <= cu,  lb <= x <= ub`` (inf: none)."""
+
+    lb: np.ndarray      # (n,)
+    ub: np.ndarray      # (n,)
+    cl: np.ndarray      # (m,)
+    cu: np.ndarray      # (m,)
+
+    def scaled(self, s: np.ndarray) -> Bounds:
+        """The bounds of w = x / s."""
+        return Bounds(np.asarray(self.lb, float) / s, np.asarray(self.ub, float) / s,
+                      self.cl, self.cu)
+
+
+@dataclass(frozen=True)
+class Multipliers:
+    """A warm start's multipliers: of the constraints (m,; Ipopt's sign,
+    L = f + g^T mult_g) and of the lower and upper bounds (n,; non-negative).
+    """
+
+    g: np.ndarray
+    x_L: np.ndarray
+    x_U: np.ndarray
+
+    @classmethod
+    def of(cls, outcome: IpoptOutcome) -> Multipliers:
+        """The multipliers where a solve stopped."""
+        return cls(outcome.mult_g, outcome.mult_x_L, outcome.mult_x_U)
+
+
+def minimize(problem, x0, bounds: Bounds, options: dict, warm: Multipliers | None = None,
+             x_scale=None) -> IpoptOutcome:
     """Solve ``min f(x)  s.t.  cl <= g(x) <= cu,  lb <= x <= ub`` with Ipopt.
 
     Parameters
@@ -283,12 +314,11 @@ def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=N
         iteration, and :class:`~auvplan.numerics.interrupt.Interrupted` is raised when it has
         stopped.
     x0 : ndarray, shape (n,)
-    lb, ub : ndarray, shape (n,)
-        Bounds (inf for none).
-    cl, cu : ndarray, shape (m,)
+    bounds : Bounds
+        lb, ub (n,) and cl, cu (m,); inf for none.
     options : dict
         Ipopt options, applied as given (see :func:`merge_options`).
-    mult_g, mult_x_L, mult_x_U : ndarray, optional
+    warm : Multipliers, optional
         Multipliers of a warm start (read by Ipopt with ``warm_start_init_point``).
     x_scale : ndarray, shape (n,), optional
         Positive units of the variables: Ipopt iterates on w = x / x_scale
@@ -301,16 +331,14 @@ def minimize(problem, x0, lb, ub, cl, cu, options: dict, mult_g=None, mult_x_L=N
     IpoptOutcome
     """
     if x_scale is not None:
-        return _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L,
-                                mult_x_U, np.asarray(x_scale, float))
+        return _minimize_scaled(problem, x0, bounds, options, warm,
+                                np.asarray(x_scale, float))
     lib = ipopt_c.library()
     keep_heap_top()
     with interrupt.deferred():  # raises Interrupted after Ipopt stopped, if signalled
         if lib is None:
-            return _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g,
-                                     mult_x_L, mult_x_U)
-        sol = ipopt_c.CProblem(lib, problem, x0, lb, ub, cl, cu).solve(
-            options, mult_g, mult_x_L, mult_x_U)
+            return _minimize_cyipopt(problem, x0, bounds, options, warm)
+        sol = ipopt_c.CProblem(lib, problem, x0, bounds).solve(options, warm)
     return IpoptOutcome.of(sol)
 
 
@@ -358,24 +386,24 @@ class ScaledProblem:
         return np.asarray(self.problem.jacobian(w * self.s), float) * self._jac_scale
 
 
-def _minimize_scaled(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mult_x_U, s):
+def _minimize_scaled(problem, x0, bounds: Bounds, options: dict, warm: Multipliers | None,
+                     s: np.ndarray) -> IpoptOutcome:
     """:func:`minimize` on :class:`ScaledProblem`; x and the bound multipliers mapped
     back (a bound multiplier of w is s times the one of x).
     """
     if s.shape != np.shape(x0) or not np.all(np.isfinite(s) & (s > 0)):
         raise ValueError("x_scale must be positive and finite, one per variable")
-
-    def scaled(v):
-        return None if v is None else np.asarray(v, float) * s
-
-    out = minimize(ScaledProblem(problem, s), np.asarray(x0, float) / s,
-                   np.asarray(lb, float) / s, np.asarray(ub, float) / s, cl, cu, options,
-                   mult_g, scaled(mult_x_L), scaled(mult_x_U))
+    if warm is not None:
+        warm = Multipliers(warm.g, np.asarray(warm.x_L, float) * s,
+                           np.asarray(warm.x_U, float) * s)
+    out = minimize(ScaledProblem(problem, s), np.asarray(x0, float) / s, bounds.scaled(s),
+                   options, warm)
     return replace(out, point=out.point._replace(x=out.x * s, mult_x_L=out.mult_x_L / s,
                                                  mult_x_U=out.mult_x_U / s))
 
 
-def _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mult_x_U):
+def _minimize_cyipopt(problem, x0, bounds: Bounds, options: dict,
+                      warm: Multipliers | None = None) -> IpoptOutcome:
     import cyipopt
 
     class _Adapter:  # EvaluationError -> cyipopt's own evaluation error
@@ -393,13 +421,13 @@ def _minimize_cyipopt(problem, x0, lb, ub, cl, cu, options, mult_g, mult_x_L, mu
                 return not interrupt.pending() and (True if out is None else bool(out))
             return intermediate if name == "intermediate" else call
 
-    nlp = cyipopt.Problem(n=len(x0), m=len(cl), problem_obj=_Adapter(), lb=lb, ub=ub,
-                          cl=cl, cu=cu)
+    nlp = cyipopt.Problem(n=len(x0), m=len(bounds.cl), problem_obj=_Adapter(),
+                          lb=bounds.lb, ub=bounds.ub, cl=bounds.cl, cu=bounds.cu)
     for key, value in options.items():
         nlp.add_option(key, value)
     kw = {}
-    if mult_g is not None:
-        kw = {"lagrange": mult_g, "zl": mult_x_L, "zu": mult_x_U}
+    if warm is not None:
+        kw = {"lagrange": warm.g, "zl": warm.x_L, "zu": warm.x_U}
     x, info = nlp.solve(np.asarray(x0, float), **kw)
     return IpoptOutcome.of(Solution(
         x=np.asarray(x, float), g=np.asarray(info["g"], float),

@@ -237,15 +237,15 @@ def _fill_index(address, values, n):
 class CProblem:
     """One Ipopt problem of the C interface around a cyipopt-protocol object."""
 
-    def __init__(self, lib, problem, x0, lb, ub, cl, cu):
+    def __init__(self, lib, problem, x0, bounds):
         self.lib, self.p = lib, problem
         self.x0 = np.array(x0, dtype=np.float64)
-        self.n, self.m = len(self.x0), len(cl)
+        self.n, self.m = len(self.x0), len(bounds.cl)
         big = 1e20  # Ipopt's default nlp_*_bound_inf is 1e19
-        self.lb = np.clip(np.asarray(lb, np.float64), -big, big)
-        self.ub = np.clip(np.asarray(ub, np.float64), -big, big)
-        self.cl = np.clip(np.asarray(cl, np.float64), -big, big)
-        self.cu = np.clip(np.asarray(cu, np.float64), -big, big)
+        self.lb = np.clip(np.asarray(bounds.lb, np.float64), -big, big)
+        self.ub = np.clip(np.asarray(bounds.ub, np.float64), -big, big)
+        self.cl = np.clip(np.asarray(bounds.cl, np.float64), -big, big)
+        self.cu = np.clip(np.asarray(bounds.cu, np.float64), -big, big)
         self.jac_rows, self.jac_cols = (np.asarray(a) for a in problem.jacobianstructure())
         self.has_hessian = hasattr(problem, "hessianstructure")
         if self.has_hessian:
@@ -319,8 +319,10 @@ class CProblem:
                 _EVAL_JAC_G(g(eval_jac_g)), _EVAL_H(g(eval_h)),
                 _INTERMEDIATE(g(intermediate)))
 
-    def solve(self, options, mult_g=None, mult_x_L=None, mult_x_U=None) -> Solution:
-        """Ipopt from x0 (and the multipliers of a warm start): a :class:`Solution`."""
+    def solve(self, options, warm=None) -> Solution:
+        """Ipopt from x0 (and the multipliers of a warm start,
+        :class:`auvplan.solvers.ipopt.Multipliers`): a :class:`Solution`.
+        """
         lib = self.lib
         f, gfun, grad, jac, hess, inter = self._callbacks()  # kept alive until the end
         handle = lib.CreateIpoptProblem(
@@ -339,9 +341,9 @@ class CProblem:
             x = self.x0.copy()
             g = np.zeros(self.m)
             obj = _D(0.0)
-            lam = np.zeros(self.m) if mult_g is None else np.array(mult_g, np.float64)
-            zl = np.zeros(self.n) if mult_x_L is None else np.array(mult_x_L, np.float64)
-            zu = np.zeros(self.n) if mult_x_U is None else np.array(mult_x_U, np.float64)
+            lam = np.zeros(self.m) if warm is None else np.array(warm.g, np.float64)
+            zl = np.zeros(self.n) if warm is None else np.array(warm.x_L, np.float64)
+            zu = np.zeros(self.n) if warm is None else np.array(warm.x_U, np.float64)
             code = lib.IpoptSolve(handle, x.ctypes.data, g.ctypes.data,
                                   ctypes.addressof(obj), lam.ctypes.data, zl.ctypes.data,
                                   zu.ctypes.data, None)

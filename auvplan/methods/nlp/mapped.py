@@ -36,7 +36,14 @@ from pyomo.core.expr.numvalue import native_numeric_types
 from auvplan.config.errors import SolverError
 from auvplan.methods.nlp import transcription as tr
 from auvplan.methods.nlp.interface import Backend, Compiled
-from auvplan.solvers.ipopt import SolveReport, merge_options, minimize, violation
+from auvplan.solvers.ipopt import (
+    Bounds,
+    Multipliers,
+    SolveReport,
+    merge_options,
+    minimize,
+    violation,
+)
 
 _FUNCTIONS = {"sin", "cos", "tan", "exp", "log", "sqrt", "asin", "acos", "atan",
               "sinh", "cosh", "tanh"}
@@ -378,6 +385,28 @@ class _MapCompiled(Compiled):
         self.hess_cols = self.idx[:, Hc].ravel()
         if np.any(self.hess_rows < self.hess_cols):  # _local_rank is the global order
             raise SolverError("the step Hessian is not in the lower triangle")
+        self._objective_hessian(problem, step, smoothing)
+        # preallocated buffers: gathered unknowns, multipliers, outputs
+        self._Zbuf = np.empty((N, 2 * nx + 2 + nu))
+        self._g = np.empty((N, nx))
+        self._jac = np.empty((N, len(Jr)))
+        self._hess = np.empty((N, len(Hr)))
+        self.lb, self.ub = self._variable_bounds(step)
+        self.x = np.zeros(n)
+        self.mult_g = np.zeros(self.m)
+        self.bound_dual = np.zeros(n)   # z_U - z_L
+        self.last_x = None
+        self.iterations = 0
+        self.monitor = None  # monitor(label, iteration, objective, infeasibility)
+
+    def _objective_hessian(self, problem, step: _Step, smoothing: float) -> None:
+        """The Hessian triplets of the objective's terms, after the steps': the
+        smoothing term, the energy term, the waypoints' ``within`` rows.
+        """
+        N, nu, L = self.N, self.nu, self.L
+        n_chi = self.nx * (N + 1)
+        k = np.arange(N)
+        leg = self._leg
         # the smoothing term rho E(tau) of the objective (docs/model.md section 5;
         # tr.Effort): its Hessian is diagonal, so the KKT matrix keeps the pattern of
         # the steps (a term coupling tau_k and tau_k+1 doubled the cost of a
@@ -405,24 +434,19 @@ class _MapCompiled(Compiled):
         if len(self._near_hess):  # d2/dchi_i2 of sum (chi_i - w_i)^2: 2 on the diagonal
             self.hess_rows = np.concatenate([self.hess_rows, self._near_hess])
             self.hess_cols = np.concatenate([self.hess_cols, self._near_hess])
-        # preallocated buffers: gathered unknowns, multipliers, outputs
-        self._Zbuf = np.empty((N, 2 * nx + 2 + nu))
-        self._g = np.empty((N, nx))
-        self._jac = np.empty((N, len(Jr)))
-        self._hess = np.empty((N, len(Hr)))
+
+    def _variable_bounds(self, step: _Step) -> tuple[np.ndarray, np.ndarray]:
+        """lb, ub of x = (T, chi, tau): the step's, with the boundary states and the
+        waypoints at the junctions.
+        """
+        N, nx, L, nodes = self.N, self.nx, self.L, self.nodes
         chi_b = np.vstack([step.chi0_bounds] + [step.chi_bounds] * (N - 1)
                           + [step.chiN_bounds]).reshape(N + 1, nx, 2)
         for node, b in zip(tr.junction_nodes(nodes)[1:-1], step.junction_bounds):
             chi_b[node] = b
         bounds = np.vstack([np.tile(step.T_bounds, (L, 1)), chi_b.reshape(-1, 2),
                             np.tile(step.tau_bounds, (N, 1))])
-        self.lb, self.ub = bounds[:, 0].copy(), bounds[:, 1].copy()
-        self.x = np.zeros(n)
-        self.mult_g = np.zeros(self.m)
-        self.bound_dual = np.zeros(n)   # z_U - z_L
-        self.last_x = None
-        self.iterations = 0
-        self.monitor = None  # monitor(label, iteration, objective, infeasibility)
+        return bounds[:, 0].copy(), bounds[:, 1].copy()
 
     def _rate_rows(self, problem, n_chi):
         """The thrust-rate limits as linear rows after the defects (docs/methods.md,
@@ -620,15 +644,14 @@ class _MapCompiled(Compiled):
 
     def solve(self, warm_start=False, feasible=False):
         times = {}
-        warm = {}
+        warm = None
         if warm_start:
             z = self.bound_dual
-            warm = {"mult_g": self.mult_g, "mult_x_L": np.maximum(-z, 0.0),
-                    "mult_x_U": np.maximum(z, 0.0)}
+            warm = Multipliers(self.mult_g, np.maximum(-z, 0.0), np.maximum(z, 0.0))
         self.iterations = 0
         t0 = time.perf_counter()
-        out = minimize(self, self.x, self.lb, self.ub, self.cl, self.cu,
-                       merge_options(self.options, warm_start, feasible=feasible), **warm)
+        out = minimize(self, self.x, Bounds(self.lb, self.ub, self.cl, self.cu),
+                       merge_options(self.options, warm_start, feasible=feasible), warm)
         times["ipopt"] = time.perf_counter() - t0
         self.x = self.last_x = out.x
         self.mult_g = out.mult_g

@@ -40,7 +40,14 @@ from auvplan.methods.stpp.shooting import ArcSystem, InvalidPoint, PathSamples, 
 from auvplan.methods.stpp.warmstart import StppStart
 from auvplan.model.legs import arcs_per_leg
 from auvplan.model.problem import Problem
-from auvplan.solvers.ipopt import IpoptOutcome, merge_options, minimize, violation
+from auvplan.solvers.ipopt import (
+    Bounds,
+    IpoptOutcome,
+    Multipliers,
+    merge_options,
+    minimize,
+    violation,
+)
 
 #: Ipopt statuses of a limited-memory solve stopped by a failed step: continued with
 #: the exact Hessian where it applies.
@@ -183,6 +190,7 @@ class _Run:
                 settings, search=self.search is not None)["acceptable_constr_viol_tol"])
         self.nx = len(problem.chiT)
         self.cl, self.cu = self._constraint_bounds(limits, linear_lo)
+        self.bounds = Bounds(self.lb, self.ub, self.cl, self.cu)
         self.scale: np.ndarray | None = None
         self.stopped = ""   # Ipopt's status before the exact continuation
 
@@ -220,7 +228,7 @@ class _Run:
         if scale is not None and self.sh.n_ramps:  # ramps in the durations' unit
             scale = np.concatenate([scale, np.full(self.sh.n_ramps, scale[0])])
         self.scale = scale
-        return minimize(self.phases[0], self.z0, self.lb, self.ub, self.cl, self.cu,
+        return minimize(self.phases[0], self.z0, self.bounds,
                         ipopt_options(self.settings, search=self.search is not None,
                                       exact=self.exact), x_scale=scale)
 
@@ -230,8 +238,8 @@ class _Run:
         opts = merge_options({} if max_iter is None else {"max_iter": max_iter},
                              warm_start=True,
                              defaults=ipopt_options(self.settings, exact=exact))
-        return minimize(q, last.x, self.lb, self.ub, self.cl, self.cu, opts, last.mult_g,
-                        last.mult_x_L, last.mult_x_U, x_scale=self.scale)
+        return minimize(q, last.x, self.bounds, opts, Multipliers.of(last),
+                        x_scale=self.scale)
 
     def exact_phase(self) -> _StppExactProblem:
         """A phase with the exact Hessian at rtol, counted with the others."""
