@@ -22,9 +22,9 @@ from auvplan.methods.stpp.method import solve_series, solve_stpp
 
 SUITE = sorted((CONFIGS / "suite").glob("*.yaml"))
 VEHICLES = {load_mission(f).vehicle.name for f in SUITE}
-#: The longest solve (35 s for the NLP, 25 s for STPP_2..4, scripts/suite.py): run
-#: with ``-m slow``.
-LONG = {"transit-40m"}
+#: The longest missions of the suite (scripts/suite.py times them): run with
+#: ``-m slow`` (.ci/run does).
+LONG = {"transit-40m", "turn-180"}
 CASES = [pytest.param(p, id=p.stem, marks=[pytest.mark.slow] if p.stem in LONG else [])
          for p in SUITE]
 
@@ -57,6 +57,7 @@ def test_mission_of_the_suite(path: Path):
         assert nlp.final_time <= plan.final_time * (1 + slack), (p, plan.final_time)
 
 
+@pytest.mark.slow
 def test_sweep_resolves_an_nlp_that_a_plan_beats(tmp_path, monkeypatch):
     """Turning 180 degrees from the straight-line start alone, the NLP ends in the
     local optimum of the first report (T = 37.0 s; measured 36.996), and STPP from that

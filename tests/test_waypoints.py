@@ -159,6 +159,7 @@ def test_route_figure_draws_the_path_and_the_waypoints(solved):
     assert depth.yaxis_inverted()
 
 
+@pytest.mark.slow
 def test_lawnmower_on_the_octo_vehicle_by_the_default_command(tmp_path, monkeypatch):
     """The six-waypoint survey of configs/survey_lawnmower.yaml, as `auvplan nlp` runs
     it (one of the longest tests; its time: docs/performance.md).
