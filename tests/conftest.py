@@ -7,6 +7,25 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+#: The test files that solve the most missions, first: with ``-n 2 --dist loadfile``
+#: each file runs whole in one worker, in the order collected, so the long files go
+#: out first and the short ones fill in at the end (longest first: both workers end
+#: together). The other files follow in their usual order.
+HEAVY_FIRST = ("test_suite.py", "test_waypoints.py", "test_outputs.py", "test_stpp.py",
+               "test_bluerov2.py", "test_nlp.py", "test_rates.py", "test_lag.py",
+               "test_flying.py", "test_stpp_reliability.py", "test_current.py",
+               "test_backends.py", "test_thrusters.py", "test_structure.py", "test_ipopt.py",
+               "test_energy.py", "test_limits.py", "test_parallel.py", "test_pmp_robust.py",
+               "test_grid.py", "test_reliability.py", "test_docs.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Order the files as :data:`HEAVY_FIRST` says (a stable sort: the tests of a
+    file keep their order).
+    """
+    rank = {name: k for k, name in enumerate(HEAVY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+
 
 @pytest.fixture(scope="session")
 def paper_nlp100():
