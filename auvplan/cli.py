@@ -204,8 +204,7 @@ def _emit(payload: dict, as_json: bool, line: str):
               help="Result file (default: <mission>-nlp.h5).")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress on stderr.")
-def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, as_json,
-        quiet):
+def nlp(mission, from_plan, output, as_json, quiet, nodes, refine, **overrides):
     """Solve the discretised time-optimal NLP (Heun's scheme) with Ipopt.
 
     Without --nodes or --refine the grids are chosen from the vehicle (stable for
@@ -220,8 +219,9 @@ def nlp(mission, nodes, refine, solver, starts, time_limit, from_plan, output, a
         raise click.UsageError("give either --nodes or --refine, not both")
     plan = read_result(from_plan) if from_plan else None
     mission_ = _mission_and_source(mission, plan, from_plan)
+    # the options of the nlp section (--solver, --starts, --time-limit) in ``overrides``
     settings = with_overrides(mission_.nlp, refine=(nodes,) if nodes else refine,
-                              solver=solver, starts=starts, time_limit=time_limit)
+                              **overrides)
     out = output or f"{mission_.name}-nlp.h5"
     problem = Problem.from_mission(mission_)
     result = NlpMethod(plan=plan).solve(problem, settings, progress=_progress(quiet))
@@ -600,8 +600,7 @@ def track(plan, as_json):
 @click.option("--scheduler", help="Dask scheduler address (needs auvplan[cluster]).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Figure file.")
 @click.option("--json", "as_json", is_flag=True, help="One JSON line per plan on stdout.")
-def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jobs,
-        scheduler, output, as_json):
+def fly(plans, samples, controller, output, as_json, **sampling):
     """Fly plans on sampled vehicles (coefficients, current and lag off the model),
     open loop and with the tracking feedback; the misses' median, p90 and p99.
     """
@@ -610,6 +609,10 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
     from auvplan.outputs.hdf5 import read_tracking
     from auvplan.outputs.plots import plot_flights
 
+    # the sampling options: --spread, --current-spread, --lag-spread, --seed, --jobs,
+    # --scheduler
+    spread, current_spread = sampling["spread"], sampling["current_spread"]
+    lag_spread, seed = sampling["lag_spread"], sampling["seed"]
     for name, value in (("--spread", spread), ("--lag-spread", lag_spread)):
         if not 0 <= value < 1:
             raise click.BadParameter("must be in [0, 1)", param_hint=f"'{name}'")
@@ -619,7 +622,8 @@ def fly(plans, samples, spread, current_spread, lag_spread, controller, seed, jo
     for path, result in zip(plans, loaded):
         result.tracker = read_tracking(path) if controller == "lqr" else None
     how = Perturbation(spread, current_spread, lag_spread, seed)
-    rows = fly_plans(loaded, samples, how, controller, jobs, scheduler)
+    rows = fly_plans(loaded, samples, how, controller, sampling["jobs"],
+                     sampling["scheduler"])
     if output:
         plot_flights(rows, output, how)
     legs = any(r.mission.waypoints for r in loaded)

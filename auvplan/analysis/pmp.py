@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -94,23 +95,29 @@ def check_nlp(result, problem=None, names=None, bound_tol=1e-3) -> PmpReport:
     if problem is None:
         problem = Problem.from_mission(result.mission)
     names = _names(problem, names)
-    return _diagnose(problem, result.time[:-1], np.diff(result.time), result.time[:-1],
-                     result.costate, result.state[:-1], result.control, names, bound_tol)
+    pieces = _Pieces(result.time[:-1], np.diff(result.time), result.time[:-1],
+                     result.costate, result.state[:-1], result.control)
+    return _diagnose(problem, pieces, names, bound_tol)
 
 
-def _diagnose(problem, start, duration, at, costate, state, control, names,
-              bound_tol) -> PmpReport:
-    """Switching functions, Hamiltonian, sign consistency and singular arcs of K pieces.
-
-    Parameters
-    ----------
-    start, duration : ndarray, shape (K,)
-        Piece k covers [start[k], start[k] + duration[k]), s.
-    at : ndarray, shape (K,)
-        The time of piece k where costate, state and control are given, s.
-    costate, state : ndarray, shape (K, 12)
-    control : ndarray, shape (K, 6)
+class _Pieces(NamedTuple):
+    """K pieces of a plan: piece k covers [start[k], start[k] + duration[k]) s, and
+    costate, state (K, 12) and control (K, 6) are given at its time ``at[k]`` s.
     """
+
+    start: np.ndarray
+    duration: np.ndarray
+    at: np.ndarray
+    costate: np.ndarray
+    state: np.ndarray
+    control: np.ndarray
+
+
+def _diagnose(problem, pieces: _Pieces, names, bound_tol) -> PmpReport:
+    """Switching functions, Hamiltonian, sign consistency and singular arcs of K
+    pieces.
+    """
+    start, duration, at, costate, state, control = pieces
     lam = np.asarray(costate, float)
     G = np.asarray(problem.model.G, float)
     phi = lam @ G                                                   # phi_i = lambda . g_i
@@ -185,8 +192,8 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
     lams = np.array(lams[::-1])
     xs = np.array([x for x, _ in sh.trace])                     # states at piece ends
     t_end = np.cumsum(d)
-    return _diagnose(problem, t_end - d, d, t_end, lams, xs, u, _names(problem, names),
-                     bound_tol)
+    return _diagnose(problem, _Pieces(t_end - d, d, t_end, lams, xs, u),
+                     _names(problem, names), bound_tol)
 
 
 @functools.singledispatch

@@ -156,21 +156,37 @@ def mission_cases(mission: Mission, switches, outdir, resume=False, progress=Non
             rows.append(_row(mission, p, None, 0.0, "", nlp_T,
                              "skipped: the mission's NLP did not converge"))
     else:
-        rows += _stpp_cases(mission, switches, nlp, nlp_T, outdir, resume, inner_jobs,
-                            plans, say)
+        rows += _stpp_cases(mission, switches, nlp, _Cases(outdir, resume, inner_jobs, say),
+                            plans)
     beaten = plan_beating(nlp, plans) if nlp is not None and nlp.converged else None
     if beaten is not None:
         rows = _resolve_from_plan(mission, nlp, beaten, rows, outdir, say)
     return rows
 
 
-def _stpp_cases(mission, switches, nlp, nlp_T, outdir, resume, inner_jobs, plans, say):
-    """The STPP_p rows of a mission, solved as one series (the starts of every p share
-    the workers, :func:`auvplan.methods.stpp.method.solve_series`); each result is written as
-    it comes. A case that fails is recorded and the rest are solved as a new series
-    (without that p's result as a start). Converged plans are appended to ``plans``.
+@dataclass
+class _Cases:
+    """How a mission's cases are run: where, reusing what is there, with how many
+    processes per solve, saying what.
+    """
+
+    outdir: Path
+    resume: bool
+    inner_jobs: int | None
+    say: Callable
+
+
+def _stpp_cases(mission, switches, nlp, how: _Cases, plans: list) -> list:
+    """The STPP_p rows of a mission (its NLP converged), solved as one series (the
+    starts of every p share the workers, :func:`auvplan.methods.stpp.method.solve_series`);
+    each result is written as it comes. A case that fails is recorded and the rest are
+    solved as a new series (without that p's result as a start). Converged plans are
+    appended to ``plans``.
     """
     from auvplan.methods.stpp.method import solve_series
+
+    outdir, resume, inner_jobs, say = how.outdir, how.resume, how.inner_jobs, how.say
+    nlp_T = nlp.final_time
 
     known, paths, digests = {}, {}, {}
     for p in switches:
