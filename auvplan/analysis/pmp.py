@@ -172,7 +172,7 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
     from auvplan.methods.stpp.method import auv_system
     from auvplan.methods.stpp.shooting import Shooting
 
-    if result.ramp > 0 or getattr(result, "ramps", None) is not None:
+    if result.ramp > 0 or result.ramps is not None:
         raise ValueError("the Pontryagin check of a plan with ramps is not implemented")
     if result.terminal_multipliers is None:
         raise ValueError("the result holds no terminal multipliers")

@@ -147,7 +147,8 @@ class Problem:
         """(lowest, highest) body force and moment per axis X ... N that the controls
         can give on their own, shape (6,) each: tau = B u over the box of u.
         """
-        B = np.asarray(getattr(self.model, "B", np.eye(len(self.tau_min))), float)
+        B = (np.asarray(self.model.B, float) if isinstance(self.model, VehicleModel)
+             else np.eye(len(self.tau_min)))   # a model without an allocation: u is tau
         a, b = B * np.asarray(self.tau_min, float), B * np.asarray(self.tau_max, float)
         return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
 
@@ -181,7 +182,7 @@ class Problem:
         # the plan keeps thrust_reserve of every range for the feedback (docs/methods.md,
         # "Tracking"): the bounds move in by reserve * range / 2 at each end
         lo_u, hi_u = np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float)
-        room = 0.5 * float(getattr(mission, "thrust_reserve", 0.0)) * (hi_u - lo_u)
+        room = 0.5 * float(mission.thrust_reserve) * (hi_u - lo_u)
         return cls(model, chi0, np.asarray(mission.final_state, float), lo_u + room,
                    hi_u - room,
                    chi_min=lo, chi_max=hi,
@@ -197,14 +198,9 @@ class Problem:
         return self.model.rhs(chi, tau)
 
 
-def body_thrust_range(problem) -> tuple:
-    """:attr:`Problem.body_thrust_range` of any problem-like object (its control bounds
-    taken as body forces when it has no allocation).
-    """
-    rng = getattr(problem, "body_thrust_range", None)
-    if rng is not None:
-        return rng
-    return np.asarray(problem.tau_min, float), np.asarray(problem.tau_max, float)
+def body_thrust_range(problem: Problem) -> tuple:
+    """:attr:`Problem.body_thrust_range` (for the callers that take a problem)."""
+    return problem.body_thrust_range
 
 
 #: Rounding of |u| at zero in the power model, relative to the control's range.

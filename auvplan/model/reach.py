@@ -31,6 +31,7 @@ import math
 import numpy as np
 
 from auvplan.model.problem import body_thrust_range
+from auvplan.model.vehicle import VehicleModel
 
 
 def restoring_bounds(model) -> np.ndarray:
@@ -109,9 +110,10 @@ def kinetic_energy(problem, chi) -> float:
 
 
 def _water_velocity(problem, chi) -> np.ndarray:
-    relative = getattr(problem.model, "relative_velocity", None)
     chi = np.asarray(chi, float)
-    return relative(chi)[0] if relative is not None else chi[6:12]
+    if isinstance(problem.model, VehicleModel):
+        return problem.model.relative_velocity(chi)[0]
+    return chi[6:12]
 
 
 def steady_speed(problem) -> float:
@@ -151,7 +153,8 @@ def adverse_current(problem) -> str:
     through the water (:func:`steady_speed`) carries it downstream whatever it does, so
     a target upstream or across it, or holding station at the end, is out of reach.
     """
-    vc = np.asarray(getattr(problem.model, "current", np.zeros(3)), float)
+    vc = (np.asarray(problem.model.current, float) if isinstance(problem.model, VehicleModel)
+          else np.zeros(3))
     speed = float(np.linalg.norm(vc))
     if speed == 0.0:
         return ""
@@ -206,7 +209,7 @@ def unreachable(problem) -> str:
     vehicle (:func:`adverse_current`), and the final kinetic energy through the water
     against :func:`energy_bound` (and the initial kinetic energy, which may be higher).
     """
-    if getattr(problem.model, "vehicle", None) is None or len(problem.chiT) != 12:
+    if not isinstance(problem.model, VehicleModel) or len(problem.chiT) != 12:
         return ""
     reason = blind_axes(problem) or adverse_current(problem)
     if reason:

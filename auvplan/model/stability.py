@@ -137,7 +137,7 @@ def stiffness(problem) -> Stiffness:
         return float(max(np.linalg.eigvalsh(0.5 * (A + A.T)).max(), 0.0))
 
     # a thruster lag u' = (c - u) / T_c is a mode of rate 1 / T_c (docs/model.md s. 2b)
-    tc = np.asarray(getattr(v, "time_constant", np.zeros(1)), float)
+    tc = np.asarray(v.time_constant if v.time_constant is not None else np.zeros(1), float)
     lag = float(1.0 / tc[tc > 0].min()) if np.any(tc > 0) else 0.0
     return Stiffness(rate=max(largest(c1 + quad), lag), rate_at_rest=max(largest(c1), lag),
                      speeds=speeds)

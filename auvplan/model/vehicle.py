@@ -222,8 +222,7 @@ class VehicleModel(Dynamics):
         # u enters through tau = B u; None: u is tau (no allocation to apply)
         self._B = None if not vehicle.thrusters else self.B.tolist()
         self.G = np.vstack([np.zeros((6, self.n_controls)), self.Minv @ self.B])
-        lag = np.asarray(getattr(vehicle, "time_constant", None)
-                         if getattr(vehicle, "time_constant", None) is not None
+        lag = np.asarray(vehicle.time_constant if vehicle.time_constant is not None
                          else np.zeros(self.n_controls), float)
         # None: no lag, u = c; else 1 / T_c per control (u' = (c - u) / T_c)
         self._inv_lag = (1.0 / lag).tolist() if np.any(lag > 0) else None

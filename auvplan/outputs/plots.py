@@ -97,7 +97,7 @@ def _mark_waypoints(result, state_axes):
     """The legs' ends as dotted vertical lines, and each waypoint's given components
     as black diamonds at the time the plan reaches it.
     """
-    legs = getattr(result, "legs", None) or ()
+    legs = result.legs
     waypoints = result.mission.waypoints if result.mission is not None else ()
     for leg, w in zip(legs[:-1], waypoints):
         t = leg.start + leg.duration
@@ -136,11 +136,11 @@ def plot_route(results, path, title=None):
         line = plan.plot(result.state[:, 1], result.state[:, 0], lw=1.4, label=label)[0]
         depth.plot(result.time, result.state[:, 2], lw=1.4, color=line.get_color(),
                    label=label)
-        for leg in (getattr(result, "legs", None) or ())[:-1]:
+        for leg in (result.legs)[:-1]:
             depth.axvline(leg.start + leg.duration, color=line.get_color(), ls=":", lw=0.8)
     ends = [mission.initial_state, *[w.state for w in mission.waypoints],
             mission.final_state]
-    legs = getattr(results[0], "legs", None) or ()
+    legs = results[0].legs
     for k, state in enumerate(ends):
         x, y = state[0], state[1]
         inner = 0 < k < len(ends) - 1
