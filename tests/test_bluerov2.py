@@ -82,6 +82,7 @@ def test_both_methods_plan_it(short_turn):
     assert stpp.terminal_error < 1e-6
 
 
+@pytest.mark.slow
 def test_verify_track_and_fly_it(short_turn):
     """`auvplan verify` re-flies both plans within their tolerances (the NLP's 0.01,
     STPP's 1e-6); `auvplan track` stores the
