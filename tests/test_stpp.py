@@ -190,8 +190,8 @@ def test_chained_pieces_are_the_pieces_one_after_another():
     at = np.sort(rng.uniform(0.05, 0.95, (K, G)), axis=1) * lengths[:, None]
     y0 = _variational_start(problem, 6)
     chained = system.integrate_arc.chain(P, lengths, jumps, y0, 1e-10, 1e-8, 1e-3, at)
-    alone = dop853._chain_in_python(system.integrate_arc, P, lengths, jumps, y0, 1e-10,
-                                     1e-8, 1e-3, at)
+    alone = dop853._chain_in_python(system.integrate_arc, P, lengths, jumps, y0,
+                                     dop853.ChainTolerances(1e-10, 1e-8, 1e-3), at)
     np.testing.assert_array_equal(chained[0], alone[0])
     np.testing.assert_array_equal(chained[1], alone[1])
 
@@ -311,7 +311,8 @@ def test_the_continuation_splits_every_arc_of_the_previous_plan():
     assert split == [1, 2, 0]
     assert cut[0] == pytest.approx(5.5) and cut[1] == pytest.approx(8.5)
     ends = np.array([0, 100])
-    legs = ws.split_arcs_legs(durations, thrusts, t, tau, lo, hi, (3,), ends, count=4)
+    legs = ws.split_arcs_legs(durations, thrusts, ws.NlpControl(t, tau, ends), lo, hi, (3,),
+                              count=4)
     assert len(legs) == 3                           # no rank past the last arc
     for k, (d, th) in enumerate(splits):
         np.testing.assert_array_equal(legs[k][0], d)

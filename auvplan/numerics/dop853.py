@@ -299,9 +299,19 @@ class _Dop853Compiled:
         return y_end, y_at
 
 
-def _chain_in_python(integrate, P, lengths, jumps, y0, rtol, atol_factor, atol_floor,
-                     at):
+class ChainTolerances(NamedTuple):
+    """The tolerances of a chain of pieces: rtol, and each piece's atol as
+    ``atol_factor * max(atol_floor, max |y|)`` of its start.
+    """
+
+    rtol: float
+    atol_factor: float
+    atol_floor: float
+
+
+def _chain_in_python(integrate, P, lengths, jumps, y0, tol: ChainTolerances, at):
     """:meth:`_Dop853Compiled.chain` piece by piece through ``integrate``."""
+    rtol, atol_factor, atol_floor = tol
     y = np.asarray(y0, float).copy()
     out = np.empty((len(lengths), at.shape[1], y.size))
     for k in range(len(lengths)):
@@ -344,8 +354,9 @@ class _Dop853Fallback:
         """:meth:`_Dop853Compiled.chain`, stepped by SciPy (each row of P gets the
         parameters in :meth:`__call__`).
         """
-        return _chain_in_python(self, P, lengths, jumps, y0, rtol, atol_factor,
-                                atol_floor, np.asarray(at, float))
+        return _chain_in_python(self, P, lengths, jumps, y0,
+                                ChainTolerances(rtol, atol_factor, atol_floor),
+                                np.asarray(at, float))
 
 
 def dop853_function(fn, parameters=None):

@@ -131,9 +131,9 @@ def starts_of(nlp: NlpResult, problem: Problem, p: Switches, settings: StppSetti
         # arc split, the starts - 1 best-ranked arcs, one start each, in place of the
         # perturbed variants (which fill in where that plan has fewer arcs)
         splits = [StppStart(split_name(rank), d, t) for rank, (d, t) in enumerate(
-            ws.split_arcs_legs(previous.durations, previous.thrusts, nlp.time,
-                               nlp.control, lo, hi, tuple(q + 1 for q in one_less),
-                               nlp_leg_ends(nlp), len(out) - 1))]
+            ws.split_arcs_legs(previous.durations, previous.thrusts,
+                               ws.NlpControl(nlp.time, nlp.control, nlp_leg_ends(nlp)),
+                               lo, hi, tuple(q + 1 for q in one_less), len(out) - 1))]
         head = 1 + CONTINUED_VARIANTS
         fill = max(len(out) - head - len(splits), 0)
         out = out[:head] + splits + out[head:head + fill]

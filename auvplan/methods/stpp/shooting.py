@@ -52,6 +52,17 @@ SENSITIVITY_ATOL_FACTOR = 1e4
 ADJOINT_RTOL = 1e-6
 
 
+class _Ramp(NamedTuple):
+    """One linear ramp of the thrust between two arcs (or from the initial thrust)."""
+
+    start: Any               # ua, the thrust at its start
+    end: Any                 # ub, at its end
+    duration: float          # S, s
+    start_column: int | None  # a: the thrust columns of z of ua (None: a fixed thrust)
+    end_column: int          # b: those of ub
+    duration_column: int | None  # k_S: the column of S where it is an unknown
+
+
 class _HessianTerms(NamedTuple):
     """What every arc's terms of :meth:`Shooting.lagrangian_hessian` share."""
 
@@ -421,8 +432,8 @@ class Shooting:
         inner: list = []
         inner_J: list = []
         if variable:  # the ramp from the initial thrust to tau^0 (S_-1)
-            x, J = self._ramp(x, J, self.initial, taus[0], S[0], None, 0,
-                              self.nz - self.n_ramps, path, path_J)
+            ramp = _Ramp(self.initial, taus[0], S[0], None, 0, self.nz - self.n_ramps)
+            x, J = self._ramp(x, J, ramp, path, path_J)
         for i in range(n):
             # constant arc i; the first, from a state that no unknown moves (J_0 = 0:
             # no initial ramp), without Phi, which would multiply zeros (the later
@@ -458,21 +469,22 @@ class Shooting:
                 inner_J.append(J.copy())
             if i < n - 1 and (variable or self.ramp > 0.0):
                 k_S = self.nz - self.n_ramps + i + 1 if variable else None
-                x, J = self._ramp(x, J, taus[i], taus[i + 1], S[i + 1 if variable else i],
-                                  i, i + 1, k_S, path, path_J)
+                ramp = _Ramp(taus[i], taus[i + 1], S[i + 1 if variable else i], i, i + 1,
+                             k_S)
+                x, J = self._ramp(x, J, ramp, path, path_J)
         at = np.array(inner).reshape(len(inner), nx)
         at_J = np.array(inner_J).reshape(len(inner), nx, self.nz)
         if self.path is None:
             return ShootingValue(x, J, np.zeros(0), np.zeros((0, self.nz)), at, at_J)
         return ShootingValue(x, J, np.concatenate(path), np.vstack(path_J), at, at_J)
 
-    def _ramp(self, x, J, ua, ub, S, a, b, k_S, path, path_J):
-        """Integrate one ramp from ua to ub over S (thrust columns a and b of z, None:
-        a fixed thrust; k_S the column of S when it is an unknown) and carry the state
-        and its Jacobian over it. With S an unknown, d x_end / d S = F(x_end, ub) -
-        Psi_b (ub - ua) / S: the end moves, and the slope changes (docs/methods.md,
-        "Thruster rate limits").
+    def _ramp(self, x, J, ramp: _Ramp, path: list, path_J: list):
+        """Integrate one ramp (:class:`_Ramp`) and carry the state and its Jacobian over
+        it; its path samples are appended to ``path`` and ``path_J``. With S an unknown,
+        d x_end / d S = F(x_end, ub) - Psi_b (ub - ua) / S: the end moves, and the slope
+        changes (docs/methods.md, "Thruster rate limits").
         """
+        ua, ub, S, a, b, k_S = ramp
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         if S <= 1e-12:  # no ramp: the limit S -> 0 of the derivative is F at the mean
@@ -491,7 +503,7 @@ class Shooting:
         else:
             s = self._samples.fractions
             y, ys = self._integrate(sysm.integrate_ramp, q, y0, S, at=s * S)
-            path_value, path_jac = self._ramp_rows(ys, J, a, b, s, ua, ub, S, k_S)
+            path_value, path_jac = self._ramp_rows(ys, J, s, ramp)
             path.append(path_value)
             path_J.append(path_jac)
         x = y[:nx]
@@ -507,11 +519,12 @@ class Shooting:
             J[:, k_S] += sysm.f(x, ub) - Psib @ (np.asarray(ub) - np.asarray(ua)) / S
         return x, J
 
-    def _ramp_rows(self, ys, J_start, a, b, s, ua, ub, S, k_S):
+    def _ramp_rows(self, ys, J_start, s, ramp: _Ramp):
         """Values and Jacobian rows of the path samples of a ramp from the dense states
         ys (M, nx + nx^2 + 2 nx nu) at t = s S: Phi J_start + Psi_a on thrust a + Psi_b
         on thrust b (+ s F - Psi_b (ub - ua) / S on S when it is an unknown).
         """
+        ua, ub, S, a, b, k_S = ramp
         sysm = self.system
         nx, nu, n = sysm.nx, sysm.nu, self.n_arcs
         comps = self._samples.components

@@ -9,6 +9,7 @@ thrust of each arc is the mean NLP thrust on its piece.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -166,16 +167,27 @@ def segment_legs_for(time, tau, lo, hi, arcs_of: dict, ends) -> dict:
             for key, arcs in arcs_of.items()}
 
 
-def split_arcs_legs(durations, thrusts, time, tau, lo, hi, arcs, ends, count: int):
+class NlpControl(NamedTuple):
+    """An NLP's control on its grid: times (N + 1,), thrust (N, n_u), and the grid
+    index of every leg's ends.
+    """
+
+    time: np.ndarray
+    tau: np.ndarray
+    ends: np.ndarray
+
+
+def split_arcs_legs(durations, thrusts, control: NlpControl, lo, hi, arcs, count: int):
     """:func:`split_arcs` in every leg: up to ``count`` starts with one arc more per leg
     from a solution with ``arcs`` arcs per leg, the k-th splitting each leg's arc of
     rank k (a leg with fewer arcs splits its last-ranked one), as long as some leg has
-    an arc of that rank.
+    an arc of that rank; ``control`` the NLP's whose structure ranks the arcs.
 
     Returns
     -------
     list of (durations, thrusts)
     """
+    time, tau, ends = control
     legs = [split_arcs(durations[cut], thrusts[cut], time[nodes],
                        tau[nodes.start:nodes.stop - 1], lo, hi)
             for nodes, cut in _leg_slices(time, arcs, ends)]
