@@ -143,3 +143,57 @@ def test_unreachable_final_speed_is_infeasible_at_once(tmp_path):
 def test_reachable_moving_end_passes_the_check():
     m = load_mission_text("vehicle: paper-auv\nfinal_state: {x: 5, u: 0.3}\n")
     assert unreachable(Problem.from_mission(m)) == ""
+
+
+def _level(nodes, T, *, time_error, flight_error, step_ratio=0.3):
+    from auvplan.methods.result import LevelStats
+
+    stats = LevelStats(nodes=sum(nodes), status="optimal", ipopt_status="Solve_Succeeded",
+                       iterations=10, final_time=T, constraint_violation=0.0)
+    stats.leg_nodes, stats.time_error = tuple(nodes), time_error
+    stats.flight_error, stats.step_ratio = flight_error, step_ratio
+    return stats
+
+
+def test_the_automatic_refinement_policy_checks_the_error_then_gives_the_next_grid():
+    """The policy's contract (auvplan/methods/nlp/refinement.py; docs/methods.md,
+    "Grids"): done where the level is stable, T's estimated error within ``accuracy``
+    and the flight within ``flight_tolerance``; else N doubles, or grows by
+    1.1 sqrt(e / tol) (Heun's error goes as h^2) within [REFINE_FACTOR, MAX_FACTOR],
+    rounded to tens; and a next grid above ``max_nodes`` ends the chain with a
+    warning. A fixed schedule gives its grids in turn.
+    """
+    from auvplan.config.settings import NlpSettings
+    from auvplan.methods.nlp.refinement import MAX_FACTOR, AutomaticRefinement, FixedSchedule
+    from auvplan.model.stability import Stiffness
+
+    settings = NlpSettings(accuracy=1e-4, flight_tolerance=1e-3, max_nodes=2000)
+    stiff = Stiffness(rate=1.0, rate_at_rest=1.0, speeds=np.ones(6))
+    said = []
+
+    def warn(message):   # as the method's: an empty message is no warning
+        if message:
+            said.append(message)
+
+    policy = AutomaticRefinement(settings, stiff, warn)
+    T = np.array([10.0])
+    done = _level((200,), 10.0, time_error=5e-5, flight_error=5e-4)
+    assert policy.next_grid([done], T) is None
+    assert policy.next_grid([_level((200,), 10.0, time_error=1e-3, flight_error=5e-4)],
+                            T) == (400,)
+    # e / tol = 9: 1.1 * 3 = 3.3 times N = 200 -> 660
+    assert policy.next_grid([_level((200,), 10.0, time_error=5e-5, flight_error=9e-3)],
+                            T) == (660,)
+    # far off: at most MAX_FACTOR
+    assert policy.next_grid([_level((200,), 10.0, time_error=5e-5, flight_error=1.0)],
+                            T) == (200 * MAX_FACTOR,)
+    assert said == []
+    assert policy.next_grid([_level((1500,), 10.0, time_error=1e-3, flight_error=0.0)],
+                            T) is None
+    assert len(said) == 1 and "max_nodes 2000" in said[0]
+    fixed = FixedSchedule(NlpSettings(refine=(100, 300)), None, warn)
+    assert fixed.first_grid(T, None) == (100,) and not fixed.polish_first
+    assert fixed.next_grid([_level((100,), 10.0, time_error=1.0, flight_error=1.0)],
+                           T) == (300,)
+    assert fixed.next_grid([_level((100,), 10.0, time_error=1.0, flight_error=1.0)] * 2,
+                           T) is None
