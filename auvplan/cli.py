@@ -511,10 +511,10 @@ def pareto(mission, points, max_factor, outdir, quiet):
     rows = front(load_mission(mission), points, max_factor, outdir,
                  progress=_progress(quiet))
     for r in rows:
-        click.echo(f"point {r['point']}: T = {r['final_time']:.4f} s, E = "
-                   f"{r['energy']:.2f} J ({r['status']}) -> {r['file']}")
+        click.echo(f"point {r.point}: T = {r.final_time:.4f} s, E = "
+                   f"{r.energy:.2f} J ({r.status}) -> {r.file}")
     click.echo(f"summary: {outdir}/summary.csv, {outdir}/pareto.png")
-    ok = all(r["status"] in CONVERGED for r in rows)
+    ok = all(r.status in CONVERGED for r in rows)
     return EXIT_OK if ok else EXIT_NOT_CONVERGED
 
 

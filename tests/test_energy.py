@@ -92,9 +92,10 @@ def test_pareto_front_is_monotone(tmp_path):
     assert all(b <= a * (1 + 1e-6) for a, b in zip(E, E[1:]))     # no more energy
     assert E[-1] < E[0]
     assert len(list(out.glob("*.h5"))) == 3
-    from auvplan.batch.pareto import write_summary
+    from auvplan.batch.pareto import ParetoPoint, write_summary
 
-    done = [dict(r, final_time=t, energy=e) for r, t, e in zip(rows, T, E)]
+    done = [ParetoPoint(int(r["point"]), float(r["time_bound"]), t, e, r["status"], r["file"])
+            for r, t, e in zip(rows, T, E)]
     line = write_summary(done, tmp_path / "again", "paper").axes[0].get_lines()[0]
     np.testing.assert_array_equal(line.get_xdata(), T)   # the front drawn is the table's
     np.testing.assert_array_equal(line.get_ydata(), E)

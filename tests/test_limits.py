@@ -13,7 +13,7 @@ from auvplan.cli import cli
 from auvplan.config.loader import load_mission_text, with_overrides
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.stpp.method import auv_system, solve_stpp
-from auvplan.methods.stpp.shooting import PathSamples, Shooting
+from auvplan.methods.stpp.shooting import PathSamples, Shooting, Tolerances
 from auvplan.model.problem import Problem
 from auvplan.outputs.hdf5 import write_result
 
@@ -75,8 +75,8 @@ def test_path_sample_jacobian_matches_finite_differences(ramp):
     """
     problem = Problem.from_mission(load_mission_text(MISSION))
     path = PathSamples(np.array([2, 4, U]), 5)
-    sh = Shooting(auv_system(problem), problem.chi0, switches=2, ramp=ramp, rtol=1e-13,
-                  atol=1e-14, path=path)
+    sh = Shooting(auv_system(problem), problem.chi0, switches=2, ramp=ramp,
+                  tol=Tolerances(1e-13, 1e-14), path=path)
     rng = np.random.default_rng(4)
     z = sh.join([2.0, 3.0, 1.5], rng.uniform(problem.tau_min, problem.tau_max, (3, 6)))
     value = sh.evaluate(z)

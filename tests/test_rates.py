@@ -12,7 +12,7 @@ from auvplan.cli import cli
 from auvplan.config.loader import PAPER_VEHICLE, load_mission_text, with_overrides
 from auvplan.methods.nlp.method import solve_nlp
 from auvplan.methods.stpp.method import auv_system, solve_stpp
-from auvplan.methods.stpp.shooting import PathSamples, Shooting
+from auvplan.methods.stpp.shooting import PathSamples, Shooting, Tolerances
 from auvplan.model.problem import Problem
 
 RATE = [10.0, 10.0, 20.0, 5.0, 5.0, 5.0]   # N/s and N m/s
@@ -75,7 +75,7 @@ def test_the_shooting_jacobian_with_ramp_unknowns_is_exact():
     (relative error of the largest entries below 1e-5).
     """
     problem = Problem.from_mission(_mission())
-    sh = Shooting(auv_system(problem), problem.chi0, 2, rtol=1e-12, atol=1e-13,
+    sh = Shooting(auv_system(problem), problem.chi0, 2, tol=Tolerances(1e-12, 1e-13),
                   path=PathSamples(np.array([2, 4]), 3), initial=problem.initial_thrust)
     rng = np.random.default_rng(8)
     z = sh.join([2.0, 1.5, 2.5], rng.uniform(-4, 4, size=(3, 6)), [0.6, 0.9, 0.4])

@@ -11,7 +11,13 @@ from auvplan.cli import cli
 from auvplan.config.loader import StppSettings, load_mission, with_overrides
 from auvplan.methods.stpp import warmstart as ws
 from auvplan.methods.stpp.method import StartTask, auv_system, solve_start, solve_stpp, split_name
-from auvplan.methods.stpp.shooting import SENSITIVITY_ATOL_FACTOR, ArcSystem, InvalidPoint, Shooting
+from auvplan.methods.stpp.shooting import (
+    SENSITIVITY_ATOL_FACTOR,
+    ArcSystem,
+    InvalidPoint,
+    Shooting,
+    Tolerances,
+)
 from auvplan.methods.stpp.warmstart import StppStart
 from auvplan.model.problem import Problem
 
@@ -39,8 +45,8 @@ def central_differences(sh, z, step):
 def test_sensitivity_jacobian_matches_finite_differences(ramp):
     problem = Problem.from_mission(load_mission())
     rng = np.random.default_rng(21)
-    sh = Shooting(auv_system(problem), problem.chi0, switches=2, ramp=ramp, rtol=1e-13,
-                  atol=1e-14)
+    sh = Shooting(auv_system(problem), problem.chi0, switches=2, ramp=ramp,
+                  tol=Tolerances(1e-13, 1e-14))
     z = sh.join(rng.uniform(0.5, 2.0, 3),
                 rng.uniform(problem.tau_min, problem.tau_max, size=(3, 6)))
     J = sh.evaluate(z).jacobian
@@ -63,7 +69,7 @@ def test_the_leading_arc_without_phi_is_as_accurate_as_the_full_variational_arc(
     problem = Problem.from_mission(load_mission())
     system = auv_system(problem)
     atol = rtol / 10
-    sh = Shooting(system, problem.chi0, switches=0, rtol=rtol, atol=atol)
+    sh = Shooting(system, problem.chi0, switches=0, tol=Tolerances(rtol, atol))
     u = np.array([20.0, -20.0, 50.0, -5.0, 5.0, -5.0])
     sh.keep_dense = True
     value = sh.evaluate(sh.join([T], [u]))
@@ -429,7 +435,7 @@ def test_search_then_polish_meets_the_terminal_state_as_one_phase_does(paper_swe
         return solve_start(StartTask(system, problem, 2, StppSettings(**kw), 0.0), start)
 
     def terminal_error(rec):
-        sh = Shooting(system, problem.chi0, 2, rtol=1e-13, atol=1e-14)
+        sh = Shooting(system, problem.chi0, 2, tol=Tolerances(1e-13, 1e-14))
         x = sh.evaluate(sh.join(rec.durations, rec.thrusts)).final_state
         return float(np.abs(x - problem.chiT).max())
 

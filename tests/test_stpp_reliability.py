@@ -24,7 +24,7 @@ from auvplan.methods.stpp.method import (
     solve_start,
     solve_stpp,
 )
-from auvplan.methods.stpp.shooting import Shooting
+from auvplan.methods.stpp.shooting import Shooting, Tolerances
 from auvplan.methods.stpp.warmstart import StppStart
 from auvplan.model.problem import Problem
 
@@ -269,7 +269,8 @@ def test_exact_hessian_matches_central_differences_of_the_jacobian(mission_file,
     legs = problem.legs
     arcs = (p + 1,) * legs
     checkpoints = np.cumsum(arcs)[:-1] - 1
-    sh = Shooting(auv_system(problem), problem.chi0, sum(arcs) - 1, 0.0, 1e-12, 1e-13,
+    sh = Shooting(auv_system(problem), problem.chi0, sum(arcs) - 1, 0.0,
+                  Tolerances(1e-12, 1e-13),
                   path=path_samples((problem.chi_min, problem.chi_max), 3),
                   checkpoints=checkpoints)
     n = sh.n_arcs

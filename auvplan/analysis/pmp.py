@@ -170,7 +170,7 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
     plan is not an extremal of the original problem, which the consistency measures.
     """
     from auvplan.methods.stpp.method import auv_system
-    from auvplan.methods.stpp.shooting import Shooting
+    from auvplan.methods.stpp.shooting import Shooting, Tolerances
 
     if result.ramp > 0 or result.ramps is not None:
         raise ValueError("the Pontryagin check of a plan with ramps is not implemented")
@@ -181,8 +181,8 @@ def check_stpp(result, problem=None, sub: int = 40, names=None,
     d = np.repeat(np.asarray(result.durations, float) / sub, sub)
     u = np.repeat(np.asarray(result.thrusts, float), sub, axis=0)
     sh = Shooting(auv_system(problem), problem.chi0, len(d) - 1,
-                  rtol=result.options.get("rtol", 1e-11),
-                  atol=result.options.get("atol", 1e-12))
+                  tol=Tolerances(result.options.get("rtol", 1e-11),
+                                 result.options.get("atol", 1e-12)))
     sh._evaluate(sh.join(d, u))
     lam = -np.asarray(result.terminal_multipliers, float)
     lams = [lam]                                   # lambda at the end of each piece,

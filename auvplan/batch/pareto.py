@@ -24,6 +24,26 @@ from auvplan.outputs.hdf5 import write_nlp
 COLUMNS = ["point", "time_bound", "final_time", "energy", "status", "file"]
 
 
+@dataclasses.dataclass
+class ParetoPoint:
+    """One point of the front: its index, the bound on T (s), the NLP's T (s) and
+    energy (J), its status and result file.
+    """
+
+    point: int
+    time_bound: float
+    final_time: float
+    energy: float
+    status: str
+    file: str
+
+    @classmethod
+    def of(cls, point: int, bound: float, result, path) -> ParetoPoint:
+        """The point of an NLP result written to ``path``."""
+        return cls(point, bound, result.final_time, result.energy, result.status,
+                   str(path))
+
+
 def front(mission: Mission, points: int, factor: float, outdir, progress=None) -> list:
     """Solve the front and write its files.
 
@@ -39,8 +59,7 @@ def front(mission: Mission, points: int, factor: float, outdir, progress=None) -
 
     Returns
     -------
-    list of dict
-        One row per point (:data:`COLUMNS`).
+    list of ParetoPoint
     """
     say = progress or (lambda msg: None)
     outdir = Path(outdir)
@@ -51,9 +70,7 @@ def front(mission: Mission, points: int, factor: float, outdir, progress=None) -
         say("point 0: the time-optimal NLP")
         result = solve_nlp(fastest)
         path = write_nlp(outdir / f"{mission.name}-point0.h5", result)
-        rows.append({"point": 0, "time_bound": result.final_time,
-                     "final_time": result.final_time, "energy": result.energy,
-                     "status": result.status, "file": str(path)})
+        rows.append(ParetoPoint.of(0, result.final_time, result, path))
         if result.status not in CONVERGED:
             say(f"point 0 did not converge ({result.status}): no front without T_min")
             return rows
@@ -65,9 +82,7 @@ def front(mission: Mission, points: int, factor: float, outdir, progress=None) -
                                                                     (-float("inf"), T)))
             result = solve_nlp(at_T)
             path = write_nlp(outdir / f"{mission.name}-point{k}.h5", result)
-            rows.append({"point": k, "time_bound": T, "final_time": result.final_time,
-                         "energy": result.energy, "status": result.status,
-                         "file": str(path)})
+            rows.append(ParetoPoint.of(k, T, result, path))
         return rows
     finally:
         write_summary(rows, outdir, mission.name)
@@ -79,10 +94,10 @@ def write_summary(rows, outdir, name: str):
     from auvplan.outputs.plots import summary_axes
 
     outdir = Path(outdir)
-    write_csv(outdir / "summary.csv", rows, COLUMNS)
-    ok = [r for r in rows if r["status"] in CONVERGED]
+    write_csv(outdir / "summary.csv", [dataclasses.asdict(r) for r in rows], COLUMNS)
+    ok = [r for r in rows if r.status in CONVERGED]
     fig, ax = summary_axes()
-    ax.plot([r["final_time"] for r in ok], [r["energy"] for r in ok], "o-")
+    ax.plot([r.final_time for r in ok], [r.energy for r in ok], "o-")
     ax.set_xlabel("final time T (s)")
     ax.set_ylabel("energy E (J)")
     ax.set_title(f"{name}: time-energy front (point 0: minimum time)")

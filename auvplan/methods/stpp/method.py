@@ -33,7 +33,7 @@ from auvplan.methods.stpp.program import (  # noqa: F401 (the method's public na
     search_stalled,
     variable_scale,
 )
-from auvplan.methods.stpp.shooting import ArcSystem, InvalidPoint, Shooting
+from auvplan.methods.stpp.shooting import ArcSystem, InvalidPoint, Shooting, Tolerances
 from auvplan.methods.stpp.start import (  # noqa: F401 (the method's public names)
     POLISH_MAX_ITER,
     QUASI_NEWTON_FAILURES,
@@ -440,7 +440,7 @@ class _Finish:
         self.arcs = arcs_per_leg(problem, case.p)
         rated = np.any(np.isfinite(problem.rate_limit))
         self.sh = Shooting(series.system, problem.chi0, sum(self.arcs) - 1, settings.ramp,
-                           settings.rtol, settings.atol,
+                           Tolerances(settings.rtol, settings.atol),
                            initial=problem.initial_thrust if rated else None)
 
     def dense_violation(self, rec: StartRecord) -> float:

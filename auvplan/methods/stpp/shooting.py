@@ -52,6 +52,19 @@ SENSITIVITY_ATOL_FACTOR = 1e4
 ADJOINT_RTOL = 1e-6
 
 
+class Tolerances(NamedTuple):
+    """DOP853's tolerances of the arcs' states (the sensitivities' atol is
+    :data:`SENSITIVITY_ATOL_FACTOR` times looser).
+    """
+
+    rtol: float = 1e-11
+    atol: float = 1e-12
+
+
+#: The arcs' tolerances where none are given.
+DEFAULT_TOLERANCES = Tolerances()
+
+
 class _Ramp(NamedTuple):
     """One linear ramp of the thrust between two arcs (or from the initial thrust)."""
 
@@ -306,12 +319,13 @@ class Shooting:
     """
 
     def __init__(self, system: ArcSystem, x0, switches: int, ramp: float = 0.0,
-                 rtol: float = 1e-11, atol: float = 1e-12, path: PathSamples | None = None,
+                 tol: Tolerances = DEFAULT_TOLERANCES, path: PathSamples | None = None,
                  initial=None, checkpoints=()):
         self.system, self.x0 = system, np.asarray(x0, float)
         self.checkpoints = tuple(int(i) for i in checkpoints)
         self.path = path if path is not None and len(path.components) else None
-        self.p, self.ramp, self.rtol, self.atol = int(switches), float(ramp), rtol, atol
+        self.p, self.ramp = int(switches), float(ramp)
+        self.rtol, self.atol = tol
         self.n_arcs = self.p + 1
         self.initial = None if initial is None else np.asarray(initial, float)
         self.n_ramps = self.n_arcs if self.initial is not None else 0

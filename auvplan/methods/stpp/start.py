@@ -36,7 +36,13 @@ from auvplan.methods.stpp.program import (
     ipopt_options,
     variable_scale,
 )
-from auvplan.methods.stpp.shooting import ArcSystem, InvalidPoint, PathSamples, Shooting
+from auvplan.methods.stpp.shooting import (
+    ArcSystem,
+    InvalidPoint,
+    PathSamples,
+    Shooting,
+    Tolerances,
+)
 from auvplan.methods.stpp.warmstart import StppStart
 from auvplan.model.legs import arcs_per_leg
 from auvplan.model.problem import Problem
@@ -152,9 +158,9 @@ class _Run:
         checkpoints = (np.cumsum(arcs)[:-1] - 1) if len(arcs) > 1 else ()
         switches = sum(arcs) - 1
         lo, hi = problem.tau_min, problem.tau_max
-        self.sh = sh = Shooting(system, problem.chi0, switches, task.ramp, settings.rtol,
-                                settings.atol, path=path, initial=initial,
-                                checkpoints=checkpoints)
+        self.sh = sh = Shooting(system, problem.chi0, switches, task.ramp,
+                                Tolerances(settings.rtol, settings.atol), path=path,
+                                initial=initial, checkpoints=checkpoints)
         n = sh.n_arcs
         thrusts0 = np.clip(start.thrusts, lo, hi)
         ramps0 = (_ramp_times(initial, thrusts0, rate) if initial is not None else None)
@@ -176,9 +182,10 @@ class _Run:
         self.search = None
         if settings.search_rtol > settings.rtol:
             self.search = kind(
-                Shooting(system, problem.chi0, switches, task.ramp, settings.search_rtol,
-                         settings.atol * settings.search_rtol / settings.rtol, path=path,
-                         initial=initial, checkpoints=checkpoints),
+                Shooting(system, problem.chi0, switches, task.ramp,
+                         Tolerances(settings.search_rtol,
+                                    settings.atol * settings.search_rtol / settings.rtol),
+                         path=path, initial=initial, checkpoints=checkpoints),
                 problem, self.time_row, self.linear)
         self.phases = [self.obj] if self.search is None else [self.search, self.obj]
         self.bound = task.bound
