@@ -11,7 +11,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from auvplan.numerics import dop853_tableau
 from auvplan.numerics.kernels import _library, _parameters, _work_sizes, fast_function
 
 
@@ -140,7 +139,11 @@ class IntegrationError(Exception):
 
 
 def _tableau() -> np.ndarray:
-    """The DOP853 tableau packed as dop853.c reads it (:mod:`.dop853_tableau`)."""
+    """The DOP853 tableau packed as dop853.c reads it (:mod:`.dop853_tableau`, imported
+    here: only a compiled stepper needs it, not a command's start).
+    """
+    from auvplan.numerics import dop853_tableau
+
     return dop853_tableau.packed()
 
 
