@@ -198,11 +198,6 @@ class Problem:
         return self.model.rhs(chi, tau)
 
 
-def body_thrust_range(problem: Problem) -> tuple:
-    """:attr:`Problem.body_thrust_range` (for the callers that take a problem)."""
-    return problem.body_thrust_range
-
-
 #: Rounding of |u| at zero in the power model, relative to the control's range.
 POWER_EPS = 1e-3
 

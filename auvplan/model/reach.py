@@ -30,7 +30,6 @@ import math
 
 import numpy as np
 
-from auvplan.model.problem import body_thrust_range
 from auvplan.model.vehicle import VehicleModel
 
 
@@ -47,7 +46,7 @@ def energy_bound(problem) -> float:
     """
     model = problem.model
     v = model.vehicle
-    lo, hi = body_thrust_range(problem)
+    lo, hi = problem.body_thrust_range
     F = np.maximum(np.abs(hi), np.abs(lo)) + restoring_bounds(model)
     c1 = np.abs(np.asarray(v.damping_linear, float))
     c2 = np.abs(np.asarray(v.damping_quadratic, float))
@@ -129,7 +128,7 @@ def steady_speed(problem) -> float:
     """
     model = problem.model
     v = model.vehicle
-    lo, hi = body_thrust_range(problem)
+    lo, hi = problem.body_thrust_range
     F = np.maximum(np.abs(hi), np.abs(lo))[:3]
     G = abs(float(model._WB))
     c1 = np.abs(np.asarray(v.damping_linear, float))[:3]
@@ -185,7 +184,7 @@ def blind_axes(problem) -> str:
     a depth change needs heave force or a roll or pitch moment to tilt another force
     into the vertical.
     """
-    lo, hi = body_thrust_range(problem)
+    lo, hi = problem.body_thrust_range
     none = np.abs(hi - lo) <= 1e-12 * max(float(np.max(hi - lo)), 1.0)
     names = ("X", "Y", "Z", "K", "M", "N")
     d = np.asarray(problem.chiT, float)[:6] - np.asarray(problem.chi0, float)[:6]

@@ -31,8 +31,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auvplan.model.problem import body_thrust_range
-
 #: Heun's stability interval on the negative real axis: h lambda <= 2.
 HEUN_BOUND = 2.0
 #: Default fraction of :data:`HEUN_BOUND` a grid may use (h lambda <= 1.5).
@@ -102,7 +100,7 @@ def steady_speeds(problem) -> np.ndarray:
         m/s for (u, v, w), rad/s for (p, q, r).
     """
     v = problem.model.vehicle
-    lo, hi = body_thrust_range(problem)
+    lo, hi = problem.body_thrust_range
     F = np.maximum(np.abs(hi), np.abs(lo))
     return steady_speed(F, v.damping_linear, v.damping_quadratic)
 

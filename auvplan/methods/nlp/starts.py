@@ -38,7 +38,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from auvplan.methods.nlp import transcription as tr
-from auvplan.model.problem import body_thrust_range
 from auvplan.model.stability import steady_speed
 from auvplan.model.vehicle import VehicleModel
 from auvplan.numerics.flight import command_at
@@ -83,20 +82,13 @@ class Start:
                 else np.asarray(self.durations, float))
 
 
-def _ends(problem) -> np.ndarray:
-    """The legs' end states (:meth:`~auvplan.model.problem.Problem.junctions`),
-    (legs + 1, n_x).
-    """
-    return problem.junctions()
-
-
 def straight_line(problem, N) -> np.ndarray:
     """The states on the straight lines from chi_0 through the waypoints to chi_T (the
     guesses of :meth:`~auvplan.model.problem.Problem.junctions`), N intervals (per leg),
     shape (N + 1, n_x). A lagged thrust is held at its start.
     """
     nodes = tr.leg_nodes(problem, N)
-    ends = _ends(problem)
+    ends = problem.junctions()
     parts = [ends[:1]]
     for l, n in enumerate(nodes):
         s = np.linspace(0.0, 1.0, n + 1)[1:, None]
@@ -128,7 +120,7 @@ def flown_line(problem, nodes, durations) -> tuple:
     if line.shape[1] != 12:
         return line, np.zeros((sum(nodes), n_u))
     F = problem.model.rhs_array
-    ends = _ends(problem)
+    ends = problem.junctions()
     t = tr.grid_times(durations, nodes)
     eta = np.empty((len(t), 6))
     eta_dot = np.empty((len(t), 6))
@@ -234,7 +226,7 @@ def time_scale(problem) -> float:
     c2 = np.abs(np.asarray(vehicle.damping_quadratic, float))
     M = np.diag(model.M)
     times = [1.0]
-    lo, hi = body_thrust_range(problem)
+    lo, hi = problem.body_thrust_range
     for i in range(3, 6):
         F = hi[i] if delta[i] > 0 else -lo[i]
         if F > 0:
