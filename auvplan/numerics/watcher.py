@@ -14,11 +14,14 @@ from pathlib import Path
 #: and a watcher reading the pipe from this process; at the pipe's end (this process is
 #: done with the compiler, or died: ``kill -9`` included) the watcher removes the
 #: partial library and the generated source and kills the session's group, the
-#: compiler's cc1, as and ld with it.
+#: compiler's cc1, as and ld with it. While the shell still waits for it, the compiler's
+#: driver is killed first: it is what creates the temporary files in the source's
+#: folder, and one created while ``rm`` runs would keep the folder.
 _WATCHED = """exec 3<&0
 "$@" <&- &
 c=$!
-{ read -r _ <&3; rm -rf "$AUVPLAN_PART" "$AUVPLAN_SOURCE"; kill -KILL 0; } &
+{ read -r _ <&3; if kill -0 $$ 2>/dev/null; then kill -KILL "$c" 2>/dev/null; fi
+  rm -rf "$AUVPLAN_PART" "$AUVPLAN_SOURCE"; kill -KILL 0; } &
 wait "$c"
 """
 
