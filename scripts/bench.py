@@ -261,14 +261,14 @@ def run_flights(samples=200):
     mission = load_mission()
     nlp = solve_nlp(mission, mission.nlp, first_level_only=True)
     plan = solve_stpp(mission, with_overrides(mission.stpp, switches=3), nlp=nlp)
-    vehicles, currents = sample(mission, samples, Perturbation(0.2))
+    drawn = sample(mission, samples, Perturbation(0.2))
     t0 = time.perf_counter()
     tracker = lqr(plan)
     t_lqr = time.perf_counter() - t0
     out = {"samples": samples, "T": plan.final_time, "lqr": t_lqr}
     for mode, trk in (("closed_loop", tracker), ("open_loop", None)):
         t0 = time.perf_counter()
-        raw = fly_batch(plan, vehicles, currents, trk)
+        raw = fly_batch(plan, drawn, trk)
         out[mode] = {"time": time.perf_counter() - t0,
                      "position": summarise(raw["position"])}
     return out

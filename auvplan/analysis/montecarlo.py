@@ -5,7 +5,9 @@ K vehicles are sampled once per seed and flown with every plan (paired samples):
 added-mass, linear-damping, quadratic-damping and inertia coefficient is multiplied by
 an independent factor drawn uniformly from [1 - spread, 1 + spread] (zero coefficients
 stay zero); the current is the mission's plus a uniform [-current_spread,
-current_spread] m/s on each component; a thruster lag's time constants are multiplied
+current_spread] m/s on each component, and a gridded current is also scaled by a factor
+from [1 - s, 1 + s], s = current_spread / (its peak speed) (at most 0.5), so that its
+error near the peak is of the offset's size; a thruster lag's time constants are multiplied
 by a factor from [1 - lag_spread, 1 + lag_spread]. All K vehicles are flown in one
 DOP853 integration through the batched vehicle model (the one physics), open loop (the
 plan's command) or closed loop (:mod:`auvplan.analysis.tracking`'s saturated LQR), segment by
@@ -18,6 +20,7 @@ median, p90 and p99 over the vehicles.
 from __future__ import annotations
 
 import dataclasses
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -47,13 +50,38 @@ class Perturbation:
     seed: int = 0
 
 
-def sample(mission, samples: int, how: Perturbation) -> tuple:
-    """(vehicles (K,), currents (K, 3)) of the module docstring; the same ``seed`` gives
-    the same samples.
+@dataclasses.dataclass(frozen=True)
+class Samples:
+    """The sampled vehicles and waters (module docstring).
+
+    Attributes
+    ----------
+    vehicles : list of Vehicle, (K,)
+    currents : ndarray, shape (K, 3)
+        The constant current of each, m/s (the mission's plus the offset).
+    scales : ndarray, shape (K,)
+        The factor on a gridded current (ones without one).
+    """
+
+    vehicles: list
+    currents: np.ndarray
+    scales: np.ndarray
+
+    def chunk(self, index) -> "Samples":
+        """The samples at ``index``."""
+        return Samples([self.vehicles[i] for i in index], self.currents[index],
+                       self.scales[index])
+
+
+def sample(mission, samples: int, how: Perturbation, peak: float = 0.0) -> Samples:
+    """The K samples of the module docstring; the same ``seed`` gives the same samples.
+    ``peak``: the peak speed of a gridded current (0: none), m/s.
     """
     rng = np.random.default_rng(how.seed)
     base = mission.vehicle
     vehicles, currents = [], []
+    s = min(how.current_spread / peak, 0.5) if peak > 0 else 0.0
+    scales = rng.uniform(1.0 - s, 1.0 + s, size=samples) if s > 0 else np.ones(samples)
     for _ in range(samples):
         f = rng.uniform(1.0 - how.spread, 1.0 + how.spread, size=(3, 6))
         g = rng.uniform(1.0 - how.spread, 1.0 + how.spread, size=3)
@@ -65,7 +93,7 @@ def sample(mission, samples: int, how: Perturbation) -> tuple:
             inertia=base.inertia * np.sqrt(np.outer(g, g)),
             time_constant=base.time_constant * lag))
         currents.append(np.asarray(mission.current, float) + c)
-    return vehicles, np.array(currents)
+    return Samples(vehicles, np.array(currents), scales)
 
 
 @dataclasses.dataclass
@@ -124,14 +152,13 @@ def _fly_segments(result, problem: Problem, model: VehicleModel, K: int,
     return _Flown(tt, states, y.reshape(nx, K), at_waypoints)
 
 
-def fly_batch(result, vehicles, currents, tracker=None) -> dict:
+def fly_batch(result, samples: Samples, tracker=None) -> dict:
     """Fly one plan on every sampled vehicle; per-vehicle outcomes.
 
     Parameters
     ----------
     result : NlpResult or StppResult
-    vehicles : list of Vehicle
-    currents : ndarray, shape (K, 3)
+    samples : Samples
     tracker : Tracker, optional
         The feedback (closed loop); None: the plan's command alone (open loop).
 
@@ -146,9 +173,10 @@ def fly_batch(result, vehicles, currents, tracker=None) -> dict:
         waypoints) and ``paths`` ((SAMPLES, 3, K) positions over time).
     """
     problem = Problem.from_mission(result.mission)
-    K, nx = len(vehicles), len(problem.chi0)
-    flown = _fly_segments(result, problem, VehicleModel.batch(vehicles, currents), K,
-                          tracker)
+    K, nx = len(samples.vehicles), len(problem.chi0)
+    model = VehicleModel.batch(samples.vehicles, samples.currents, problem.model.field,
+                               samples.scales)
+    flown = _fly_segments(result, problem, model, K, tracker)
     tt, states, final = flown.times, flown.states, flown.final
     lo = np.asarray(result.mission.vehicle.thrust_min, float)[:, None]
     hi = np.asarray(result.mission.vehicle.thrust_max, float)[:, None]
@@ -239,7 +267,9 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
     """
     from auvplan.analysis.tracking import lqr
 
-    vehicles, currents = sample(results[0].mission, samples, how)
+    field = Problem.from_mission(results[0].mission).model.field
+    drawn = sample(results[0].mission, samples, how,
+                   0.0 if field is None else peak_speed(field))
     chunks = [c for c in np.array_split(np.arange(samples), max(1, jobs)) if len(c)]
     rows = []
     for res in results:
@@ -250,7 +280,7 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
         row = FlightRow(res.label(), res.final_time, np.asarray(res.state, float)[:, :3])
         for mode, trk in modes.items():
             def flights(chunk, trk=trk, res=res):
-                return fly_batch(res, [vehicles[i] for i in chunk], currents[chunk], trk)
+                return fly_batch(res, drawn.chunk(chunk), trk)
 
             parts = _map(flights, chunks, jobs, scheduler)
             raw = {k: np.concatenate([p[k] for p in parts], axis=-1) for k in parts[0]}
@@ -258,6 +288,21 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
             setattr(row, mode, {k: summarise(raw[k]) for k in OUTCOMES})
         rows.append(row)
     return rows
+
+
+def peak_speed(field) -> float:
+    """The largest speed of a gridded current over its window's nodes, m/s."""
+    from auvplan.model.field import Evaluator
+
+    grids = np.meshgrid(*[np.linspace(lo, hi, 25) for lo, hi in
+                          zip(field.lower, field.upper)], indexing="ij")
+    values, _ = Evaluator(field.structure, field.parameters.tolist())(
+        {a: g.ravel() for a, g in zip(field.axes, grids)}, _NUMPY)
+    speed2 = sum(np.asarray(v) ** 2 for v in values if v is not None)
+    return float(np.sqrt(np.max(speed2)))
+
+
+_NUMPY = SimpleNamespace(abs=np.abs, name="numpy")
 
 
 def _map(fn, chunks, jobs, scheduler):

@@ -23,6 +23,7 @@ from pydantic import ValidationError
 
 from auvplan.config import yamlio
 from auvplan.config.errors import ConfigError
+from auvplan.config.fields import FieldError, GridData, Origin, read_current, read_seabed
 from auvplan.config.settings import (
     CONTROL_NAMES,
     CONTROL_UNITS,
@@ -291,6 +292,47 @@ class Waypoint:
 
 
 @dataclass(frozen=True)
+class SeabedGrid:
+    """The sea floor a mission keeps clear of: z <= depth(x, y) - altitude.
+
+    Attributes
+    ----------
+    grid : GridData
+        The depth of the bottom, m, positive down.
+    altitude : float
+        The least height above it, m.
+    """
+
+    grid: GridData
+    altitude: float
+
+
+@dataclass(frozen=True)
+class KeepOutZone:
+    """A vertical cylinder kept out of: (x - x_c)^2 + (y - y_c)^2 >= r^2 for depths in
+    [top, bottom] (-inf, inf: the whole water column).
+    """
+
+    x: float
+    y: float
+    radius: float
+    top: float = -math.inf
+    bottom: float = math.inf
+
+    def inside(self, p) -> bool:
+        """The position p = (x, y, z) is in the zone."""
+        return bool(math.hypot(p[0] - self.x, p[1] - self.y) < self.radius
+                    and self.top <= p[2] <= self.bottom)
+
+    def to_dict(self) -> dict:
+        out = {"x": self.x, "y": self.y, "radius": self.radius}
+        if math.isfinite(self.top) or math.isfinite(self.bottom):
+            out["z"] = [None if not math.isfinite(self.top) else self.top,
+                        None if not math.isfinite(self.bottom) else self.bottom]
+        return out
+
+
+@dataclass(frozen=True)
 class Mission:
     """A minimum-time transfer of a vehicle between two states.
 
@@ -313,6 +355,14 @@ class Mission:
         ``current``; zeros: still water). The boundary states are over ground.
     waypoints : tuple of Waypoint
         Passed in order between the boundary states, one leg each (empty: one leg).
+    current_field : GridData or None
+        A gridded current (mission key ``current.file``), added to ``current``.
+    seabed : SeabedGrid or None
+    keep_out : tuple of KeepOutZone
+    origin : Origin or None
+        The frame's origin on the globe (for data sets on longitude/latitude).
+    start_time : str or None
+        The plan's t = 0 in a data set's time (ISO 8601).
     source : str
         Where the mission came from (a path, or ``builtin:<name>``).
     inputs : tuple of str
@@ -334,6 +384,11 @@ class Mission:
     thrust_reserve: float = 0.0
     tracking: TrackingSettings = TrackingSettings()
     waypoints: tuple = ()
+    current_field: GridData | None = None
+    seabed: SeabedGrid | None = None
+    keep_out: tuple = ()
+    origin: Origin | None = None
+    start_time: str | None = None
 
     @property
     def legs(self) -> int:
@@ -360,7 +415,19 @@ class Mission:
                 self.state_bounds)) else {}),
             **({} if self.objective == Objective() else self.objective.to_dict()),
             **({"current": dict(zip("xyz", map(float, self.current)))}
-               if np.any(self.current) else {}),
+               if np.any(self.current) and self.current_field is None else {}),
+            **({"current": {"file": str(Path(self.current_field.file).resolve()),
+                            "variables": dict(zip(("east", "north", "up"),
+                                                  self.current_field.variables))}}
+               if self.current_field is not None else {}),
+            **({"origin": {"lat": self.origin.lat, "lon": self.origin.lon}}
+               if self.origin is not None else {}),
+            **({"start_time": self.start_time} if self.start_time else {}),
+            **({"seabed": {"file": str(Path(self.seabed.grid.file).resolve()),
+                           "altitude": self.seabed.altitude,
+                           "variable": self.seabed.grid.variables[0]}}
+               if self.seabed is not None else {}),
+            **({"keep_out": [z.to_dict() for z in self.keep_out]} if self.keep_out else {}),
             **({"initial_thrust": [float(u) for u in self.initial_thrust]}
                if np.any(self.initial_thrust) else {}),
             **({"thrust_reserve": float(self.thrust_reserve)} if self.thrust_reserve else {}),
@@ -384,11 +451,23 @@ class Mission:
                 and np.array_equal(self.initial_thrust, other.initial_thrust)
                 and self.thrust_reserve == other.thrust_reserve
                 and self.tracking == other.tracking
+                and _same_grid(self.current_field, other.current_field)
+                and _same_grid(None if self.seabed is None else self.seabed.grid,
+                               None if other.seabed is None else other.seabed.grid)
+                and (self.seabed is None or self.seabed.altitude == other.seabed.altitude)
+                and self.keep_out == other.keep_out and self.origin == other.origin
+                and self.start_time == other.start_time
                 and len(self.waypoints) == len(other.waypoints)
                 and all(a == b for a, b in zip(self.waypoints, other.waypoints))
                 and self.nlp == other.nlp and self.stpp == other.stpp)
 
     __hash__ = None
+
+
+def _same_grid(a: GridData | None, b: GridData | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return a.sha256 == b.sha256 and a.variables == b.variables
 
 
 def open_state_bounds() -> np.ndarray:
@@ -662,13 +741,106 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
     bounds = _state_bounds(doc, spec, chi0, chiT)
     waypoints = _waypoints(doc, spec, bounds)
     _check_legs(doc, spec, len(waypoints) + 1)
+    ocean = _ocean(doc, spec, base, [chi0, chiT] + [w.state for w in waypoints])
     return Mission(
         name=spec.name or default_name, vehicle=vehicle, initial_state=chi0,
         final_state=chiT, state_bounds=bounds, waypoints=waypoints,
         objective=_objective(doc, spec), nlp=spec.nlp, stpp=spec.stpp, source=doc.file,
         inputs=inputs, current=np.array([spec.current.x, spec.current.y, spec.current.z]),
         initial_thrust=_initial_thrust(doc, spec, vehicle),
-        thrust_reserve=float(spec.thrust_reserve), tracking=spec.tracking)
+        thrust_reserve=float(spec.thrust_reserve), tracking=spec.tracking, **ocean)
+
+
+def _data_path(value: str, base: Path | None) -> Path:
+    path = Path(value)
+    return path if path.is_absolute() or base is None else base / path
+
+
+def _ocean(doc: yamlio.Document, spec: MissionFile, base: Path | None, states) -> dict:
+    """The mission keys of the ocean: a gridded current, the seabed, keep-out zones,
+    and the origin and start time that place the data sets (docs/missions.md, "The
+    ocean"). Each data set is read here; a problem with it is one line on its key.
+    """
+    origin = None if spec.origin is None else Origin(spec.origin.lat, spec.origin.lon)
+    start = None
+    if spec.start_time is not None:
+        try:
+            start = np.datetime64(spec.start_time.rstrip("Z"), "ns")
+        except ValueError:
+            raise _error(doc, ("start_time",), f"'{spec.start_time}' is not an ISO 8601 "
+                                               "time (e.g. 2026-03-01T06:00:00)") from None
+    points = np.array([s[:3] for s in states], float)
+    out: dict = {"origin": origin, "start_time": spec.start_time}
+    if spec.current.file is not None:
+        v = spec.current.variables
+        names = {} if v is None else {k: getattr(v, k) for k in ("east", "north", "up")
+                                      if getattr(v, k) is not None}
+        try:
+            grid = read_current(_data_path(spec.current.file, base), names, origin, start)
+        except FieldError as exc:
+            raise _error(doc, ("current", "file"), str(exc)) from None
+        _inside(doc, ("current", "file"), grid, points)
+        out["current_field"] = grid
+    if spec.seabed is not None:
+        try:
+            grid = read_seabed(_data_path(spec.seabed.file, base), spec.seabed.variable,
+                               origin)
+        except FieldError as exc:
+            raise _error(doc, ("seabed", "file"), str(exc)) from None
+        _inside(doc, ("seabed", "file"), grid, points)
+        _above_seabed(doc, grid, float(spec.seabed.altitude), points)
+        out["seabed"] = SeabedGrid(grid, float(spec.seabed.altitude))
+    zones = []
+    for k, z in enumerate(spec.keep_out or ()):
+        top, bottom = (-math.inf, math.inf) if z.z is None else (
+            -math.inf if z.z[0] is None else z.z[0], math.inf if z.z[1] is None else z.z[1])
+        if not top < bottom:
+            raise _error(doc, ("keep_out", k, "z"), f"the top {top:g} must be above the "
+                                                    f"bottom {bottom:g}")
+        zone = KeepOutZone(float(z.x), float(z.y), float(z.radius), top, bottom)
+        for name, p in zip(_POINT_NAMES(len(points)), points):
+            if np.all(np.isfinite(p)) and zone.inside(p):
+                raise _error(doc, ("keep_out", k), f"the {name} at ({p[0]:g}, {p[1]:g}, "
+                                                   f"{p[2]:g}) m is inside this zone")
+        zones.append(zone)
+    out["keep_out"] = tuple(zones)
+    return out
+
+
+def _POINT_NAMES(n: int) -> list:
+    return ["initial state", "final state"] + [f"waypoint {k}" for k in range(n - 2)]
+
+
+def _inside(doc: yamlio.Document, key: tuple, grid: GridData, points) -> None:
+    """The mission's boundary states and waypoints lie within the data's extent."""
+    index = {"x": 0, "y": 1, "z": 2}
+    for name, p in zip(_POINT_NAMES(len(points)), points):
+        for a, (lo, hi) in grid.extent().items():
+            if a not in index or not np.isfinite(p[index[a]]):
+                continue
+            if not lo <= p[index[a]] <= hi:
+                raise _error(doc, key, f"the {name} has {a} = {p[index[a]]:g} m, outside "
+                                       f"the data's extent {a} in [{lo:g}, {hi:g}] m "
+                                       f"({grid.file})")
+
+
+def _above_seabed(doc: yamlio.Document, grid: GridData, altitude: float, points) -> None:
+    """The boundary states and waypoints keep the altitude (the grid interpolated
+    linearly; the plan holds the spline of docs/model.md section 2d).
+    """
+    from scipy.interpolate import RegularGridInterpolator
+
+    index = {"x": 0, "y": 1}
+    for name, p in zip(_POINT_NAMES(len(points)), points):
+        if not np.all(np.isfinite(p)):
+            continue
+        depth = (float(grid.values[0]) if not grid.axes else float(
+            RegularGridInterpolator(grid.coords, grid.values[0])(
+                [p[index[a]] for a in grid.axes])[0]))
+        if p[2] > depth - altitude:
+            raise _error(doc, ("seabed", "altitude"),
+                         f"the {name} at z = {p[2]:g} m is below the seabed's "
+                         f"{depth:g} m less the altitude {altitude:g} m")
 
 
 def _waypoints(doc: yamlio.Document, spec: MissionFile, bounds) -> tuple:

@@ -307,15 +307,80 @@ class StateBounds(Section):
         return value if value is None else _pair(value)
 
 
+class Variables(Section):
+    """The velocity variables of a current's data set, where neither the CF standard
+    names nor the common names (uo/vo/wo, water_u/water_v, u/v/w) apply.
+    """
+
+    east: Optional[Text] = setting(None, "the eastward velocity's variable")
+    north: Optional[Text] = setting(None, "the northward velocity's variable")
+    up: Optional[Text] = setting(None, "the upward velocity's variable (default: none, 0)")
+
+
 class Current(Section):
-    """An ocean current, constant and irrotational, in the earth frame (mission key
-    ``current``; docs/model.md section 2a). The vehicle's damping and added mass act on
-    its velocity through the water; states are over ground.
+    """An ocean current in the earth frame (mission key ``current``): constant
+    (``x``, ``y``, ``z``; docs/model.md section 2a) or a gridded data set (``file``;
+    section 2d) that varies in space. The vehicle's damping and added mass act on its
+    velocity through the water; states are over ground.
     """
 
     x: Real = setting(0.0, "north component, earth frame", "m/s")
     y: Real = setting(0.0, "east component", "m/s")
     z: Real = setting(0.0, "down component", "m/s")
+    file: Optional[Text] = setting(
+        None, "a NetCDF or Zarr data set of the current (CF conventions; relative to "
+              "the mission file), on longitude/latitude (with origin) or x/y in m, with "
+              "optional depth and time axes")
+    variables: Optional[Variables] = setting(None, "the data set's velocity variables")
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        if self.file is not None and (self.x or self.y or self.z):
+            raise _custom("give either the constant x, y, z or a file, not both")
+        if self.variables is not None and self.file is None:
+            raise _custom("variables needs a file")
+        return self
+
+
+class Origin(Section):
+    """Where the mission's frame sits on the globe (mission key ``origin``): x north
+    and y east of this point on the local tangent plane (docs/model.md section 2d).
+    """
+
+    lat: Annotated[Real, Field(ge=-89, le=89)] = setting(description="latitude",
+                                                         unit="degree")
+    lon: Annotated[Real, Field(ge=-180, le=360)] = setting(description="longitude",
+                                                           unit="degree")
+
+
+class Seabed(Section):
+    """The sea floor (mission key ``seabed``): a bathymetry grid, GEBCO-style elevation
+    (negative below sea level) or depth (positive down), that the vehicle keeps an
+    altitude above along its whole path.
+    """
+
+    file: Text = setting(description="a NetCDF or Zarr data set (relative to the mission "
+                                     "file), on longitude/latitude (with origin) or x/y")
+    altitude: NonNegative = setting(1.0, "the least height above the bottom", "m")
+    variable: Optional[Text] = setting(None, "the elevation or depth variable (default: "
+                                             "elevation, depth, ...)")
+
+
+class KeepOut(Section):
+    """A zone the vehicle keeps out of (mission key ``keep_out``): a vertical cylinder,
+    over a depth range or the whole water column (piles, moorings, a moored hull).
+    """
+
+    x: Real = setting(description="the axis's north position", unit="m")
+    y: Real = setting(description="the axis's east position", unit="m")
+    radius: Positive = setting(description="the cylinder's radius", unit="m")
+    z: Optional[Bound] = setting(None, "[top, bottom] depths it spans (default: the "
+                                       "whole water column)", "m")
+
+    @field_validator("z", mode="before")
+    @classmethod
+    def _z_pair(cls, value):
+        return value if value is None else _pair(value)
 
 
 class Weights(Section):
@@ -497,6 +562,13 @@ class MissionFile(Section):
     state_bounds: Optional[StateBounds] = setting(None, "limits along the transfer")
     current: Current = setting(Current(), "the water's velocity over ground (default: "
                                           "still water)")
+    origin: Optional[Origin] = setting(None, "the frame's origin on the globe, for data "
+                                             "sets on longitude/latitude")
+    start_time: Optional[Text] = setting(None, "the plan's t = 0 in a data set's time "
+                                               "(ISO 8601, UTC)")
+    seabed: Optional[Seabed] = setting(None, "a bathymetry grid to keep clear of")
+    keep_out: Optional[tuple[KeepOut, ...]] = setting(
+        None, "vertical cylinders the vehicle keeps out of")
     initial_thrust: Optional[tuple[Real, ...]] = setting(
         None, "the thrust at t = 0 of a vehicle with a thruster lag or rate limit, one "
               "per control (default: zeros)", "N, N m")
@@ -552,6 +624,7 @@ class MissionFile(Section):
 #: The declared sections, by the name the command line and the docs use.
 SECTIONS = {"vehicle": VehicleFile, "thruster": Thruster, "mission": MissionFile,
             "state": State, "waypoint": Waypoint, "state_bounds": StateBounds, "current": Current,
+            "variables": Variables, "origin": Origin, "seabed": Seabed, "keep_out": KeepOut,
             "objective": Weights,
             "nlp": NlpSettings, "stpp": StppSettings, "tracking": TrackingSettings}
 
@@ -628,11 +701,12 @@ def problem_of(model, error: dict) -> tuple:
     if kind_ == "extra_forbidden":
         parent, _ = _at(model, loc[:-1])
         allowed = list(parent.model_fields) if isinstance(parent, type) else []
-        close = difflib.get_close_matches(str(loc[-1]), allowed, n=1, cutoff=0.6)
-        if not close and "_" in str(loc[-1]):  # the same first word: state_limits
+        close = []
+        if "_" in str(loc[-1]):  # the same first word first: state_limits
             head = str(loc[-1]).split("_")[0] + "_"
             close = difflib.get_close_matches(
                 str(loc[-1]), [a for a in allowed if a.startswith(head)], n=1, cutoff=0.0)
+        close = close or difflib.get_close_matches(str(loc[-1]), allowed, n=1, cutoff=0.6)
         return loc, "unknown key" + (f" (did you mean '{close[0]}'?)" if close else "")
     if kind_ in ("float_type", "float_parsing"):
         return loc, f"must be a number, not {kind(value)}"

@@ -12,8 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from auvplan.config.errors import ConfigError
 from auvplan.config.loader import Mission, Objective
 from auvplan.model.dynamics import Dynamics
+from auvplan.model.field import SplineField, fit, mission_box
 from auvplan.model.vehicle import VehicleModel
 
 
@@ -51,6 +53,12 @@ class Problem:
     rate_limit: np.ndarray = None  # type: ignore[assignment]  # (n_u,), inf: none
     initial_thrust: np.ndarray = None  # type: ignore[assignment]  # (n_u,): lag, rates
     waypoints: tuple = ()               # config.Waypoint, passed in order: one leg each
+    #: The seabed's depth as a spline (m, positive down) and the altitude kept above
+    #: it: z <= depth(x, y) - altitude along the path (docs/model.md section 2e).
+    seabed: SplineField | None = None
+    altitude: float = 0.0
+    #: Keep-out zones (auvplan.config.loader.KeepOutZone) held at every node.
+    keep_out: tuple = ()
     #: The mission the problem was built from (None for a problem built by hand).
     mission: Mission | None = field(default=None, compare=False, repr=False)
 
@@ -170,9 +178,12 @@ class Problem:
         beyond their bounds, which the lag keeps (docs/model.md section 2b).
         """
         v = mission.vehicle
-        bounds = np.asarray(mission.state_bounds, float)
+        bounds = np.asarray(mission.state_bounds, float).copy()
         obj = mission.objective
-        model = VehicleModel(v, mission.current)
+        current, seabed = (_window(grid, mission, bounds) for grid in
+                           (mission.current_field,
+                            None if mission.seabed is None else mission.seabed.grid))
+        model = VehicleModel(v, mission.current, current)
         chi0 = np.asarray(mission.initial_state, float)
         lo, hi = bounds[:, 0].copy(), bounds[:, 1].copy()
         if model.nx > 12:
@@ -191,11 +202,36 @@ class Problem:
                    power=np.asarray(v.power_coefficient, float),
                    rate_limit=np.asarray(v.rate_limit, float),
                    initial_thrust=np.asarray(mission.initial_thrust, float),
-                   waypoints=tuple(mission.waypoints), mission=mission)
+                   waypoints=tuple(mission.waypoints), seabed=seabed,
+                   altitude=0.0 if mission.seabed is None else mission.seabed.altitude,
+                   keep_out=tuple(mission.keep_out), mission=mission)
 
     def rhs(self, chi, tau):
         """chi' = f(chi) + G tau, on any argument type the model accepts."""
         return self.model.rhs(chi, tau)
+
+
+def _window(grid, mission: Mission, bounds: np.ndarray) -> SplineField | None:
+    """The spline of a data set over the mission's window (docs/model.md section 2d);
+    the window becomes a limit of the position (``bounds``, edited in place): a plan is
+    kept where the data is.
+    """
+    if grid is None:
+        return None
+    points = [mission.initial_state[:3], mission.final_state[:3]] + [
+        w.state[:3] for w in mission.waypoints]
+    try:
+        spline = fit(grid, mission_box(points, bounds[:3]), grid.describe())
+    except ValueError as exc:
+        key = "current.file" if grid is mission.current_field else "seabed.file"
+        raise ConfigError(f"{grid.file}: {exc}", file=mission.source or None,
+                          key=key) from None
+    for i, a in enumerate("xyz"):
+        if a in spline.axes:
+            k = spline.axes.index(a)
+            bounds[i] = (max(bounds[i][0], spline.lower[k]), min(bounds[i][1],
+                                                                   spline.upper[k]))
+    return spline
 
 
 #: Rounding of |u| at zero in the power model, relative to the control's range.

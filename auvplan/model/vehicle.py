@@ -43,6 +43,7 @@ import numpy as np
 
 from auvplan.config.loader import Vehicle
 from auvplan.model.dynamics import Dynamics
+from auvplan.model.field import SplineField
 
 _MATH = SimpleNamespace(sin=math.sin, cos=math.cos, tan=math.tan, abs=abs, name="math")
 _NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, abs=np.abs, name="numpy")
@@ -103,6 +104,16 @@ def _lin(coeffs, terms):
             out = out + (t if c == 1.0 else c * t)
         else:
             out = out + c * t
+    return out
+
+
+def _lin_any(a, b):
+    """sum_j a[j] * b[j] of two sequences of any type, skipping float zeros."""
+    out = 0.0
+    for x, y in zip(a, b):
+        if (x.__class__ is float and x == 0.0) or (y.__class__ is float and y == 0.0):
+            continue
+        out = out + x * y
     return out
 
 
@@ -190,6 +201,10 @@ class VehicleModel(Dynamics):
         v_c, a constant irrotational ocean current in the earth frame, m/s (docs/model.md
         section 2a). The state's velocity nu stays over ground; damping, added mass and
         Coriolis act on the relative velocity nu_r = nu - (R^T v_c, 0).
+    field : SplineField, optional
+        A current that varies in space (docs/model.md section 2d), added to ``current``:
+        v_c(p) north, east, down at the position p = (x, y, z), its coefficients part
+        of theta.
 
     Attributes
     ----------
@@ -207,11 +222,17 @@ class VehicleModel(Dynamics):
         follow chi; docs/model.md section 2b).
     """
 
-    def __init__(self, vehicle: Vehicle, current=None):
+    def __init__(self, vehicle: Vehicle, current=None, field: SplineField | None = None):
         self.vehicle = vehicle
         self.current = np.zeros(3) if current is None else np.asarray(current, float)
         # None: still water, the terms of the current are left out of the expressions
         self._vc = self.current.tolist() if np.any(self.current) else None
+        self.field = field
+        if field is not None and "t" in field.axes:
+            raise ValueError("a current that varies in time needs the plan's clock in "
+                             "the state, which this model does not have")
+        # None: no gridded current; else the spline's coefficients, 1/h and o/h
+        self._field = None if field is None else field.parameters.tolist()
         rg = np.asarray(vehicle.center_of_gravity, float)
         rb = np.asarray(vehicle.center_of_buoyancy, float)
         self.M = vehicle.mass_matrix  # M_RB + M_A
@@ -239,19 +260,23 @@ class VehicleModel(Dynamics):
         self._Minv = self.Minv.tolist()
 
     @classmethod
-    def batch(cls, vehicles, current=None):
+    def batch(cls, vehicles, current=None, field=None, field_scales=None):
         """One model of K vehicles (for sampling): every coefficient that differs is an
         array over the batch, and :meth:`rhs_array` takes states of shape (12, K).
 
-        The physics is the same code as for one vehicle.
+        The physics is the same code as for one vehicle. ``field``: a gridded current
+        (:class:`SplineField`), multiplied per vehicle by ``field_scales`` (K,) (a
+        forecast's error of scale; ones when omitted).
         """
         currents = (np.zeros((len(vehicles), 3)) if current is None
                     else np.broadcast_to(np.asarray(current, float), (len(vehicles), 3)))
         models = [cls(v, c) for v, c in zip(vehicles, currents)]
-        out = cls(vehicles[0], currents[0])
+        out = cls(vehicles[0], currents[0], field)
         if np.any(currents):  # one current per vehicle (sampled currents)
             out.current = currents
             out._vc = [_per_vehicle(currents[:, i]) for i in range(3)]
+        if field is not None and field_scales is not None:
+            out._field_scale = np.asarray(field_scales, float)
         if out._inv_lag is not None:  # one lag per vehicle (sampled time constants)
             out._inv_lag = [_per_vehicle([m._inv_lag[j] for m in models])
                             for j in range(len(out._inv_lag))]
@@ -286,12 +311,17 @@ class VehicleModel(Dynamics):
     _mom: Any
     _vc: Any
     _inv_lag: Any
+    _field: Any
+    #: A batch's factors on the gridded current, (K,), or None.
+    _field_scale: Any = None
     G: Any
 
-    _COEFFICIENTS = ("_M", "_Minv", "_B", "_lin", "_quad", "_WB", "_mom", "_vc", "_inv_lag")
+    _COEFFICIENTS = ("_M", "_Minv", "_B", "_lin", "_quad", "_WB", "_mom", "_vc", "_inv_lag",
+                     "_field")
     #: Coefficients whose every entry is a parameter, zero or not: a current of
-    #: (0.1, 0, 0) and one of (0.1, -0.05, 0) share their code (still water does not).
-    _DENSE = frozenset({"_vc"})
+    #: (0.1, 0, 0) and one of (0.1, -0.05, 0) share their code (still water does not),
+    #: and so do two forecasts of one structure.
+    _DENSE = frozenset({"_vc", "_field"})
 
     def _layout(self) -> tuple:
         """Per coefficient list of :attr:`_COEFFICIENTS`: its name and the flat
@@ -316,7 +346,8 @@ class VehicleModel(Dynamics):
         parameters (hashable; equal for two vehicles whose numbers differ but whose
         zero entries and absent terms are the same).
         """
-        return (self.nx, self.n_controls) + self._layout()
+        return ((self.nx, self.n_controls) + self._layout()
+                + (() if self.field is None else (self.field.structure,)))
 
     @property
     def parameters(self) -> np.ndarray:
@@ -430,7 +461,9 @@ class VehicleModel(Dynamics):
         if self._inv_lag is not None:  # the thrust is the lagged state, tau the command
             command, tau = list(tau), list(chi[12:])
             lag = [(command[j] - tau[j]) * self._inv_lag[j] for j in range(len(tau))]
-        vcb = None if self._vc is None else self.water_velocity(eta, ops, R)
+        seen = None if self._field is None else self._evaluate_field(eta, ops)
+        vcb = (None if self._vc is None and self._field is None
+               else self.water_velocity(eta, ops, R, seen))
         nu_r = nu if vcb is None else [nu[i] - vcb[i] for i in range(3)] + nu[3:]
         c = self.coriolis(nu_r, ops)
         d = self.damping(nu_r, ops)
@@ -440,13 +473,18 @@ class VehicleModel(Dynamics):
         # M nu_r_dot = tau - C(nu_r) nu_r - D(nu_r) nu_r - g   (section 2a)
         force = [tau[i] - c[i] - d[i] - g[i] for i in range(6)]
         acc = [_lin(row, force) for row in self._Minv]
+        eta_dot = kinematics(eta, nu, ops, R)
         if vcb is not None:  # nu_dot = nu_r_dot + d/dt (R^T v_c, 0) = nu_r_dot - (w x v_c^b, 0)
             spin = cross(nu[3:], vcb)
             acc = [acc[i] - spin[i] for i in range(3)] + acc[3:]
-        out = kinematics(eta, nu, ops, R) + acc
+        if self._field is not None:  # + R^T (dv_c/dp) p', the current met along the path
+            rate = self.field_rate(eta, eta_dot[:3], ops, seen)
+            acc = [acc[i] + _lin_any([R[0][i], R[1][i], R[2][i]], rate) for i in range(3)] \
+                + acc[3:]
+        out = eta_dot + acc
         return out if self._inv_lag is None else out + lag   # u' = (c - u) / T_c (s. 2b)
 
-    def water_velocity(self, eta, ops=None, R=None):
+    def water_velocity(self, eta, ops=None, R=None, seen=None):
         """v_c^b = R(eta)^T v_c, the current in the body frame (docs/model.md section 2a).
 
         Returns
@@ -454,12 +492,59 @@ class VehicleModel(Dynamics):
         list of 3
             m/s, of the type of the angles (zeros in still water).
         """
-        if self._vc is None:
+        if self._vc is None and self._field is None:
             return [0.0, 0.0, 0.0]
         ops = ops or math_for(eta)
         R = rotation(eta[3], eta[4], eta[5], ops) if R is None else R
-        vc = self._vc
-        return [_lin(vc, [R[0][i], R[1][i], R[2][i]]) for i in range(3)]  # (R^T v_c)_i
+        if self._field is None:
+            vc = self._vc
+            return [_lin(vc, [R[0][i], R[1][i], R[2][i]]) for i in range(3)]  # (R^T v_c)_i
+        vc = self.earth_current(eta, ops, seen)
+        return [_lin_any([R[0][i], R[1][i], R[2][i]], vc) for i in range(3)]
+
+    def _evaluate_field(self, eta, ops):
+        from auvplan.model.field import Evaluator
+
+        assert self.field is not None
+        cached = self.__dict__.get("_field_evaluator")
+        if cached is None or cached[0] is not self._field:  # new numbers or symbols
+            cached = (self._field, Evaluator(self.field.structure, self._field))
+            self.__dict__["_field_evaluator"] = cached
+        values, grads = cached[1]({"x": eta[0], "y": eta[1], "z": eta[2]}, ops)
+        k = self._field_scale
+        if k is None:
+            return values, grads
+        return ([None if v is None else k * v for v in values],
+                [None if g is None else {a: k * x for a, x in g.items()} for g in grads])
+
+    def earth_current(self, eta, ops=None, seen=None) -> list:
+        """v_c(p) in the earth frame (north, east, down), m/s: the constant ``current``
+        plus the gridded field at the position (docs/model.md section 2d).
+        """
+        ops = ops or math_for(eta)
+        base = [0.0, 0.0, 0.0] if self._vc is None else list(self._vc)
+        if self._field is None:
+            return base
+        values, _ = self._evaluate_field(eta, ops) if seen is None else seen
+        return [b if v is None else b + v for b, v in zip(base, values)]
+
+    def field_rate(self, eta, p_dot, ops=None, seen=None) -> list:
+        """(dv_c/dp) p', the rate of the current met by a vehicle moving at p' over
+        ground through a steady field (earth frame, m/s^2; docs/model.md section 2d).
+        """
+        ops = ops or math_for(eta)
+        if self._field is None:
+            return [0.0, 0.0, 0.0]
+        _, grads = self._evaluate_field(eta, ops) if seen is None else seen
+        names = ("x", "y", "z")
+        out = []
+        for g in grads:
+            if g is None:
+                out.append(0.0)
+                continue
+            out.append(_lin_any([g[a] for a in names if a in g],
+                                [p_dot[i] for i, a in enumerate(names) if a in g]))
+        return out
 
     def relative_velocity(self, chi) -> np.ndarray:
         """nu_r = nu - (R^T v_c, 0) of states (K, 12): the velocity through the water,
@@ -467,8 +552,9 @@ class VehicleModel(Dynamics):
         """
         chi = np.atleast_2d(np.asarray(chi, float))
         nu = chi[:, 6:12].copy()
-        if self._vc is not None:
-            nu[:, :3] -= np.array(self.water_velocity(list(chi[:, :6].T), _NUMPY)).T
+        if self._vc is not None or self._field is not None:
+            nu[:, :3] -= np.array(np.broadcast_arrays(
+                *self.water_velocity(list(chi[:, :6].T), _NUMPY))).T
         return nu
 
     def rhs_array(self, chi, tau) -> np.ndarray:

@@ -257,9 +257,10 @@ def state_violation(problem, states) -> tuple:
 
 
 def dense_violation(problem, segments, chi0, points: int = CHECK_POINTS,
-                    rtol=1e-11, atol=1e-12) -> tuple:
+                    rtol=1e-11, atol=1e-12, compiled: bool = False) -> tuple:
     """The state limits on a dense re-flight of ``segments`` (:func:`fly_segments`,
-    at least ``points`` samples, two per segment at least).
+    at least ``points`` samples, two per segment at least); ``compiled`` as in
+    :func:`fly`.
 
     Returns
     -------
@@ -269,7 +270,8 @@ def dense_violation(problem, segments, chi0, points: int = CHECK_POINTS,
     """
     samples = max(2, -(-points // max(len(segments), 1)))
     flight = fly_segments(problem.model.rhs_array, segments, chi0, rtol, atol,
-                          samples=samples)
+                          samples=samples,
+                          integrate=compiled_flight(problem.model) if compiled else None)
     if flight is None:
         return float("inf"), "?", np.full(len(chi0), np.nan)
     return (*state_violation(problem, flight.state), flight.state[-1])

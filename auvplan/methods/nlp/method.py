@@ -431,7 +431,8 @@ def _check_limits(problem, result, warn):
     above :data:`auvplan.numerics.flight.STATE_TOLERANCE` the result is not converged (the nodes
     obey the limits; between them the flight strays by up to its flight error).
     """
-    broken, name, _ = dense_violation(problem, result.segments(), problem.chi0)
+    broken, name, _ = dense_violation(problem, result.segments(), problem.chi0,
+                                      compiled=True)
     result.state_violation = broken
     if broken > STATE_TOLERANCE["nlp"]:
         warn(f"the flown control breaks the state limit on {name} by {broken:.2g} "

@@ -1,0 +1,425 @@
+r"""Gridded fields as tensor cubic B-splines whose coefficients are parameters.
+
+A field (a current's three velocity components, or the depth of the seabed) is
+represented over a *window* of the data (the part the mission can reach) by a
+tensor-product cubic B-spline on a uniform grid of :data:`CAPACITY` coefficients per
+axis (docs/model.md section 2d):
+
+.. math::
+
+    v(p) = \sum_{i,j,\dots} c_{ij\dots}\, B(s_x - i)\, B(s_y - j) \cdots, \qquad
+    s_a = (p_a - o_a) / h_a,
+
+with :math:`B` the cardinal cubic B-spline,
+
+.. math::
+
+    B(s) = \tfrac16\big[(2 - |s|)_+^3 - 4 (1 - |s|)_+^3\big],
+
+written with ``abs`` alone so that the same code evaluates on floats, numpy arrays,
+Pyomo expressions and CasADi symbols, with continuous first and second derivatives
+(B, B' and B'' vanish at |s| = 2). The coefficients c, the origin o and the spacing h
+are *data*: they are entries of the model's parameter vector theta
+(docs/model.md section 2c), so that the compiled kernels depend on which axes and
+components a field has (its :attr:`SplineField.structure`), never on the data set's
+size or values: a new forecast compiles nothing.
+
+The coefficients interpolate the data resampled onto the window's
+``CAPACITY - 2`` nodes (:func:`fit`): exact at those nodes, C2 everywhere, the boundary
+coefficients mirrored (zero normal curvature of the coefficient sequence, as SciPy's
+``ndimage`` "mirror" mode, which a test compares against).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+_NP = SimpleNamespace(abs=np.abs, name="numpy")
+_MATH = SimpleNamespace(abs=abs, name="math")
+
+#: Coefficients per axis of the spline: the window holds CAPACITY - 2 nodes, CAPACITY - 3
+#: cells. Part of the compiled structure; the data's own grid is not.
+CAPACITY = {"x": 10, "y": 10, "z": 6, "t": 6}
+
+
+def basis(s, ops):
+    """B(s) and B'(s) of the cardinal cubic B-spline (docs/model.md section 2d).
+
+    Written on the clamped argument c = (|s + 2| - |s - 2|) / 2 in [-2, 2] with the
+    truncated powers x_+ = (x + |x|) / 2,
+
+        6 B = (c + 2)^3 - 4 (c + 1)_+^3 + 6 c_+^3 - 4 (c - 1)_+^3,
+
+    which is B(s) for every s (B, B' and B'' vanish at |c| = 2, so the clamp keeps two
+    continuous derivatives) and never divides.
+
+    Parameters
+    ----------
+    s : float, ndarray or symbol
+    ops : namespace with ``abs``
+    """
+    c = 0.5 * (ops.abs(s + 2.0) - ops.abs(s - 2.0))
+    t1 = c + 1.0
+    t1 = 0.5 * (t1 + ops.abs(t1))
+    t0 = 0.5 * (c + ops.abs(c))
+    tm = c - 1.0
+    tm = 0.5 * (tm + ops.abs(tm))
+    t2 = c + 2.0
+    B = (t2 * t2 * t2 - 4.0 * t1 * t1 * t1 + 6.0 * t0 * t0 * t0 - 4.0 * tm * tm * tm) / 6.0
+    dB = 0.5 * (t2 * t2 - 4.0 * t1 * t1 + 6.0 * t0 * t0 - 4.0 * tm * tm)
+    return B, dB
+
+
+@dataclass(frozen=True)
+class SplineField:
+    """A field over a window, as the physics evaluates it.
+
+    Attributes
+    ----------
+    axes : tuple of str
+        The spline's axes, a subsequence of ("t", "z", "x", "y").
+    coefficients : ndarray, shape (n_components, CAPACITY[a] ...)
+        c, per component given (:attr:`components`).
+    origin, spacing : ndarray, shape (n_axes,)
+        o and h of each axis: coefficient i sits at o + i h.
+    components : tuple of bool
+        Which of the field's components are given (north, east, down of a current;
+        the depth of a seabed); the others are 0 and left out of the expressions.
+    lower, upper : ndarray, shape (n_axes,)
+        The window: where the spline holds the data (its first and last node).
+    source : str
+        The data set and what was done to it, one line (plan files record it).
+    """
+
+    axes: tuple
+    coefficients: np.ndarray
+    origin: np.ndarray
+    spacing: np.ndarray
+    components: tuple
+    lower: np.ndarray
+    upper: np.ndarray
+    source: str = ""
+    notes: tuple = field(default=(), compare=False)
+
+    @property
+    def structure(self) -> tuple:
+        """What compiled code depends on: the axes, the sizes and the components."""
+        return (self.axes, self.coefficients.shape, self.components)
+
+    @property
+    def parameters(self) -> np.ndarray:
+        """The field's share of theta: coefficients, then 1/h and o/h per axis."""
+        return np.concatenate([self.coefficients.ravel(), 1.0 / self.spacing,
+                               self.origin / self.spacing])
+
+    @property
+    def n_parameters(self) -> int:
+        """The length of :attr:`parameters`."""
+        return self.coefficients.size + 2 * len(self.axes)
+
+    def extent(self) -> dict:
+        """{axis: (lo, hi)} of the window."""
+        return {a: (float(lo), float(hi))
+                for a, lo, hi in zip(self.axes, self.lower, self.upper)}
+
+    def scaled(self, scale, offset=None) -> "SplineField":
+        """scale * v (+ offset, per component) as a field of the same structure."""
+        c = np.asarray(scale, float) * self.coefficients
+        if offset is not None:   # B-splines sum to one: an offset adds to every c
+            c = c + np.asarray(offset, float)[np.asarray(self.components)].reshape(
+                (-1,) + (1,) * len(self.axes))
+        return SplineField(self.axes, c, self.origin, self.spacing, self.components,
+                           self.lower, self.upper, self.source, self.notes)
+
+
+class Evaluator:
+    """The field's value and gradient at a point, on any argument type.
+
+    ``theta`` is the field's share of the parameters (:attr:`SplineField.parameters`)
+    as numbers, numpy rows of a batch, or symbols.
+    """
+
+    def __init__(self, structure: tuple, theta):
+        self.axes, shape, self.components = structure
+        self.shape = tuple(shape)
+        n_c = int(np.prod(self.shape))
+        theta = list(theta)
+        d = len(self.axes)
+        self.inv_h = theta[n_c:n_c + d]
+        self.o_over_h = theta[n_c + d:n_c + 2 * d]
+        flat = theta[:n_c]
+        per = int(np.prod(self.shape[1:]))
+        self.c = [flat[k * per:(k + 1) * per] for k in range(self.shape[0])]
+        # numbers: the sums run over the 4 basis functions per axis that are nonzero
+        self._numbers = all(isinstance(v, float) for v in theta)
+        if self._numbers:
+            self._array = np.asarray(flat, float).reshape(self.shape)
+            self._strides = [int(np.prod(self.shape[2 + ax:], dtype=int)) for ax in range(d)]
+
+    def _scalar(self, point: dict):
+        """:meth:`_local` for one point of Python floats, without arrays."""
+        d = len(self.axes)
+        combos = [(0, 1.0, [1.0] * d)]   # (flat offset, prod B, per-axis d/da factors)
+        for ax, (a, ih, oh) in enumerate(zip(self.axes, self.inv_h, self.o_over_h)):
+            s = float(point[a]) * ih - oh
+            first = math.floor(s) - 1
+            K, stride = self.shape[1 + ax], self._strides[ax]
+            terms = []
+            for i in range(max(first, 0), min(first + 4, K)):
+                B, dB = basis(s - i, _MATH)
+                terms.append((i * stride, B, dB * ih))
+            combos = [(off + o, w * B, [g * (dB if k == ax else B) for k, g in
+                                        enumerate(gs)])
+                      for off, w, gs in combos for o, B, dB in terms]
+        values: list[Any] = []
+        grads: list[Any] = []
+        k = 0
+        for given in self.components:
+            if not given:
+                values.append(None)
+                grads.append(None)
+                continue
+            c = self.c[k]
+            k += 1
+            val = 0.0
+            grad = [0.0] * d
+            for off, w, gs in combos:
+                coef = c[off]
+                val += coef * w
+                for ax in range(d):
+                    grad[ax] += coef * gs[ax]
+            values.append(val)
+            grads.append({a: grad[i] for i, a in enumerate(self.axes)})
+        return values, grads
+
+    def _local(self, point: dict, ops):
+        """The same sums over the support alone (B(s - i) = 0 for |s - i| >= 2), for
+        numbers: what the full sums give, with 4^d terms instead of prod(CAPACITY).
+        """
+        d = len(self.axes)
+        idx, w, dw = [], [], []
+        for ax, (a, ih, oh) in enumerate(zip(self.axes, self.inv_h, self.o_over_h)):
+            s = np.asarray(point[a], float) * ih - oh
+            first = np.floor(s).astype(int) - 1
+            K = self.shape[1 + ax]
+            i = first[None] + np.arange(4).reshape((4,) + (1,) * s.ndim)
+            B, dB = basis(s[None] - i, ops if ops.name == "numpy" else _NP)
+            ok = (i >= 0) & (i < K)
+            idx.append(np.clip(i, 0, K - 1))
+            w.append(np.where(ok, B, 0.0))
+            dw.append(np.where(ok, dB * ih, 0.0))
+        scalar = all(np.ndim(point[a]) == 0 for a in self.axes)
+        shape = np.broadcast(*[x[0] for x in w]).shape if d else ()
+        val = np.zeros((self.shape[0],) + shape)
+        grad = np.zeros((d, self.shape[0]) + shape)
+        for combo in np.ndindex(*(4,) * d):
+            c = self._array[(slice(None),) + tuple(idx[ax][m] for ax, m in enumerate(combo))]
+            ws = [w[ax][m] for ax, m in enumerate(combo)]
+            prod = np.prod(ws, axis=0) if d else 1.0
+            val += c * prod
+            for ax in range(d):
+                g = dw[ax][combo[ax]]
+                for other in range(d):
+                    if other != ax:
+                        g = g * ws[other]
+                grad[ax] += c * g
+        if d == 0:
+            val = self._array.reshape(-1).copy()
+        conv = (lambda x: float(x)) if scalar else (lambda x: x)
+        values: list[Any] = []
+        grads: list[Any] = []
+        k = 0
+        for given in self.components:
+            if not given:
+                values.append(None)
+                grads.append(None)
+                continue
+            values.append(conv(val[k]))
+            grads.append({a: conv(grad[i, k]) for i, a in enumerate(self.axes)})
+            k += 1
+        return values, grads
+
+    def __call__(self, point: dict, ops):
+        """(value, gradient) of each component: lists over the field's components
+        (None where not given), the gradient a dict {axis: d value / d axis}.
+
+        Parameters
+        ----------
+        point : dict
+            {axis: coordinate} for every axis of the field (m, or s for t).
+        """
+        if self._numbers and ops.name == "math":
+            return self._scalar(point)
+        if self._numbers and ops.name == "numpy":
+            return self._local(point, ops)
+        bases: list[Any] = []
+        for a, ih, oh in zip(self.axes, self.inv_h, self.o_over_h):
+            s = point[a] * ih - oh
+            K = self.shape[1 + len(bases)]
+            row = [basis(s - i, ops) for i in range(K)]
+            bases.append(([b for b, _ in row], [db * ih for _, db in row]))
+        values: list[Any] = []
+        grads: list[Any] = []
+        k = 0
+        for given in self.components:
+            if not given:
+                values.append(None)
+                grads.append(None)
+                continue
+            parts = _contract(self.c[k], bases, self.shape[1:])
+            k += 1
+            values.append(parts[None])
+            grads.append({a: parts[i] for i, a in enumerate(self.axes)})
+        return values, grads
+
+
+def _contract(c, bases, shape) -> dict:
+    """The spline's value and first partial derivatives from flat coefficients c of
+    ``shape``: {None: sum c B_i B_j ..., axis index a: the same with B' on axis a},
+    contracting the last axis first so that the partial sums are shared.
+    """
+    terms: dict[Any, list] = {None: list(c)}
+    for ax in range(len(shape) - 1, -1, -1):
+        n = shape[ax]
+        B, dB = bases[ax]
+        out: dict[Any, list] = {}
+        for key, arr in terms.items():
+            rows = len(arr) // n
+            out[key] = [_dot(arr[r * n:(r + 1) * n], B) for r in range(rows)]
+            if key is None:
+                out[ax] = [_dot(arr[r * n:(r + 1) * n], dB) for r in range(rows)]
+        terms = out
+    return {key: arr[0] for key, arr in terms.items()}
+
+
+def _dot(a, b):
+    out = 0.0
+    for x, y in zip(a, b):
+        out = out + x * y
+    return out
+
+
+# ------------------------------------------------------------------------ fitting
+#: The window's margin around the mission's points: a fraction of their horizontal
+#: span, at least MARGIN_MIN (m), so that a route may bend around what is in the way.
+MARGIN_FRACTION = 0.5
+MARGIN_MIN = {"x": 10.0, "y": 10.0, "z": 5.0}
+
+
+def mission_box(points, bounds) -> dict:
+    """{axis: (lo, hi)} that a field's window covers for a mission: the bounding box of
+    its boundary states and waypoints, widened by the margin, within its state limits.
+
+    Parameters
+    ----------
+    points : ndarray, shape (K, 3)
+        Positions (NaN: a component a waypoint leaves free).
+    bounds : ndarray, shape (3, 2)
+        The mission's limits on x, y, z.
+    """
+    points = np.asarray(points, float)
+    lo = np.nanmin(points, axis=0)
+    hi = np.nanmax(points, axis=0)
+    span = float(np.max(hi[:2] - lo[:2]))
+    out = {}
+    for i, a in enumerate("xyz"):
+        m = max(MARGIN_FRACTION * (span if i < 2 else hi[2] - lo[2]), MARGIN_MIN[a])
+        out[a] = (max(lo[i] - m, bounds[i][0]), min(hi[i] + m, bounds[i][1]))
+    return out
+
+def prefilter(values: np.ndarray, axis: int) -> np.ndarray:
+    """Interpolating cubic B-spline coefficients along one axis with mirrored ends:
+    c with (c[i-1] + 4 c[i] + c[i+1]) / 6 = f[i], c[-1] = c[1], c[n] = c[n-2].
+    """
+    from scipy.linalg import solve_banded
+
+    v = np.moveaxis(values, axis, 0)
+    n = v.shape[0]
+    ab = np.zeros((3, n))
+    ab[0, 1:] = 1.0 / 6.0
+    ab[1, :] = 4.0 / 6.0
+    ab[2, :-1] = 1.0 / 6.0
+    ab[0, 1] = 2.0 / 6.0        # row 0: 4 c0 + 2 c1 (c[-1] = c[1])
+    ab[2, n - 2] = 2.0 / 6.0    # row n-1: 2 c[n-2] + 4 c[n-1]
+    c = solve_banded((1, 1), ab, v.reshape(n, -1)).reshape(v.shape)
+    return np.moveaxis(c, 0, axis)
+
+
+def _window(c: np.ndarray, lo: float, hi: float) -> tuple:
+    """The window [lo, hi] clipped to the data, and the data nodes that the resampling
+    reads (two beyond each end where the data has them).
+    """
+    lo, hi = max(lo, float(c[0])), min(hi, float(c[-1]))
+    if not lo < hi:
+        lo, hi = float(c[0]), float(c[-1])
+    i0 = max(int(np.searchsorted(c, lo, side="right")) - 3, 0)
+    i1 = min(int(np.searchsorted(c, hi, side="left")) + 3, len(c))
+    return lo, hi, slice(i0, i1)
+
+
+def _resample(c: np.ndarray, values: np.ndarray, nodes: np.ndarray, axis: int):
+    """Values along one axis, from the data's nodes c onto ``nodes``: the not-a-knot
+    cubic interpolant (linear or constant for fewer nodes), exact where they coincide;
+    along every axis in turn it is the tensor-product interpolant.
+    """
+    from scipy.interpolate import make_interp_spline
+
+    if len(c) == len(nodes) and np.allclose(c, nodes, rtol=0, atol=1e-9 * np.ptp(c)):
+        return values
+    k = min(3, len(c) - 1)
+    return make_interp_spline(c, values, k=k, axis=axis)(nodes)
+
+
+def fit(data, box: dict, source: str = "") -> SplineField:
+    """The spline of a :class:`~auvplan.config.fields.GridData` over a window.
+
+    The data inside the window (and two nodes beyond) is interpolated (cubic along
+    axes of four nodes or more, :func:`_resample`) onto the window's CAPACITY - 2 uniform
+    nodes per axis, which the spline interpolates: the data's own values where its grid
+    is that fine or coarser, a resampling where it is finer (recorded in ``notes``).
+
+    Parameters
+    ----------
+    data : GridData
+    box : dict
+        {axis: (lo, hi)} that the window should cover (clipped to the data).
+
+    Raises
+    ------
+    ValueError
+        Missing values (NaN, land) among the nodes the window reads, with the first
+        one's place.
+    """
+    windows, notes = [], []
+    for a, c in zip(data.axes, data.coords):
+        lo, hi, sl = _window(np.asarray(c), *box[a])
+        n = CAPACITY[a] - 2
+        inside = int(np.sum((c >= lo) & (c <= hi)))
+        if inside > n:
+            notes.append(f"{a}: {inside} data nodes resampled onto {n}")
+        windows.append((lo, hi, n, sl))
+    given = np.asarray(data.components)
+    block = data.values[given][(slice(None),) + tuple(w[3] for w in windows)]
+    if not np.all(np.isfinite(block)):
+        at = np.argwhere(~np.isfinite(block))[0][1:]
+        where = ", ".join(f"{a} = {c[w[3]][i]:g}" for a, c, w, i in
+                          zip(data.axes, data.coords, windows, at))
+        raise ValueError(f"missing values (land or NaN) where the mission goes, first "
+                         f"at {where}: cells marked missing are not planned through")
+    nodes = [np.linspace(lo, hi, n) for lo, hi, n, _ in windows]
+    coeff = block
+    for ax, (c, w, nd) in enumerate(zip(data.coords, windows, nodes)):
+        coeff = _resample(np.asarray(c)[w[3]], coeff, nd, ax + 1)
+    for ax in range(1, coeff.ndim):
+        coeff = prefilter(coeff, ax)
+    # one mirrored coefficient beyond each end: c[-1] = c[1], c[n] = c[n-2]
+    coeff = np.pad(coeff, [(0, 0)] + [(1, 1)] * (coeff.ndim - 1), mode="reflect")
+    h = np.array([(nd[-1] - nd[0]) / (len(nd) - 1) for nd in nodes])
+    o = np.array([nd[0] for nd in nodes]) - h
+    return SplineField(tuple(data.axes), coeff, o, h, tuple(bool(g) for g in given),
+                       np.array([nd[0] for nd in nodes]),
+                       np.array([nd[-1] for nd in nodes]), source, tuple(notes))
