@@ -437,7 +437,9 @@ def plot(result, compare, output, pmp):
         plot_pmp(results[0], check(results[0]), out)
     else:
         plot_results(results, out)
-        if results[0].mission is not None and results[0].mission.waypoints:
+        m0 = results[0].mission
+        if m0 is not None and (m0.waypoints or m0.current_field is not None
+                               or m0.seabed is not None or m0.keep_out):
             from auvplan.outputs.plots import plot_route
 
             route = str(Path(out).with_name(f"{Path(out).stem}-route{Path(out).suffix}"))

@@ -68,12 +68,12 @@ def verify(result, problem: Problem | None = None) -> Verification:
     chi0 = state[0] if len(state) and state.shape[1] == len(problem.chi0) else problem.chi0
     segments = result.segments()
     violation, component = 0.0, ""
-    if len(problem.state_limited):
+    if problem.path_limited:
         violation, component, xf = dense_violation(problem, segments, chi0)
         if not np.all(np.isfinite(xf)):
             violation, component = 0.0, ""  # the terminal error reports the failure
     ends = result.segment_leg_ends()
-    if len(problem.state_limited):   # the dense flight gave the final state: the legs'
+    if problem.path_limited:   # the dense flight gave the final state: the legs'
         inner = fly_legs(problem.model, segments, chi0, ends[:-1])   # inner ends only
     else:
         states = fly_legs(problem.model, segments, chi0, ends)

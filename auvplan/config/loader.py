@@ -780,6 +780,13 @@ def _ocean(doc: yamlio.Document, spec: MissionFile, base: Path | None, states) -
         except FieldError as exc:
             raise _error(doc, ("current", "file"), str(exc)) from None
         _inside(doc, ("current", "file"), grid, points)
+        if "t" in grid.axes:
+            k = grid.axes.index("t")
+            raise _error(doc, ("current", "file"),
+                         f"'{grid.file}' varies in time ({len(grid.coords[k])} times): "
+                         "plans through a current that varies in time are not implemented "
+                         "yet; give one time of it (xarray: ds.sel(time=..., "
+                         "method='nearest'))")
         out["current_field"] = grid
     if spec.seabed is not None:
         try:

@@ -31,6 +31,7 @@ coefficients mirrored (zero normal curvature of the coefficient sequence, as Sci
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from types import SimpleNamespace
@@ -374,7 +375,7 @@ def _resample(c: np.ndarray, values: np.ndarray, nodes: np.ndarray, axis: int):
     return make_interp_spline(c, values, k=k, axis=axis)(nodes)
 
 
-def fit(data, box: dict, source: str = "") -> SplineField:
+def fit(data, box: dict, source: str = "", own_grid: bool = False) -> SplineField:
     """The spline of a :class:`~auvplan.config.fields.GridData` over a window.
 
     The data inside the window (and two nodes beyond) is interpolated (cubic along
@@ -387,6 +388,10 @@ def fit(data, box: dict, source: str = "") -> SplineField:
     data : GridData
     box : dict
         {axis: (lo, hi)} that the window should cover (clipped to the data).
+    own_grid : bool
+        Keep the data's own nodes in the window (the seabed: its spline is evaluated
+        outside the compiled code, so its size costs nothing there) instead of
+        CAPACITY - 2 per axis; a non-uniform axis is resampled at its finest spacing.
 
     Raises
     ------
@@ -396,8 +401,17 @@ def fit(data, box: dict, source: str = "") -> SplineField:
     """
     windows, notes = [], []
     for a, c in zip(data.axes, data.coords):
-        lo, hi, sl = _window(np.asarray(c), *box[a])
-        n = CAPACITY[a] - 2
+        c = np.asarray(c, float)
+        lo, hi, sl = _window(c, *box[a])
+        if own_grid:   # the data's nodes that cover [lo, hi]
+            i0 = max(int(np.searchsorted(c, lo, side="right")) - 1, 0)
+            i1 = min(int(np.searchsorted(c, hi, side="left")), len(c) - 1)
+            lo, hi = float(c[i0]), float(c[i1])
+            step = float(np.min(np.diff(c[i0:i1 + 1])))
+            n = int(round((hi - lo) / step)) + 1
+            sl = slice(max(i0 - 2, 0), min(i1 + 3, len(c)))
+        else:
+            n = CAPACITY[a] - 2
         inside = int(np.sum((c >= lo) & (c <= hi)))
         if inside > n:
             notes.append(f"{a}: {inside} data nodes resampled onto {n}")
@@ -420,6 +434,84 @@ def fit(data, box: dict, source: str = "") -> SplineField:
     coeff = np.pad(coeff, [(0, 0)] + [(1, 1)] * (coeff.ndim - 1), mode="reflect")
     h = np.array([(nd[-1] - nd[0]) / (len(nd) - 1) for nd in nodes])
     o = np.array([nd[0] for nd in nodes]) - h
-    return SplineField(tuple(data.axes), coeff, o, h, tuple(bool(g) for g in given),
-                       np.array([nd[0] for nd in nodes]),
-                       np.array([nd[-1] for nd in nodes]), source, tuple(notes))
+    out = SplineField(tuple(data.axes), coeff, o, h, tuple(bool(g) for g in given),
+                      np.array([nd[0] for nd in nodes]),
+                      np.array([nd[-1] for nd in nodes]), source, tuple(notes))
+    if notes:   # how far the resampled spline is from the data at the data's nodes
+        sub = [np.asarray(c)[(np.asarray(c) >= w[0]) & (np.asarray(c) <= w[1])]
+               for c, w in zip(data.coords, windows)]
+        mesh = np.meshgrid(*sub, indexing="ij")
+        pts = {a: m.ravel() for a, m in zip(data.axes, mesh)}
+        values, _ = Evaluator(out.structure, out.parameters.tolist())(pts, _NP)
+        masks = tuple((np.asarray(c) >= w[0]) & (np.asarray(c) <= w[1])
+                      for c, w in zip(data.coords, windows))
+        ref = data.values[given][(slice(None),) + np.ix_(*masks)]
+        err = max(float(np.max(np.abs(np.asarray(v) - r.ravel())))
+                  for v, r in zip([v for v in values if v is not None], ref))
+        scale = float(np.max(np.abs(ref))) or 1.0
+        out = dataclasses.replace(out, notes=out.notes + (
+            f"the resampled spline is within {err:.2g} of the data at its nodes in the "
+            f"window ({100 * err / scale:.0f} % of the largest value)",))
+    return out
+
+
+def basis_second(s):
+    """B''(s) of the cardinal cubic B-spline, numbers or arrays (as :func:`basis`)."""
+    s = np.asarray(s, float)
+    c = np.clip(s, -2.0, 2.0)
+    t1, t0, tm = (np.maximum(c + 1.0, 0.0), np.maximum(c, 0.0), np.maximum(c - 1.0, 0.0))
+    return (c + 2.0) - 4.0 * t1 + 6.0 * t0 - 4.0 * tm
+
+
+def second_order(field: SplineField, points: np.ndarray) -> tuple:
+    """Value, gradient and Hessian of each component at points, numbers only (the
+    seabed's constraint rows of the NLP; the same spline as :class:`Evaluator`).
+
+    Parameters
+    ----------
+    points : ndarray, shape (K, n_axes)
+        Coordinates in the order of ``field.axes``.
+
+    Returns
+    -------
+    tuple of ndarray
+        (K, n_c), (K, n_c, d), (K, n_c, d, d).
+    """
+    P = np.atleast_2d(np.asarray(points, float))
+    K, d = P.shape[0], len(field.axes)
+    C = field.coefficients
+    idx, w = [], []
+    for ax in range(d):
+        ih = 1.0 / field.spacing[ax]
+        s = (P[:, ax] - field.origin[ax]) * ih
+        i = np.floor(s).astype(int)[:, None] - 1 + np.arange(4)[None, :]   # (K, 4)
+        ok = (i >= 0) & (i < C.shape[1 + ax])
+        B, dB = basis(s[:, None] - i, _NP)
+        ddB = basis_second(s[:, None] - i)
+        idx.append(np.clip(i, 0, C.shape[1 + ax] - 1))
+        w.append([np.where(ok, B, 0.0), np.where(ok, dB * ih, 0.0),
+                  np.where(ok, ddB * ih * ih, 0.0)])
+    val = np.zeros((K, C.shape[0]))
+    grad = np.zeros((K, C.shape[0], d))
+    hess = np.zeros((K, C.shape[0], d, d))
+    for combo in np.ndindex(*(4,) * d):
+        c = C[(slice(None),) + tuple(idx[ax][:, m] for ax, m in enumerate(combo))].T
+        def weight(orders):
+            out = np.ones(K)
+            for ax, m in enumerate(combo):
+                out = out * w[ax][orders[ax]][:, m]
+            return out[:, None]
+        val += c * weight([0] * d)
+        for a in range(d):
+            o = [0] * d
+            o[a] = 1
+            grad[:, :, a] += c * weight(o)
+            for b in range(a, d):
+                o2 = [0] * d
+                o2[a] += 1
+                o2[b] += 1
+                hab = c * weight(o2)
+                hess[:, :, a, b] += hab
+                if b != a:
+                    hess[:, :, b, a] += hab
+    return val, grad, hess

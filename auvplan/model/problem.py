@@ -161,6 +161,11 @@ class Problem:
         return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
 
     @property
+    def path_limited(self) -> bool:
+        """Limits hold along the path: state limits, a seabed or keep-out zones."""
+        return bool(len(self.state_limited)) or self.seabed is not None or bool(self.keep_out)
+
+    @property
     def state_limited(self) -> np.ndarray:
         """Indices of the state components with a finite limit."""
         return np.flatnonzero(np.isfinite(self.chi_min) | np.isfinite(self.chi_max))
@@ -221,7 +226,8 @@ def _window(grid, mission: Mission, bounds: np.ndarray) -> SplineField | None:
     points = [mission.initial_state[:3], mission.final_state[:3]] + [
         w.state[:3] for w in mission.waypoints]
     try:
-        spline = fit(grid, mission_box(points, bounds[:3]), grid.describe())
+        spline = fit(grid, mission_box(points, bounds[:3]), grid.describe(),
+                     own_grid=grid is not mission.current_field)
     except ValueError as exc:
         key = "current.file" if grid is mission.current_field else "seabed.file"
         raise ConfigError(f"{grid.file}: {exc}", file=mission.source or None,

@@ -274,6 +274,20 @@ def dense_violation(problem, segments, chi0, points: int = CHECK_POINTS,
                           integrate=compiled_flight(problem.model) if compiled else None)
     if flight is None:
         return float("inf"), "?", np.full(len(chi0), np.nan)
-    return (*state_violation(problem, flight.state), flight.state[-1])
+    broken, name = state_violation(problem, flight.state)
+    if problem.seabed is not None or problem.keep_out:
+        from auvplan.model.obstacles import clearance
+
+        into, what = clearance(problem, flight.state[:, :3])
+        if into > broken:
+            broken, name = into, what
+    return broken, name, flight.state[-1]
+
+
+def limit_phrase(name: str) -> str:
+    """What a :func:`dense_violation` broke, for messages: ``the state limit on x`` or
+    the seabed's altitude or a keep-out zone.
+    """
+    return f"the state limit on {name}" if name in STATE_NAMES else name
 
 

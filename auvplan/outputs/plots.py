@@ -168,6 +168,7 @@ def plot_route(results, path, title=None):
     for limit in mission.state_bounds[2]:
         if np.isfinite(limit):
             depth.axhline(limit, color="k", ls="--", lw=0.8)
+    _draw_ocean(plan, depth, results[0])
     if len(legs) > 1:
         plan.set_title("legs: " + ", ".join(f"{leg.duration:.1f}" for leg in legs) + " s",
                        fontsize=9)
@@ -185,6 +186,62 @@ def plot_route(results, path, title=None):
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
+
+
+def _draw_ocean(plan, depth, result) -> None:
+    """The water the route goes through, under it: the current's arrows (at the route's
+    mean depth), the seabed's depth contours and, on the depth profile, the seabed less
+    the altitude under the route; the keep-out zones as circles (their depth ranges on
+    the profile).
+    """
+    from matplotlib.patches import Circle
+
+    from auvplan.model.field import Evaluator, second_order
+    from auvplan.model.problem import Problem
+
+    mission = result.mission
+    if mission.current_field is None and mission.seabed is None and not mission.keep_out:
+        return
+    problem = Problem.from_mission(mission)
+    xs, ys = result.state[:, 0], result.state[:, 1]
+    pad = 0.25 * max(np.ptp(xs), np.ptp(ys), 1.0)
+    gx = np.linspace(xs.min() - pad, xs.max() + pad, 60)
+    gy = np.linspace(ys.min() - pad, ys.max() + pad, 60)
+    X, Y = np.meshgrid(gx, gy, indexing="ij")
+    point = {"x": X.ravel(), "y": Y.ravel(),
+             "z": np.full(X.size, float(np.mean(result.state[:, 2])))}
+    if problem.seabed is not None:
+        sb = problem.seabed
+        d = second_order(sb, np.column_stack([point[a] for a in sb.axes]))[0][:, 0]
+        cs = plan.contour(Y, X, d.reshape(X.shape), levels=10, cmap="Blues", linewidths=0.8)
+        plan.clabel(cs, fontsize=7, fmt="%g m")
+        under = second_order(sb, np.column_stack([result.state[:, "xyz".index(a)]
+                                                  for a in sb.axes]))[0][:, 0]
+        depth.fill_between(result.time, under, under.max() + 1.0, color="0.8",
+                           label="seabed")
+        depth.plot(result.time, under - problem.altitude, "k--", lw=0.8,
+                   label=f"seabed less {problem.altitude:g} m")
+        depth.legend(fontsize=8, loc="best")
+    field = problem.model.field
+    if field is not None:
+        sub = (slice(None, None, 5), slice(None, None, 5))
+        pts = {a: v.reshape(X.shape)[sub].ravel() for a, v in point.items()}
+        values, _ = Evaluator(field.structure, field.parameters.tolist())(
+            {a: pts[a] for a in field.axes}, _NUMPY)
+        vn = (values[0] if values[0] is not None else 0.0) + problem.model.current[0]
+        ve = (values[1] if values[1] is not None else 0.0) + problem.model.current[1]
+        plan.quiver(pts["y"], pts["x"], ve, vn, color="tab:cyan", alpha=0.8,
+                    angles="xy", width=0.003, label="current")
+    for z in problem.keep_out:
+        plan.add_patch(Circle((z.y, z.x), z.radius, color="tab:red", alpha=0.35))
+        if np.isfinite(z.top) or np.isfinite(z.bottom):
+            near = np.hypot(xs - z.x, ys - z.y) < z.radius
+            if near.any():
+                depth.fill_between(result.time, max(z.top, -1.0), z.bottom, where=near,
+                                   color="tab:red", alpha=0.3)
+
+
+_NUMPY = __import__("types").SimpleNamespace(abs=np.abs, name="numpy")
 
 
 def plot_pmp(result, report, path):

@@ -375,6 +375,7 @@ class _MapCompiled(Compiled):
         self._xbuf[n:] = self._inv_N
         self._rate_rows(problem, n_chi)
         self._near_rows(step.near)
+        self._clear_rows(problem)
         self.g_grid, self.jac_grid, self.hess_grid = (step.grids[name] for name in
                                                       ("g", "jac", "hess"))
         Jr, Jc = kernels["jac_pattern"]
@@ -434,6 +435,9 @@ class _MapCompiled(Compiled):
         if len(self._near_hess):  # d2/dchi_i2 of sum (chi_i - w_i)^2: 2 on the diagonal
             self.hess_rows = np.concatenate([self.hess_rows, self._near_hess])
             self.hess_cols = np.concatenate([self.hess_cols, self._near_hess])
+        if self._clear is not None:   # the lower triangle of d2g/dp2 at each node
+            self.hess_rows = np.concatenate([self.hess_rows, self._clear_hess[0]])
+            self.hess_cols = np.concatenate([self.hess_cols, self._clear_hess[1]])
 
     def _variable_bounds(self, step: _Step) -> tuple[np.ndarray, np.ndarray]:
         """lb, ub of x = (T, chi, tau): the step's, with the boundary states and the
@@ -503,14 +507,48 @@ class _MapCompiled(Compiled):
         self._near_rows_idx = (np.concatenate([np.full(len(c), r) for r, c, _ in self._near])
                                if self._near else np.zeros(0, dtype=int))
 
+    #: The lower triangle of a 3 x 3 block, (row, column) pairs.
+    _TRIL = np.array([(a, b) for a in range(3) for b in range(a + 1)])
+
+    def _clear_rows(self, problem):
+        """The seabed's and the keep-out zones' rows g(p_k) <= 0 at every interior node
+        after the within rows (:class:`auvplan.model.obstacles.PathConstraints`; the end
+        nodes are the boundary states, checked when the mission is read).
+        """
+        from auvplan.model.obstacles import PathConstraints
+
+        self._clear = PathConstraints.of(problem)
+        if self._clear is None:
+            return
+        nodes = np.arange(1, self.N)
+        self._clear_cols = self.L + self.nx * nodes[:, None] + np.arange(3)[None, :]  # (K, 3)
+        c = self._clear.count
+        self._clear_first = self.m
+        self.m += c * len(nodes)
+        self.cl = np.append(self.cl, np.full(c * len(nodes), -np.inf))
+        self.cu = np.append(self.cu, np.zeros(c * len(nodes)))
+        rows = self._clear_first + np.arange(c * len(nodes)).reshape(len(nodes), c)
+        self._clear_jac = (np.repeat(rows[:, :, None], 3, axis=2).ravel(),
+                           np.repeat(self._clear_cols[:, None, :], c, axis=1).ravel())
+        tril = self._TRIL
+        self._clear_hess = (self._clear_cols[:, tril[:, 0]].ravel(),
+                            self._clear_cols[:, tril[:, 1]].ravel())
+
+    def _clear_eval(self, x):
+        P = x[self._clear_cols]
+        return self._clear.evaluate(P)
+
     def _extra(self, x):
-        """The rows after the defects at x: rate rows, then within rows."""
+        """The rows after the defects at x: rate rows, within rows, clearance rows."""
         rows, cols, vals = self._rate_jac
         out = np.zeros(self.m - self.n_defects)
         np.add.at(out, rows - self.n_defects, vals * x[cols])
         for r, cols, centre in self._near:
             d = x[cols] - centre
             out[r - self.n_defects] = float(d @ d)
+        if self._clear is not None:
+            g, _, _ = self._clear_eval(x)
+            out[self._clear_first - self.n_defects:] = g.ravel()
         return out
 
     # -- the point and the multipliers ----------------------------------------------------
@@ -555,7 +593,8 @@ class _MapCompiled(Compiled):
         if self.m == self.n_defects:
             return values
         near = [2.0 * (x[cols] - centre) for _, cols, centre in self._near]
-        return np.concatenate([values, self._rate_jac[2], *near])
+        clear = [] if self._clear is None else [self._clear_eval(x)[1].ravel()]
+        return np.concatenate([values, self._rate_jac[2], *near, *clear])
 
     def hessian_values(self, x, lam, obj_factor=1.0):
         Lam = np.ascontiguousarray(lam[:self.n_defects], float).reshape(self.N, self.nx)
@@ -570,6 +609,12 @@ class _MapCompiled(Compiled):
             parts += [(w * x[self._leg][:, None] * d2).ravel(), (w * d1).ravel()]
         if self._near:
             parts.append(2.0 * np.asarray(lam, float)[self._near_rows_idx])
+        if self._clear is not None:
+            _, _, H = self._clear_eval(x)                         # (K, c, 3, 3)
+            mu = np.asarray(lam, float)[self._clear_first:self._clear_first + H.shape[0]
+                                        * H.shape[1]].reshape(H.shape[:2])
+            W = np.einsum("kc,kcab->kab", mu, H)
+            parts.append(W[:, self._TRIL[:, 0], self._TRIL[:, 1]].ravel())
         return np.concatenate(parts) if len(parts) > 1 else values.copy()
 
     def _energy_terms(self, x):
@@ -627,8 +672,10 @@ class _MapCompiled(Compiled):
             return self.jac_rows, self.jac_cols
         near_rows = [np.full(len(cols), r) for r, cols, _ in self._near]
         near_cols = [cols for _, cols, _ in self._near]
-        return (np.concatenate([self.jac_rows, self._rate_jac[0], *near_rows]),
-                np.concatenate([self.jac_cols, self._rate_jac[1], *near_cols]))
+        clear = ([], []) if self._clear is None else ([self._clear_jac[0]],
+                                                       [self._clear_jac[1]])
+        return (np.concatenate([self.jac_rows, self._rate_jac[0], *near_rows, *clear[0]]),
+                np.concatenate([self.jac_cols, self._rate_jac[1], *near_cols, *clear[1]]))
 
     def hessian(self, x, lam, obj_factor):
         return self.hessian_values(x, lam, obj_factor)

@@ -64,7 +64,7 @@ from auvplan.model.reach import unreachable
 from auvplan.model.stability import Stiffness, stiffness
 from auvplan.model.structure import switching_structure
 from auvplan.model.vehicle import VehicleModel
-from auvplan.numerics.flight import STATE_TOLERANCE, dense_violation, fly_legs
+from auvplan.numerics.flight import STATE_TOLERANCE, dense_violation, fly_legs, limit_phrase
 
 __all__ = ["NlpMethod", "solve_nlp", "ipopt_options", "time_scale", "straight_line",
            "flight_error", "time_slack"]
@@ -320,7 +320,7 @@ class _Chain:
         result.structure = switching_structure(result.time, final.control, problem.tau_min,
                                                problem.tau_max,
                                                control_names=problem.control_names)
-        if result.converged and len(problem.state_limited):
+        if result.converged and problem.path_limited:
             _check_limits(problem, result, self.warn)
         if not result.converged:
             result.diagnosis = diagnose(problem, result)
@@ -435,7 +435,7 @@ def _check_limits(problem, result, warn):
                                       compiled=True)
     result.state_violation = broken
     if broken > STATE_TOLERANCE["nlp"]:
-        warn(f"the flown control breaks the state limit on {name} by {broken:.2g} "
+        warn(f"the flown control breaks {limit_phrase(name)} by {broken:.2g} "
              f"(tolerance {STATE_TOLERANCE['nlp']:g}): not converged")
         result.status = "not_converged"
 

@@ -24,8 +24,14 @@ compiled model, and the converged one with the smallest T wins:
 ``tilt+++``, ``tilt+-+``, ``tilt++0``
     the line with a half-sine bump of :data:`TILT` rad added to (phi, theta, psi)
     with those signs: the bump is zero at both ends, so the boundary states hold;
+``round-<k><side>``
+    with keep-out zones on the straight line: the line bent in the horizontal plane
+    round each such zone, every zone on the same side (``L`` left, ``R`` right) and,
+    for two or three zones, each zone on its own side (:func:`obstacle_starts`);
 ``plan``
     a given plan (an STPP or NLP result) sampled onto the grid, when one is given.
+
+Over a seabed every start's depth is kept above the altitude (:func:`over_seabed`).
 
 Nothing in them depends on the mission beyond its boundary states and the time
 estimate.
@@ -264,7 +270,7 @@ def default_starts(problem, N, T0) -> list:
     line = straight_line(problem, nodes)
     tau = np.zeros((sum(nodes), len(problem.tau_min)))
     if len(problem.chiT) != 12:
-        return [Start("line", T0, line, tau, durations)]
+        return [over_seabed(problem, Start("line", T0, line, tau, durations))]
     state, control = flown_line(problem, nodes, durations)
     out = [Start("line", T0, state, control, durations)]
     bump = np.concatenate([[0.0]] + [np.sin(np.pi * np.linspace(0.0, 1.0, n + 1))[1:]
@@ -273,7 +279,86 @@ def default_starts(problem, N, T0) -> list:
         chi = line.copy()
         chi[:, 3:6] += TILT * bump * np.asarray(signs, float)
         out.append(Start(name, T0, chi, tau, durations))
+    out += obstacle_starts(problem, nodes, out)
+    return [over_seabed(problem, s) for s in out]
+
+
+#: How far a detour passes from a zone's axis, in radii.
+DETOUR = 1.6
+
+
+def obstacle_starts(problem, nodes, base: list) -> list:
+    """The ``round-*`` starts of the module docstring: ``base``'s first start (the
+    flown line) with the position bent round the keep-out zones that the straight
+    line of its leg crosses, at :data:`DETOUR` radii from their axes; velocities and
+    thrust as the line's.
+    """
+    if not problem.keep_out or not base:
+        return []
+    line = base[0]
+    chi = line.state
+    ends = tr.junction_nodes(nodes)
+    hits = []        # (zone index, leg, fraction along the leg, unit normal, offset)
+    for l, (a, b) in enumerate(zip(ends[:-1], ends[1:])):
+        p0, p1 = chi[a, :2], chi[b, :2]
+        d = p1 - p0
+        length = float(np.hypot(*d))
+        if length <= 0:
+            continue
+        u = d / length
+        n = np.array([-u[1], u[0]])          # to the left of the way, seen from above
+        for k, z in enumerate(problem.keep_out):
+            c = np.array([z.x, z.y]) - p0
+            s = float(np.clip(c @ u / length, 0.0, 1.0))
+            miss = float(c @ n)
+            z_mid = 0.5 * (chi[a, 2] + chi[b, 2])
+            if abs(miss) < z.radius * DETOUR and z.top <= z_mid <= z.bottom and 0 < s < 1:
+                hits.append((k, l, s, n, miss))
+    if not hits:
+        return []
+    patterns = {"L": [1.0] * len(hits), "R": [-1.0] * len(hits)}
+    if 2 <= len(hits) <= 3:
+        for bits in range(1, 2 ** len(hits) - 1):
+            sides = [1.0 if bits >> i & 1 else -1.0 for i in range(len(hits))]
+            patterns["".join("L" if x > 0 else "R" for x in sides)] = sides
+    out = []
+    for name, sides in patterns.items():
+        state = chi.copy()
+        for (k, l, s, n, miss), side in zip(hits, sides):
+            a, b = ends[l], ends[l + 1]
+            sigma = np.linspace(0.0, 1.0, b - a + 1)
+            z = problem.keep_out[k]
+            width = max(0.15, 2.5 * z.radius / max(np.hypot(*(chi[b, :2] - chi[a, :2])),
+                                                   1e-9))
+            bump = np.exp(-0.5 * ((sigma - s) / width) ** 2) * np.sin(np.pi * sigma)
+            bump /= max(bump.max(), 1e-12)
+            offset = side * DETOUR * z.radius - miss   # from the line to the detour
+            state[a:b + 1, :2] += bump[:, None] * offset * n[None, :]
+        out.append(Start(f"round-{name}", line.final_time, state, line.control.copy(),
+                         line.durations))
     return out
+
+
+#: How far over the seabed's altitude a start is lifted, m.
+SEABED_MARGIN = 0.5
+
+
+def over_seabed(problem, start: Start) -> Start:
+    """The start with its depth kept :data:`SEABED_MARGIN` above the altitude over the
+    seabed, z_k <= d(x_k, y_k) - A - margin (the boundary states as they are).
+    """
+    if problem.seabed is None:
+        return start
+    from auvplan.model.field import second_order
+
+    chi = start.state.copy()
+    axes = problem.seabed.axes
+    depth = second_order(problem.seabed, chi[:, ["xyz".index(a) for a in axes]])[0][:, 0]
+    ceiling = depth - problem.altitude - SEABED_MARGIN
+    inner = slice(1, len(chi) - 1)
+    chi[inner, 2] = np.minimum(chi[inner, 2], ceiling[inner])
+    return Start(start.name, start.final_time, chi, start.control, start.durations,
+                 start.feasible)
 
 
 def plan_start(problem, plan, N) -> Start:

@@ -128,6 +128,7 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     m.smoothing = float(smoothing)
     objective = _objective(m, problem, h, smoothing)
     _rate_limits(m, problem, h)
+    _clearance(m, problem)
     m.final_time = pe.Objective(expr=objective, sense=pe.minimize)
     m.dual = pe.Suffix(direction=pe.Suffix.IMPORT_EXPORT)
     m.bound_dual = pe.Suffix(direction=pe.Suffix.LOCAL)  # ipopt z_U - z_L per variable
@@ -274,6 +275,26 @@ def _rate_limits(m: pe.ConcreteModel, problem: Problem, h: list) -> None:
                 step = m.tau[k, j] - (m.tau[k - 1, j] if k > 0 else float(u0[j]))
                 m.rate_up[k, j] = step - float(rate[j]) * h[k] <= 0
                 m.rate_down[k, j] = -step - float(rate[j]) * h[k] <= 0
+
+
+def _clearance(m: pe.ConcreteModel, problem: Problem) -> None:
+    """The seabed's and the keep-out zones' rows ``clearance[k, c]``, g(p_k) <= 0 at every
+    interior node (docs/model.md section 2e; :mod:`auvplan.model.obstacles`).
+    """
+    from types import SimpleNamespace
+
+    from auvplan.model.obstacles import PathConstraints
+
+    rows = PathConstraints.of(problem)
+    if rows is None:
+        return
+    ops = SimpleNamespace(sin=pe.sin, cos=pe.cos, tan=pe.tan, abs=abs, name="pyomo")
+    m.ClearRows = pe.RangeSet(0, rows.count - 1)
+    m.clearance = pe.Constraint(pe.RangeSet(1, m.N - 1), m.ClearRows)
+    for k in range(1, m.N):
+        g = rows.expressions([m.chi[k, 0], m.chi[k, 1], m.chi[k, 2]], ops)
+        for c, expr in enumerate(g):
+            m.clearance[k, c] = expr <= 0
 
 
 def initialise(m: pe.ConcreteModel, T: float, chi: np.ndarray, tau: np.ndarray,

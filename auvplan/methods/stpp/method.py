@@ -449,7 +449,7 @@ class _Finish:
         :data:`CHECK_POINTS_PER_ARC` per segment; 0 without limits, inf if the
         re-flight fails).
         """
-        if not len(self.problem.state_limited):
+        if not self.problem.path_limited:
             return 0.0
         sh = self.sh
         segments = [(d, ua, ub) for _, d, ua, ub in
