@@ -496,7 +496,8 @@ def second_order(field: SplineField, points: np.ndarray) -> tuple:
     hess = np.zeros((K, C.shape[0], d, d))
     for combo in np.ndindex(*(4,) * d):
         c = C[(slice(None),) + tuple(idx[ax][:, m] for ax, m in enumerate(combo))].T
-        def weight(orders):
+
+        def weight(orders, combo=combo):
             out = np.ones(K)
             for ax, m in enumerate(combo):
                 out = out * w[ax][orders[ax]][:, m]

@@ -535,8 +535,8 @@ class _MapCompiled(Compiled):
                             self._clear_cols[:, tril[:, 1]].ravel())
 
     def _clear_eval(self, x):
-        P = x[self._clear_cols]
-        return self._clear.evaluate(P)
+        assert self._clear is not None
+        return self._clear.evaluate(x[self._clear_cols])
 
     def _extra(self, x):
         """The rows after the defects at x: rate rows, within rows, clearance rows."""
