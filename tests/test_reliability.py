@@ -16,6 +16,7 @@ import pytest
 import yaml
 from click.testing import CliRunner
 from conftest import CONFIGS
+from fields_data import bad_fields
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -55,6 +56,7 @@ def no_solve(monkeypatch):
 def corpus(tmp_path, monkeypatch, no_solve):
     work = tmp_path / "bad"
     shutil.copytree(BAD, work)
+    bad_fields(work)   # the data sets the field cases read (tests/fields_data.py)
     monkeypatch.chdir(work)
     return work
 

@@ -173,7 +173,7 @@ def fly_batch(result, samples: Samples, tracker=None) -> dict:
         waypoints) and ``paths`` ((SAMPLES, 3, K) positions over time).
     """
     problem = Problem.from_mission(result.mission)
-    K, nx = len(samples.vehicles), len(problem.chi0)
+    K = len(samples.vehicles)
     model = VehicleModel.batch(samples.vehicles, samples.currents, problem.model.field,
                                samples.scales)
     flown = _fly_segments(result, problem, model, K, tracker)
@@ -192,7 +192,8 @@ def fly_batch(result, samples: Samples, tracker=None) -> dict:
                     for k, t in enumerate(tt)]) if tt.size else np.zeros((0, len(lo), K))
     u = np.clip(raw, lo[None], hi[None])
     # with a thruster lag the thrust given is the state, the command is u
-    thrust = states[12:].transpose(2, 0, 1) if nx > 12 else u
+    n_lag = problem.model.n_lag
+    thrust = states[12:12 + n_lag].transpose(2, 0, 1) if n_lag else u
     # a thruster saturates where the feedback asks it for more than it has: beyond a
     # bound by more than SATURATION of its range (a plan that rides a bound is at it
     # by design, and the slightest correction would count otherwise)

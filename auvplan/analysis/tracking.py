@@ -107,7 +107,9 @@ def weights(problem: Problem, settings) -> tuple:
                   - np.asarray(problem.model.vehicle.thrust_min, float))
     delta = np.concatenate([np.full(3, settings.position), np.full(3, settings.attitude),
                             np.full(3, settings.velocity), np.full(3, settings.rate),
-                            half[: nx - 12]])
+                            half[:problem.model.n_lag],
+                            # the clock cannot stray: any weight; 1 s
+                            np.ones(nx - 12 - problem.model.n_lag)])
     Q = np.diag(1.0 / delta ** 2)
     R = np.diag(1.0 / (settings.thrust * 2.0 * half[:nu]) ** 2)
     return Q, R, settings.terminal * Q

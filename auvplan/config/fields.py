@@ -270,10 +270,11 @@ def _seconds(values, var, path: Path, frame: _Frame) -> np.ndarray:
         raise FieldError(f"'{path}' has a time axis: give the mission key start_time "
                          "(ISO 8601) that places t = 0 of the plan in it")
     t = (values - frame.start_time) / np.timedelta64(1, "ns") * 1e-9
-    lo, hi = values.min(), values.max()
     if not t.min() <= 0.0 <= t.max():
-        raise FieldError(f"start_time {frame.start_time} is outside the time axis of "
-                         f"'{path}' [{lo}, {hi}]")
+        lo, hi, at = (str(np.datetime64(v, "s")) for v in
+                      (values.min(), values.max(), frame.start_time))
+        raise FieldError(f"start_time {at} is outside the time axis of '{path}' "
+                         f"[{lo}, {hi}]")
     return t.astype(float)
 
 
@@ -375,3 +376,69 @@ def read_seabed(path, variable: str | None = None,
     up = (positive == "up" or (positive != "down" and name.lower() in ELEVATION_NAMES))
     depth = -data if up else data
     return GridData(axes, cs, depth[None], (True,), str(path), checksum(path), (name,))
+
+
+# ----------------------------------------------------------------- the mission's window
+#: The window's margin around the mission's points: a fraction of their horizontal
+#: span, at least MARGIN_MIN (m), so that a route may bend around what is in the way.
+MARGIN_FRACTION = 0.5
+MARGIN_MIN = {"x": 10.0, "y": 10.0, "z": 5.0}
+
+
+#: The time window of a current that varies in time, s after the start: the plan is
+#: kept within it (the clock's limit).
+TIME_WINDOW = 3600.0
+
+
+def mission_box(points, bounds) -> dict:
+    """{axis: (lo, hi)} that a field's window covers for a mission: the bounding box of
+    its boundary states and waypoints, widened by the margin, within its state limits;
+    in time [0, TIME_WINDOW].
+
+    Parameters
+    ----------
+    points : ndarray, shape (K, 3)
+        Positions (NaN: a component a waypoint leaves free).
+    bounds : ndarray, shape (3, 2)
+        The mission's limits on x, y, z.
+    """
+    points = np.asarray(points, float)
+    lo = np.nanmin(points, axis=0)
+    hi = np.nanmax(points, axis=0)
+    span = float(np.max(hi[:2] - lo[:2]))
+    out = {"t": (0.0, TIME_WINDOW)}
+    for i, a in enumerate("xyz"):
+        m = max(MARGIN_FRACTION * (span if i < 2 else hi[2] - lo[2]), MARGIN_MIN[a])
+        out[a] = (max(lo[i] - m, bounds[i][0]), min(hi[i] + m, bounds[i][1]))
+    return out
+
+
+def window_nodes(c: np.ndarray, lo: float, hi: float) -> tuple:
+    """The window [lo, hi] clipped to the data, and the data nodes that the resampling
+    reads (two beyond each end where the data has them).
+    """
+    lo, hi = max(lo, float(c[0])), min(hi, float(c[-1]))
+    if not lo < hi:
+        lo, hi = float(c[0]), float(c[-1])
+    i0 = max(int(np.searchsorted(c, lo, side="right")) - 3, 0)
+    i1 = min(int(np.searchsorted(c, hi, side="left")) + 3, len(c))
+    return lo, hi, slice(i0, i1)
+
+
+def missing_in_window(data: GridData, box: dict) -> str:
+    """The first missing value (NaN: land) among the nodes a mission's window reads
+    (:func:`window_nodes`), as a problem; "" where there is none. Cells marked missing
+    are an error with their place, not a keep-out zone: a forecast's land mask is
+    coarser than the coast a vehicle must keep off, which keep_out and seabed give.
+    """
+    given = np.asarray(data.components)
+    sl = tuple(window_nodes(np.asarray(c, float), *box[a])[2]
+               for a, c in zip(data.axes, data.coords))
+    block = data.values[given][(slice(None),) + sl]
+    if np.all(np.isfinite(block)):
+        return ""
+    at = np.argwhere(~np.isfinite(block))[0][1:]
+    where = ", ".join(f"{a} = {np.asarray(c)[s][i]:g}" for a, c, s, i in
+                      zip(data.axes, data.coords, sl, at))
+    return (f"missing values (land or NaN) where the mission goes, first at {where}: "
+            "cells marked missing are not planned through")

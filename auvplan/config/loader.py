@@ -23,7 +23,15 @@ from pydantic import ValidationError
 
 from auvplan.config import yamlio
 from auvplan.config.errors import ConfigError
-from auvplan.config.fields import FieldError, GridData, Origin, read_current, read_seabed
+from auvplan.config.fields import (
+    FieldError,
+    GridData,
+    Origin,
+    missing_in_window,
+    mission_box,
+    read_current,
+    read_seabed,
+)
 from auvplan.config.settings import (
     CONTROL_NAMES,
     CONTROL_UNITS,
@@ -741,7 +749,7 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
     bounds = _state_bounds(doc, spec, chi0, chiT)
     waypoints = _waypoints(doc, spec, bounds)
     _check_legs(doc, spec, len(waypoints) + 1)
-    ocean = _ocean(doc, spec, base, [chi0, chiT] + [w.state for w in waypoints])
+    ocean = _ocean(doc, spec, base, [chi0, chiT] + [w.state for w in waypoints], bounds)
     return Mission(
         name=spec.name or default_name, vehicle=vehicle, initial_state=chi0,
         final_state=chiT, state_bounds=bounds, waypoints=waypoints,
@@ -756,7 +764,8 @@ def _data_path(value: str, base: Path | None) -> Path:
     return path if path.is_absolute() or base is None else base / path
 
 
-def _ocean(doc: yamlio.Document, spec: MissionFile, base: Path | None, states) -> dict:
+def _ocean(doc: yamlio.Document, spec: MissionFile, base: Path | None, states,
+           bounds) -> dict:
     """The mission keys of the ocean: a gridded current, the seabed, keep-out zones,
     and the origin and start time that place the data sets (docs/missions.md, "The
     ocean"). Each data set is read here; a problem with it is one line on its key.
@@ -770,6 +779,7 @@ def _ocean(doc: yamlio.Document, spec: MissionFile, base: Path | None, states) -
             raise _error(doc, ("start_time",), f"'{spec.start_time}' is not an ISO 8601 "
                                                "time (e.g. 2026-03-01T06:00:00)") from None
     points = np.array([s[:3] for s in states], float)
+    box = mission_box(points, np.asarray(bounds, float)[:3])
     out: dict = {"origin": origin, "start_time": spec.start_time}
     if spec.current.file is not None:
         v = spec.current.variables
@@ -780,13 +790,8 @@ def _ocean(doc: yamlio.Document, spec: MissionFile, base: Path | None, states) -
         except FieldError as exc:
             raise _error(doc, ("current", "file"), str(exc)) from None
         _inside(doc, ("current", "file"), grid, points)
-        if "t" in grid.axes:
-            k = grid.axes.index("t")
-            raise _error(doc, ("current", "file"),
-                         f"'{grid.file}' varies in time ({len(grid.coords[k])} times): "
-                         "plans through a current that varies in time are not implemented "
-                         "yet; give one time of it (xarray: ds.sel(time=..., "
-                         "method='nearest'))")
+        if problem := missing_in_window(grid, box):
+            raise _error(doc, ("current", "file"), f"'{grid.file}': {problem}")
         out["current_field"] = grid
     if spec.seabed is not None:
         try:
@@ -795,6 +800,8 @@ def _ocean(doc: yamlio.Document, spec: MissionFile, base: Path | None, states) -
         except FieldError as exc:
             raise _error(doc, ("seabed", "file"), str(exc)) from None
         _inside(doc, ("seabed", "file"), grid, points)
+        if problem := missing_in_window(grid, box):
+            raise _error(doc, ("seabed", "file"), f"'{grid.file}': {problem}")
         _above_seabed(doc, grid, float(spec.seabed.altitude), points)
         out["seabed"] = SeabedGrid(grid, float(spec.seabed.altitude))
     zones = []

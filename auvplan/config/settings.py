@@ -706,7 +706,7 @@ def problem_of(model, error: dict) -> tuple:
             head = str(loc[-1]).split("_")[0] + "_"
             close = difflib.get_close_matches(
                 str(loc[-1]), [a for a in allowed if a.startswith(head)], n=1, cutoff=0.0)
-        close = close or difflib.get_close_matches(str(loc[-1]), allowed, n=1, cutoff=0.6)
+        close = close or difflib.get_close_matches(str(loc[-1]), allowed, n=1, cutoff=0.75)
         return loc, "unknown key" + (f" (did you mean '{close[0]}'?)" if close else "")
     if kind_ in ("float_type", "float_parsing"):
         return loc, f"must be a number, not {kind(value)}"

@@ -24,6 +24,10 @@ class Dynamics:
     #: Vehicles of a batched model (None: one).
     size: int | None = None
     G: Any = None
+    #: States after the 12 of (eta, nu): the lagged thrusts, then the plan's clock t
+    #: (its index; None without one), docs/model.md sections 2b and 2d.
+    n_lag: int = 0
+    clock: int | None = None
 
     def rhs(self, chi, tau, ops=None):
         """chi' on any argument type (a sequence of the n_x components)."""

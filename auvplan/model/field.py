@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from auvplan.config.fields import missing_in_window, window_nodes
+
 _NP = SimpleNamespace(abs=np.abs, name="numpy")
 _MATH = SimpleNamespace(abs=abs, name="math")
 
@@ -305,33 +307,6 @@ def _dot(a, b):
 
 
 # ------------------------------------------------------------------------ fitting
-#: The window's margin around the mission's points: a fraction of their horizontal
-#: span, at least MARGIN_MIN (m), so that a route may bend around what is in the way.
-MARGIN_FRACTION = 0.5
-MARGIN_MIN = {"x": 10.0, "y": 10.0, "z": 5.0}
-
-
-def mission_box(points, bounds) -> dict:
-    """{axis: (lo, hi)} that a field's window covers for a mission: the bounding box of
-    its boundary states and waypoints, widened by the margin, within its state limits.
-
-    Parameters
-    ----------
-    points : ndarray, shape (K, 3)
-        Positions (NaN: a component a waypoint leaves free).
-    bounds : ndarray, shape (3, 2)
-        The mission's limits on x, y, z.
-    """
-    points = np.asarray(points, float)
-    lo = np.nanmin(points, axis=0)
-    hi = np.nanmax(points, axis=0)
-    span = float(np.max(hi[:2] - lo[:2]))
-    out = {}
-    for i, a in enumerate("xyz"):
-        m = max(MARGIN_FRACTION * (span if i < 2 else hi[2] - lo[2]), MARGIN_MIN[a])
-        out[a] = (max(lo[i] - m, bounds[i][0]), min(hi[i] + m, bounds[i][1]))
-    return out
-
 def prefilter(values: np.ndarray, axis: int) -> np.ndarray:
     """Interpolating cubic B-spline coefficients along one axis with mirrored ends:
     c with (c[i-1] + 4 c[i] + c[i+1]) / 6 = f[i], c[-1] = c[1], c[n] = c[n-2].
@@ -348,18 +323,6 @@ def prefilter(values: np.ndarray, axis: int) -> np.ndarray:
     ab[2, n - 2] = 2.0 / 6.0    # row n-1: 2 c[n-2] + 4 c[n-1]
     c = solve_banded((1, 1), ab, v.reshape(n, -1)).reshape(v.shape)
     return np.moveaxis(c, 0, axis)
-
-
-def _window(c: np.ndarray, lo: float, hi: float) -> tuple:
-    """The window [lo, hi] clipped to the data, and the data nodes that the resampling
-    reads (two beyond each end where the data has them).
-    """
-    lo, hi = max(lo, float(c[0])), min(hi, float(c[-1]))
-    if not lo < hi:
-        lo, hi = float(c[0]), float(c[-1])
-    i0 = max(int(np.searchsorted(c, lo, side="right")) - 3, 0)
-    i1 = min(int(np.searchsorted(c, hi, side="left")) + 3, len(c))
-    return lo, hi, slice(i0, i1)
 
 
 def _resample(c: np.ndarray, values: np.ndarray, nodes: np.ndarray, axis: int):
@@ -402,7 +365,7 @@ def fit(data, box: dict, source: str = "", own_grid: bool = False) -> SplineFiel
     windows, notes = [], []
     for a, c in zip(data.axes, data.coords):
         c = np.asarray(c, float)
-        lo, hi, sl = _window(c, *box[a])
+        lo, hi, sl = window_nodes(c, *box[a])
         if own_grid:   # the data's nodes that cover [lo, hi]
             i0 = max(int(np.searchsorted(c, lo, side="right")) - 1, 0)
             i1 = min(int(np.searchsorted(c, hi, side="left")), len(c) - 1)
@@ -418,12 +381,9 @@ def fit(data, box: dict, source: str = "", own_grid: bool = False) -> SplineFiel
         windows.append((lo, hi, n, sl))
     given = np.asarray(data.components)
     block = data.values[given][(slice(None),) + tuple(w[3] for w in windows)]
-    if not np.all(np.isfinite(block)):
-        at = np.argwhere(~np.isfinite(block))[0][1:]
-        where = ", ".join(f"{a} = {c[w[3]][i]:g}" for a, c, w, i in
-                          zip(data.axes, data.coords, windows, at))
-        raise ValueError(f"missing values (land or NaN) where the mission goes, first "
-                         f"at {where}: cells marked missing are not planned through")
+    problem = missing_in_window(data, box)
+    if problem:
+        raise ValueError(problem)
     nodes = [np.linspace(lo, hi, n) for lo, hi, n, _ in windows]
     coeff = block
     for ax, (c, w, nd) in enumerate(zip(data.coords, windows, nodes)):

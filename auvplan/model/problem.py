@@ -13,9 +13,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from auvplan.config.errors import ConfigError
+from auvplan.config.fields import mission_box
 from auvplan.config.loader import Mission, Objective
 from auvplan.model.dynamics import Dynamics
-from auvplan.model.field import SplineField, fit, mission_box
+from auvplan.model.field import SplineField, fit
 from auvplan.model.vehicle import VehicleModel
 
 
@@ -81,6 +82,13 @@ class Problem:
     def legs(self) -> int:
         """Number of legs, one more than the waypoints (docs/methods.md, "Waypoints")."""
         return len(self.waypoints) + 1
+
+    @property
+    def clock(self) -> int | None:
+        """The index of the plan's clock t in the state (a current that varies in
+        time), or None.
+        """
+        return self.model.clock
 
     def junctions(self) -> np.ndarray:
         """Guesses of the state at the legs' ends, shape (legs + 1, n_x): chi_0, the
@@ -191,10 +199,16 @@ class Problem:
         model = VehicleModel(v, mission.current, current)
         chi0 = np.asarray(mission.initial_state, float)
         lo, hi = bounds[:, 0].copy(), bounds[:, 1].copy()
-        if model.nx > 12:
+        if model.n_lag:
             chi0 = np.concatenate([chi0, np.asarray(mission.initial_thrust, float)])
-            lo = np.concatenate([lo, np.full(model.nx - 12, -np.inf)])
-            hi = np.concatenate([hi, np.full(model.nx - 12, np.inf)])
+            lo = np.concatenate([lo, np.full(model.n_lag, -np.inf)])
+            hi = np.concatenate([hi, np.full(model.n_lag, np.inf)])
+        if model.clock is not None:   # t from 0, within the current's time window
+            assert current is not None
+            k = current.axes.index("t")
+            chi0 = np.concatenate([chi0, [0.0]])
+            lo = np.concatenate([lo, [current.lower[k]]])
+            hi = np.concatenate([hi, [current.upper[k]]])
         # the plan keeps thrust_reserve of every range for the feedback (docs/methods.md,
         # "Tracking"): the bounds move in by reserve * range / 2 at each end
         lo_u, hi_u = np.asarray(v.thrust_min, float), np.asarray(v.thrust_max, float)
@@ -225,9 +239,9 @@ def _window(grid, mission: Mission, bounds: np.ndarray) -> SplineField | None:
         return None
     points = [mission.initial_state[:3], mission.final_state[:3]] + [
         w.state[:3] for w in mission.waypoints]
+    box = mission_box(points, bounds[:3])
     try:
-        spline = fit(grid, mission_box(points, bounds[:3]), grid.describe(),
-                     own_grid=grid is not mission.current_field)
+        spline = fit(grid, box, grid.describe(), own_grid=grid is not mission.current_field)
     except ValueError as exc:
         key = "current.file" if grid is mission.current_field else "seabed.file"
         raise ConfigError(f"{grid.file}: {exc}", file=mission.source or None,

@@ -228,9 +228,6 @@ class VehicleModel(Dynamics):
         # None: still water, the terms of the current are left out of the expressions
         self._vc = self.current.tolist() if np.any(self.current) else None
         self.field = field
-        if field is not None and "t" in field.axes:
-            raise ValueError("a current that varies in time needs the plan's clock in "
-                             "the state, which this model does not have")
         # None: no gridded current; else the spline's coefficients, 1/h and o/h
         self._field = None if field is None else field.parameters.tolist()
         rg = np.asarray(vehicle.center_of_gravity, float)
@@ -247,9 +244,15 @@ class VehicleModel(Dynamics):
                          else np.zeros(self.n_controls), float)
         # None: no lag, u = c; else 1 / T_c per control (u' = (c - u) / T_c)
         self._inv_lag = (1.0 / lag).tolist() if np.any(lag > 0) else None
-        self.nx = 12 if self._inv_lag is None else 12 + self.n_controls
+        self.n_lag = 0 if self._inv_lag is None else self.n_controls
+        # a current that varies in time: the plan's clock t is a state, t' = 1, after
+        # the lagged thrusts (docs/model.md section 2d)
+        self.clock = 12 + self.n_lag if field is not None and "t" in field.axes else None
+        self.nx = 12 + self.n_lag + (self.clock is not None)
         if self._inv_lag is not None:
             self.G = np.vstack([np.zeros((12, self.n_controls)), np.diag(1.0 / lag)])
+        if self.clock is not None:
+            self.G = np.vstack([self.G, np.zeros((1, self.n_controls))])
         W, B = vehicle.weight, vehicle.buoyancy
         self._WB = W - B
         # moments of weight about buoyancy: (x_G W - x_B B, y_G W - y_B B, z_G W - z_B B)
@@ -459,9 +462,10 @@ class VehicleModel(Dynamics):
         eta, nu = list(chi[:6]), list(chi[6:12])
         R = rotation(eta[3], eta[4], eta[5], ops)   # once, for J(eta) and R^T v_c
         if self._inv_lag is not None:  # the thrust is the lagged state, tau the command
-            command, tau = list(tau), list(chi[12:])
+            command, tau = list(tau), list(chi[12:12 + self.n_lag])
             lag = [(command[j] - tau[j]) * self._inv_lag[j] for j in range(len(tau))]
-        seen = None if self._field is None else self._evaluate_field(eta, ops)
+        clock = None if self.clock is None else chi[self.clock]
+        seen = None if self._field is None else self._evaluate_field(eta, ops, clock)
         vcb = (None if self._vc is None and self._field is None
                else self.water_velocity(eta, ops, R, seen))
         nu_r = nu if vcb is None else [nu[i] - vcb[i] for i in range(3)] + nu[3:]
@@ -482,7 +486,9 @@ class VehicleModel(Dynamics):
             acc = [acc[i] + _lin_any([R[0][i], R[1][i], R[2][i]], rate) for i in range(3)] \
                 + acc[3:]
         out = eta_dot + acc
-        return out if self._inv_lag is None else out + lag   # u' = (c - u) / T_c (s. 2b)
+        if self._inv_lag is not None:
+            out = out + lag                     # u' = (c - u) / T_c (s. 2b)
+        return out if self.clock is None else out + [1.0]   # t' = 1 (s. 2d)
 
     def water_velocity(self, eta, ops=None, R=None, seen=None):
         """v_c^b = R(eta)^T v_c, the current in the body frame (docs/model.md section 2a).
@@ -502,7 +508,7 @@ class VehicleModel(Dynamics):
         vc = self.earth_current(eta, ops, seen)
         return [_lin_any([R[0][i], R[1][i], R[2][i]], vc) for i in range(3)]
 
-    def _evaluate_field(self, eta, ops):
+    def _evaluate_field(self, eta, ops, t=None):
         from auvplan.model.field import Evaluator
 
         assert self.field is not None
@@ -510,7 +516,8 @@ class VehicleModel(Dynamics):
         if cached is None or cached[0] is not self._field:  # new numbers or symbols
             cached = (self._field, Evaluator(self.field.structure, self._field))
             self.__dict__["_field_evaluator"] = cached
-        values, grads = cached[1]({"x": eta[0], "y": eta[1], "z": eta[2]}, ops)
+        values, grads = cached[1]({"x": eta[0], "y": eta[1], "z": eta[2],
+                                   "t": 0.0 if t is None else t}, ops)
         k = self._field_scale
         if k is None:
             return values, grads
@@ -529,8 +536,9 @@ class VehicleModel(Dynamics):
         return [b if v is None else b + v for b, v in zip(base, values)]
 
     def field_rate(self, eta, p_dot, ops=None, seen=None) -> list:
-        """(dv_c/dp) p', the rate of the current met by a vehicle moving at p' over
-        ground through a steady field (earth frame, m/s^2; docs/model.md section 2d).
+        """dv_c/dt = dv_c/dt (partial) + (dv_c/dp) p', the rate of the current met by
+        a vehicle moving at p' over ground (earth frame, m/s^2; docs/model.md
+        section 2d).
         """
         ops = ops or math_for(eta)
         if self._field is None:
@@ -542,19 +550,27 @@ class VehicleModel(Dynamics):
             if g is None:
                 out.append(0.0)
                 continue
-            out.append(_lin_any([g[a] for a in names if a in g],
-                                [p_dot[i] for i, a in enumerate(names) if a in g]))
+            rate = _lin_any([g[a] for a in names if a in g],
+                            [p_dot[i] for i, a in enumerate(names) if a in g])
+            out.append(rate + g["t"] if "t" in g else rate)
         return out
 
-    def relative_velocity(self, chi) -> np.ndarray:
-        """nu_r = nu - (R^T v_c, 0) of states (K, 12): the velocity through the water,
-        shape (K, 6) (equal to nu in still water).
+    def relative_velocity(self, chi, t=None) -> np.ndarray:
+        """nu_r = nu - (R^T v_c, 0) of states (K, 12 or n_x): the velocity through the
+        water, shape (K, 6) (equal to nu in still water). ``t`` (K,): the times, for a
+        current that varies in time and states without the clock (default: the clock,
+        or 0).
         """
         chi = np.atleast_2d(np.asarray(chi, float))
         nu = chi[:, 6:12].copy()
         if self._vc is not None or self._field is not None:
+            if t is None:
+                t = (chi[:, self.clock] if self.clock is not None
+                     and chi.shape[1] > self.clock else np.zeros(len(chi)))
+            seen = (None if self._field is None
+                    else self._evaluate_field(list(chi[:, :6].T), _NUMPY, np.asarray(t)))
             nu[:, :3] -= np.array(np.broadcast_arrays(
-                *self.water_velocity(list(chi[:, :6].T), _NUMPY))).T
+                *self.water_velocity(list(chi[:, :6].T), _NUMPY, None, seen))).T
         return nu
 
     def rhs_array(self, chi, tau) -> np.ndarray:

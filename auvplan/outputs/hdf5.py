@@ -32,7 +32,6 @@ from auvplan.config.loader import (
 )
 from auvplan.methods.result import NlpResult, StartOutcome, StppResult, StppStartOutcome
 from auvplan.model.structure import KINDS
-from auvplan.model.vehicle import VehicleModel
 from auvplan.numerics import interrupt
 
 #: HDF5 column types of record fields, by their annotation.
@@ -270,8 +269,16 @@ def _trajectory(fh, result):
     r.attrs["description"] = "velocity through the water, body frame (state: over ground)"
     r.dims[0].attach_scale(t)
     r.dims[1].attach_scale(labels["velocity_component"])
-    if full.shape[1] > 12:  # a thruster lag: the actual thrust is a state (s. 2b)
-        a = g.create_dataset("actual_thrust", data=full[:, 12:])
+    n_lag = (len(control_names) if result.mission is not None
+             and result.mission.vehicle.lagged else 0)
+    if full.shape[1] > 12 + n_lag:  # the plan's clock, a state in a current that varies
+        k = g.create_dataset("clock", data=full[:, 12 + n_lag])   # in time (s. 2d)
+        k.attrs["units"] = "s"
+        k.attrs["description"] = ("the plan's clock t, a state where the current varies "
+                                  "in time (equal to time)")
+        k.dims[0].attach_scale(t)
+    if n_lag:  # a thruster lag: the actual thrust is a state (s. 2b)
+        a = g.create_dataset("actual_thrust", data=full[:, 12:12 + n_lag])
         a.attrs["units"] = list(control_units)
         a.attrs["names"] = list(control_names)
         a.attrs["description"] = ("the thrust the lagged thrusters give, u' = (c - u) / "
@@ -298,19 +305,24 @@ def _state(traj) -> np.ndarray:
     """The stored states, (K, 12), with a thruster lag (K, 12 + n_u): the actual
     thrusts after them, as the methods return them.
     """
-    state = traj["state"][()]
+    parts = [traj["state"][()]]
     if "actual_thrust" in traj:
-        return np.hstack([state, traj["actual_thrust"][()]])
-    return state
+        parts.append(traj["actual_thrust"][()])
+    if "clock" in traj:
+        parts.append(traj["clock"][()][:, None])
+    return np.hstack(parts) if len(parts) > 1 else parts[0]
 
 
 def _relative_velocity(result) -> np.ndarray:
     """nu_r of the stored states, (K, 6), in the mission's current."""
-    state = np.asarray(result.state, float)[:, :12]
-    if result.mission is None or not np.any(result.mission.current):
+    state = np.asarray(result.state, float)
+    mission = result.mission
+    if mission is None or (not np.any(mission.current) and mission.current_field is None):
         return state[:, 6:12]
-    return VehicleModel(result.mission.vehicle, result.mission.current).relative_velocity(
-        state)
+    from auvplan.model.problem import Problem
+
+    return Problem.from_mission(mission).model.relative_velocity(
+        state, np.asarray(result.time, float))
 
 
 def write_csv(path, rows, columns) -> Path:

@@ -55,7 +55,8 @@ def plot_results(results, path, title=None):
         for i, ax in enumerate(state_axes):
             ax.plot(result.time, result.state[:, i], label=label, lw=1.3)
         t, u = result.control_steps()
-        actual = np.asarray(result.state)[:, 12:]   # a thruster lag: the actual thrust
+        # a thruster lag: the actual thrust, the states after the 12
+        actual = np.asarray(result.state)[:, 12:12 + len(control_axes)]
         for j, ax in enumerate(control_axes):
             line = ax.plot(t, u[:, j], label=label, lw=1.3)[0]
             if actual.shape[1] == len(control_axes):

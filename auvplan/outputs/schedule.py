@@ -48,7 +48,9 @@ def write_schedule(path, result, rate: float, tracker=None) -> list:
     out = [write_csv(path, rows, ["t", *names, *STATE_NAMES])]
     if tracker is not None:
         nx = tracker.gains.shape[2]
-        states = list(STATE_NAMES) + [f"{c}_actual" for c in names][: nx - 12]
+        lagged = result.mission is not None and result.mission.vehicle.lagged
+        states = (list(STATE_NAMES) + ([f"{c}_actual" for c in names] if lagged else [])
+                  + ["t"])[:nx]
         cols = [f"K_{c}_{s}" for c in names for s in states]
         gains = np.stack([tracker.at(tk)[2] for tk in t])
         grows = [{"t": f"{tk:.6f}", **{c: f"{v:.9g}" for c, v in zip(cols, gains[k].ravel())}}

@@ -123,11 +123,13 @@ def flown_line(problem, nodes, durations) -> tuple:
     """
     line = straight_line(problem, nodes)
     n_u = len(problem.tau_min)
-    if line.shape[1] != 12:
+    t = tr.grid_times(durations, nodes)
+    if problem.clock is not None:
+        line[:, problem.clock] = t
+    if problem.model.n_lag:
         return line, np.zeros((sum(nodes), n_u))
     F = problem.model.rhs_array
     ends = problem.junctions()
-    t = tr.grid_times(durations, nodes)
     eta = np.empty((len(t), 6))
     eta_dot = np.empty((len(t), 6))
     for l, (a, b) in enumerate(zip(tr.junction_nodes(nodes)[:-1],
@@ -280,6 +282,10 @@ def default_starts(problem, N, T0) -> list:
         chi[:, 3:6] += TILT * bump * np.asarray(signs, float)
         out.append(Start(name, T0, chi, tau, durations))
     out += obstacle_starts(problem, nodes, out)
+    if problem.clock is not None:   # the clock of every start: the grid's times
+        t = tr.grid_times(durations, nodes)
+        for s in out:
+            s.state[:, problem.clock] = t
     return [over_seabed(problem, s) for s in out]
 
 
@@ -381,8 +387,11 @@ def plan_start(problem, plan, N) -> Start:
                            for i in range(min(plan.state.shape[1], nx))])
     tau = np.clip(command_at(plan.segments(), 0.5 * (t[:-1] + t[1:])),
                   problem.tau_min, problem.tau_max)
-    if chi.shape[1] < nx:  # a plan without the lagged thrusts: the commands stand in
-        chi = np.column_stack([chi, np.vstack([tau, tau[-1:]])])
+    physical = 12 + problem.model.n_lag
+    if chi.shape[1] < physical:  # a plan without the lagged thrusts: the commands stand in
+        chi = np.column_stack([chi[:, :12], np.vstack([tau, tau[-1:]])])
+    if problem.clock is not None:
+        chi = np.column_stack([chi[:, :physical], t])   # the clock: the grid's times
     chi[0], chi[-1, :len(problem.chiT)] = problem.chi0, problem.chiT
     for w, k in zip(problem.waypoints, tr.junction_nodes(nodes)[1:-1]):
         chi[k, w.equal] = w.state[w.equal]

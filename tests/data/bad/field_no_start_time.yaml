@@ -1,0 +1,4 @@
+vehicle: paper-auv
+final_state: {x: 5, y: 3}
+origin: {lat: 50.8, lon: -1.1}
+current: {file: tide.nc}

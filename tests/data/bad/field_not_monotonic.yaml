@@ -1,0 +1,3 @@
+vehicle: paper-auv
+final_state: {x: 5, y: 3}
+current: {file: shuffled.nc}

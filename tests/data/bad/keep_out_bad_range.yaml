@@ -1,0 +1,4 @@
+vehicle: paper-auv
+final_state: {x: 5, y: 3}
+keep_out:
+  - {x: 2, y: 1, radius: 0.5, z: [4, 1]}
