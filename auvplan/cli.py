@@ -334,7 +334,9 @@ def _summary(path) -> dict:
            "wall_time": attrs.get("wall_time"),
            "provenance": {k: attrs.get(k) for k in (
                "auvplan_version", "created", "host", "command", "ipopt_version",
-               "inputs", "inputs_sha256") if k in attrs}}
+               "inputs", "inputs_sha256") if k in attrs},
+           "ocean": {k: attrs[k] for k in attrs if k.startswith(("current_", "seabed_"))
+                     and k != "current_units" or k == "start_time"}}
     grid = {"N": "nodes", "p": "switches"}[result.leg_grid_label]
     if len(result.legs) > 1:
         out["legs"] = [{"start": leg.start, "duration": leg.duration, "miss": leg.miss,
@@ -361,6 +363,12 @@ def show(result, as_json):
         for k, leg in enumerate(res.legs):
             lines.append(f"  {k + 1:<4} {leg.start:9.3f}  {leg.duration:12.3f}  "
                          f"{res.leg_grid(leg):>5}  {leg.miss:.1e}")
+    ocean = info["ocean"]
+    for name in ("current", "seabed"):
+        if f"{name}_file" in ocean:
+            lines.append(f"  {name:<11} {ocean[name + '_file']} (sha256 "
+                         f"{str(ocean[name + '_sha256'])[:12]}), window "
+                         f"{ocean[name + '_window']}")
     prov = info["provenance"]
     lines.append(f"  made by     auvplan {prov.get('auvplan_version')} on {prov.get('host')} "
                  f"at {prov.get('created')} (Ipopt {prov.get('ipopt_version')})")

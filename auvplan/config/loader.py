@@ -750,6 +750,8 @@ def _mission(doc: yamlio.Document, base: Path | None, default_name: str) -> Miss
     waypoints = _waypoints(doc, spec, bounds)
     _check_legs(doc, spec, len(waypoints) + 1)
     ocean = _ocean(doc, spec, base, [chi0, chiT] + [w.state for w in waypoints], bounds)
+    inputs += tuple(g.file for g in (ocean.get("current_field"),
+                                     getattr(ocean.get("seabed"), "grid", None)) if g)
     return Mission(
         name=spec.name or default_name, vehicle=vehicle, initial_state=chi0,
         final_state=chiT, state_bounds=bounds, waypoints=waypoints,

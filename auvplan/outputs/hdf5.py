@@ -197,6 +197,38 @@ def _common_attrs(fh, result, method, extra=None):
     fh.create_dataset("config/mission", data=result.mission.to_yaml())
     fh.attrs["current"] = np.asarray(result.mission.current, float)
     fh.attrs["current_units"] = "m/s, earth frame (x north, y east, z down)"
+    for key, value in ocean_attrs(result.mission).items():
+        fh.attrs[key] = value
+
+
+def ocean_attrs(mission) -> dict:
+    """The data sets a plan was made on (docs/format.md): per gridded current and
+    seabed its file, SHA-256, variables and the window the plan used (its spline's
+    extent, x/y/z in m, t in s after start_time), and the resampling notes.
+    """
+    if mission.current_field is None and mission.seabed is None:
+        return {}
+    from auvplan.model.problem import Problem
+
+    problem = Problem.from_mission(mission)
+    out = {}
+    for name, grid, spline in (
+            ("current", mission.current_field, problem.model.field),
+            ("seabed", None if mission.seabed is None else mission.seabed.grid,
+             problem.seabed)):
+        if grid is None or spline is None:
+            continue
+        out[f"{name}_file"] = str(grid.file)
+        out[f"{name}_sha256"] = grid.sha256
+        out[f"{name}_variables"] = list(grid.variables)
+        out[f"{name}_window"] = "; ".join(f"{a} [{lo:g}, {hi:g}]"
+                                          for a, (lo, hi) in spline.extent().items())
+        out[f"{name}_notes"] = list(spline.notes)
+    if mission.start_time:
+        out["start_time"] = mission.start_time
+    if mission.seabed is not None:
+        out["seabed_altitude"] = float(mission.seabed.altitude)
+    return out
 
 
 def _control_labels(result, width: int) -> tuple:

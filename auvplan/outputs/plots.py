@@ -191,7 +191,7 @@ def plot_route(results, path, title=None):
 
 def _draw_ocean(plan, depth, result) -> None:
     """The water the route goes through, under it: the current's arrows (at the route's
-    mean depth), the seabed's depth contours and, on the depth profile, the seabed less
+    mean depth, at the start's time), the seabed's depth contours and, on the depth profile, the seabed less
     the altitude under the route; the keep-out zones as circles (their depth ranges on
     the profile).
     """
@@ -204,6 +204,16 @@ def _draw_ocean(plan, depth, result) -> None:
     if mission.current_field is None and mission.seabed is None and not mission.keep_out:
         return
     problem = Problem.from_mission(mission)
+    from pathlib import Path
+
+    sources = [f"{name}: {Path(g.file).name} ({g.sha256[:8]})" for name, g in
+               (("current", mission.current_field),
+                ("seabed", None if mission.seabed is None else mission.seabed.grid)) if g]
+    if mission.start_time:
+        sources.append(f"t = 0 at {mission.start_time}")
+    if sources:
+        plan.text(0.01, 0.01, "; ".join(sources), transform=plan.transAxes, fontsize=7,
+                  va="bottom", color="0.3")
     xs, ys = result.state[:, 0], result.state[:, 1]
     pad = 0.25 * max(np.ptp(xs), np.ptp(ys), 1.0)
     gx = np.linspace(xs.min() - pad, xs.max() + pad, 60)
@@ -227,6 +237,7 @@ def _draw_ocean(plan, depth, result) -> None:
     if field is not None:
         sub = (slice(None, None, 5), slice(None, None, 5))
         pts = {a: v.reshape(X.shape)[sub].ravel() for a, v in point.items()}
+        pts["t"] = np.zeros_like(pts["x"])   # a current that varies in time: at t = 0
         values, _ = Evaluator(field.structure, field.parameters.tolist())(
             {a: pts[a] for a in field.axes}, _NUMPY)
         vn = (values[0] if values[0] is not None else 0.0) + problem.model.current[0]
