@@ -191,9 +191,9 @@ def plot_route(results, path, title=None):
 
 def _draw_ocean(plan, depth, result) -> None:
     """The water the route goes through, under it: the current's arrows (at the route's
-    mean depth, at the start's time), the seabed's depth contours and, on the depth profile, the seabed less
-    the altitude under the route; the keep-out zones as circles (their depth ranges on
-    the profile).
+    mean depth, at the start's time), the seabed's depth contours and, on the depth
+    profile, the seabed less the altitude under the route; the keep-out zones as
+    circles (their depth ranges on the profile).
     """
     from matplotlib.patches import Circle
 
