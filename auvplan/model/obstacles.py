@@ -10,7 +10,7 @@ may be:
   :math:`g = 1 - ((x - x_c)^2 + (y - y_c)^2) / r^2`;
 * a cylinder over a depth range [top, bottom], with centre depth z_c and half-height
   h, is kept out by the rounded cylinder that contains it,
-  :math:`g = 1 - (\rho^8 + \zeta^8) / 2`, :math:`\rho^2 = ((x - x_c)^2 + (y - y_c)^2)
+  :math:`g = 1 - ((\rho^8 + \zeta^8) / 2)^{1/4}`, :math:`\rho^2 = ((x - x_c)^2 + (y - y_c)^2)
   / r^2`, :math:`\zeta = (z - z_c) / h`: it passes through the cylinder's rims and
   bulges at most 9 % of r and h beyond its sides (conservative), and is smooth where
   a cylinder has edges; a range open above is closed above the surface (its top at
@@ -31,6 +31,8 @@ from auvplan.model.field import SplineField, second_order
 
 #: The rounded cylinder's exponent (on rho^2 and zeta^2, so rho^8 + zeta^8).
 ROUNDING = 4
+#: Keeps the root of a rounded zone's row smooth at its centre.
+ROOT_EPS = 1e-12
 #: Where a zone open below ([top, null]) is closed for its rounded shape, m below top.
 OPEN_DEPTH = 100.0
 
@@ -86,7 +88,8 @@ class PathConstraints:
                 continue
             top, bottom = self._closed(z)
             zeta = (p[2] - 0.5 * (top + bottom)) / (0.5 * (bottom - top))
-            out.append(1.0 - 0.5 * (rho2 ** ROUNDING + zeta ** (2 * ROUNDING)))
+            s = 0.5 * (rho2 ** ROUNDING + zeta ** (2 * ROUNDING))
+            out.append(1.0 - (s + ROOT_EPS) ** 0.25)
         return out
 
     @staticmethod
@@ -132,18 +135,26 @@ class PathConstraints:
                 zc, h = 0.5 * (top + bottom), 0.5 * (bottom - top)
                 zeta = (P[:, 2] - zc) / h
                 n = ROUNDING
-                g.append(1.0 - 0.5 * (rho2 ** n + zeta ** (2 * n)))
-                # d(rho2^n)/dx = n rho2^(n-1) 2 dx / r2
-                a1 = n * rho2 ** (n - 1)
+                # s = (rho^2n + zeta^2n) / 2, its gradient ds and Hessian dds
+                s = 0.5 * (rho2 ** n + zeta ** (2 * n))
+                a1 = n * rho2 ** (n - 1)          # d(rho2^n)/d(rho2)
                 a2 = n * (n - 1) * rho2 ** (n - 2)
-                d = np.stack([2 * dx / r2, 2 * dy / r2], axis=1)
-                gj[:, :2] = -0.5 * a1[:, None] * d
+                d = np.stack([2 * dx / r2, 2 * dy / r2], axis=1)   # d(rho2)/d(x, y)
+                ds = np.zeros((K, 3))
+                dds = np.zeros((K, 3, 3))
+                ds[:, :2] = 0.5 * a1[:, None] * d
                 for i in range(2):
                     for k in range(2):
-                        hj[:, i, k] = -0.5 * (a2 * d[:, i] * d[:, k]
-                                              + a1 * (2 / r2) * (i == k))
-                gj[:, 2] = -0.5 * 2 * n * zeta ** (2 * n - 1) / h
-                hj[:, 2, 2] = -0.5 * 2 * n * (2 * n - 1) * zeta ** (2 * n - 2) / h ** 2
+                        dds[:, i, k] = 0.5 * (a2 * d[:, i] * d[:, k] + a1 * (2 / r2) * (i == k))
+                ds[:, 2] = n * zeta ** (2 * n - 1) / h
+                dds[:, 2, 2] = n * (2 * n - 1) * zeta ** (2 * n - 2) / h ** 2
+                # g = 1 - (s + e)^(1/4): of the order of rho^2 away from the zone, as the
+                # whole column's row, so that far nodes do not give huge rows
+                q = s + ROOT_EPS
+                g.append(1.0 - q ** 0.25)
+                gj = -0.25 * q[:, None] ** -0.75 * ds
+                hj = -0.25 * (q[:, None, None] ** -0.75 * dds - 0.75 * q[:, None, None] ** -1.75
+                              * ds[:, :, None] * ds[:, None, :])
             J.append(gj)
             H.append(hj)
         return np.stack(g, axis=1), np.stack(J, axis=1), np.stack(H, axis=1)
