@@ -304,3 +304,33 @@ def test_the_nlp_goes_round_a_pile(pile):
 
     v = verify(piled, problem)
     assert v.state_violation < 2e-2   # between nodes, within the flight error
+
+
+@pytest.mark.slow
+def test_over_long_transits_the_time_per_metre_is_zermelos():
+    """docs/model.md section 2d, "The kinematic limit": in a uniform current c the
+    time-optimal transit's time per metre, between 20 m and 40 m, is the kinematic
+    (Zermelo) one at the vehicle's cruise speed through the water V, 1 / s with
+    s = c.u + sqrt(V^2 - |c|^2 + (c.u)^2), V measured the same way in still water; and
+    what the start and the stop cost beyond the kinematic time stays within the still
+    water's overhead plus the time to take up and shed the current (|c| / V of it).
+    """
+    from auvplan.methods.nlp.method import solve_nlp
+
+    def T(d, c):
+        text = {"vehicle": "paper-auv", "name": "z", "final_state": {"x": d},
+                "current": {"x": c[0], "y": c[1]}, "nlp": {"nodes": int(10 * d)}}
+        r = solve_nlp(load_mission_text(yaml.safe_dump(text), "z.yaml"))
+        assert r.converged
+        return r.final_time
+
+    still = {d: T(d, (0.0, 0.0)) for d in (20.0, 40.0)}
+    V = 20.0 / (still[40.0] - still[20.0])
+    overhead = still[40.0] - 40.0 / V
+    u = np.array([1.0, 0.0])
+    for c in (np.array([0.15, 0.0]), np.array([0.0, 0.15])):   # following, across
+        s = c @ u + math.sqrt(V ** 2 - c @ c + (c @ u) ** 2)
+        times = {d: T(d, c) for d in (20.0, 40.0)}
+        per_metre = (times[40.0] - times[20.0]) / 20.0
+        assert per_metre == pytest.approx(1.0 / s, rel=0.01)
+        assert times[40.0] - 40.0 / s <= overhead * (1.0 + np.linalg.norm(c) / V)
