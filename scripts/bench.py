@@ -2,6 +2,7 @@
 
     python scripts/bench.py [--quick] [--json bench.json] [--solver casadi-map]
     python scripts/bench.py --kernels [--all-configs]
+    python scripts/bench.py --fields
 
 Each side runs in its own process (so that peak RSS is its own), on the paper mission,
 with the same Heun NLP, the same refinement schedule and the same Ipopt tolerances
@@ -396,11 +397,82 @@ def kernel_figures(all_configs: bool = False) -> str:
     return "\n".join(lines)
 
 
+def field_figures(repeats: int = 3) -> str:
+    """Issue 42's figures, side by side in one run, kernels compiled first (each
+    command run once before the timing): the paper mission's transfer in a current
+    of (0.1, 0.05) m/s given as the constant ``current`` and as a data set with that
+    velocity everywhere (the same mission, the same T), and the eddy crossing
+    (configs/eddy_crossing.yaml); then a second forecast of the eddy (its velocities
+    scaled by 1.2, another file) planned from a kernel cache that holds the first:
+    the libraries in the cache before and after (a new forecast compiles nothing).
+    """
+    import glob
+
+    import xarray as xr
+    import yaml
+
+    root = os.path.join(os.path.dirname(__file__), "..", "configs")
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, XDG_CACHE_HOME=os.path.join(tmp, "cache"))
+        x, y = np.linspace(-40.0, 60.0, 11), np.linspace(-40.0, 40.0, 9)
+        xr.Dataset({"uo": (("x", "y"), np.full((11, 9), 0.05)),
+                    "vo": (("x", "y"), np.full((11, 9), 0.1))},
+                   coords={"x": x, "y": y}).to_netcdf(os.path.join(tmp, "uniform.nc"),
+                                                      engine="h5netcdf")
+        ds = xr.open_dataset(os.path.join(root, "fields", "eddy.nc")).load()
+        (ds * 1.2).assign_attrs(ds.attrs).to_netcdf(os.path.join(tmp, "eddy2.nc"),
+                                                    engine="h5netcdf")
+        missions = {}
+        for name, current in (("constant", {"x": 0.1, "y": 0.05}),
+                              ("data set", {"file": "uniform.nc"})):
+            path = os.path.join(tmp, f"{name.replace(' ', '-')}.yaml")
+            with open(path, "w") as fh:
+                yaml.safe_dump({"vehicle": "paper-auv", "name": "c",
+                                "final_state": {"x": 5, "y": 3}, "current": current}, fh)
+            missions[name] = path
+        eddy = os.path.join(root, "eddy_crossing.yaml")
+        with open(eddy) as fh:
+            spec = yaml.safe_load(fh)
+        spec.update(vehicle=os.path.join(root, spec["vehicle"]),
+                    current={"file": os.path.join(tmp, "eddy2.nc")})
+        eddy2 = os.path.join(tmp, "eddy2.yaml")
+        with open(eddy2, "w") as fh:
+            yaml.safe_dump(spec, fh)
+        cmd = [sys.executable, "-m", "auvplan", "nlp", "-q", "-o", os.path.join(tmp, "o.h5")]
+        cases = [("paper, constant current", missions["constant"]),
+                 ("paper, the same current as a data set", missions["data set"]),
+                 ("eddy crossing", eddy)]
+        for _, path in cases:     # compile
+            _timed(cmd + [path], env)
+        walls = {label: [] for label, _ in cases}
+        lines_out = {}
+        for _ in range(repeats):  # interleaved
+            for label, path in cases:
+                wall, line = _timed(cmd + [path], env)
+                walls[label].append(wall)
+                lines_out[label] = line
+        before = len(glob.glob(os.path.join(tmp, "cache", "auvplan", "kernels", "*.so")))
+        wall2, line2 = _timed(cmd + [eddy2], env)
+        after = len(glob.glob(os.path.join(tmp, "cache", "auvplan", "kernels", "*.so")))
+    med = {k: float(np.median(v)) for k, v in walls.items()}
+    lines = [f"| `auvplan nlp -q`, kernels compiled | median wall of {repeats} (s) | result |",
+             "|---|---|---|"]
+    lines += [f"| {k} | {med[k]:.2f} | {lines_out[k].split(' -> ')[0]} |" for k in med]
+    lines.append(f"| a second eddy forecast (x 1.2), first run | {wall2:.2f} | "
+                 f"{line2.split(' -> ')[0]} |")
+    ratio = med["paper, the same current as a data set"] / med["paper, constant current"]
+    lines.append(f"\nThe data set against the constant current: {ratio:.2f}x. Kernel "
+                 f"libraries before the second forecast {before}, after {after}.")
+    return "\n".join(lines)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--kernels", action="store_true",
                     help="only the compiled kernels' figures (issue 40), from an empty cache")
+    ap.add_argument("--fields", action="store_true",
+                    help="gridded currents against a constant one (issue 42's figures)")
     ap.add_argument("--all-configs", action="store_true",
                     help="with --kernels: also the cache's size after every config")
     ap.add_argument("--json")
@@ -419,6 +491,9 @@ def main():
         return child(args)
     if args.kernels:
         print(kernel_figures(args.all_configs))
+        return None
+    if args.fields:
+        print(field_figures())
         return None
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "nlp.h5")

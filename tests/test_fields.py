@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 import yaml
 from fields_data import uniform_current
-from scipy import ndimage
 from scipy.integrate import solve_ivp
 
 from auvplan.config.fields import (
@@ -76,9 +75,10 @@ def test_the_local_plane_keeps_distances_to_the_stated_error():
     assert x == pytest.approx(11.1132, rel=1e-4)   # M(45 deg) = 6.3674e6 m per radian
 
 
-def test_the_spline_is_scipys_cubic_spline_on_the_datas_grid():
-    """On a window of CAPACITY - 2 nodes the spline interpolates the data as
-    scipy.ndimage.map_coordinates(order=3, mode='mirror') does (its reference)."""
+def test_the_spline_is_scipys_natural_cubic_spline_on_the_datas_grid():
+    """On a window of CAPACITY - 2 nodes the spline is the tensor natural cubic spline
+    of the data: SciPy's CubicSpline(bc_type='natural') along y, then along x (the
+    reference)."""
     x, y = np.linspace(0.0, 70.0, 8), np.linspace(-35.0, 35.0, 8)
     X, Y = np.meshgrid(x, y, indexing="ij")
     north, east = _eddy_values(X, Y)
@@ -88,8 +88,11 @@ def test_the_spline_is_scipys_cubic_spline_on_the_datas_grid():
     rng = np.random.default_rng(1)
     px, py = rng.uniform(0, 70, 200), rng.uniform(-35, 35, 200)
     values, grads = ev({"x": px, "y": py}, NP)
-    ref = ndimage.map_coordinates(north, [px / 10.0, (py + 35.0) / 10.0], order=3,
-                                  mode="mirror")
+    from scipy.interpolate import CubicSpline
+
+    ref = [CubicSpline(x, [CubicSpline(y, north[i], bc_type="natural")(b)
+                           for i in range(len(x))], bc_type="natural")(a)
+           for a, b in zip(px, py)]
     np.testing.assert_allclose(values[0], ref, atol=1e-12)
     full = Evaluator(field.structure, [np.array(v) for v in field.parameters])  # all sums
     v2, g2 = full({"x": px, "y": py}, NP)

@@ -25,9 +25,9 @@ components a field has (its :attr:`SplineField.structure`), never on the data se
 size or values: a new forecast compiles nothing.
 
 The coefficients interpolate the data resampled onto the window's
-``CAPACITY - 2`` nodes (:func:`fit`): exact at those nodes, C2 everywhere, the boundary
-coefficients mirrored (zero normal curvature of the coefficient sequence, as SciPy's
-``ndimage`` "mirror" mode, which a test compares against).
+``CAPACITY - 2`` nodes (:func:`fit`): exact at those nodes, C2 everywhere, with natural
+ends (zero second derivative across the window's edge: the natural cubic spline, which
+a test compares with SciPy's ``CubicSpline(bc_type="natural")``).
 """
 from __future__ import annotations
 
@@ -308,34 +308,55 @@ def _dot(a, b):
 
 # ------------------------------------------------------------------------ fitting
 def prefilter(values: np.ndarray, axis: int) -> np.ndarray:
-    """Interpolating cubic B-spline coefficients along one axis with mirrored ends:
-    c with (c[i-1] + 4 c[i] + c[i+1]) / 6 = f[i], c[-1] = c[1], c[n] = c[n-2].
+    """Interpolating cubic B-spline coefficients along one axis with natural ends:
+    c with (c[i-1] + 4 c[i] + c[i+1]) / 6 = f[i] and c[-1] = 2 c[0] - c[1],
+    c[n] = 2 c[n-1] - c[n-2] (zero second derivative at the ends: the natural cubic
+    spline, exact for data linear along the axis), so that c[0] = f[0], c[n-1] = f[n-1].
     """
-    from scipy.linalg import solve_banded
-
-    v = np.moveaxis(values, axis, 0)
+    v = np.moveaxis(np.asarray(values, float), axis, 0)
     n = v.shape[0]
-    ab = np.zeros((3, n))
-    ab[0, 1:] = 1.0 / 6.0
-    ab[1, :] = 4.0 / 6.0
-    ab[2, :-1] = 1.0 / 6.0
-    ab[0, 1] = 2.0 / 6.0        # row 0: 4 c0 + 2 c1 (c[-1] = c[1])
-    ab[2, n - 2] = 2.0 / 6.0    # row n-1: 2 c[n-2] + 4 c[n-1]
-    c = solve_banded((1, 1), ab, v.reshape(n, -1)).reshape(v.shape)
-    return np.moveaxis(c, 0, axis)
+    f = v.reshape(n, -1)
+    c = np.empty_like(f)
+    if n <= 2:   # the end rows are all there is: c = f
+        c[:] = f
+        return np.moveaxis(c.reshape(v.shape), 0, axis)
+    # the Thomas algorithm on rows 1..n-2 of (1/6, 4/6, 1/6), c_0 = f_0, c_n-1 = f_n-1
+    rhs = f[1:-1].copy()
+    rhs[0] -= f[0] / 6.0
+    rhs[-1] -= f[-1] / 6.0
+    m = n - 2
+    diag = np.full(m, 4.0 / 6.0)
+    for i in range(1, m):
+        w = (1.0 / 6.0) / diag[i - 1]
+        diag[i] -= w / 6.0
+        rhs[i] -= w * rhs[i - 1]
+    x = np.empty_like(rhs)
+    x[-1] = rhs[-1] / diag[-1]
+    for i in range(m - 2, -1, -1):
+        x[i] = (rhs[i] - x[i + 1] / 6.0) / diag[i]
+    c[0], c[-1], c[1:-1] = f[0], f[-1], x
+    return np.moveaxis(c.reshape(v.shape), 0, axis)
 
 
 def _resample(c: np.ndarray, values: np.ndarray, nodes: np.ndarray, axis: int):
-    """Values along one axis, from the data's nodes c onto ``nodes``: the not-a-knot
-    cubic interpolant (linear or constant for fewer nodes), exact where they coincide;
-    along every axis in turn it is the tensor-product interpolant.
+    """Values along one axis, from the data's nodes c onto ``nodes``: on a uniform axis
+    of four nodes or more the same cubic B-spline with natural ends as the field's
+    (:func:`prefilter`, :func:`basis`), exact where the nodes coincide; else linear.
+    Along every axis in turn it is the tensor-product interpolant.
     """
-    from scipy.interpolate import make_interp_spline
-
     if len(c) == len(nodes) and np.allclose(c, nodes, rtol=0, atol=1e-9 * np.ptp(c)):
         return values
-    k = min(3, len(c) - 1)
-    return make_interp_spline(c, values, k=k, axis=axis)(nodes)
+    v = np.moveaxis(values, axis, -1)
+    d = np.diff(c)
+    if len(c) < 4 or not np.allclose(d, d[0], rtol=1e-6):
+        out = np.apply_along_axis(lambda row: np.interp(nodes, c, row), -1, v)
+        return np.moveaxis(out, -1, axis)
+    coeff = np.pad(prefilter(v, v.ndim - 1), [(0, 0)] * (v.ndim - 1) + [(1, 1)],
+                   mode="reflect", reflect_type="odd")   # c[-1] = 2 c[0] - c[1]
+    s = (np.asarray(nodes, float) - c[0]) / d[0] + 1.0   # in coefficient units
+    i = np.arange(coeff.shape[-1])
+    B = basis(s[:, None] - i[None, :], _NP)[0]          # (len(nodes), n + 2)
+    return np.moveaxis(coeff @ B.T, -1, axis)
 
 
 def fit(data, box: dict, source: str = "", own_grid: bool = False) -> SplineField:
@@ -390,8 +411,9 @@ def fit(data, box: dict, source: str = "", own_grid: bool = False) -> SplineFiel
         coeff = _resample(np.asarray(c)[w[3]], coeff, nd, ax + 1)
     for ax in range(1, coeff.ndim):
         coeff = prefilter(coeff, ax)
-    # one mirrored coefficient beyond each end: c[-1] = c[1], c[n] = c[n-2]
-    coeff = np.pad(coeff, [(0, 0)] + [(1, 1)] * (coeff.ndim - 1), mode="reflect")
+    # one coefficient beyond each end: c[-1] = 2 c[0] - c[1], c[n] = 2 c[n-1] - c[n-2]
+    coeff = np.pad(coeff, [(0, 0)] + [(1, 1)] * (coeff.ndim - 1), mode="reflect",
+                   reflect_type="odd")
     h = np.array([(nd[-1] - nd[0]) / (len(nd) - 1) for nd in nodes])
     o = np.array([nd[0] for nd in nodes]) - h
     out = SplineField(tuple(data.axes), coeff, o, h, tuple(bool(g) for g in given),

@@ -261,11 +261,15 @@ def step_model(problem) -> _Step:
     if cached is not None and cached[0] is problem:
         return cached[1]
     legs = problem.legs
-    model = tr.build_model(problem, (2,) + (1,) * (legs - 1))
+    structure = problem.model.structure
+    # the step is read from the model once per structure; after that the model gives
+    # the bounds alone, built without its defects (their expressions are the larger
+    # part of the build with a gridded current)
+    model = tr.build_model(problem, (2,) + (1,) * (legs - 1),
+                           dynamics=structure not in _KERNELS)
     ends = tr.junction_nodes(model.nodes)
     nx, nu = model.nx, model.nu
     # a model of the problem protocol without a structure: its own kernels, numbers in
-    structure = problem.model.structure
     if structure not in _KERNELS:
         _KERNELS[structure] = _kernels(model)
     kernels = _KERNELS[structure]

@@ -92,7 +92,8 @@ def grid_times(durations, nodes) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(h)])
 
 
-def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel:
+def build_model(problem: Problem, N, smoothing: float = 0.0,
+                dynamics: bool = True) -> pe.ConcreteModel:
     """Build the Heun NLP on N intervals (per leg, for a problem with waypoints).
 
     Leg l has its own free duration T_l and N_l steps h_l = T_l / N_l; the legs share
@@ -108,6 +109,10 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
         Number of grid intervals (N + 1 grid points); one per leg with waypoints.
     smoothing : float
         rho, s: weight of the thrust-effort term of the objective (0: J = T).
+    dynamics : bool
+        False: the variables, their bounds and the waypoints' rows alone, without the
+        defects, the objective's terms and the other rows (what the ``casadi-map``
+        backend reads once it holds the step's kernels).
 
     Returns
     -------
@@ -124,6 +129,8 @@ def build_model(problem: Problem, N, smoothing: float = 0.0) -> pe.ConcreteModel
     # the components in the order of the NL file's rows and columns
     m = _variables(problem, nodes)
     _waypoints(m, problem, nodes)
+    if not dynamics:
+        return m
     h = _dynamics(m, problem, nodes)
     m.smoothing = float(smoothing)
     objective = _objective(m, problem, h, smoothing)

@@ -44,6 +44,18 @@ class _StppProblem:
         self.problem = problem
         self.time_row = time_row      # the final-time bounds as one more constraint row
         self._history: list = []      # Ipopt's (inf_pr, inf_du) per iteration
+        # the seabed's and the keep-out zones' rows at the path samples (docs/model.md
+        # section 2e), functions of the sampled x, y, z
+        from auvplan.model.obstacles import PathConstraints
+
+        self.clear = PathConstraints.of(problem)
+        path = shooting.path
+        if self.clear is not None and path is not None:
+            comps = list(path.components)
+            self._xyz = [comps.index(i) for i in range(3)]
+            self._n_comps = len(comps)
+        else:
+            self.clear = None
 
     def objective(self, z):
         J = self.a * self.sh.final_time(z)
@@ -73,6 +85,23 @@ class _StppProblem:
             return self.sh.evaluate(z)
         except InvalidPoint as exc:
             raise EvaluationError(str(exc)) from None
+
+    @property
+    def n_clearance_rows(self) -> int:
+        """Rows g(p) <= 0: one per sample and per seabed or zone."""
+        if self.clear is None:
+            return 0
+        return self.sh.n_path // self._n_comps * self.clear.count
+
+    def _clearance(self, value):
+        """The rows' values (K c,), their Jacobian (K c, nz) and the sampled positions'
+        Jacobian rows (K, 3, nz): K samples, c rows each.
+        """
+        assert self.clear is not None
+        P = value.path.reshape(-1, self._n_comps)[:, self._xyz]            # (K, 3)
+        JP = value.path_jacobian.reshape(-1, self._n_comps, self.sh.nz)[:, self._xyz]
+        g, dg, _ = self.clear.evaluate(P)                                   # (K, c, 3)
+        return g.ravel(), np.einsum("kca,kaz->kcz", dg, JP).reshape(-1, self.sh.nz), JP
 
     @property
     def n_waypoint_rows(self) -> int:
@@ -114,21 +143,24 @@ class _StppProblem:
         extra = [[self.sh.final_time(z)]] if self.time_row else []
         if self.linear is not None:
             extra.append(self.linear @ z)
+        clear = [self._clearance(value)[0]] if self.clear is not None else []
         return np.concatenate([value.final_state, value.path,
-                               self._waypoint_rows(value)[0], *extra])
+                               self._waypoint_rows(value)[0], *clear, *extra])
 
     def jacobian(self, z):
         value = self._eval(z)
         extra = [self.grad[None, :]] if self.time_row else []
         if self.linear is not None:
             extra.append(self.linear)
+        clear = [self._clearance(value)[1]] if self.clear is not None else []
         return np.vstack([value.jacobian, value.path_jacobian,
-                          self._waypoint_rows(value)[1], *extra]).ravel()
+                          self._waypoint_rows(value)[1], *clear, *extra]).ravel()
 
     def jacobianstructure(self):
         n_linear = 0 if self.linear is None else len(self.linear)
         rows, cols = np.indices((self.sh.system.nx + self.sh.n_path + self.n_waypoint_rows
-                                 + int(self.time_row) + n_linear, self.sh.nz))
+                                 + self.n_clearance_rows + int(self.time_row) + n_linear,
+                                 self.sh.nz))
         return rows.ravel(), cols.ravel()
 
     #: Set by :meth:`intermediate` when the start is stopped as dominated (the reason).
@@ -232,11 +264,26 @@ class _StppExactProblem(_StppProblem):
                 k += 1
             w_inner.append(wq)
             inner_hess.append(Hq)
+        w_path = lam[nx:nx + sh.n_path].copy() if sh.n_path else None
+        H_clear = None
+        if self.clear is not None:   # mu . g(p_k): p_k's weights and its curvature
+            assert w_path is not None
+            mu = lam[k:k + self.n_clearance_rows].reshape(-1, self.clear.count)   # (K, c)
+            P = value.path.reshape(-1, self._n_comps)[:, self._xyz]
+            _, dg, d2g = self.clear.evaluate(P)
+            W = w_path.reshape(-1, self._n_comps)
+            W[:, self._xyz] += np.einsum("kc,kca->ka", mu, dg)
+            w_path = W.ravel()
+            JP = value.path_jacobian.reshape(-1, self._n_comps, sh.nz)[:, self._xyz]
+            Hk = np.einsum("kc,kcab->kab", mu, d2g)                          # (K, 3, 3)
+            H_clear = np.einsum("kaz,kab,kby->zy", JP, Hk, JP)
         try:
-            H = sh.lagrangian_hessian(z, lam[:nx], lam[nx:nx + sh.n_path] if sh.n_path
-                                      else None, w_inner or None, inner_hess or None)
+            H = sh.lagrangian_hessian(z, lam[:nx], w_path, w_inner or None,
+                                      inner_hess or None)
         except InvalidPoint as exc:
             raise EvaluationError(str(exc)) from None
+        if H_clear is not None:
+            H = H + H_clear
         return H[self._rows, self._cols]
 
 

@@ -132,12 +132,18 @@ class StartRecord:
                                 wall_time=self.wall_time, reason=self.reason)
 
 
-def path_samples(limits, samples: int) -> PathSamples | None:
-    """The :class:`~.shooting.PathSamples` of state limits (None without any)."""
+def path_samples(limits, samples: int, position: bool = False) -> PathSamples | None:
+    """The :class:`~.shooting.PathSamples` of state limits (None without any); with
+    ``position`` x, y and z are sampled too (the seabed's and the keep-out zones' rows
+    are functions of them).
+    """
     if limits is None:
         return None
     lo, hi = (np.asarray(a, float) for a in limits)
-    comps = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
+    limited = np.isfinite(lo) | np.isfinite(hi)
+    if position:
+        limited[:3] = True
+    comps = np.flatnonzero(limited)
     return PathSamples(comps, int(samples)) if len(comps) else None
 
 
@@ -151,7 +157,8 @@ class _Run:
         arcs = arcs_per_leg(problem, task.p)
         self.settings, self.problem, self.start = settings, problem, start
         limits = (problem.chi_min, problem.chi_max)
-        path = path_samples(limits, settings.path_samples)
+        path = path_samples(limits, settings.path_samples,
+                            position=problem.seabed is not None or bool(problem.keep_out))
         rate = np.asarray(problem.rate_limit, float)
         initial = (np.asarray(problem.initial_thrust, float) if np.any(np.isfinite(rate))
                    else None)   # rate-limited thrusters: the ramps are unknowns
@@ -216,6 +223,9 @@ class _Run:
             cu = np.concatenate([cu, np.tile(limits[1][sh.path.components], reps)])
         wp_lo, wp_hi = self.obj.bounds()   # the waypoints at the legs' ends
         cl, cu = np.concatenate([cl, wp_lo]), np.concatenate([cu, wp_hi])
+        n_clear = self.obj.n_clearance_rows   # g(p) <= 0 at the path samples
+        cl, cu = np.concatenate([cl, np.full(n_clear, -np.inf)]), np.concatenate(
+            [cu, np.zeros(n_clear)])
         if self.time_row:  # T_lo <= sum(xi) + p S <= T_hi
             T_lo, T_hi = problem.final_time_bounds
             cl, cu = np.append(cl, T_lo), np.append(cu, T_hi)
