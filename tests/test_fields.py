@@ -78,7 +78,8 @@ def test_the_local_plane_keeps_distances_to_the_stated_error():
 def test_the_spline_is_scipys_natural_cubic_spline_on_the_datas_grid():
     """On a window of CAPACITY - 2 nodes the spline is the tensor natural cubic spline
     of the data: SciPy's CubicSpline(bc_type='natural') along y, then along x (the
-    reference)."""
+    reference).
+    """
     x, y = np.linspace(0.0, 70.0, 8), np.linspace(-35.0, 35.0, 8)
     X, Y = np.meshgrid(x, y, indexing="ij")
     north, east = _eddy_values(X, Y)
@@ -115,7 +116,8 @@ def test_the_basis_has_two_continuous_derivatives_and_sums_to_one():
 
 def test_casadi_derivatives_of_the_field_are_the_numeric_ones():
     """The symbolic spline (CasADi, what the kernels compile) against the numeric one:
-    value, gradient, and second derivatives (:func:`second_order`)."""
+    value, gradient, and second derivatives (:func:`second_order`).
+    """
     import casadi
 
     x, y = np.linspace(0.0, 70.0, 12), np.linspace(-35.0, 35.0, 9)
@@ -186,7 +188,8 @@ def test_the_state_equation_in_a_field_is_the_relative_velocity_equation():
 
 def test_a_uniform_field_is_the_constant_current(tmp_path):
     """A data set with the same velocity everywhere gives the state equation of the
-    constant current: the same numbers at random states (to rounding)."""
+    constant current: the same numbers at random states (to rounding).
+    """
     path = uniform_current(tmp_path / "u.nc", north=0.12, east=-0.07)
     text = {"vehicle": "paper-auv", "final_state": {"x": 5, "y": 3},
             "current": {"file": str(path)}}
@@ -206,7 +209,8 @@ def test_a_uniform_field_is_the_constant_current(tmp_path):
 
 def test_a_data_set_on_longitude_latitude_lands_in_the_local_frame(tmp_path):
     """uo/vo found by standard_name on lat/lon with a depth axis positive up (turned
-    round) and a time axis placed by start_time."""
+    round) and a time axis placed by start_time.
+    """
     import xarray as xr
 
     lat = 50.8 + np.linspace(-0.001, 0.001, 5)
@@ -243,7 +247,8 @@ def test_gebco_elevation_is_turned_into_depth(tmp_path):
 
 def test_the_clearance_rows_have_exact_derivatives():
     """g, dg/dp and d2g/dp2 of the seabed and the zones (central differences, in units
-    of their truncation error), and the Pyomo-ready expressions give the same g."""
+    of their truncation error), and the Pyomo-ready expressions give the same g.
+    """
     x, y = np.linspace(-10, 30, 9), np.linspace(-20, 20, 9)
     X, Y = np.meshgrid(x, y, indexing="ij")
     bed = fit(_grid("xy", (x, y), [20 - 8 * np.exp(-((X - 10) ** 2 + Y ** 2) / 60)], (True,)),
@@ -269,7 +274,8 @@ def test_the_clearance_rows_have_exact_derivatives():
 def test_the_rounded_zone_contains_the_cylinder():
     """The rounded shape of a zone over a depth range holds its cylinder: g >= 0 on a
     dense sample of the solid cylinder (so a node outside the rounded shape is outside
-    the true one)."""
+    the true one).
+    """
     zone = KeepOutZone(0.0, 0.0, 2.0, 1.0, 5.0)
     rows = PathConstraints(None, 0.0, (zone,))
     r, a, z = np.meshgrid(np.linspace(0, 2, 21), np.linspace(0, 2 * np.pi, 13),
@@ -284,7 +290,8 @@ def test_the_rounded_zone_contains_the_cylinder():
 @pytest.fixture(scope="module")
 def pile():
     """The paper mission with a pile of 0.6 m radius on its straight line, NLP at N = 60
-    (no field: the kernels of the other tests)."""
+    (no field: the kernels of the other tests).
+    """
     base = {"vehicle": "paper-auv", "name": "pile", "final_state": {"x": 5, "y": 3},
             "nlp": {"nodes": 60}}
     free = load_mission_text(yaml.safe_dump(base), "pile.yaml")
@@ -337,3 +344,47 @@ def test_over_long_transits_the_time_per_metre_is_zermelos():
         per_metre = (times[40.0] - times[20.0]) / 20.0
         assert per_metre == pytest.approx(1.0 / s, rel=0.01)
         assert times[40.0] - 40.0 / s <= overhead * (1.0 + np.linalg.norm(c) / V)
+
+
+def test_a_zarr_store_is_read_like_netcdf(tmp_path):
+    import xarray as xr
+
+    x, y = np.linspace(0, 20, 5), np.linspace(-10, 10, 5)
+    ds = xr.Dataset({"water_u": (("x", "y"), np.full((5, 5), 0.2)),
+                     "water_v": (("x", "y"), np.full((5, 5), -0.1))},
+                    coords={"x": x, "y": y})
+    ds.to_zarr(tmp_path / "c.zarr", consolidated=False)
+    grid = read_current(tmp_path / "c.zarr")
+    assert grid.variables == ("water_u", "water_v")
+    assert grid.values[0, 0, 0] == pytest.approx(-0.1) and grid.values[1, 0, 0] == 0.2
+    assert len(grid.sha256) == 64
+
+
+def test_a_leg_against_a_current_faster_than_the_vehicle_is_named_before_any_solve():
+    """A waypoint 3 m upstream in a current faster than the paper's vehicle can swim
+    (its steady-speed bound, 1.03 m/s): the mission is infeasible before any solve, and
+    the message names the leg, the current and the speed (docs/methods.md, "Missions
+    that cannot be flown"); in a gridded current too.
+    """
+    from auvplan.model.reach import legs_unreachable, steady_speed
+
+    text = {"vehicle": "paper-auv", "name": "up", "initial_state": {"x": 0},
+            "waypoints": [{"x": -3, "y": 0, "z": 0}], "final_state": {"x": 5},
+            "current": {"x": 1.5}}
+    problem = Problem.from_mission(load_mission_text(yaml.safe_dump(text), "up.yaml"))
+    reason = legs_unreachable(problem)
+    assert reason.startswith("leg 1 (from the start to waypoint 1): the current (1.5 m/s)")
+    assert f"{steady_speed(problem):.3g} m/s" in reason and "upstream" in reason
+
+
+def test_a_gridded_current_against_the_leg_is_named(tmp_path):
+    path = uniform_current(tmp_path / "fast.nc", north=1.5, east=0.0)
+    text = {"vehicle": "paper-auv", "name": "up", "initial_state": {"x": 0},
+            "waypoints": [{"x": -3, "y": 0, "z": 0}], "final_state": {"x": 5},
+            "current": {"file": str(path)}}
+    from auvplan.model.reach import legs_unreachable
+
+    problem = Problem.from_mission(load_mission_text(yaml.safe_dump(text), "up.yaml"))
+    reason = legs_unreachable(problem)
+    assert reason.startswith("leg 1 (from the start to waypoint 1): the current is faster")
+    assert "1.5 m/s at its slowest" in reason

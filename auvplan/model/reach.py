@@ -152,8 +152,11 @@ def adverse_current(problem) -> str:
     through the water (:func:`steady_speed`) carries it downstream whatever it does, so
     a target upstream or across it, or holding station at the end, is out of reach.
     """
-    vc = (np.asarray(problem.model.current, float) if isinstance(problem.model, VehicleModel)
-          else np.zeros(3))
+    if not isinstance(problem.model, VehicleModel):
+        return ""
+    if problem.model.field is not None:
+        return _adverse_field(problem)
+    vc = np.asarray(problem.model.current, float)
     speed = float(np.linalg.norm(vc))
     if speed == 0.0:
         return ""
@@ -198,6 +201,116 @@ def blind_axes(problem) -> str:
         return (f"the thrusters give no {names[2]} force and no {names[3]} or "
                 f"{names[4]} moment to tilt another force into the vertical, but the "
                 f"mission changes the depth by {d[2]:g} m")
+    return ""
+
+
+#: Points of a leg's straight line where a gridded current is looked at.
+LINE_POINTS = 21
+
+
+def _adverse_field(problem) -> str:
+    """:func:`adverse_current` in a gridded current: hopeless where, all along the
+    straight line from the start to the target, the water is faster than the vehicle
+    can swim and carries it away from the target (its component along the line is not
+    positive), looked at on :data:`LINE_POINTS` points at t = 0.
+    """
+    model = problem.model
+    a = np.asarray(problem.chi0, float)[:3]
+    b = np.asarray(problem.chiT, float)[:3]
+    d = b - a
+    length = float(np.linalg.norm(d))
+    if length == 0.0:
+        return ""
+    s = np.linspace(0.0, 1.0, LINE_POINTS)
+    P = a[None] + s[:, None] * d[None]
+    eta = [P[:, 0], P[:, 1], P[:, 2]] + [np.zeros(LINE_POINTS)] * 3
+    vc = np.array(np.broadcast_arrays(*model.earth_current(eta, _NUMPY))).T   # (K, 3)
+    speed = np.linalg.norm(vc, axis=1)
+    V = steady_speed(problem)
+    along = vc @ (d / length)
+    if not np.all((speed > V) & (along <= 0.0)):
+        return ""
+    k = int(np.argmin(speed))
+    return (f"the current is faster than the vehicle can swim through the water (at most "
+            f"{V:.3g} m/s at full thrust in steady flight) all along the straight line, "
+            f"{speed[k]:.3g} m/s at its slowest (at x = {P[k, 0]:.3g}, y = {P[k, 1]:.3g} "
+            f"m), and carries the vehicle away from the target {length:.3g} m off")
+
+
+_NUMPY = __import__("types").SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan,
+                                             abs=np.abs, name="numpy")
+
+
+def level_speed(problem) -> float:
+    """The vehicle's top steady speed through the water in level flight, m/s: the
+    largest over body directions b in the horizontal plane (crabbing) of the speed s at
+    which the surge and sway thrusts balance the damping, |d1_i| s |b_i| + |d2_i| s^2
+    b_i^2 <= F_i. An estimate, not a bound (:func:`steady_speed` bounds it over all
+    attitudes): what the diagnosis of a failed solve compares a current with.
+    """
+    from auvplan.model.stability import steady_speed as balance
+
+    v = problem.model.vehicle
+    lo, hi = problem.body_thrust_range
+    angles = np.linspace(0.0, 2 * np.pi, 721)
+    b = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    F = np.where(b > 0, hi[:2], -lo[:2])
+    c1 = np.abs(np.asarray(v.damping_linear, float))[:2] * np.abs(b)
+    c2 = np.abs(np.asarray(v.damping_quadratic, float))[:2] * b * b
+    s = np.where(np.abs(b) < 1e-12, np.inf, balance(F, c1, c2))
+    return float(s.min(axis=1).max())
+
+
+def hopeless_legs(problem) -> str:
+    """After a solve that failed: the first leg whose target lies against a current
+    faster than the vehicle's level top speed (:func:`level_speed`), in words, or "".
+    Looked at on each leg's straight line (in a gridded current, where it is slowest).
+    """
+    if not isinstance(problem.model, VehicleModel):
+        return ""
+    V = level_speed(problem)
+    ends = problem.junctions()
+    names = ["the start"] + [f"waypoint {k + 1}" for k in range(problem.legs - 1)] + [
+        "the final state"]
+    s = np.linspace(0.0, 1.0, LINE_POINTS)
+    for l in range(problem.legs):
+        a, b = ends[l][:3], ends[l + 1][:3]
+        d = b - a
+        length = float(np.linalg.norm(d))
+        if length == 0.0:
+            continue
+        P = a[None] + s[:, None] * d[None]
+        eta = [P[:, 0], P[:, 1], P[:, 2]] + [np.zeros(LINE_POINTS)] * 3
+        vc = np.array(np.broadcast_arrays(*problem.model.earth_current(eta, _NUMPY))).T
+        speed = np.linalg.norm(vc, axis=1)
+        against = -(vc @ (d / length))
+        if np.all(speed > V) and np.all(against >= 0.0):
+            k = int(np.argmin(speed))
+            leg = f"leg {l + 1} (from {names[l]} to {names[l + 1]}, {length:.3g} m)"
+            return (f"{leg} runs against a current of {speed[k]:.3g} m/s (at x = "
+                    f"{P[k, 0]:.3g}, y = {P[k, 1]:.3g} m, its slowest on the leg), faster "
+                    f"than the vehicle's level top speed through the water, "
+                    f"{V:.3g} m/s at full surge and sway thrust (tilted to bring its "
+                    f"heave thrust to bear it could reach {steady_speed(problem):.3g} m/s "
+                    f"at most): the water carries it away from {names[l + 1]}")
+    return ""
+
+
+def legs_unreachable(problem) -> str:
+    """:func:`unreachable` for each leg of a mission with waypoints: the first leg that
+    cannot be flown, named (its ends are the waypoints, where they give a position, and
+    the legs' straight-line guesses elsewhere, :meth:`Problem.junctions`).
+    """
+    if problem.legs == 1:
+        return unreachable(problem)
+    ends = problem.junctions()
+    names = ["the start"] + [f"waypoint {k + 1}" for k in range(problem.legs - 1)] + [
+        "the final state"]
+    for l in range(problem.legs):
+        leg = problem.leg(ends[l], ends[l + 1])
+        reason = blind_axes(leg) or adverse_current(leg)
+        if reason:
+            return f"leg {l + 1} (from {names[l]} to {names[l + 1]}): {reason}"
     return ""
 
 

@@ -169,7 +169,7 @@ def plot_route(results, path, title=None):
     for limit in mission.state_bounds[2]:
         if np.isfinite(limit):
             depth.axhline(limit, color="k", ls="--", lw=0.8)
-    _draw_ocean(plan, depth, results[0])
+    draw_ocean(plan, depth, results[0])
     if len(legs) > 1:
         plan.set_title("legs: " + ", ".join(f"{leg.duration:.1f}" for leg in legs) + " s",
                        fontsize=9)
@@ -189,7 +189,7 @@ def plot_route(results, path, title=None):
     return fig
 
 
-def _draw_ocean(plan, depth, result) -> None:
+def draw_ocean(plan, depth, result) -> None:
     """The water the route goes through, under it: the current's arrows (at the route's
     mean depth, at the start's time), the seabed's depth contours and, on the depth
     profile, the seabed less the altitude under the route; the keep-out zones as
@@ -221,13 +221,14 @@ def _draw_ocean(plan, depth, result) -> None:
     X, Y = np.meshgrid(gx, gy, indexing="ij")
     point = {"x": X.ravel(), "y": Y.ravel(),
              "z": np.full(X.size, float(np.mean(result.state[:, 2])))}
-    if problem.seabed is not None:
+    if problem.seabed is not None:   # (depth None: the plan view alone)
         sb = problem.seabed
         d = second_order(sb, np.column_stack([point[a] for a in sb.axes]))[0][:, 0]
         cs = plan.contour(Y, X, d.reshape(X.shape), levels=10, cmap="Blues", linewidths=0.8)
         plan.clabel(cs, fontsize=7, fmt="%g m")
         under = second_order(sb, np.column_stack([result.state[:, "xyz".index(a)]
                                                   for a in sb.axes]))[0][:, 0]
+    if problem.seabed is not None and depth is not None:
         depth.fill_between(result.time, under, under.max() + 1.0, color="0.8",
                            label="seabed")
         depth.plot(result.time, under - problem.altitude, "k--", lw=0.8,
@@ -242,11 +243,15 @@ def _draw_ocean(plan, depth, result) -> None:
             {a: pts[a] for a in field.axes}, _NUMPY)
         vn = (values[0] if values[0] is not None else 0.0) + problem.model.current[0]
         ve = (values[1] if values[1] is not None else 0.0) + problem.model.current[1]
+        # arrows to one scale: 0.1 m/s (or the fastest shown) is a tenth of the view
+        peak = max(float(np.max(np.hypot(ve, vn))), 0.1)
+        length = 0.1 * float(max(np.ptp(gx), np.ptp(gy))) / peak   # m per m/s
         plan.quiver(pts["y"], pts["x"], ve, vn, color="tab:cyan", alpha=0.8,
-                    angles="xy", width=0.003, label="current")
+                    angles="xy", scale_units="xy", scale=1.0 / length, width=0.003,
+                    label="current")
     for z in problem.keep_out:
         plan.add_patch(Circle((z.y, z.x), z.radius, color="tab:red", alpha=0.35))
-        if np.isfinite(z.top) or np.isfinite(z.bottom):
+        if depth is not None and (np.isfinite(z.top) or np.isfinite(z.bottom)):
             near = np.hypot(xs - z.x, ys - z.y) < z.radius
             if near.any():
                 depth.fill_between(result.time, max(z.top, -1.0), z.bottom, where=near,

@@ -60,7 +60,7 @@ from auvplan.methods.nlp.starts import leg_times, straight_line, time_scale  # n
 from auvplan.methods.result import CONVERGED, NOT_SOLVED, Leg, LevelStats, NlpResult, Result
 from auvplan.model.legs import Nodes
 from auvplan.model.problem import Problem
-from auvplan.model.reach import unreachable
+from auvplan.model.reach import legs_unreachable
 from auvplan.model.stability import Stiffness, stiffness
 from auvplan.model.structure import switching_structure
 from auvplan.model.vehicle import VehicleModel
@@ -211,7 +211,7 @@ class _Chain:
 
     def run(self) -> NlpResult:
         """The chain of levels, and its result."""
-        reason = unreachable(self.problem) if self.vehicle else ""
+        reason = legs_unreachable(self.problem) if self.vehicle else ""
         if reason:
             self.say(f"infeasible before any solve: {reason}")
             return self._unsolved("infeasible", reason)
@@ -452,7 +452,14 @@ def _level_note(stats) -> str:
 
 
 def diagnose(problem, result: NlpResult) -> str:
-    """Which constraint set an unconverged NLP could not meet, in words."""
+    """Which constraint set an unconverged NLP could not meet, in words: a leg against a
+    current faster than the vehicle (:func:`auvplan.model.reach.hopeless_legs`), or the
+    largest defect left.
+    """
+    from auvplan.model.reach import hopeless_legs
+
+    if (physical := hopeless_legs(problem)):
+        return f"likely hopeless: {physical}"
     if not np.all(np.isfinite(result.state)) or not np.isfinite(result.final_time):
         return "the iterate holds invalid numbers (NaN or inf)"
     nodes = [leg.nodes for leg in result.legs] if result.legs else None
