@@ -289,11 +289,11 @@ def test_the_rounded_zone_contains_the_cylinder():
 
 @pytest.fixture(scope="module")
 def pile():
-    """The paper mission with a pile of 0.6 m radius on its straight line, NLP at N = 60
+    """The paper mission with a pile of 0.6 m radius on its straight line, NLP at N = 120
     (no field: the kernels of the other tests).
     """
     base = {"vehicle": "paper-auv", "name": "pile", "final_state": {"x": 5, "y": 3},
-            "nlp": {"nodes": 60}}
+            "nlp": {"nodes": 120}}
     free = load_mission_text(yaml.safe_dump(base), "pile.yaml")
     piled = load_mission_text(yaml.safe_dump(
         {**base, "keep_out": [{"x": 2.5, "y": 1.5, "radius": 0.6}]}), "pile.yaml")

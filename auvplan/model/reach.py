@@ -224,7 +224,8 @@ def _adverse_field(problem) -> str:
     s = np.linspace(0.0, 1.0, LINE_POINTS)
     P = a[None] + s[:, None] * d[None]
     eta = [P[:, 0], P[:, 1], P[:, 2]] + [np.zeros(LINE_POINTS)] * 3
-    vc = np.array(np.broadcast_arrays(*model.earth_current(eta, _NUMPY))).T   # (K, 3)
+    vc = np.column_stack([np.broadcast_to(v, (LINE_POINTS,))
+                          for v in model.earth_current(eta, _NUMPY)])   # (K, 3)
     speed = np.linalg.norm(vc, axis=1)
     V = steady_speed(problem)
     along = vc @ (d / length)
@@ -281,7 +282,8 @@ def hopeless_legs(problem) -> str:
             continue
         P = a[None] + s[:, None] * d[None]
         eta = [P[:, 0], P[:, 1], P[:, 2]] + [np.zeros(LINE_POINTS)] * 3
-        vc = np.array(np.broadcast_arrays(*problem.model.earth_current(eta, _NUMPY))).T
+        vc = np.column_stack([np.broadcast_to(v, (LINE_POINTS,)) for v in
+                              problem.model.earth_current(eta, _NUMPY)])
         speed = np.linalg.norm(vc, axis=1)
         against = -(vc @ (d / length))
         if np.all(speed > V) and np.all(against >= 0.0):

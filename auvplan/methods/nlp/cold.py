@@ -33,11 +33,10 @@ from auvplan.solvers.ipopt import SolveReport
 #: Ipopt options of the cold starts (user options override them). A degenerate start
 #: can drive Ipopt's Hessian regularisation up to 1e15 with many factorisations per
 #: iteration; capped at 1e8, such a start simply fails its iterations quickly.
-#: Ipopt's adaptive barrier lets mu fall to 1e-7 .. 1e-11 while a cold start is still
-#: far from stationary (dual infeasibility near 1e-3), and the steps along the bounds
-#: shrink to a tenth; Ipopt's safeguard keeps mu at least 0.1 times the primal and dual
-#: infeasibility relative to the start's own (docs/methods.md, "Cold starts").
-COLD_OPTIONS = {"max_hessian_perturbation": 1e8, "adaptive_mu_safeguard_factor": 0.1}
+#: Ipopt's barrier safeguard (``adaptive_mu_safeguard_factor``) is not used: with it
+#: the Ipopt of cyipopt-wheels gives different iterates from the same start in one
+#: process (docs/methods.md, "Cold starts").
+COLD_OPTIONS = {"max_hessian_perturbation": 1e8}
 #: Ipopt's ``tol`` of the cold starts (the winner is then polished to ``tol``): the
 #: tolerance 1e-4 decides the basin, and the iterations from there to 1e-8 without the
 #: smoothing term wander along the singular arcs (docs/performance.md).
