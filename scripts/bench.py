@@ -425,11 +425,13 @@ def field_figures(repeats: int = 3) -> str:
         missions = {}
         for name, current in (("constant", {"x": 0.1, "y": 0.05}),
                               ("data set", {"file": "uniform.nc"})):
-            path = os.path.join(tmp, f"{name.replace(' ', '-')}.yaml")
-            with open(path, "w") as fh:
-                yaml.safe_dump({"vehicle": "paper-auv", "name": "c",
-                                "final_state": {"x": 5, "y": 3}, "current": current}, fh)
-            missions[name] = path
+            for length, target in (("", {"x": 5, "y": 3}), ("-40m", {"x": 40, "z": 1})):
+                path = os.path.join(tmp, f"{name.replace(' ', '-')}{length}.yaml")
+                with open(path, "w") as fh:
+                    yaml.safe_dump({"vehicle": "paper-auv", "name": "c",
+                                    "initial_state": {"z": 1} if length else {},
+                                    "final_state": target, "current": current}, fh)
+                missions[name + length] = path
         eddy = os.path.join(root, "eddy_crossing.yaml")
         with open(eddy) as fh:
             spec = yaml.safe_load(fh)
@@ -441,6 +443,8 @@ def field_figures(repeats: int = 3) -> str:
         cmd = [sys.executable, "-m", "auvplan", "nlp", "-q", "-o", os.path.join(tmp, "o.h5")]
         cases = [("paper, constant current", missions["constant"]),
                  ("paper, the same current as a data set", missions["data set"]),
+                 ("40 m ahead, constant current", missions["constant-40m"]),
+                 ("40 m ahead, the same current as a data set", missions["data set-40m"]),
                  ("eddy crossing", eddy)]
         for _, path in cases:     # compile
             _timed(cmd + [path], env)
@@ -461,8 +465,11 @@ def field_figures(repeats: int = 3) -> str:
     lines.append(f"| a second eddy forecast (x 1.2), first run | {wall2:.2f} | "
                  f"{line2.split(' -> ')[0]} |")
     ratio = med["paper, the same current as a data set"] / med["paper, constant current"]
-    lines.append(f"\nThe data set against the constant current: {ratio:.2f}x. Kernel "
-                 f"libraries before the second forecast {before}, after {after}.")
+    ratio40 = (med["40 m ahead, the same current as a data set"]
+               / med["40 m ahead, constant current"])
+    lines.append(f"\nThe data set against the constant current: {ratio:.2f}x (paper), "
+                 f"{ratio40:.2f}x (40 m). Kernel libraries before the second forecast "
+                 f"{before}, after {after}.")
     return "\n".join(lines)
 
 

@@ -329,7 +329,7 @@ def test_over_long_transits_the_time_per_metre_is_zermelos():
 
     def T(d, c):
         text = {"vehicle": "paper-auv", "name": "z", "final_state": {"x": d},
-                "current": {"x": c[0], "y": c[1]}, "nlp": {"nodes": int(10 * d)}}
+                "current": {"x": float(c[0]), "y": float(c[1])}, "nlp": {"nodes": int(10 * d)}}
         r = solve_nlp(load_mission_text(yaml.safe_dump(text), "z.yaml"))
         assert r.converged
         return r.final_time
