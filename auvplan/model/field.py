@@ -178,6 +178,23 @@ class Evaluator:
             combos = [(off + o, w * B, [g * (dB if k == ax else B) for k, g in
                                         enumerate(gs)])
                       for off, w, gs in combos for o, B, dB in terms]
+        def part(k):
+            c = self.c[k]
+            val = 0.0
+            grad = [0.0] * d
+            for off, w, gs in combos:
+                coef = c[off]
+                val += coef * w
+                for ax in range(d):
+                    grad[ax] += coef * gs[ax]
+            return val, {a: grad[i] for i, a in enumerate(self.axes)}
+
+        return self._by_component(part)
+
+    def _by_component(self, part) -> tuple:
+        """(values, gradients) over the field's components, None where one is not
+        given, from ``part(k) -> (value, {axis: derivative})`` of the k-th given one.
+        """
         values: list[Any] = []
         grads: list[Any] = []
         k = 0
@@ -186,17 +203,10 @@ class Evaluator:
                 values.append(None)
                 grads.append(None)
                 continue
-            c = self.c[k]
+            v, g = part(k)
+            values.append(v)
+            grads.append(g)
             k += 1
-            val = 0.0
-            grad = [0.0] * d
-            for off, w, gs in combos:
-                coef = c[off]
-                val += coef * w
-                for ax in range(d):
-                    grad[ax] += coef * gs[ax]
-            values.append(val)
-            grads.append({a: grad[i] for i, a in enumerate(self.axes)})
         return values, grads
 
     def _local(self, point: dict, ops):
@@ -233,18 +243,8 @@ class Evaluator:
         if d == 0:
             val = self._array.reshape(-1).copy()
         conv = (lambda x: float(x)) if scalar else (lambda x: x)
-        values: list[Any] = []
-        grads: list[Any] = []
-        k = 0
-        for given in self.components:
-            if not given:
-                values.append(None)
-                grads.append(None)
-                continue
-            values.append(conv(val[k]))
-            grads.append({a: conv(grad[i, k]) for i, a in enumerate(self.axes)})
-            k += 1
-        return values, grads
+        return self._by_component(lambda k: (conv(val[k]), {
+            a: conv(grad[i, k]) for i, a in enumerate(self.axes)}))
 
     def __call__(self, point: dict, ops):
         """(value, gradient) of each component: lists over the field's components
@@ -265,19 +265,11 @@ class Evaluator:
             K = self.shape[1 + len(bases)]
             row = [basis(s - i, ops) for i in range(K)]
             bases.append(([b for b, _ in row], [db * ih for _, db in row]))
-        values: list[Any] = []
-        grads: list[Any] = []
-        k = 0
-        for given in self.components:
-            if not given:
-                values.append(None)
-                grads.append(None)
-                continue
+        def part(k):
             parts = _contract(self.c[k], bases, self.shape[1:])
-            k += 1
-            values.append(parts[None])
-            grads.append({a: parts[i] for i, a in enumerate(self.axes)})
-        return values, grads
+            return parts[None], {a: parts[i] for i, a in enumerate(self.axes)}
+
+        return self._by_component(part)
 
 
 def _contract(c, bases, shape) -> dict:
