@@ -603,6 +603,9 @@ def track(plan, as_json):
               help="Half-width of the current's error on each component, m/s.")
 @click.option("--lag-spread", type=float, default=0.0, show_default=True,
               help="Relative half-width of the thruster lag's factor.")
+@click.option("--current-ensemble", multiple=True, type=click.Path(dir_okay=True),
+              help="A data set of a forecast ensemble (repeat it, or give F1,F2,...): "
+                   "vehicle k flies in member k mod M.")
 @click.option("--controller", type=click.Choice(["lqr", "none"]), default="lqr",
               show_default=True, help="The feedback flown beside the open loop.")
 @click.option("--seed", type=int, default=0, show_default=True)
@@ -631,9 +634,18 @@ def fly(plans, samples, controller, output, as_json, **sampling):
     loaded = _converged_plans(plans)
     for path, result in zip(plans, loaded):
         result.tracker = read_tracking(path) if controller == "lqr" else None
-    how = Perturbation(spread, current_spread, lag_spread, seed)
-    rows = fly_plans(loaded, samples, how, controller, sampling["jobs"],
-                     sampling["scheduler"])
+    ensemble = tuple(p for item in sampling["current_ensemble"] for p in item.split(",") if p)
+    if ensemble and any(r.mission.current_field is None for r in loaded):
+        raise ConfigError("--current-ensemble needs plans made in a gridded current "
+                          "(mission key current.file)")
+    how = Perturbation(spread, current_spread, lag_spread, seed, ensemble)
+    try:
+        rows = fly_plans(loaded, samples, how, controller, sampling["jobs"],
+                         sampling["scheduler"])
+    except ValueError as exc:
+        if not str(exc).startswith("--current-ensemble"):
+            raise
+        raise ConfigError(str(exc)) from None
     if output:
         plot_flights(rows, output, how)
     legs = any(r.mission.waypoints for r in loaded)

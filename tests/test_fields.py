@@ -388,3 +388,29 @@ def test_a_gridded_current_against_the_leg_is_named(tmp_path):
     reason = legs_unreachable(problem)
     assert reason.startswith("leg 1 (from the start to waypoint 1): the current is faster")
     assert "1.5 m/s at its slowest" in reason
+
+
+@pytest.mark.slow
+def test_flights_in_a_forecast_ensemble_fly_each_vehicle_in_its_member(tmp_path):
+    """`fly --current-ensemble`: vehicle k in member k mod M. A plan made in a uniform
+    forecast, flown open loop by exact copies of the vehicle (no spread) in an ensemble
+    of that forecast and one 0.05 m/s stronger: the first member's vehicles miss as the
+    plan's own re-flight does (verify), the second's are carried off by about 0.05 m/s
+    over T.
+    """
+    from auvplan.analysis.montecarlo import Perturbation, fly
+    from auvplan.methods.nlp.method import solve_nlp
+
+    same = uniform_current(tmp_path / "a.nc", north=0.1, east=0.0)
+    strong = uniform_current(tmp_path / "b.nc", north=0.15, east=0.0)
+    text = {"vehicle": "paper-auv", "name": "e", "final_state": {"x": 5, "y": 3},
+            "current": {"file": str(same)}, "nlp": {"nodes": 80}}
+    plan = solve_nlp(load_mission_text(yaml.safe_dump(text), str(tmp_path / "e.yaml")))
+    assert plan.converged
+    row = fly([plan], 4, Perturbation(spread=0.0, ensemble=(str(same), str(strong))),
+              controller="none")[0]
+    miss = row.raw["open_loop"]["position"]
+    from auvplan.analysis.verify import verify
+
+    np.testing.assert_allclose(miss[::2], verify(plan).position_error, atol=1e-6)
+    assert np.all(miss[1::2] > 0.5 * 0.05 * plan.final_time)

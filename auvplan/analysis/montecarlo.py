@@ -48,6 +48,9 @@ class Perturbation:
     current_spread: float = 0.0
     lag_spread: float = 0.0
     seed: int = 0
+    #: Data sets of a forecast ensemble: vehicle k flies in member k mod len (empty: the
+    #: mission's own current).
+    ensemble: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,11 +69,14 @@ class Samples:
     vehicles: list
     currents: np.ndarray
     scales: np.ndarray
+    members: np.ndarray | None = None   # (K,) the ensemble member of each, or None
+    fields: tuple = ()                  # the members' GridData
 
     def chunk(self, index) -> "Samples":
         """The samples at ``index``."""
         return Samples([self.vehicles[i] for i in index], self.currents[index],
-                       self.scales[index])
+                       self.scales[index],
+                       None if self.members is None else self.members[index], self.fields)
 
 
 def sample(mission, samples: int, how: Perturbation, peak: float = 0.0) -> Samples:
@@ -82,6 +88,10 @@ def sample(mission, samples: int, how: Perturbation, peak: float = 0.0) -> Sampl
     vehicles, currents = [], []
     s = min(how.current_spread / peak, 0.5) if peak > 0 else 0.0
     scales = rng.uniform(1.0 - s, 1.0 + s, size=samples) if s > 0 else np.ones(samples)
+    members, fields = None, ()
+    if how.ensemble:
+        fields = tuple(ensemble_member(mission, path) for path in how.ensemble)
+        members = np.arange(samples) % len(fields)
     for _ in range(samples):
         f = rng.uniform(1.0 - how.spread, 1.0 + how.spread, size=(3, 6))
         g = rng.uniform(1.0 - how.spread, 1.0 + how.spread, size=3)
@@ -93,7 +103,24 @@ def sample(mission, samples: int, how: Perturbation, peak: float = 0.0) -> Sampl
             inertia=base.inertia * np.sqrt(np.outer(g, g)),
             time_constant=base.time_constant * lag))
         currents.append(np.asarray(mission.current, float) + c)
-    return Samples(vehicles, np.array(currents), scales)
+    return Samples(vehicles, np.array(currents), scales, members, fields)
+
+
+def ensemble_member(mission, path):
+    """One member of a forecast ensemble read as the mission's current is (its
+    variables, origin and start time), or a ValueError naming the file.
+    """
+    from auvplan.config.fields import FieldError, read_current
+
+    grid = mission.current_field
+    names = (dict(zip(("east", "north", "up"), grid.variables)) if grid is not None
+             else None)
+    start = (np.datetime64(mission.start_time.rstrip("Z"), "ns") if mission.start_time
+             else None)
+    try:
+        return read_current(path, names, mission.origin, start)
+    except FieldError as exc:
+        raise ValueError(f"--current-ensemble: {exc}") from None
 
 
 @dataclasses.dataclass
@@ -174,6 +201,22 @@ def fly_batch(result, samples: Samples, tracker=None) -> dict:
     """
     problem = Problem.from_mission(result.mission)
     K = len(samples.vehicles)
+    if samples.members is not None:   # each member of the ensemble flies its vehicles
+        parts = {}
+        for m in np.unique(samples.members):
+            index = np.flatnonzero(samples.members == m)
+            member = dataclasses.replace(result.mission, current_field=samples.fields[m])
+            own = Samples([samples.vehicles[i] for i in index], samples.currents[index],
+                          samples.scales[index])
+            parts[m] = (index, fly_batch(_with_mission(result, member), own, tracker))
+        out = {}
+        for key in parts[next(iter(parts))][1]:
+            first = parts[next(iter(parts))][1][key]
+            full = np.zeros(first.shape[:-1] + (K,))
+            for index, raw in parts.values():
+                full[..., index] = raw[key]
+            out[key] = full
+        return out
     model = VehicleModel.batch(samples.vehicles, samples.currents, problem.model.field,
                                samples.scales)
     flown = _fly_segments(result, problem, model, K, tracker)
@@ -289,6 +332,17 @@ def fly(results, samples: int, how: Perturbation, controller: str = "lqr", jobs:
             setattr(row, mode, {k: summarise(raw[k]) for k in OUTCOMES})
         rows.append(row)
     return rows
+
+
+def _with_mission(result, mission):
+    """The result flown in another mission's water (an ensemble member): a shallow copy
+    with that mission, the plan's control and reference unchanged.
+    """
+    import copy
+
+    out = copy.copy(result)
+    out.mission = mission
+    return out
 
 
 def peak_speed(field) -> float:
