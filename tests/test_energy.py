@@ -135,3 +135,29 @@ def test_ramps_with_energy_are_refused_in_one_line(tmp_path):
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "stpp.ramp" in lines[0] and "energy" in lines[0]
     assert not (tmp_path / "s.h5").exists()
+
+
+def test_energy_over_legs_with_the_total_time_fixed():
+    """A survey with a waypoint, minimum energy, the total time fixed at 1.3 times the
+    minimum (the battery-limited survey): both methods hold sum_l T_l = final_time, each
+    leg its own duration, and spend less energy than the minimum-time plan.
+    """
+    import yaml
+
+    from auvplan.config.loader import load_mission_text, with_overrides
+    from auvplan.methods.nlp.method import solve_nlp
+    from auvplan.methods.stpp.method import solve_stpp
+
+    base = {"vehicle": "paper-auv", "name": "e", "waypoints": [{"x": 4, "y": 0, "z": 0}],
+            "final_state": {"x": 4, "y": 3}, "nlp": {"nodes": 80}}
+    fastest = solve_nlp(load_mission_text(yaml.safe_dump(base), "e.yaml"))
+    T = round(1.3 * fastest.final_time, 2)
+    mission = load_mission_text(yaml.safe_dump({**base, "objective": "energy",
+                                                "final_time": T}), "e.yaml")
+    nlp = solve_nlp(mission)
+    assert nlp.converged and len(nlp.legs) == 2
+    assert sum(leg.duration for leg in nlp.legs) == pytest.approx(T, rel=1e-9)
+    assert nlp.energy < fastest.energy
+    plan = solve_stpp(mission, with_overrides(mission.stpp, switches=2), nlp=nlp)
+    assert plan.converged and plan.final_time == pytest.approx(T, rel=1e-9)
+    assert plan.energy < fastest.energy

@@ -881,16 +881,11 @@ def _waypoints(doc: yamlio.Document, spec: MissionFile, bounds) -> tuple:
 
 
 def _check_legs(doc: yamlio.Document, spec: MissionFile, legs: int) -> None:
-    """Rules of a mission with waypoints: ``stpp.leg_switches`` has one entry per leg;
-    the final-time bounds are not implemented over legs.
-    """
+    """Rules of a mission with waypoints: ``stpp.leg_switches`` has one entry per leg."""
     per_leg = spec.stpp.leg_switches
     if per_leg is not None and len(per_leg) != legs:
         raise _error(doc, ("stpp", "leg_switches"),
                      f"must have {legs} entries (one per leg), not {len(per_leg)}")
-    if legs > 1 and spec.final_time is not None:
-        raise _error(doc, ("final_time",), "is not implemented with waypoints (the legs' "
-                                           "durations are free)")
 
 
 def _initial_thrust(doc: yamlio.Document, spec: MissionFile, vehicle: Vehicle) -> np.ndarray:

@@ -301,7 +301,8 @@ def pyomo_order(model) -> tuple:
     """The Pyomo variables and constraints of a full model in the order of the mapped
     backend's unknowns (T_0..T_L-1, chi_0..chi_N, tau_0..tau_N-1, row by row) and rows
     (defect k, component i; the rate rows, up and down per interval and control; the
-    waypoints' within rows), for loading its point into the model.
+    legs' total time; the waypoints' within rows; the clearance rows, node by node),
+    for loading its point into the model.
     """
     N, nx = model.N, model.nx
     variables = [model.T[l] for l in range(len(model.nodes))] \
@@ -312,8 +313,12 @@ def pyomo_order(model) -> tuple:
         rated = sorted({j for _, j in model.rate_up})
         rows += [c[k, j] for k in range(N) for j in rated
                  for c in (model.rate_up, model.rate_down)]
+    if hasattr(model, "total_time"):
+        rows.append(model.total_time)
     if hasattr(model, "near"):
         rows += [model.near[q] for q in model.near]
+    if hasattr(model, "clearance"):
+        rows += [model.clearance[k, c] for k in range(1, N) for c in model.ClearRows]
     return variables, rows
 
 
@@ -457,10 +462,10 @@ class _MapCompiled(Compiled):
         return bounds[:, 0].copy(), bounds[:, 1].copy()
 
     def _rate_rows(self, problem, n_chi):
-        """The thrust-rate limits as linear rows after the defects (docs/methods.md,
-        "Thruster rate limits"): for each rated control j and interval k of leg l,
+        """The linear rows after the defects: the thrust-rate limits (docs/methods.md,
+        "Thruster rate limits"), for each rated control j and interval k of leg l,
         +-(tau_k,j - tau_k-1,j) - r_j T_l / N_l <= 0, tau_-1 the mission's initial
-        thrust.
+        thrust; with waypoints, the final-time bounds on sum_l T_l.
         """
         rate = np.asarray(problem.rate_limit, float)
         u0 = np.asarray(problem.initial_thrust, float)
@@ -483,12 +488,21 @@ class _MapCompiled(Compiled):
                         vals.append(-sign)
                     upper.append(0.0 if k > 0 else sign * u0[j])
                     r += 1
+        lower = [-np.inf] * len(upper)
+        T_lo, T_hi = problem.final_time_bounds
+        if self.L > 1 and (np.isfinite(T_lo) or np.isfinite(T_hi)):
+            # the final-time bounds over the legs: T_lo <= sum_l T_l <= T_hi
+            rows += [r] * self.L
+            cols += list(range(self.L))
+            vals += [1.0] * self.L
+            lower.append(T_lo)
+            upper.append(T_hi)
+            r += 1
         self.n_linear = r - self.n_defects
         self.m = r
         self._rate_jac = (np.array(rows, dtype=int), np.array(cols, dtype=int),
                           np.array(vals, float))
-        self.cl = np.concatenate([np.zeros(self.n_defects), np.full(self.n_linear,
-                                                                    -np.inf)])
+        self.cl = np.concatenate([np.zeros(self.n_defects), np.array(lower, float)])
         self.cu = np.concatenate([np.zeros(self.n_defects), np.array(upper, float)])
 
     def _near_rows(self, near):

@@ -129,6 +129,7 @@ def build_model(problem: Problem, N, smoothing: float = 0.0,
     # the components in the order of the NL file's rows and columns
     m = _variables(problem, nodes)
     _waypoints(m, problem, nodes)
+    _total_time(m, problem)
     if not dynamics:
         return m
     h = _dynamics(m, problem, nodes)
@@ -160,8 +161,8 @@ def _variables(problem: Problem, nodes: tuple[int, ...]) -> pe.ConcreteModel:
     m.J = pe.RangeSet(0, nu - 1)
     lo, hi = problem.tau_min, problem.tau_max
     T_lo, T_hi = problem.final_time_bounds
-    if legs > 1 and (np.isfinite(T_lo) or np.isfinite(T_hi)):
-        raise ValueError("final-time bounds are not implemented with waypoints")
+    if legs > 1:   # the total over the legs is the row total_time (_total_time)
+        T_lo, T_hi = -np.inf, np.inf
     T_lb = max(T_MIN, float(T_lo)) if np.isfinite(T_lo) else T_MIN
     T_ub = float(T_hi) if np.isfinite(T_hi) else None
     m.T = pe.Var(m.Legs, bounds=(T_lb, T_ub),
@@ -185,6 +186,18 @@ def _variables(problem: Problem, nodes: tuple[int, ...]) -> pe.ConcreteModel:
         m.chi[N, i].setlb(float(problem.chiT[i]))
         m.chi[N, i].setub(float(problem.chiT[i]))
     return m
+
+
+def _total_time(m: pe.ConcreteModel, problem: Problem) -> None:
+    """With waypoints, the final-time bounds on the legs' sum: T_lo <= sum_l T_l <= T_hi
+    (the row ``total_time``; one leg's bounds are those of its T).
+    """
+    lo, hi = problem.final_time_bounds
+    if len(m.nodes) == 1 or not (np.isfinite(lo) or np.isfinite(hi)):
+        return
+    m.total_time = pe.Constraint(expr=pe.inequality(
+        float(lo) if np.isfinite(lo) else None, sum(m.T[l] for l in m.Legs),
+        float(hi) if np.isfinite(hi) else None))
 
 
 def _waypoints(m: pe.ConcreteModel, problem: Problem, nodes: tuple[int, ...]) -> None:
