@@ -414,3 +414,23 @@ def test_flights_in_a_forecast_ensemble_fly_each_vehicle_in_its_member(tmp_path)
 
     np.testing.assert_allclose(miss[::2], verify(plan).position_error, atol=1e-6)
     assert np.all(miss[1::2] > 0.5 * 0.05 * plan.final_time)
+
+
+def test_the_example_data_sets_are_what_the_script_writes(tmp_path):
+    """configs/fields/ holds what scripts/make_fields.py writes (the values; the files
+    are small and committed).
+    """
+    import importlib.util
+
+    import xarray as xr
+    from conftest import CONFIGS
+
+    spec = importlib.util.spec_from_file_location(
+        "make_fields", CONFIGS.parent / "scripts" / "make_fields.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.main(["--out", str(tmp_path)])
+    for name in module.FIELDS:
+        with xr.open_dataset(tmp_path / name) as new, \
+                xr.open_dataset(CONFIGS / "fields" / name) as committed:
+            xr.testing.assert_identical(new, committed)
