@@ -215,8 +215,9 @@ class Evaluator:
         """
         d = len(self.axes)
         idx, w, dw = [], [], []
+        common = np.broadcast_shapes(*[np.shape(point[a]) for a in self.axes])
         for ax, (a, ih, oh) in enumerate(zip(self.axes, self.inv_h, self.o_over_h)):
-            s = np.asarray(point[a], float) * ih - oh
+            s = np.broadcast_to(np.asarray(point[a], float), common) * ih - oh
             first = np.floor(s).astype(int) - 1
             K = self.shape[1 + ax]
             i = first[None] + np.arange(4).reshape((4,) + (1,) * s.ndim)

@@ -28,6 +28,11 @@ compiled model, and the converged one with the smallest T wins:
     with keep-out zones on the straight line: the line bent in the horizontal plane
     round each such zone, every zone on the same side (``L`` left, ``R`` right) and,
     for two or three zones, each zone on its own side (:func:`obstacle_starts`);
+``ride``
+    in a gridded current: the line bent in the horizontal plane by the half-sine
+    offset, per leg, that makes the kinematic route fastest at the vehicle's level top
+    speed through the water (Zermelo's ground speed along the path's tangent,
+    :func:`ride_start`), where it beats the straight line by more than 1 %;
 ``plan``
     a given plan (an STPP or NLP result) sampled onto the grid, when one is given.
 
@@ -281,7 +286,7 @@ def default_starts(problem, N, T0) -> list:
         chi = line.copy()
         chi[:, 3:6] += TILT * bump * np.asarray(signs, float)
         out.append(Start(name, T0, chi, tau, durations))
-    out += obstacle_starts(problem, nodes, out)
+    out += obstacle_starts(problem, nodes, out) + ride_start(problem, nodes, out)
     if problem.clock is not None:   # the clock of every start: the grid's times
         t = tr.grid_times(durations, nodes)
         for s in out:
@@ -343,6 +348,79 @@ def obstacle_starts(problem, nodes, base: list) -> list:
         out.append(Start(f"round-{name}", line.final_time, state, line.control.copy(),
                          line.durations))
     return out
+
+
+#: Offsets of the ``ride`` start tried, as fractions of the leg's length.
+RIDE_OFFSETS = np.linspace(-0.5, 0.5, 41)
+
+
+def kinematic_time(problem, P: np.ndarray, V: float) -> float:
+    """The time along a polyline of positions P (K, 3) of a vehicle swimming at V
+    through the water (Zermelo: its ground speed along the tangent u is
+    c.u + sqrt(V^2 - |c|^2 + (c.u)^2), c the current at the segment's middle, t = 0);
+    inf where the current bars the way.
+    """
+    d = np.diff(P, axis=0)
+    length = np.linalg.norm(d, axis=1)
+    mid = 0.5 * (P[1:] + P[:-1])
+    eta = [mid[:, 0], mid[:, 1], mid[:, 2]] + [np.zeros(len(mid))] * 3
+    from types import SimpleNamespace
+
+    ops = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, abs=np.abs, name="numpy")
+    c = np.column_stack([np.broadcast_to(v, (len(mid),))
+                         for v in problem.model.earth_current(eta, ops)])
+    u = d / np.where(length > 0, length, 1.0)[:, None]
+    cu = np.sum(c * u, axis=1)
+    disc = V * V - np.sum(c * c, axis=1) + cu * cu
+    speed = cu + np.sqrt(np.maximum(disc, 0.0))
+    if np.any((disc < 0) | (speed <= 0)):
+        return float("inf")
+    return float(np.sum(length / speed))
+
+
+def ride_start(problem, nodes, base: list) -> list:
+    """The ``ride`` start of the module docstring, or none: the flown line's positions
+    moved onto the fastest bent route of each leg and retimed along it (node k where
+    the kinematic time reaches its share of the leg), its other components as the
+    line's.
+    """
+    from auvplan.model.reach import level_speed
+
+    model = problem.model
+    if not base or not isinstance(model, VehicleModel) or model.field is None:
+        return []
+    V = level_speed(problem)
+    line = base[0]
+    state = line.state.copy()
+    ends = tr.junction_nodes(nodes)
+    gained = False
+    s = np.linspace(0.0, 1.0, 201)
+    for a, b in zip(ends[:-1], ends[1:]):
+        p0, p1 = line.state[a, :3], line.state[b, :3]
+        d = p1 - p0
+        length = float(np.hypot(d[0], d[1]))
+        if length <= 0:
+            continue
+        n = np.array([-d[1], d[0], 0.0]) / length
+        straight = p0[None] + s[:, None] * d[None]
+        bump = np.sin(np.pi * s)[:, None] * n[None]
+        times = [kinematic_time(problem, straight + f * length * bump, V)
+                 for f in RIDE_OFFSETS]
+        best = int(np.argmin(times))
+        T0 = kinematic_time(problem, straight, V)
+        if not np.isfinite(times[best]) or times[best] >= 0.99 * T0:
+            continue
+        gained = True
+        P = straight + RIDE_OFFSETS[best] * length * bump
+        seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        # retime: node k of the leg where the route's arc length reaches its share
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        share = np.linspace(0.0, 1.0, b - a + 1) * arc[-1]
+        for i in range(3):
+            state[a:b + 1, i] = np.interp(share, arc, P[:, i])
+    if not gained:
+        return []
+    return [Start("ride", line.final_time, state, line.control.copy(), line.durations)]
 
 
 #: How far over the seabed's altitude a start is lifted, m.
