@@ -47,6 +47,9 @@ _MATH = SimpleNamespace(abs=abs, name="math")
 #: Coefficients per axis of the spline: the window holds CAPACITY - 2 nodes, CAPACITY - 3
 #: cells. Part of the compiled structure; the data's own grid is not.
 CAPACITY = {"x": 10, "y": 10, "z": 6, "t": 6}
+#: The same for a field with all four axes (depth and time), whose compiled code would
+#: otherwise be ten times the three-axis one's (the rhs 41 071 CasADi instructions).
+CAPACITY_4D = {"x": 8, "y": 8, "z": 4, "t": 4}
 
 
 def basis(s, ops):
@@ -388,7 +391,7 @@ def fit(data, box: dict, source: str = "", own_grid: bool = False) -> SplineFiel
             n = int(round((hi - lo) / step)) + 1
             sl = slice(max(i0 - 2, 0), min(i1 + 3, len(c)))
         else:
-            n = CAPACITY[a] - 2
+            n = (CAPACITY_4D if len(data.axes) == 4 else CAPACITY)[a] - 2
         inside = int(np.sum((c >= lo) & (c <= hi)))
         if inside > n:
             notes.append(f"{a}: {inside} data nodes resampled onto {n}")
