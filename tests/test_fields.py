@@ -434,3 +434,20 @@ def test_the_example_data_sets_are_what_the_script_writes(tmp_path):
         with xr.open_dataset(tmp_path / name) as new, \
                 xr.open_dataset(CONFIGS / "fields" / name) as committed:
             xr.testing.assert_identical(new, committed)
+
+
+def test_stpp_goes_round_a_pile(pile):
+    """STPP_3 from the NLP round the pile: converged, and its dense re-flight keeps out
+    of the pile (verify's state-limit check, tolerance 1e-3 m).
+    """
+    from auvplan.analysis.verify import verify
+    from auvplan.config.loader import with_overrides
+    from auvplan.methods.stpp.method import solve_stpp
+
+    _, piled, problem = pile
+    mission = problem.require_mission()
+    plan = solve_stpp(mission, with_overrides(mission.stpp, switches=3), nlp=piled)
+    assert plan.converged
+    assert piled.final_time < plan.final_time < 1.1 * piled.final_time
+    v = verify(plan, problem)
+    assert v.state_violation <= 1e-3 and v.terminal_error < 1e-6

@@ -41,6 +41,7 @@ from auvplan.methods.stpp.start import (  # noqa: F401 (the method's public name
     StartRecord,
     StartTask,
     path_samples,
+    samples_of,
     solve_start,
 )
 from auvplan.methods.stpp.warmstart import StppStart
@@ -466,7 +467,7 @@ class _Finish:
         converged = [r for r in records if r.converged]
         best = (best_converged(converged) if converged
                 else min(records, key=lambda r: r.constraint_violation))
-        samples = self.settings.path_samples
+        samples = samples_of(self.settings, self.problem)
         broken = self.dense_violation(best)
         for _ in range(PATH_REFINEMENTS):
             if not best.converged or broken <= STATE_TOLERANCE["stpp"]:

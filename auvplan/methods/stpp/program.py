@@ -296,11 +296,15 @@ def exact_applies(problem, ramp: float) -> bool:
 
 
 def exact_hessian(settings: StppSettings, problem, ramp: float) -> bool:
-    """Whether STPP solves with the exact Hessian: ``hessian: exact`` asked for, where
-    it applies (:func:`exact_applies`); the other cases keep the limited-memory
-    approximation.
+    """Whether STPP solves with the exact Hessian: ``hessian: exact`` asked for, or a
+    mission that keeps clear of a seabed or keep-out zones, where it applies
+    (:func:`exact_applies`); the other cases keep the limited-memory approximation.
+    Starts that cross a zone led the limited-memory search astray (the paper mission
+    with a pile on its line: every start of STPP_2..4 beyond 3 T_NLP within ten
+    iterations); with the exact Hessian they converge.
     """
-    return settings.hessian == "exact" and exact_applies(problem, ramp)
+    clear = problem.seabed is not None or bool(problem.keep_out)
+    return (settings.hessian == "exact" or clear) and exact_applies(problem, ramp)
 
 
 #: Ipopt's unit of the arc durations, as a fraction of the start's final time.

@@ -132,6 +132,21 @@ class StartRecord:
                                 wall_time=self.wall_time, reason=self.reason)
 
 
+#: Path samples per arc at least, where the plan keeps clear of a seabed or zones: a
+#: route that grazes a pile between samples 16 to an arc apart enters it by centimetres
+#: (the paper mission with a 0.6 m pile: STPP_3 3.7 cm with 16 and 32; with 64 it
+#: holds).
+CLEARANCE_SAMPLES = 64
+
+
+def samples_of(settings, problem) -> int:
+    """Path samples per arc: ``stpp.path_samples``, at least CLEARANCE_SAMPLES where the
+    mission keeps clear of a seabed or keep-out zones.
+    """
+    clear = problem.seabed is not None or bool(problem.keep_out)
+    return max(int(settings.path_samples), CLEARANCE_SAMPLES if clear else 0)
+
+
 def path_samples(limits, samples: int, position: bool = False) -> PathSamples | None:
     """The :class:`~.shooting.PathSamples` of state limits (None without any); with
     ``position`` x, y and z are sampled too (the seabed's and the keep-out zones' rows
@@ -157,7 +172,7 @@ class _Run:
         arcs = arcs_per_leg(problem, task.p)
         self.settings, self.problem, self.start = settings, problem, start
         limits = (problem.chi_min, problem.chi_max)
-        path = path_samples(limits, settings.path_samples,
+        path = path_samples(limits, samples_of(settings, problem),
                             position=problem.seabed is not None or bool(problem.keep_out))
         rate = np.asarray(problem.rate_limit, float)
         initial = (np.asarray(problem.initial_thrust, float) if np.any(np.isfinite(rate))
