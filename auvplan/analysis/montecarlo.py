@@ -20,7 +20,6 @@ median, p90 and p99 over the vehicles.
 from __future__ import annotations
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -202,20 +201,14 @@ def fly_batch(result, samples: Samples, tracker=None) -> dict:
     problem = Problem.from_mission(result.mission)
     K = len(samples.vehicles)
     if samples.members is not None:   # each member of the ensemble flies its vehicles
-        parts = {}
+        out: dict = {}
         for m in np.unique(samples.members):
             index = np.flatnonzero(samples.members == m)
             member = dataclasses.replace(result.mission, current_field=samples.fields[m])
-            own = Samples([samples.vehicles[i] for i in index], samples.currents[index],
-                          samples.scales[index])
-            parts[m] = (index, fly_batch(_with_mission(result, member), own, tracker))
-        out = {}
-        for key in parts[next(iter(parts))][1]:
-            first = parts[next(iter(parts))][1][key]
-            full = np.zeros(first.shape[:-1] + (K,))
-            for index, raw in parts.values():
-                full[..., index] = raw[key]
-            out[key] = full
+            own = dataclasses.replace(samples.chunk(index), members=None)
+            raw = fly_batch(_with_mission(result, member), own, tracker)
+            for key, value in raw.items():   # the outcomes, vehicle axis last
+                out.setdefault(key, np.zeros(value.shape[:-1] + (K,)))[..., index] = value
         return out
     model = VehicleModel.batch(samples.vehicles, samples.currents, problem.model.field,
                                samples.scales)
@@ -348,16 +341,14 @@ def _with_mission(result, mission):
 def peak_speed(field) -> float:
     """The largest speed of a gridded current over its window's nodes, m/s."""
     from auvplan.model.field import Evaluator
+    from auvplan.model.ops import NUMPY
 
     grids = np.meshgrid(*[np.linspace(lo, hi, 25) for lo, hi in
                           zip(field.lower, field.upper)], indexing="ij")
     values, _ = Evaluator(field.structure, field.parameters.tolist())(
-        {a: g.ravel() for a, g in zip(field.axes, grids)}, _NUMPY)
+        {a: g.ravel() for a, g in zip(field.axes, grids)}, NUMPY)
     speed2 = sum(np.asarray(v) ** 2 for v in values if v is not None)
     return float(np.sqrt(np.max(speed2)))
-
-
-_NUMPY = SimpleNamespace(abs=np.abs, name="numpy")
 
 
 def _map(fn, chunks, jobs, scheduler):

@@ -34,15 +34,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from auvplan.config.fields import missing_in_window, window_nodes
-
-_NP = SimpleNamespace(abs=np.abs, name="numpy")
-_MATH = SimpleNamespace(abs=abs, name="math")
+from auvplan.model.ops import MATH, NUMPY
 
 #: Coefficients per axis of the spline: the window holds CAPACITY - 2 nodes, CAPACITY - 3
 #: cells. Part of the compiled structure; the data's own grid is not.
@@ -176,7 +173,7 @@ class Evaluator:
             K, stride = self.shape[1 + ax], self._strides[ax]
             terms = []
             for i in range(max(first, 0), min(first + 4, K)):
-                B, dB = basis(s - i, _MATH)
+                B, dB = basis(s - i, MATH)
                 terms.append((i * stride, B, dB * ih))
             combos = [(off + o, w * B, [g * (dB if k == ax else B) for k, g in
                                         enumerate(gs)])
@@ -224,7 +221,7 @@ class Evaluator:
             first = np.floor(s).astype(int) - 1
             K = self.shape[1 + ax]
             i = first[None] + np.arange(4).reshape((4,) + (1,) * s.ndim)
-            B, dB = basis(s[None] - i, ops if ops.name == "numpy" else _NP)
+            B, dB = basis(s[None] - i, ops if ops.name == "numpy" else NUMPY)
             ok = (i >= 0) & (i < K)
             idx.append(np.clip(i, 0, K - 1))
             w.append(np.where(ok, B, 0.0))
@@ -351,7 +348,7 @@ def _resample(c: np.ndarray, values: np.ndarray, nodes: np.ndarray, axis: int):
                    mode="reflect", reflect_type="odd")   # c[-1] = 2 c[0] - c[1]
     s = (np.asarray(nodes, float) - c[0]) / d[0] + 1.0   # in coefficient units
     i = np.arange(coeff.shape[-1])
-    B = basis(s[:, None] - i[None, :], _NP)[0]          # (len(nodes), n + 2)
+    B = basis(s[:, None] - i[None, :], NUMPY)[0]          # (len(nodes), n + 2)
     return np.moveaxis(coeff @ B.T, -1, axis)
 
 
@@ -420,7 +417,7 @@ def fit(data, box: dict, source: str = "", own_grid: bool = False) -> SplineFiel
                for c, w in zip(data.coords, windows)]
         mesh = np.meshgrid(*sub, indexing="ij")
         pts = {a: m.ravel() for a, m in zip(data.axes, mesh)}
-        values, _ = Evaluator(out.structure, out.parameters.tolist())(pts, _NP)
+        values, _ = Evaluator(out.structure, out.parameters.tolist())(pts, NUMPY)
         masks = tuple((np.asarray(c) >= w[0]) & (np.asarray(c) <= w[1])
                       for c, w in zip(data.coords, windows))
         ref = data.values[given][(slice(None),) + np.ix_(*masks)]
@@ -464,7 +461,7 @@ def second_order(field: SplineField, points: np.ndarray) -> tuple:
         s = (P[:, ax] - field.origin[ax]) * ih
         i = np.floor(s).astype(int)[:, None] - 1 + np.arange(4)[None, :]   # (K, 4)
         ok = (i >= 0) & (i < C.shape[1 + ax])
-        B, dB = basis(s[:, None] - i, _NP)
+        B, dB = basis(s[:, None] - i, NUMPY)
         ddB = basis_second(s[:, None] - i)
         idx.append(np.clip(i, 0, C.shape[1 + ax] - 1))
         w.append([np.where(ok, B, 0.0), np.where(ok, dB * ih, 0.0),

@@ -214,18 +214,9 @@ def _adverse_field(problem) -> str:
     can swim and carries it away from the target (its component along the line is not
     positive), looked at on :data:`LINE_POINTS` points at t = 0.
     """
-    model = problem.model
-    a = np.asarray(problem.chi0, float)[:3]
-    b = np.asarray(problem.chiT, float)[:3]
-    d = b - a
-    length = float(np.linalg.norm(d))
+    P, vc, d, length = _on_line(problem, problem.chi0, problem.chiT)
     if length == 0.0:
         return ""
-    s = np.linspace(0.0, 1.0, LINE_POINTS)
-    P = a[None] + s[:, None] * d[None]
-    eta = [P[:, 0], P[:, 1], P[:, 2]] + [np.zeros(LINE_POINTS)] * 3
-    vc = np.column_stack([np.broadcast_to(v, (LINE_POINTS,))
-                          for v in model.earth_current(eta, _NUMPY)])   # (K, 3)
     speed = np.linalg.norm(vc, axis=1)
     V = steady_speed(problem)
     along = vc @ (d / length)
@@ -238,8 +229,15 @@ def _adverse_field(problem) -> str:
             f"m), and carries the vehicle away from the target {length:.3g} m off")
 
 
-_NUMPY = __import__("types").SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan,
-                                             abs=np.abs, name="numpy")
+def _on_line(problem, start, end) -> tuple:
+    """The straight line from ``start`` to ``end`` (states or positions):
+    :data:`LINE_POINTS` positions P (K, 3), the current there (K, 3, at t = 0), the
+    direction d = end - start and its length.
+    """
+    a, b = np.asarray(start, float)[:3], np.asarray(end, float)[:3]
+    s = np.linspace(0.0, 1.0, LINE_POINTS)
+    P = a[None] + s[:, None] * (b - a)[None]
+    return P, problem.model.current_at(P), b - a, float(np.linalg.norm(b - a))
 
 
 def level_speed(problem) -> float:
@@ -273,17 +271,10 @@ def hopeless_legs(problem) -> str:
     ends = problem.junctions()
     names = ["the start"] + [f"waypoint {k + 1}" for k in range(problem.legs - 1)] + [
         "the final state"]
-    s = np.linspace(0.0, 1.0, LINE_POINTS)
     for l in range(problem.legs):
-        a, b = ends[l][:3], ends[l + 1][:3]
-        d = b - a
-        length = float(np.linalg.norm(d))
+        P, vc, d, length = _on_line(problem, ends[l], ends[l + 1])
         if length == 0.0:
             continue
-        P = a[None] + s[:, None] * d[None]
-        eta = [P[:, 0], P[:, 1], P[:, 2]] + [np.zeros(LINE_POINTS)] * 3
-        vc = np.column_stack([np.broadcast_to(v, (LINE_POINTS,)) for v in
-                              problem.model.earth_current(eta, _NUMPY)])
         speed = np.linalg.norm(vc, axis=1)
         against = -(vc @ (d / length))
         if np.all(speed > V) and np.all(against >= 0.0):

@@ -35,8 +35,6 @@ of the same structure.
 """
 from __future__ import annotations
 
-import math
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -44,50 +42,9 @@ import numpy as np
 from auvplan.config.loader import Vehicle
 from auvplan.model.dynamics import Dynamics
 from auvplan.model.field import SplineField
-
-_MATH = SimpleNamespace(sin=math.sin, cos=math.cos, tan=math.tan, abs=abs, name="math")
-_NUMPY = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, abs=np.abs, name="numpy")
-
-
-def _pyomo_ops():
-    import pyomo.core as pe
-
-    return SimpleNamespace(sin=pe.sin, cos=pe.cos, tan=pe.tan, abs=abs, name="pyomo")
-
-
-def _casadi_ops():
-    import casadi
-
-    return SimpleNamespace(sin=casadi.sin, cos=casadi.cos, tan=casadi.tan,
-                           abs=casadi.fabs, name="casadi")
-
-
-def math_for(*values):
-    """Elementary functions that fit the type of ``values``.
-
-    Parameters
-    ----------
-    *values : float, ndarray, Pyomo expression or CasADi SX/MX
-        Scalars or sequences of scalars.
-
-    Returns
-    -------
-    types.SimpleNamespace
-        With ``sin``, ``cos``, ``tan`` and ``abs``: :mod:`math` for Python floats,
-        numpy ufuncs for arrays, Pyomo's intrinsic functions for Pyomo components and
-        expressions, CasADi's for CasADi symbols.
-    """
-    kind = _MATH
-    for seq in values:
-        for v in (seq if isinstance(seq, (list, tuple, np.ndarray)) else (seq,)):
-            mod = type(v).__module__
-            if mod.startswith("pyomo"):
-                return _pyomo_ops()
-            if mod.startswith("casadi"):
-                return _casadi_ops()
-            if isinstance(v, np.ndarray):
-                kind = _NUMPY
-    return kind
+from auvplan.model.ops import MATH as _MATH
+from auvplan.model.ops import NUMPY as _NUMPY
+from auvplan.model.ops import math_for
 
 
 def _lin(coeffs, terms):
@@ -534,6 +491,18 @@ class VehicleModel(Dynamics):
             return base
         values, _ = self._evaluate_field(eta, ops) if seen is None else seen
         return [b if v is None else b + v for b, v in zip(base, values)]
+
+    def current_at(self, P, t=None) -> np.ndarray:
+        """:meth:`earth_current` at positions P (K, 3), at times t (K,) (default 0):
+        (K, 3), m/s.
+        """
+        P = np.atleast_2d(np.asarray(P, float))
+        K = len(P)
+        eta = [P[:, 0], P[:, 1], P[:, 2]] + [np.zeros(K)] * 3
+        seen = (None if self._field is None else
+                self._evaluate_field(eta, _NUMPY, np.zeros(K) if t is None else t))
+        return np.column_stack([np.broadcast_to(v, (K,))
+                                for v in self.earth_current(eta, _NUMPY, seen)])
 
     def field_rate(self, eta, p_dot, ops=None, seen=None) -> list:
         """dv_c/dt = dv_c/dt (partial) + (dv_c/dp) p', the rate of the current met by

@@ -198,6 +198,7 @@ def draw_ocean(plan, depth, result) -> None:
     from matplotlib.patches import Circle
 
     from auvplan.model.field import Evaluator, second_order
+    from auvplan.model.ops import NUMPY
     from auvplan.model.problem import Problem
 
     mission = result.mission
@@ -240,7 +241,7 @@ def draw_ocean(plan, depth, result) -> None:
         pts = {a: v.reshape(X.shape)[sub].ravel() for a, v in point.items()}
         pts["t"] = np.zeros_like(pts["x"])   # a current that varies in time: at t = 0
         values, _ = Evaluator(field.structure, field.parameters.tolist())(
-            {a: pts[a] for a in field.axes}, _NUMPY)
+            {a: pts[a] for a in field.axes}, NUMPY)
         vn = (values[0] if values[0] is not None else 0.0) + problem.model.current[0]
         ve = (values[1] if values[1] is not None else 0.0) + problem.model.current[1]
         # arrows to one scale: 0.1 m/s (or the fastest shown) is a tenth of the view
@@ -256,9 +257,6 @@ def draw_ocean(plan, depth, result) -> None:
             if near.any():
                 depth.fill_between(result.time, max(z.top, -1.0), z.bottom, where=near,
                                    color="tab:red", alpha=0.3)
-
-
-_NUMPY = __import__("types").SimpleNamespace(abs=np.abs, name="numpy")
 
 
 def plot_pmp(result, report, path):

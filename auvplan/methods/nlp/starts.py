@@ -362,13 +362,7 @@ def kinematic_time(problem, P: np.ndarray, V: float) -> float:
     """
     d = np.diff(P, axis=0)
     length = np.linalg.norm(d, axis=1)
-    mid = 0.5 * (P[1:] + P[:-1])
-    eta = [mid[:, 0], mid[:, 1], mid[:, 2]] + [np.zeros(len(mid))] * 3
-    from types import SimpleNamespace
-
-    ops = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, abs=np.abs, name="numpy")
-    c = np.column_stack([np.broadcast_to(v, (len(mid),))
-                         for v in problem.model.earth_current(eta, ops)])
+    c = problem.model.current_at(0.5 * (P[1:] + P[:-1]))
     u = d / np.where(length > 0, length, 1.0)[:, None]
     cu = np.sum(c * u, axis=1)
     disc = V * V - np.sum(c * c, axis=1) + cu * cu

@@ -301,14 +301,13 @@ def _clearance(m: pe.ConcreteModel, problem: Problem) -> None:
     """The seabed's and the keep-out zones' rows ``clearance[k, c]``, g(p_k) <= 0 at every
     interior node (docs/model.md section 2e; :mod:`auvplan.model.obstacles`).
     """
-    from types import SimpleNamespace
-
     from auvplan.model.obstacles import PathConstraints
+    from auvplan.model.ops import math_for
 
     rows = PathConstraints.of(problem)
     if rows is None:
         return
-    ops = SimpleNamespace(sin=pe.sin, cos=pe.cos, tan=pe.tan, abs=abs, name="pyomo")
+    ops = math_for(m.chi[0, 0])   # Pyomo's functions
     m.ClearRows = pe.RangeSet(0, rows.count - 1)
     m.clearance = pe.Constraint(pe.RangeSet(1, m.N - 1), m.ClearRows)
     for k in range(1, m.N):
