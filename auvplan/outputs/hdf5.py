@@ -201,6 +201,20 @@ def _common_attrs(fh, result, method, extra=None):
         fh.attrs[key] = value
 
 
+_PROBLEM: list = []   # (mission, its Problem): the last one written, for its pieces
+
+
+def _problem_of(mission):
+    """The mission's Problem, built once for all the pieces of one file written (its
+    splines are fitted to the data sets).
+    """
+    from auvplan.model.problem import Problem
+
+    if not _PROBLEM or _PROBLEM[0][0] is not mission:
+        _PROBLEM[:] = [(mission, Problem.from_mission(mission))]
+    return _PROBLEM[0][1]
+
+
 def ocean_attrs(mission) -> dict:
     """The data sets a plan was made on (docs/format.md): per gridded current and
     seabed its file, SHA-256, variables and the window the plan used (its spline's
@@ -208,9 +222,7 @@ def ocean_attrs(mission) -> dict:
     """
     if mission.current_field is None and mission.seabed is None:
         return {}
-    from auvplan.model.problem import Problem
-
-    problem = Problem.from_mission(mission)
+    problem = _problem_of(mission)
     out = {}
     for name, grid, spline in (
             ("current", mission.current_field, problem.model.field),
@@ -351,9 +363,7 @@ def _relative_velocity(result) -> np.ndarray:
     mission = result.mission
     if mission is None or (not np.any(mission.current) and mission.current_field is None):
         return state[:, 6:12]
-    from auvplan.model.problem import Problem
-
-    return Problem.from_mission(mission).model.relative_velocity(
+    return _problem_of(mission).model.relative_velocity(
         state, np.asarray(result.time, float))
 
 
